@@ -1,0 +1,112 @@
+//! conav-protocol: the one protocol every CoNav part speaks.
+//!
+//! Key expressions ([`keys`]), JSON messages ([`messages`], coded by [`json`]) and the
+//! binary cloud layout ([`cloud`]). Pure data and codecs: no I/O, no async, and no decoder
+//! panics on any input; each failure is a [`DecodeError`] that names the field at fault.
+//! docs/protocol.md is the reader's version of this crate.
+
+pub mod cloud;
+pub mod json;
+pub mod keys;
+pub mod messages;
+
+use thiserror::Error;
+
+pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
+pub use json::{decode, encode, JsonMessage};
+pub use keys::{key, parse_key, ChairId, KeyError, Topic};
+pub use messages::{Estop, Event, Joystick, Mode, Odometry, Pose2, Scan, Severity, Status, Twist2};
+
+/// Why a payload was refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum DecodeError {
+    #[error("{schema}: not valid JSON: {detail}")]
+    Json { schema: String, detail: String },
+    #[error("field `{field}`: {problem}")]
+    Field { field: String, problem: String },
+    #[error("{schema} version {found} is not supported (this build reads version {supported})")]
+    Version {
+        schema: &'static str,
+        found: u64,
+        supported: u32,
+    },
+    #[error("{schema}: field `{field}`: {problem}")]
+    Binary {
+        schema: &'static str,
+        field: String,
+        problem: String,
+    },
+    #[error("{0} is not accepted by this build of the robot")]
+    Unsupported(String),
+}
+
+impl DecodeError {
+    fn missing(field: &str) -> Self {
+        DecodeError::Field {
+            field: field.into(),
+            problem: "missing".into(),
+        }
+    }
+}
+
+/// A command the robot acts on, decoded from a `cmd/*` sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    Joy(Joystick),
+    Estop(Estop),
+}
+
+/// Decodes the payload of a command key.
+pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeError> {
+    match topic {
+        Topic::Joy => decode::<Joystick>(payload).map(Command::Joy),
+        Topic::Estop => decode::<Estop>(payload).map(Command::Estop),
+        other => Err(DecodeError::Unsupported(other.suffix())),
+    }
+}
+
+/// The Zenoh encoding the robot uses for `topic`, where it publishes one.
+pub fn encoding_for(topic: &Topic) -> Option<String> {
+    Some(match topic {
+        Topic::Odom | Topic::Truth => Odometry::encoding(),
+        Topic::Status => Status::encoding(),
+        Topic::Scan => Scan::encoding(),
+        Topic::Cloud => cloud::CLOUD_ENCODING.into(),
+        Topic::Event(_) => Event::encoding(),
+        Topic::Joy => Joystick::encoding(),
+        Topic::Estop => Estop::encoding(),
+        _ => return None,
+    })
+}
+
+/// Checks a payload against the schema of its topic, the way the robot would read it.
+///
+/// Returns the payload as JSON for display: JSON messages as they are, binary ones as a
+/// summary (schema, size, point count), never dumped.
+pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, DecodeError> {
+    use serde_json::{json, to_value, Value};
+    fn show<M: JsonMessage>(payload: &[u8]) -> Result<Value, DecodeError> {
+        let msg = decode::<M>(payload)?;
+        let mut v = to_value(&msg).unwrap_or(Value::Null);
+        if let Value::Object(map) = &mut v {
+            map.insert("version".into(), Value::from(M::VERSION));
+        }
+        Ok(v)
+    }
+    match topic {
+        Topic::Odom | Topic::Truth => show::<Odometry>(payload),
+        Topic::Status => show::<Status>(payload),
+        Topic::Scan => show::<Scan>(payload),
+        Topic::Event(_) => show::<Event>(payload),
+        Topic::Joy => show::<Joystick>(payload),
+        Topic::Estop => show::<Estop>(payload),
+        Topic::Cloud => {
+            let (stamp, points) = cloud::peek_cloud(payload)?;
+            Ok(json!({"schema": "conav.cloud.v1", "bytes": payload.len(), "stamp": stamp, "points": points}))
+        }
+        other => Err(DecodeError::Unsupported(other.suffix())),
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,220 @@
+//! Round trips and rejection of malformed input, for every codec.
+
+use proptest::prelude::*;
+
+use super::*;
+
+fn odom(x: f64, y: f64, theta: f64, v: f64, w: f64) -> Odometry {
+    Odometry {
+        stamp: 12.5,
+        frame: "odom".into(),
+        child_frame: "base_link".into(),
+        pose: Pose2::new(x, y, theta),
+        twist: Twist2::new(v, w),
+    }
+}
+
+#[test]
+fn odometry_carries_version_and_the_documented_fields() {
+    let bytes = encode(&odom(1.0, 2.0, 0.5, 0.3, -0.1));
+    let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(v["version"], 1);
+    assert_eq!(v["stamp"], 12.5);
+    assert_eq!(v["pose"]["x"], 1.0);
+    assert_eq!(v["pose"]["theta"], 0.5);
+    assert_eq!(v["twist"]["v"], 0.3);
+    assert_eq!(v["twist"]["w"], -0.1);
+    assert_eq!(Odometry::encoding(), "application/json;conav.odom.v1");
+}
+
+#[test]
+fn hand_typed_commands_need_no_version() {
+    let joy = decode::<Joystick>(br#"{"forward": 0.5, "turn": -0.25}"#).unwrap();
+    assert_eq!(joy, Joystick { forward: 0.5, turn: -0.25 });
+    let estop = decode::<Estop>(br#"{"engaged": true}"#).unwrap();
+    assert!(estop.engaged);
+    let joy = decode::<Joystick>(br#"{"version": 1, "forward": 0, "turn": 0}"#).unwrap();
+    assert_eq!(joy, Joystick::default());
+}
+
+fn field_of(err: DecodeError) -> String {
+    match err {
+        DecodeError::Field { field, .. } => field,
+        other => panic!("expected a field error, got {other}"),
+    }
+}
+
+#[test]
+fn malformed_commands_name_the_field() {
+    let cases: &[(&[u8], &str)] = &[
+        (br#"{"forward": 1.5, "turn": 0}"#, "forward"),
+        (br#"{"forward": 0, "turn": -2}"#, "turn"),
+        (br#"{"forward": "fast", "turn": 0}"#, "forward"),
+        (br#"{"turn": 0}"#, "(message)"),
+        (br#"{"forward": 0, "turn": 0, "speed": 3}"#, "speed"),
+        (br#"{"forward": 0, "turn": 0, "version": "one"}"#, "version"),
+    ];
+    for (bytes, field) in cases {
+        let err = decode::<Joystick>(bytes).unwrap_err();
+        let text = err.to_string();
+        assert_eq!(field_of(err), *field, "{}", String::from_utf8_lossy(bytes));
+        assert!(!text.is_empty());
+    }
+    let missing = decode::<Joystick>(br#"{"turn": 0}"#).unwrap_err().to_string();
+    assert!(missing.contains("forward"), "{missing}");
+    let unknown = decode::<Joystick>(br#"{"forward": 0, "turn": 0, "speed": 3}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(unknown.contains("speed"), "{unknown}");
+}
+
+#[test]
+fn nested_bad_fields_are_named_with_their_path() {
+    let err = decode::<Odometry>(
+        br#"{"version":1,"stamp":1,"pose":{"x":"a","y":0,"theta":0},"twist":{"v":0,"w":0}}"#,
+    )
+    .unwrap_err();
+    assert_eq!(field_of(err), "pose.x");
+}
+
+#[test]
+fn wrong_version_junk_and_non_finite_numbers_are_rejected() {
+    assert!(matches!(
+        decode::<Joystick>(br#"{"version": 2, "forward": 0, "turn": 0}"#),
+        Err(DecodeError::Version { found: 2, .. })
+    ));
+    assert!(matches!(
+        decode::<Odometry>(br#"{"stamp":1,"pose":{"x":0,"y":0,"theta":0},"twist":{"v":0,"w":0}}"#),
+        Err(DecodeError::Field { field, .. }) if field == "version"
+    ));
+    for junk in [&b""[..], b"{", b"null", b"[1,2]", b"\xff\xfe", b"{\"forward\": NaN, \"turn\": 0}"] {
+        assert!(decode::<Joystick>(junk).is_err());
+    }
+    // 1e999 overflows f64: serde_json refuses it rather than making an infinity.
+    assert!(decode::<Joystick>(br#"{"forward": 1e999, "turn": 0}"#).is_err());
+}
+
+#[test]
+fn commands_dispatch_by_topic() {
+    assert_eq!(
+        decode_command(&Topic::Estop, br#"{"engaged": false}"#).unwrap(),
+        Command::Estop(Estop { engaged: false })
+    );
+    assert!(matches!(
+        decode_command(&Topic::Goal, b"{}"),
+        Err(DecodeError::Unsupported(_))
+    ));
+}
+
+fn cloud_of(points: Vec<CloudPoint>) -> PointCloud {
+    PointCloud {
+        stamp: 3.25,
+        scan_duration_s: 0.1,
+        base_from_lidar: Mount { x: 0.3, y: -0.25, z: 0.9, roll: 0.0, pitch: 0.0, yaw: 0.1 },
+        points,
+    }
+}
+
+#[test]
+fn cloud_layout_matches_the_documented_offsets() {
+    let cloud = cloud_of(vec![CloudPoint { x: 1.0, y: 2.0, z: 3.0, t: 0.05, ring: 7, intensity: 200 }]);
+    let bytes = encode_cloud(&cloud);
+    assert_eq!(bytes.len(), 48 + 20);
+    assert_eq!(&bytes[0..4], b"CNCL");
+    assert_eq!(u16::from_le_bytes([bytes[4], bytes[5]]), 1);
+    assert_eq!(u16::from_le_bytes([bytes[6], bytes[7]]), 20);
+    assert_eq!(f64::from_le_bytes(bytes[8..16].try_into().unwrap()), 3.25);
+    assert_eq!(u32::from_le_bytes(bytes[16..20].try_into().unwrap()), 1);
+    assert_eq!(f32::from_le_bytes(bytes[32..36].try_into().unwrap()), 0.9);
+    assert_eq!(f32::from_le_bytes(bytes[48..52].try_into().unwrap()), 1.0);
+    assert_eq!(bytes[64], 7);
+    assert_eq!(bytes[65], 200);
+    assert_eq!(decode_cloud(&bytes).unwrap(), cloud);
+}
+
+#[test]
+fn truncated_or_lying_clouds_are_rejected() {
+    let bytes = encode_cloud(&cloud_of(vec![CloudPoint::default(); 3]));
+    assert!(decode_cloud(&bytes[..bytes.len() - 1]).is_err());
+    let mut extra = bytes.clone();
+    extra.push(0);
+    assert!(decode_cloud(&extra).is_err());
+    let mut bad_magic = bytes.clone();
+    bad_magic[0] = b'X';
+    assert!(decode_cloud(&bad_magic).is_err());
+    let mut nan = bytes.clone();
+    nan[48..52].copy_from_slice(&f32::NAN.to_le_bytes());
+    let err = decode_cloud(&nan).unwrap_err().to_string();
+    assert!(err.contains("points[0].x"), "{err}");
+    let mut huge = bytes;
+    huge[16..20].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(decode_cloud(&huge).is_err());
+}
+
+#[test]
+fn describe_summarises_binary_payloads() {
+    let bytes = encode_cloud(&cloud_of(vec![CloudPoint::default(); 5]));
+    let v = describe(&Topic::Cloud, &bytes).unwrap();
+    assert_eq!(v["points"], 5);
+    assert_eq!(v["bytes"], bytes.len());
+    assert!(v.get("data").is_none());
+}
+
+fn finite() -> impl Strategy<Value = f64> {
+    -1e6f64..1e6
+}
+
+proptest! {
+    #[test]
+    fn odometry_round_trips(x in finite(), y in finite(), t in -4.0f64..4.0, v in -2.0f64..2.0, w in -3.0f64..3.0) {
+        let m = odom(x, y, t, v, w);
+        prop_assert_eq!(decode::<Odometry>(&encode(&m)).unwrap(), m);
+    }
+
+    #[test]
+    fn joystick_round_trips(forward in -1.0f64..=1.0, turn in -1.0f64..=1.0) {
+        let m = Joystick { forward, turn };
+        prop_assert_eq!(decode::<Joystick>(&encode(&m)).unwrap(), m);
+    }
+
+    #[test]
+    fn scan_round_trips(ranges in proptest::collection::vec(proptest::option::of(0.0f32..100.0), 0..400)) {
+        let m = Scan { stamp: 1.0, frame: "base_link".into(), angle_min: -3.14, angle_increment: 0.01,
+            range_min: 0.1, range_max: 100.0, ranges };
+        prop_assert_eq!(decode::<Scan>(&encode(&m)).unwrap(), m);
+    }
+
+    #[test]
+    fn cloud_round_trips(pts in proptest::collection::vec((finite(), finite(), finite(), 0.0f32..0.1, any::<u8>(), any::<u8>()), 0..50)) {
+        let points = pts.into_iter().map(|(x, y, z, t, ring, intensity)| CloudPoint {
+            x: x as f32, y: y as f32, z: z as f32, t, ring, intensity }).collect();
+        let c = cloud_of(points);
+        prop_assert_eq!(decode_cloud(&encode_cloud(&c)).unwrap(), c);
+    }
+
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
+        let _ = decode::<Odometry>(&bytes);
+        let _ = decode::<Joystick>(&bytes);
+        let _ = decode::<Status>(&bytes);
+        let _ = decode::<Scan>(&bytes);
+        let _ = decode::<Event>(&bytes);
+        let _ = decode_cloud(&bytes);
+        for topic in Topic::FIXED {
+            let _ = describe(&topic, &bytes);
+        }
+    }
+
+    #[test]
+    fn corrupted_clouds_never_panic(flip in 0usize..108, byte in any::<u8>()) {
+        let mut bytes = encode_cloud(&cloud_of(vec![CloudPoint::default(); 3]));
+        bytes[flip] = byte;
+        let _ = decode_cloud(&bytes);
+    }
+
+    #[test]
+    fn json_like_junk_never_panics(s in r#"\{("(forward|turn|version|engaged)": ?(-?[0-9.e]+|"x"|null|true|\[\]),? ?){0,4}\}"#) {
+        let _ = decode::<Joystick>(s.as_bytes());
+        let _ = decode::<Estop>(s.as_bytes());
+    }
+}
