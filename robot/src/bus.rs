@@ -1,0 +1,291 @@
+//! The Zenoh edge: commands in, state out.
+//!
+//! [`open_session`] opens a Zenoh session from CoNav's few options (used by the robot and
+//! by the CLI's tools alike). [`Bus`] declares the chair's publishers and liveliness
+//! token, decodes every `cmd/*` sample as it arrives (a bad one becomes a
+//! `command_rejected` event naming the key and field, never a panic), and publishes the
+//! node's outputs at their documented rates.
+
+use std::sync::mpsc;
+
+use conav_protocol::{
+    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, key, keys, parse_key, ChairId,
+    Command, Event, JsonMessage, Odometry, Scan, Severity, Status, Topic,
+};
+use thiserror::Error;
+use tracing::warn;
+use zenoh::bytes::Encoding;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::{Config, Session};
+
+use crate::node::Outputs;
+use crate::safety::event;
+
+/// Event kind for a command the robot could not read.
+pub const EVENT_COMMAND_REJECTED: &str = "command_rejected";
+/// `state/status` is published at this rate (Hz); odometry at every node cycle.
+pub const STATUS_RATE_HZ: f64 = 5.0;
+
+#[derive(Debug, Error)]
+pub enum BusError {
+    #[error("invalid Zenoh setting {key} = {value}: {detail}")]
+    Config {
+        key: &'static str,
+        value: String,
+        detail: String,
+    },
+    #[error("could not open the Zenoh session ({what}): {detail}")]
+    Open { what: String, detail: String },
+    #[error("could not declare {what} on {key}: {detail}")]
+    Declare {
+        what: &'static str,
+        key: String,
+        detail: String,
+    },
+    #[error("could not publish on {key}: {detail}")]
+    Publish { key: String, detail: String },
+}
+
+/// How a process joins the Zenoh network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SessionOptions {
+    /// `peer` or `client`.
+    pub mode: &'static str,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to; when given, failing to reach them is an error.
+    pub connect: Vec<String>,
+    /// Multicast scouting (off by default: only what is named is reached).
+    pub scout: bool,
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::to_string(items).unwrap_or_else(|_| "[]".into())
+}
+
+/// Opens a Zenoh session with `opts`.
+pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
+    let mut config = Config::default();
+    let mut set = |key: &'static str, value: String| {
+        config
+            .insert_json5(key, &value)
+            .map_err(|e| BusError::Config {
+                key,
+                value: value.clone(),
+                detail: e.to_string(),
+            })
+    };
+    set("mode", format!("\"{}\"", opts.mode))?;
+    set("scouting/multicast/enabled", opts.scout.to_string())?;
+    set("listen/endpoints", json_list(&opts.listen))?;
+    set("listen/exit_on_failure", "true".into())?;
+    if !opts.connect.is_empty() {
+        set("connect/endpoints", json_list(&opts.connect))?;
+        set("connect/exit_on_failure", "true".into())?;
+        set("connect/timeout_ms", "3000".into())?;
+    }
+    zenoh::open(config).await.map_err(|e| BusError::Open {
+        what: describe(opts),
+        detail: e.to_string(),
+    })
+}
+
+fn describe(opts: &SessionOptions) -> String {
+    let mut parts = Vec::new();
+    if !opts.listen.is_empty() {
+        parts.push(format!("listening on {}", opts.listen.join(", ")));
+    }
+    if !opts.connect.is_empty() {
+        parts.push(format!("connecting to {}", opts.connect.join(", ")));
+    }
+    if parts.is_empty() {
+        parts.push("no endpoints".into());
+    }
+    parts.join(", ")
+}
+
+/// A decoded command, or why one could not be read.
+enum Inbound {
+    Command(Command),
+    Rejected { key: String, error: String },
+}
+
+/// What arrived since the last call of [`Bus::take_commands`].
+#[derive(Debug, Default)]
+pub struct Inbox {
+    pub commands: Vec<Command>,
+    /// `command_rejected` events, already published.
+    pub rejected: Vec<Event>,
+}
+
+/// The chair's presence on Zenoh.
+pub struct Bus {
+    chair: ChairId,
+    session: Session,
+    odom: Publisher<'static>,
+    status: Publisher<'static>,
+    scan: Publisher<'static>,
+    cloud: Publisher<'static>,
+    truth: Publisher<'static>,
+    inbound: mpsc::Receiver<Inbound>,
+    next_status_s: f64,
+    _commands: Subscriber<()>,
+    _alive: LivelinessToken,
+}
+
+impl Bus {
+    /// Declares the chair's publishers, its command subscriber and its liveliness token.
+    pub async fn open(session: Session, chair: ChairId) -> Result<Self, BusError> {
+        let publisher = |topic: Topic, encoding: String, congestion: CongestionControl| {
+            let session = session.clone();
+            let k = key(&chair, &topic);
+            async move {
+                session
+                    .declare_publisher(k.clone())
+                    .encoding(Encoding::from(encoding))
+                    .congestion_control(congestion)
+                    .await
+                    .map_err(|e| BusError::Declare {
+                        what: "a publisher",
+                        key: k,
+                        detail: e.to_string(),
+                    })
+            }
+        };
+        let drop = CongestionControl::Drop;
+        let odom = publisher(Topic::Odom, Odometry::encoding(), drop).await?;
+        let status = publisher(Topic::Status, Status::encoding(), drop).await?;
+        let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
+        let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
+        let truth = publisher(Topic::Truth, Odometry::encoding(), drop).await?;
+
+        let (tx, inbound) = mpsc::channel();
+        let cmd_key = keys::command_wildcard(&chair);
+        let commands = session
+            .declare_subscriber(cmd_key.clone())
+            .callback(move |sample| {
+                let k = sample.key_expr().as_str().to_owned();
+                let payload = sample.payload().to_bytes();
+                let msg = match parse_key(&k) {
+                    Ok((_, topic)) => match decode_command(&topic, &payload) {
+                        Ok(cmd) => Inbound::Command(cmd),
+                        Err(e) => Inbound::Rejected { key: k, error: e.to_string() },
+                    },
+                    Err(e) => Inbound::Rejected { key: k, error: e.to_string() },
+                };
+                // The receiver only goes away with the bus itself.
+                let _ = tx.send(msg);
+            })
+            .await
+            .map_err(|e| BusError::Declare {
+                what: "the command subscriber",
+                key: cmd_key,
+                detail: e.to_string(),
+            })?;
+        let alive_key = key(&chair, &Topic::Alive);
+        let alive = session
+            .liveliness()
+            .declare_token(alive_key.clone())
+            .await
+            .map_err(|e| BusError::Declare {
+                what: "the liveliness token",
+                key: alive_key,
+                detail: e.to_string(),
+            })?;
+        Ok(Self {
+            chair,
+            session,
+            odom,
+            status,
+            scan,
+            cloud,
+            truth,
+            inbound,
+            next_status_s: f64::NEG_INFINITY,
+            _commands: commands,
+            _alive: alive,
+        })
+    }
+
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// Everything that arrived since the last call; rejections are published as events.
+    pub async fn take_commands(&self, now: f64) -> Result<Inbox, BusError> {
+        let mut inbox = Inbox::default();
+        while let Ok(msg) = self.inbound.try_recv() {
+            match msg {
+                Inbound::Command(c) => inbox.commands.push(c),
+                Inbound::Rejected { key, error } => {
+                    warn!(%key, %error, "command rejected");
+                    let ev = event(
+                        now,
+                        EVENT_COMMAND_REJECTED,
+                        Severity::Warning,
+                        format!("{key}: {error}"),
+                    );
+                    self.publish_event(&ev).await?;
+                    inbox.rejected.push(ev);
+                }
+            }
+        }
+        Ok(inbox)
+    }
+
+    /// Publishes one cycle's outputs: odometry every cycle, status at 5 Hz, scan and cloud
+    /// when a revolution completed, every event.
+    pub async fn publish(&mut self, out: &Outputs) -> Result<(), BusError> {
+        put(&self.odom, encode(&out.odom)).await?;
+        if out.status.stamp >= self.next_status_s {
+            put(&self.status, encode(&out.status)).await?;
+            let period = 1.0 / STATUS_RATE_HZ;
+            self.next_status_s = if self.next_status_s.is_finite() {
+                (self.next_status_s + period).max(out.status.stamp)
+            } else {
+                out.status.stamp + period
+            };
+        }
+        if let Some(scan) = &out.scan {
+            put(&self.scan, encode(scan)).await?;
+        }
+        if let Some(cloud) = &out.cloud {
+            put(&self.cloud, encode_cloud(cloud)).await?;
+        }
+        for ev in &out.events {
+            self.publish_event(ev).await?;
+        }
+        Ok(())
+    }
+
+    /// Publishes the simulator's ground truth on `sim/truth`.
+    pub async fn publish_truth(&self, truth: &Odometry) -> Result<(), BusError> {
+        put(&self.truth, encode(truth)).await
+    }
+
+    /// Publishes an event on `event/<kind>`.
+    pub async fn publish_event(&self, ev: &Event) -> Result<(), BusError> {
+        let topic = Topic::event(&ev.kind).map_err(|e| BusError::Publish {
+            key: format!("event/{}", ev.kind),
+            detail: e.to_string(),
+        })?;
+        let k = key(&self.chair, &topic);
+        self.session
+            .put(k.clone(), encode(ev))
+            .encoding(Encoding::from(Event::encoding()))
+            .await
+            .map_err(|e| BusError::Publish {
+                key: k,
+                detail: e.to_string(),
+            })
+    }
+}
+
+async fn put(publisher: &Publisher<'static>, bytes: Vec<u8>) -> Result<(), BusError> {
+    publisher.put(bytes).await.map_err(|e| BusError::Publish {
+        key: publisher.key_expr().to_string(),
+        detail: e.to_string(),
+    })
+}

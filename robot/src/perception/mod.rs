@@ -1,0 +1,4 @@
+//! Perception: what the node makes of its sensors' raw data.
+
+pub mod scan;
+pub mod transform;
