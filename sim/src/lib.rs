@@ -1,1 +1,20 @@
+//! conav-sim: the CoNav chair and the study's building, simulated.
+//!
+//! [`scenario`] reads a building from TOML; [`geometry`] casts rays and tests footprints;
+//! [`chair`] is the drive's dynamics; [`lidar`] and [`sensors`] are the sensor models;
+//! [`sim`] steps them all and implements the robot's hardware traits; [`harness`] runs
+//! the robot's node against it. Deterministic for a seed.
 
+pub mod chair;
+pub mod contacts;
+pub mod geometry;
+pub mod harness;
+pub mod lidar;
+pub mod rng;
+pub mod scenario;
+pub mod sensors;
+pub mod sim;
+
+pub use harness::Harness;
+pub use scenario::{resolve, Scenario};
+pub use sim::{Sim, SimConfig};

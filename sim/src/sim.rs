@@ -1,0 +1,282 @@
+//! The simulated chair in its building: physics, sensors and contacts on a stepped clock.
+//!
+//! [`Sim::step`] advances time by `step_s` (5 ms): the motors follow the delayed command,
+//! the chair moves unless its footprint would enter an obstacle, the LiDAR fires the
+//! columns due in that interval, the IMU samples. [`Sim`] implements the robot's hardware
+//! traits, so the node drives it exactly as it would drive the real chair. One seed, one
+//! run: all randomness comes from [`Rng`] streams forked from it.
+
+use conav_protocol::{CloudPoint, Event, Odometry, PointCloud, Pose2, Severity, Twist2};
+use conav_robot::hal::{Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar};
+
+use crate::chair::{Chair, ChairModel};
+use crate::contacts::{overlapping, Contacts, RELEASE_MARGIN_M};
+use crate::geometry::{Column, Outline, Rect, Solid, World};
+use crate::lidar::{Lasers, LidarModel};
+use crate::rng::Rng;
+use crate::scenario::{Object, Scenario};
+use crate::sensors::{EncoderModel, ImuModel, ImuState};
+
+/// Event kind for the chair touching something.
+pub const EVENT_COLLISION: &str = "collision";
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Physics step (s).
+    pub step_s: f64,
+    pub chair: ChairModel,
+    pub lidar: LidarModel,
+    pub imu: ImuModel,
+    pub encoders: EncoderModel,
+    /// Cast the chair's own seat and rider into the LiDAR, as the real sensor sees them.
+    pub self_body: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            step_s: 0.005,
+            chair: ChairModel::default(),
+            lidar: LidarModel::default(),
+            imu: ImuModel::default(),
+            encoders: EncoderModel::default(),
+            self_body: true,
+        }
+    }
+}
+
+/// The seat, backrest and rider in `base_link`: x from −0.40 to 0.20 m, y ±0.26 m, up to 1.35 m.
+const SELF_BODY: ([f64; 2], f64, f64, f64) = ([-0.10, 0.0], 0.60, 0.52, 1.35);
+
+struct LidarState {
+    lasers: Lasers,
+    column: Column,
+    revolution_start_s: f64,
+    next_column: usize,
+    points: Vec<CloudPoint>,
+    done: Option<PointCloud>,
+}
+
+pub struct Sim {
+    cfg: SimConfig,
+    world: World,
+    objects: Vec<Object>,
+    chair: Chair,
+    steps: u64,
+    lidar: LidarState,
+    imu: ImuState,
+    contacts: Contacts,
+    events: Vec<Event>,
+    hit: Vec<usize>,
+    near: Vec<usize>,
+    rng_chair: Rng,
+    rng_lidar: Rng,
+    rng_imu: Rng,
+    rng_encoders: Rng,
+}
+
+impl Sim {
+    pub fn new(scenario: &Scenario, cfg: SimConfig, seed: u64) -> Self {
+        let mut root = Rng::new(seed);
+        let (rng_chair, rng_lidar, mut rng_imu, rng_encoders) = (root.fork(), root.fork(), root.fork(), root.fork());
+        let imu = ImuState::new(cfg.imu, &mut rng_imu);
+        Self {
+            cfg,
+            world: scenario.world.clone(),
+            objects: scenario.objects.clone(),
+            chair: Chair::new(cfg.chair, scenario.start),
+            steps: 0,
+            lidar: LidarState {
+                lasers: Lasers::default(),
+                column: Column::default(),
+                revolution_start_s: 0.0,
+                next_column: 0,
+                points: Vec::with_capacity(cfg.lidar.columns * 16),
+                done: None,
+            },
+            imu,
+            contacts: Contacts::new(scenario.objects.len()),
+            events: Vec::new(),
+            hit: Vec::new(),
+            near: Vec::new(),
+            rng_chair,
+            rng_lidar,
+            rng_imu,
+            rng_encoders,
+        }
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.cfg.step_s
+    }
+
+    /// The true pose of `base_link` in `map`.
+    pub fn pose(&self) -> Pose2 {
+        self.chair.pose
+    }
+
+    /// Ground truth as published on `sim/truth`.
+    pub fn truth(&self) -> Odometry {
+        Odometry {
+            stamp: self.time_s(),
+            frame: "map".into(),
+            child_frame: "base_link".into(),
+            pose: self.chair.pose,
+            twist: self.chair.twist,
+        }
+    }
+
+    /// Collisions so far.
+    pub fn collisions(&self) -> u32 {
+        self.contacts.total
+    }
+
+    /// Events raised since the last call (collisions).
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn footprint(&self, pose: Pose2) -> Rect {
+        let g = &self.cfg.chair.geometry;
+        Rect::new([pose.x, pose.y], pose.theta, 0.5 * g.length_m, 0.5 * g.width_m)
+    }
+
+    fn self_body(&self, pose: Pose2) -> Vec<Solid> {
+        if !self.cfg.self_body {
+            return Vec::new();
+        }
+        let (c, l, w, h) = SELF_BODY;
+        let (s, co) = pose.theta.sin_cos();
+        let center = [pose.x + co * c[0] - s * c[1], pose.y + s * c[0] + co * c[1]];
+        vec![Solid::new(usize::MAX, Solid::rectangle(center, l, w, pose.theta), 0.0, h, 60)]
+    }
+
+    /// Advances one physics step.
+    pub fn step(&mut self) {
+        let t0 = self.time_s();
+        let dt = self.cfg.step_s;
+        let before = self.chair.pose;
+        let proposed = self.chair.propose(t0, dt, &mut self.rng_chair);
+        let model = self.cfg.chair;
+        overlapping(&self.world, &self.footprint(proposed), model.clearance_m, model.height_m, &mut self.hit);
+        let grown = self.footprint(before).grown(RELEASE_MARGIN_M);
+        overlapping(&self.world, &grown, model.clearance_m, model.height_m, &mut self.near);
+        if self.hit.is_empty() {
+            self.chair.commit(proposed);
+        } else {
+            self.chair.block();
+        }
+        for obj in self.contacts.update(&self.hit, &self.near) {
+            let name = self.objects.get(obj).map_or("an obstacle", |o| o.name.as_str());
+            self.events.push(Event {
+                stamp: t0 + dt,
+                kind: EVENT_COLLISION.into(),
+                severity: Severity::Critical,
+                message: format!("the chair touched {name}"),
+                pose: Some(self.chair.pose),
+            });
+        }
+        self.steps += 1;
+        let t1 = self.time_s();
+        self.fire_lidar(t0, t1, before);
+        self.imu.update(t1, self.chair.twist, &mut self.rng_imu);
+    }
+
+    /// Casts every column whose firing time falls in [t0, t1), from the pose at that time.
+    fn fire_lidar(&mut self, t0: f64, t1: f64, before: Pose2) {
+        let lm = self.cfg.lidar;
+        let col_dt = lm.column_interval_s();
+        let after = self.chair.pose;
+        let extra = self.self_body(before);
+        let lidar = &mut self.lidar;
+        loop {
+            let t_col = lidar.revolution_start_s + lidar.next_column as f64 * col_dt;
+            if t_col >= t1 {
+                break;
+            }
+            let f = ((t_col - t0) / (t1 - t0)).clamp(0.0, 1.0);
+            let dtheta = conav_robot::odometry::wrap_angle(after.theta - before.theta);
+            let pose = Pose2::new(
+                before.x + f * (after.x - before.x),
+                before.y + f * (after.y - before.y),
+                before.theta + f * dtheta,
+            );
+            lm.cast_column(
+                &self.world,
+                &extra,
+                pose,
+                lidar.next_column,
+                t_col - lidar.revolution_start_s,
+                &lidar.lasers,
+                &mut self.rng_lidar,
+                &mut lidar.column,
+                &mut lidar.points,
+            );
+            lidar.next_column += 1;
+            if lidar.next_column == lm.columns {
+                let points = std::mem::replace(&mut lidar.points, Vec::with_capacity(lm.columns * 16));
+                lidar.done = Some(PointCloud {
+                    stamp: lidar.revolution_start_s,
+                    scan_duration_s: lm.scan_duration_s(),
+                    base_from_lidar: lm.mount,
+                    points,
+                });
+                lidar.next_column = 0;
+                lidar.revolution_start_s += lm.period_s();
+            }
+        }
+    }
+
+    /// The world as built from the scenario.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Places a new obstacle while the simulation runs (a pedestrian stepping in).
+    pub fn add_obstacle(&mut self, name: &str, outline: Outline, z: [f64; 2]) {
+        let id = self.objects.len();
+        self.objects.push(Object { name: name.into(), kind: "added" });
+        self.world.solids.push(Solid::new(id, outline, z[0], z[1], 150));
+        self.contacts.track(self.objects.len());
+    }
+
+    /// The command the motors are following now (after the latency).
+    pub fn applied_command(&self) -> Twist2 {
+        self.chair.applied()
+    }
+}
+
+impl Clock for Sim {
+    fn now_s(&self) -> f64 {
+        self.time_s()
+    }
+}
+
+impl Lidar for Sim {
+    fn take_cloud(&mut self) -> Option<PointCloud> {
+        self.lidar.done.take()
+    }
+}
+
+impl Imu for Sim {
+    fn take_samples(&mut self, out: &mut Vec<ImuSample>) {
+        self.imu.take(out);
+    }
+}
+
+impl Encoders for Sim {
+    fn read(&mut self) -> Option<EncoderReading> {
+        Some(self.cfg.encoders.read(self.time_s(), self.chair.wheel_angle, &mut self.rng_encoders))
+    }
+}
+
+impl Drive for Sim {
+    fn send(&mut self, command: Twist2) {
+        let now = self.time_s();
+        self.chair.command(now, command);
+    }
+}
