@@ -1,1 +1,61 @@
-fn main() {}
+//! `conav`: run the simulated chair, watch its keys, send it commands.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "conav",
+    version,
+    about = "CoNav shared-control wheelchair stack"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the simulated CoNav chair on an embedded Zenoh peer.
+    Sim(cli::sim::SimArgs),
+    /// Print every sample on a key expression as one JSON line.
+    Echo(cli::echo::EchoArgs),
+    /// Publish a JSON message on a key (once, or at a rate).
+    Pub(cli::publish::PubArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("error,conav=info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("conav: cannot start the async runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    let result = runtime.block_on(async {
+        match cli.command {
+            Command::Sim(args) => cli::sim::run(args).await,
+            Command::Echo(args) => cli::echo::run(args).await,
+            Command::Pub(args) => cli::publish::run(args).await,
+        }
+    });
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("conav: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -77,7 +77,11 @@ pub fn decode<M: JsonMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     let msg: M = serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
         DecodeError::Field {
-            field: if path == "." { "(message)".into() } else { path },
+            field: if path == "." {
+                "(message)".into()
+            } else {
+                path
+            },
             problem: e.into_inner().to_string(),
         }
     })?;

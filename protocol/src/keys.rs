@@ -133,10 +133,7 @@ impl Topic {
 
     /// True for the keys a client writes to and the robot reads (`cmd/*`).
     pub fn is_command(&self) -> bool {
-        matches!(
-            self,
-            Topic::Goal | Topic::Joy | Topic::Mode | Topic::Estop
-        )
+        matches!(self, Topic::Goal | Topic::Joy | Topic::Mode | Topic::Estop)
     }
 }
 

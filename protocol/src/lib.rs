@@ -102,7 +102,9 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Estop => show::<Estop>(payload),
         Topic::Cloud => {
             let (stamp, points) = cloud::peek_cloud(payload)?;
-            Ok(json!({"schema": "conav.cloud.v1", "bytes": payload.len(), "stamp": stamp, "points": points}))
+            Ok(
+                json!({"schema": "conav.cloud.v1", "bytes": payload.len(), "stamp": stamp, "points": points}),
+            )
         }
         other => Err(DecodeError::Unsupported(other.suffix())),
     }

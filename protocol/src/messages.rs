@@ -207,7 +207,7 @@ pub struct Scan {
     pub angle_increment: f64,
     pub range_min: f64,
     pub range_max: f64,
-    pub ranges: Vec<Option<f32>>,
+    pub ranges: Vec<Option<f64>>,
 }
 
 impl JsonMessage for Scan {
@@ -227,7 +227,7 @@ impl JsonMessage for Scan {
         }
         for (i, r) in self.ranges.iter().enumerate() {
             if let Some(r) = r {
-                in_range(&format!("ranges[{i}]"), f64::from(*r), 0.0, 1e4)?;
+                in_range(&format!("ranges[{i}]"), *r, 0.0, 1e4)?;
             }
         }
         Ok(())

@@ -30,7 +30,13 @@ fn odometry_carries_version_and_the_documented_fields() {
 #[test]
 fn hand_typed_commands_need_no_version() {
     let joy = decode::<Joystick>(br#"{"forward": 0.5, "turn": -0.25}"#).unwrap();
-    assert_eq!(joy, Joystick { forward: 0.5, turn: -0.25 });
+    assert_eq!(
+        joy,
+        Joystick {
+            forward: 0.5,
+            turn: -0.25
+        }
+    );
     let estop = decode::<Estop>(br#"{"engaged": true}"#).unwrap();
     assert!(estop.engaged);
     let joy = decode::<Joystick>(br#"{"version": 1, "forward": 0, "turn": 0}"#).unwrap();
@@ -60,7 +66,9 @@ fn malformed_commands_name_the_field() {
         assert_eq!(field_of(err), *field, "{}", String::from_utf8_lossy(bytes));
         assert!(!text.is_empty());
     }
-    let missing = decode::<Joystick>(br#"{"turn": 0}"#).unwrap_err().to_string();
+    let missing = decode::<Joystick>(br#"{"turn": 0}"#)
+        .unwrap_err()
+        .to_string();
     assert!(missing.contains("forward"), "{missing}");
     let unknown = decode::<Joystick>(br#"{"forward": 0, "turn": 0, "speed": 3}"#)
         .unwrap_err()
@@ -87,7 +95,14 @@ fn wrong_version_junk_and_non_finite_numbers_are_rejected() {
         decode::<Odometry>(br#"{"stamp":1,"pose":{"x":0,"y":0,"theta":0},"twist":{"v":0,"w":0}}"#),
         Err(DecodeError::Field { field, .. }) if field == "version"
     ));
-    for junk in [&b""[..], b"{", b"null", b"[1,2]", b"\xff\xfe", b"{\"forward\": NaN, \"turn\": 0}"] {
+    for junk in [
+        &b""[..],
+        b"{",
+        b"null",
+        b"[1,2]",
+        b"\xff\xfe",
+        b"{\"forward\": NaN, \"turn\": 0}",
+    ] {
         assert!(decode::<Joystick>(junk).is_err());
     }
     // 1e999 overflows f64: serde_json refuses it rather than making an infinity.
@@ -110,14 +125,28 @@ fn cloud_of(points: Vec<CloudPoint>) -> PointCloud {
     PointCloud {
         stamp: 3.25,
         scan_duration_s: 0.1,
-        base_from_lidar: Mount { x: 0.3, y: -0.25, z: 0.9, roll: 0.0, pitch: 0.0, yaw: 0.1 },
+        base_from_lidar: Mount {
+            x: 0.3,
+            y: -0.25,
+            z: 0.9,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: 0.1,
+        },
         points,
     }
 }
 
 #[test]
 fn cloud_layout_matches_the_documented_offsets() {
-    let cloud = cloud_of(vec![CloudPoint { x: 1.0, y: 2.0, z: 3.0, t: 0.05, ring: 7, intensity: 200 }]);
+    let cloud = cloud_of(vec![CloudPoint {
+        x: 1.0,
+        y: 2.0,
+        z: 3.0,
+        t: 0.05,
+        ring: 7,
+        intensity: 200,
+    }]);
     let bytes = encode_cloud(&cloud);
     assert_eq!(bytes.len(), 48 + 20);
     assert_eq!(&bytes[0..4], b"CNCL");
@@ -178,7 +207,7 @@ proptest! {
     }
 
     #[test]
-    fn scan_round_trips(ranges in proptest::collection::vec(proptest::option::of(0.0f32..100.0), 0..400)) {
+    fn scan_round_trips(ranges in proptest::collection::vec(proptest::option::of(0.0f64..100.0), 0..400)) {
         let m = Scan { stamp: 1.0, frame: "base_link".into(), angle_min: -3.14, angle_increment: 0.01,
             range_min: 0.1, range_max: 100.0, ranges };
         prop_assert_eq!(decode::<Scan>(&encode(&m)).unwrap(), m);

@@ -61,6 +61,27 @@ pub struct SessionOptions {
     pub scout: bool,
 }
 
+/// Zenoh's error text without the source locations it appends (` at /…/file.rs:123.`),
+/// which mean nothing to a user.
+pub fn zenoh_error(e: impl std::fmt::Display) -> String {
+    let text = e.to_string();
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find(" at /") {
+        out.push_str(&rest[..i]);
+        let tail = &rest[i + 4..];
+        let end = tail.find(".rs:").map_or(tail.len(), |j| {
+            let digits = tail[j + 4..]
+                .find(|c: char| !c.is_ascii_digit())
+                .map_or(tail.len() - j - 4, |d| d);
+            j + 4 + digits
+        });
+        rest = tail[end..].strip_prefix('.').unwrap_or(&tail[end..]);
+    }
+    out.push_str(rest);
+    out.trim_end().to_owned()
+}
+
 fn json_list(items: &[String]) -> String {
     serde_json::to_string(items).unwrap_or_else(|_| "[]".into())
 }
@@ -74,11 +95,13 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
             .map_err(|e| BusError::Config {
                 key,
                 value: value.clone(),
-                detail: e.to_string(),
+                detail: zenoh_error(&e),
             })
     };
     set("mode", format!("\"{}\"", opts.mode))?;
     set("scouting/multicast/enabled", opts.scout.to_string())?;
+    // Stamp samples at the source, so `conav echo` and recorders see when they were made.
+    set("timestamping/enabled", "true".into())?;
     set("listen/endpoints", json_list(&opts.listen))?;
     set("listen/exit_on_failure", "true".into())?;
     if !opts.connect.is_empty() {
@@ -88,7 +111,7 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
     }
     zenoh::open(config).await.map_err(|e| BusError::Open {
         what: describe(opts),
-        detail: e.to_string(),
+        detail: zenoh_error(&e),
     })
 }
 
@@ -150,7 +173,7 @@ impl Bus {
                     .map_err(|e| BusError::Declare {
                         what: "a publisher",
                         key: k,
-                        detail: e.to_string(),
+                        detail: zenoh_error(&e),
                     })
             }
         };
@@ -171,9 +194,15 @@ impl Bus {
                 let msg = match parse_key(&k) {
                     Ok((_, topic)) => match decode_command(&topic, &payload) {
                         Ok(cmd) => Inbound::Command(cmd),
-                        Err(e) => Inbound::Rejected { key: k, error: e.to_string() },
+                        Err(e) => Inbound::Rejected {
+                            key: k,
+                            error: e.to_string(),
+                        },
                     },
-                    Err(e) => Inbound::Rejected { key: k, error: e.to_string() },
+                    Err(e) => Inbound::Rejected {
+                        key: k,
+                        error: e.to_string(),
+                    },
                 };
                 // The receiver only goes away with the bus itself.
                 let _ = tx.send(msg);
@@ -182,7 +211,7 @@ impl Bus {
             .map_err(|e| BusError::Declare {
                 what: "the command subscriber",
                 key: cmd_key,
-                detail: e.to_string(),
+                detail: zenoh_error(&e),
             })?;
         let alive_key = key(&chair, &Topic::Alive);
         let alive = session
@@ -192,7 +221,7 @@ impl Bus {
             .map_err(|e| BusError::Declare {
                 what: "the liveliness token",
                 key: alive_key,
-                detail: e.to_string(),
+                detail: zenoh_error(&e),
             })?;
         Ok(Self {
             chair,
@@ -269,7 +298,7 @@ impl Bus {
     pub async fn publish_event(&self, ev: &Event) -> Result<(), BusError> {
         let topic = Topic::event(&ev.kind).map_err(|e| BusError::Publish {
             key: format!("event/{}", ev.kind),
-            detail: e.to_string(),
+            detail: zenoh_error(&e),
         })?;
         let k = key(&self.chair, &topic);
         self.session
@@ -278,7 +307,7 @@ impl Bus {
             .await
             .map_err(|e| BusError::Publish {
                 key: k,
-                detail: e.to_string(),
+                detail: zenoh_error(&e),
             })
     }
 }
@@ -286,6 +315,21 @@ impl Bus {
 async fn put(publisher: &Publisher<'static>, bytes: Vec<u8>) -> Result<(), BusError> {
     publisher.put(bytes).await.map_err(|e| BusError::Publish {
         key: publisher.key_expr().to_string(),
-        detail: e.to_string(),
+        detail: zenoh_error(&e),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::zenoh_error;
+
+    #[test]
+    fn source_locations_are_dropped_from_zenoh_errors() {
+        let raw = "Can not bind [127.0.0.1:1: in use (os error 98) at /root/x/tcp.rs:61.] at /root/y/unicast.rs:338.";
+        assert_eq!(
+            zenoh_error(raw),
+            "Can not bind [127.0.0.1:1: in use (os error 98)]"
+        );
+        assert_eq!(zenoh_error("plain"), "plain");
+    }
 }

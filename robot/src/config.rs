@@ -47,7 +47,7 @@ pub struct NodeConfig {
     pub max_turn_rate_rps: f64,
     /// Speed-up limit while driving (m/s²).
     pub max_accel_mps2: f64,
-    /// Slow-down limit while driving and for a watchdog stop (m/s²).
+    /// Slow-down limit while driving, when the rider eases the stick back (m/s²).
     pub max_decel_mps2: f64,
     /// Turn-rate change limit (rad/s²).
     pub max_turn_accel_rps2: f64,

@@ -17,7 +17,7 @@ use crate::teleop::{joystick_to_twist, RateLimiter};
 
 /// Event kind raised when the wheel encoders fall silent.
 pub const EVENT_SENSOR_TIMEOUT: &str = "sensor_timeout";
-/// Encoders silent this long → brake (s).
+/// Encoders silent this long → stop (s).
 const ENCODER_TIMEOUT_S: f64 = 0.2;
 
 /// What the node receives in one cycle.
@@ -99,7 +99,7 @@ impl Node {
                     now,
                     EVENT_SENSOR_TIMEOUT,
                     Severity::Critical,
-                    format!("wheel encoders silent for {ENCODER_TIMEOUT_S} s: braking to a stop"),
+                    format!("wheel encoders silent for {ENCODER_TIMEOUT_S} s: stopping"),
                 ));
             }
         }
@@ -107,11 +107,10 @@ impl Node {
         let (gate, watchdog) = self.supervisor.check(now);
         events.extend(watchdog);
         let command = match gate {
-            Gate::Halt => self.limiter.halt(),
-            Gate::Drive(j) if encoders_fresh => {
-                self.limiter.step(joystick_to_twist(j, &self.cfg), &self.cfg)
-            }
-            Gate::Drive(_) | Gate::Brake => self.limiter.step(Twist2::default(), &self.cfg),
+            Gate::Drive(j) if encoders_fresh => self
+                .limiter
+                .step(joystick_to_twist(j, &self.cfg), &self.cfg),
+            Gate::Drive(_) | Gate::Stop => self.limiter.halt(),
         };
 
         self.cycles += 1;
@@ -171,16 +170,23 @@ mod tests {
     fn at(now: f64, commands: Vec<Command>) -> Inputs {
         Inputs {
             now,
-            encoders: Some(EncoderReading { stamp: now, left_ticks: 0, right_ticks: 0 }),
+            encoders: Some(EncoderReading {
+                stamp: now,
+                left_ticks: 0,
+                right_ticks: 0,
+            }),
             commands,
             ..Inputs::default()
         }
     }
 
-    const FWD: Command = Command::Joy(Joystick { forward: 1.0, turn: 0.0 });
+    const FWD: Command = Command::Joy(Joystick {
+        forward: 1.0,
+        turn: 0.0,
+    });
 
     #[test]
-    fn joystick_drives_then_silence_brakes_to_zero() {
+    fn joystick_drives_then_silence_stops_after_the_timeout() {
         let mut n = node();
         let mut t = 0.0;
         let mut v = 0.0;
@@ -189,6 +195,7 @@ mod tests {
             v = n.step(at(t, vec![FWD])).command.v;
         }
         assert!(v > 0.5, "accelerated to {v}");
+        let last_message = t;
         let mut stopped_at = None;
         for _ in 0..100 {
             t += 0.02;
@@ -196,14 +203,13 @@ mod tests {
             if out.command.v == 0.0 && stopped_at.is_none() {
                 stopped_at = Some(t);
                 assert!(out.status.joystick_timeout);
+            } else if stopped_at.is_some() {
+                assert_eq!(out.command.v, 0.0, "no stale command after the stop");
             }
         }
-        // The last message still counts for the watchdog period, then braking at max_decel.
-        let cfg = NodeConfig::default();
-        let v_peak = v + cfg.joystick_timeout_s * cfg.max_accel_mps2;
-        let bound = 1.0 + cfg.joystick_timeout_s + v_peak / cfg.max_decel_mps2 + 0.05;
-        let stopped_at = stopped_at.expect("stopped");
-        assert!(stopped_at < bound, "{stopped_at} >= {bound}");
+        let waited = stopped_at.expect("stopped") - last_message;
+        let timeout = NodeConfig::default().joystick_timeout_s;
+        assert!(waited > timeout && waited <= timeout + 0.021, "{waited}");
     }
 
     #[test]
@@ -232,12 +238,22 @@ mod tests {
         let mut events = Vec::new();
         let mut last = v;
         for k in 51..=120 {
-            let inputs = Inputs { now: 0.02 * f64::from(k), commands: vec![FWD], ..Inputs::default() };
+            let inputs = Inputs {
+                now: 0.02 * f64::from(k),
+                commands: vec![FWD],
+                ..Inputs::default()
+            };
             let out = n.step(inputs);
             events.extend(out.events);
             last = out.command.v;
         }
         assert_eq!(last, 0.0);
-        assert_eq!(events.iter().filter(|e| e.kind == EVENT_SENSOR_TIMEOUT).count(), 1);
+        assert_eq!(
+            events
+                .iter()
+                .filter(|e| e.kind == EVENT_SENSOR_TIMEOUT)
+                .count(),
+            1
+        );
     }
 }

@@ -79,7 +79,11 @@ impl Odometry {
             }
             // Scale to the encoder interval so gaps between the two clocks do not drift.
             if covered > 0.0 {
-                dtheta = if stationary { 0.0 } else { integrated * dt / covered };
+                dtheta = if stationary {
+                    0.0
+                } else {
+                    integrated * dt / covered
+                };
             }
         }
 
@@ -156,7 +160,11 @@ mod tests {
             l -= spin;
             odo.update(reading(t + 0.1, l, -l), &imu(t, 0.5));
         }
-        assert!((odo.pose().theta - 0.5).abs() < 2e-3, "{}", odo.pose().theta);
+        assert!(
+            (odo.pose().theta - 0.5).abs() < 2e-3,
+            "{}",
+            odo.pose().theta
+        );
     }
 
     #[test]

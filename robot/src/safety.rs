@@ -3,8 +3,10 @@
 //! It decides whether the rider's joystick may drive this cycle. E-stop wins over
 //! everything and stays latched until released; after a release the joystick must come
 //! back to neutral before the chair moves again, so a stuck or held stick cannot lurch
-//! it. A joystick that falls silent for `joystick_timeout_s` brakes the chair: a stale
-//! command is never repeated.
+//! it. A joystick that falls silent for `joystick_timeout_s` stops the chair: a stale
+//! command is never repeated. A stop asks the drive for zero at once; the chair's own
+//! controller brakes at its programmed deceleration, as the R-Net does when the stick
+//! is released.
 
 use conav_protocol::{Event, Joystick, Severity};
 
@@ -20,10 +22,8 @@ pub const EVENT_JOYSTICK_TIMEOUT: &str = "joystick_timeout";
 pub enum Gate {
     /// Follow this joystick.
     Drive(Joystick),
-    /// Brake to a stop at the deceleration limit (no fresh joystick, or awaiting neutral).
-    Brake,
-    /// Stop at once and hold (e-stop latched).
-    Halt,
+    /// Command zero now (e-stop latched, no fresh joystick, or awaiting neutral).
+    Stop,
 }
 
 #[derive(Debug, Clone)]
@@ -75,7 +75,12 @@ impl Supervisor {
         }
         self.estop = engaged;
         Some(if engaged {
-            event(now, EVENT_ESTOP, Severity::Critical, "emergency stop engaged: chair held stopped".into())
+            event(
+                now,
+                EVENT_ESTOP,
+                Severity::Critical,
+                "emergency stop engaged: chair held stopped".into(),
+            )
         } else {
             self.awaiting_neutral = true;
             event(
@@ -109,7 +114,7 @@ impl Supervisor {
                     EVENT_JOYSTICK_TIMEOUT,
                     Severity::Warning,
                     format!(
-                        "no joystick message for {} s: braking to a stop",
+                        "no joystick message for {} s: stopping",
                         self.cfg.joystick_timeout_s
                     ),
                 ));
@@ -117,13 +122,9 @@ impl Supervisor {
             Some(_) => self.timed_out = false,
             None => {}
         }
-        let gate = if self.estop {
-            Gate::Halt
-        } else {
-            match fresh {
-                Some(j) if !self.awaiting_neutral => Gate::Drive(j),
-                _ => Gate::Brake,
-            }
+        let gate = match fresh {
+            Some(j) if !self.estop && !self.awaiting_neutral => Gate::Drive(j),
+            _ => Gate::Stop,
         };
         (gate, ev)
     }
@@ -133,18 +134,27 @@ impl Supervisor {
 mod tests {
     use super::*;
 
-    const FWD: Joystick = Joystick { forward: 1.0, turn: 0.0 };
-    const CENTRE: Joystick = Joystick { forward: 0.0, turn: 0.0 };
+    const FWD: Joystick = Joystick {
+        forward: 1.0,
+        turn: 0.0,
+    };
+    const CENTRE: Joystick = Joystick {
+        forward: 0.0,
+        turn: 0.0,
+    };
 
     #[test]
-    fn silence_brakes_once_with_one_event() {
+    fn silence_stops_once_with_one_event() {
         let mut s = Supervisor::new(NodeConfig::default());
         s.on_joystick(FWD, 0.0);
         assert_eq!(s.check(0.4).0, Gate::Drive(FWD));
         let (gate, ev) = s.check(0.6);
-        assert_eq!(gate, Gate::Brake);
+        assert_eq!(gate, Gate::Stop);
         assert_eq!(ev.unwrap().kind, EVENT_JOYSTICK_TIMEOUT);
-        assert!(s.check(0.7).1.is_none(), "one event per timeout, not per cycle");
+        assert!(
+            s.check(0.7).1.is_none(),
+            "one event per timeout, not per cycle"
+        );
         s.on_joystick(FWD, 0.8);
         assert_eq!(s.check(0.8).0, Gate::Drive(FWD));
     }
@@ -155,10 +165,14 @@ mod tests {
         assert!(s.on_estop(true, 0.0).is_some());
         assert!(s.on_estop(true, 0.1).is_none());
         s.on_joystick(FWD, 0.2);
-        assert_eq!(s.check(0.2).0, Gate::Halt);
+        assert_eq!(s.check(0.2).0, Gate::Stop);
         assert!(s.on_estop(false, 0.3).is_some());
         s.on_joystick(FWD, 0.4);
-        assert_eq!(s.check(0.4).0, Gate::Brake, "held stick must not lurch the chair");
+        assert_eq!(
+            s.check(0.4).0,
+            Gate::Stop,
+            "held stick must not lurch the chair"
+        );
         s.on_joystick(CENTRE, 0.5);
         s.on_joystick(FWD, 0.6);
         assert_eq!(s.check(0.6).0, Gate::Drive(FWD));

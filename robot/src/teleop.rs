@@ -58,7 +58,7 @@ impl RateLimiter {
         self.current
     }
 
-    /// Drops the command to zero at once (e-stop: the drive cuts out and brakes).
+    /// Drops the command to zero at once (a stop: the chair's own controller brakes).
     pub fn halt(&mut self) -> Twist2 {
         self.current = Twist2::default();
         self.current
@@ -72,11 +72,29 @@ mod tests {
     #[test]
     fn full_deflection_gives_the_limits_and_the_deadzone_gives_nothing() {
         let cfg = NodeConfig::default();
-        let t = joystick_to_twist(Joystick { forward: 1.0, turn: 1.0 }, &cfg);
+        let t = joystick_to_twist(
+            Joystick {
+                forward: 1.0,
+                turn: 1.0,
+            },
+            &cfg,
+        );
         assert_eq!(t, Twist2::new(cfg.max_speed_mps, cfg.max_turn_rate_rps));
-        let t = joystick_to_twist(Joystick { forward: -1.0, turn: -1.0 }, &cfg);
+        let t = joystick_to_twist(
+            Joystick {
+                forward: -1.0,
+                turn: -1.0,
+            },
+            &cfg,
+        );
         assert_eq!(t, Twist2::new(-cfg.max_reverse_mps, -cfg.max_turn_rate_rps));
-        let t = joystick_to_twist(Joystick { forward: 0.04, turn: -0.04 }, &cfg);
+        let t = joystick_to_twist(
+            Joystick {
+                forward: 0.04,
+                turn: -0.04,
+            },
+            &cfg,
+        );
         assert_eq!(t, Twist2::default());
     }
 

@@ -1,1 +1,27 @@
-fn main() {}
+//! One full simulated VLP-16 revolution (16 × 1800 rays) in the study corridor, from the
+//! course start and from the middle of the whiteboard zigzag.
+
+use conav_protocol::Pose2;
+use conav_sim::geometry::Solid;
+use conav_sim::lidar::LidarModel;
+use conav_sim::rng::Rng;
+use conav_sim::scenario::resolve;
+use criterion::{criterion_group, criterion_main, Criterion};
+
+fn full_scan(c: &mut Criterion) {
+    let corridor = resolve("corridor").expect("built-in corridor");
+    let lidar = LidarModel::default();
+    let mut rng = Rng::new(7);
+    let body: Vec<Solid> = Vec::new();
+    for (label, pose) in [
+        ("start", corridor.start),
+        ("zigzag", Pose2::new(12.0, 0.0, 0.3)),
+    ] {
+        c.bench_function(&format!("vlp16_full_scan_corridor_{label}"), |b| {
+            b.iter(|| lidar.full_scan(&corridor.world, &body, pose, 0.0, &mut rng))
+        });
+    }
+}
+
+criterion_group!(benches, full_scan);
+criterion_main!(benches);

@@ -41,8 +41,8 @@ impl Default for ChairModel {
             geometry: ChairGeometry::default(),
             wheel_radius_error: [0.004, -0.003],
             max_wheel_speed_mps: 1.6,
-            max_wheel_accel_mps2: 1.5,
-            motor_lag_s: 0.12,
+            max_wheel_accel_mps2: 2.0,
+            motor_lag_s: 0.10,
             command_latency_s: 0.15,
             slip_std: 0.0,
             height_m: 1.35,
@@ -82,7 +82,8 @@ impl Chair {
 
     /// Queues a command sent at `now`.
     pub fn command(&mut self, now: f64, cmd: Twist2) {
-        self.pending.push_back((now + self.model.command_latency_s, cmd));
+        self.pending
+            .push_back((now + self.model.command_latency_s, cmd));
     }
 
     /// The command the motors are following now.
@@ -152,7 +153,10 @@ mod tests {
 
     #[test]
     fn latency_delays_and_lag_smooths_the_response() {
-        let model = ChairModel { wheel_radius_error: [0.0; 2], ..ChairModel::default() };
+        let model = ChairModel {
+            wheel_radius_error: [0.0; 2],
+            ..ChairModel::default()
+        };
         let mut chair = Chair::new(model, Pose2::default());
         let mut rng = Rng::new(1);
         chair.command(0.0, Twist2::new(1.0, 0.0));
@@ -163,7 +167,10 @@ mod tests {
             chair.commit(p);
             t += dt;
         }
-        assert_eq!(chair.pose.x, 0.0, "nothing moves before the latency has passed");
+        assert_eq!(
+            chair.pose.x, 0.0,
+            "nothing moves before the latency has passed"
+        );
         for _ in 0..400 {
             let p = chair.propose(t, dt, &mut rng);
             chair.commit(p);
@@ -175,7 +182,10 @@ mod tests {
 
     #[test]
     fn turning_in_place_keeps_the_position() {
-        let model = ChairModel { wheel_radius_error: [0.0; 2], ..ChairModel::default() };
+        let model = ChairModel {
+            wheel_radius_error: [0.0; 2],
+            ..ChairModel::default()
+        };
         let mut chair = Chair::new(model, Pose2::default());
         let mut rng = Rng::new(1);
         chair.command(0.0, Twist2::new(0.0, 1.0));

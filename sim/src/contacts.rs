@@ -16,10 +16,20 @@ pub struct Contacts {
 }
 
 /// Objects whose solids overlap `footprint` (within the chair's height band).
-pub fn overlapping(world: &World, footprint: &Rect, clearance_m: f64, height_m: f64, out: &mut Vec<usize>) {
+pub fn overlapping(
+    world: &World,
+    footprint: &Rect,
+    clearance_m: f64,
+    height_m: f64,
+    out: &mut Vec<usize>,
+) {
     out.clear();
     for s in &world.solids {
-        if s.z_max > clearance_m && s.z_min < height_m && !out.contains(&s.object) && s.overlaps(footprint) {
+        if s.z_max > clearance_m
+            && s.z_min < height_m
+            && !out.contains(&s.object)
+            && s.overlaps(footprint)
+        {
             out.push(s.object);
         }
     }
@@ -71,7 +81,11 @@ mod tests {
         }
         assert_eq!(c.total, 1);
         c.update(&[], &[]);
-        assert_eq!(c.update(&[0], &[0]), vec![0], "a second touch after backing off");
+        assert_eq!(
+            c.update(&[0], &[0]),
+            vec![0],
+            "a second touch after backing off"
+        );
         assert_eq!(c.total, 2);
     }
 }

@@ -26,7 +26,10 @@ fn cross(a: P2, b: P2) -> f64 {
 pub enum Outline {
     /// A simple polygon (convex or not), vertices in order.
     Polygon(Vec<P2>),
-    Circle { center: P2, radius: f64 },
+    Circle {
+        center: P2,
+        radius: f64,
+    },
 }
 
 /// One solid: an outline extruded from `z_min` to `z_max` (m above the floor).
@@ -73,7 +76,11 @@ impl Solid {
 
     /// A `length × width` rectangle centred at `center`, its length along `yaw`.
     pub fn rectangle(center: P2, length: f64, width: f64, yaw: f64) -> Outline {
-        Outline::Polygon(Rect::new(center, yaw, 0.5 * length, 0.5 * width).corners().to_vec())
+        Outline::Polygon(
+            Rect::new(center, yaw, 0.5 * length, 0.5 * width)
+                .corners()
+                .to_vec(),
+        )
     }
 
     /// Appends to `out` the parameter intervals (t_in, t_out), t ≥ 0, along the ray
@@ -127,7 +134,11 @@ impl Solid {
                 };
                 crossings.sort_by(f64::total_cmp);
                 // An odd number of crossings: the origin is inside.
-                let mut prev = if crossings.len() % 2 == 1 { Some(0.0) } else { None };
+                let mut prev = if crossings.len() % 2 == 1 {
+                    Some(0.0)
+                } else {
+                    None
+                };
                 for &t in crossings.iter() {
                     match prev.take() {
                         Some(t0) => out.push((t0, t)),
@@ -212,7 +223,12 @@ impl Rect {
     }
 
     pub fn grown(&self, margin: f64) -> Self {
-        Self::new(self.center, self.yaw, self.half_length + margin, self.half_width + margin)
+        Self::new(
+            self.center,
+            self.yaw,
+            self.half_length + margin,
+            self.half_width + margin,
+        )
     }
 
     fn half_diagonal(&self) -> f64 {
@@ -285,7 +301,13 @@ impl World {
 
     /// The first hit of the ray that leaves height `z0` with slope `tan_elev`
     /// (rise per horizontal metre) along a column, within `max_horizontal_m`.
-    pub fn first_hit(&self, col: &Column, z0: f64, tan_elev: f64, max_horizontal_m: f64) -> Option<Hit> {
+    pub fn first_hit(
+        &self,
+        col: &Column,
+        z0: f64,
+        tan_elev: f64,
+        max_horizontal_m: f64,
+    ) -> Option<Hit> {
         let mut best = Hit {
             horizontal_m: max_horizontal_m,
             reflectivity: 0,
@@ -336,12 +358,22 @@ mod tests {
 
     fn wall_at_x(x: f64) -> Solid {
         // A 0.2 m thick wall whose near face is at `x`, 2.5 m tall, 20 m long.
-        Solid::new(0, Solid::rectangle([x + 0.1, 0.0], 0.2, 20.0, 0.0), 0.0, 2.5, 100)
+        Solid::new(
+            0,
+            Solid::rectangle([x + 0.1, 0.0], 0.2, 20.0, 0.0),
+            0.0,
+            2.5,
+            100,
+        )
     }
 
     #[test]
     fn horizontal_ray_hits_the_near_face() {
-        let world = World { solids: vec![wall_at_x(5.0)], floor: true, ceiling_m: None };
+        let world = World {
+            solids: vec![wall_at_x(5.0)],
+            floor: true,
+            ceiling_m: None,
+        };
         let mut col = Column::default();
         world.column([0.0, 0.0], [1.0, 0.0], &[], &mut col);
         let hit = world.first_hit(&col, 0.9, 0.0, 100.0).unwrap();
@@ -355,8 +387,18 @@ mod tests {
 
     #[test]
     fn sloped_rays_hit_floor_ceiling_or_pass_over() {
-        let low = Solid::new(0, Solid::rectangle([3.0, 0.0], 1.0, 1.0, 0.0), 0.0, 0.5, 100);
-        let world = World { solids: vec![low, wall_at_x(10.0)], floor: true, ceiling_m: Some(2.7) };
+        let low = Solid::new(
+            0,
+            Solid::rectangle([3.0, 0.0], 1.0, 1.0, 0.0),
+            0.0,
+            0.5,
+            100,
+        );
+        let world = World {
+            solids: vec![low, wall_at_x(10.0)],
+            floor: true,
+            ceiling_m: Some(2.7),
+        };
         let mut col = Column::default();
         world.column([0.0, 0.0], [1.0, 0.0], &[], &mut col);
         let z0 = 0.9;
@@ -385,7 +427,16 @@ mod tests {
         room.ray_intervals([0.0, 0.0], [1.0, 0.0], &mut out);
         assert_eq!(out.len(), 1);
         assert!((out[0].0).abs() < 1e-12 && (out[0].1 - 2.0).abs() < 1e-12);
-        let post = Solid::new(0, Outline::Circle { center: [5.0, 0.3], radius: 0.5 }, 0.0, 1.0, 1);
+        let post = Solid::new(
+            0,
+            Outline::Circle {
+                center: [5.0, 0.3],
+                radius: 0.5,
+            },
+            0.0,
+            1.0,
+            1,
+        );
         out.clear();
         post.ray_intervals([0.0, 0.0], [1.0, 0.0], &mut out);
         let expected = 5.0 - (0.25f64 - 0.09).sqrt();
@@ -398,14 +449,31 @@ mod tests {
     #[test]
     fn footprint_overlap() {
         let chair = Rect::new([0.0, 0.0], 0.0, 0.435, 0.32);
-        let post = |x: f64, y: f64| Solid::new(0, Outline::Circle { center: [x, y], radius: 0.25 }, 0.0, 1.0, 1);
+        let post = |x: f64, y: f64| {
+            Solid::new(
+                0,
+                Outline::Circle {
+                    center: [x, y],
+                    radius: 0.25,
+                },
+                0.0,
+                1.0,
+                1,
+            )
+        };
         assert!(post(0.68, 0.0).overlaps(&chair));
         assert!(!post(0.69, 0.0).overlaps(&chair));
         assert!(!post(0.6, 0.6).overlaps(&chair), "corner gap");
         let board = |x: f64| Solid::new(0, Solid::rectangle([x, 0.0], 0.03, 1.2, 0.0), 0.0, 1.0, 1);
         assert!(board(0.44).overlaps(&chair));
         assert!(!board(0.46).overlaps(&chair));
-        let around = Solid::new(0, Solid::rectangle([0.0, 0.0], 10.0, 10.0, 0.0), 0.0, 1.0, 1);
+        let around = Solid::new(
+            0,
+            Solid::rectangle([0.0, 0.0], 10.0, 10.0, 0.0),
+            0.0,
+            1.0,
+            1,
+        );
         assert!(around.overlaps(&chair), "chair inside a polygon");
     }
 }

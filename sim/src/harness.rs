@@ -16,11 +16,23 @@ pub struct Harness {
 impl Harness {
     /// The corridor chair with default settings.
     pub fn new(scenario: &Scenario, chair: ChairId, seed: u64) -> Self {
-        Self::with_config(scenario, chair, seed, SimConfig::default(), NodeConfig::default())
+        Self::with_config(
+            scenario,
+            chair,
+            seed,
+            SimConfig::default(),
+            NodeConfig::default(),
+        )
     }
 
     /// The node period is rounded to a whole number of physics steps.
-    pub fn with_config(scenario: &Scenario, chair: ChairId, seed: u64, sim: SimConfig, node: NodeConfig) -> Self {
+    pub fn with_config(
+        scenario: &Scenario,
+        chair: ChairId,
+        seed: u64,
+        sim: SimConfig,
+        node: NodeConfig,
+    ) -> Self {
         let substeps = (node.period_s / sim.step_s).round().max(1.0) as u32;
         let node_cfg = NodeConfig {
             period_s: f64::from(substeps) * sim.step_s,
@@ -80,7 +92,10 @@ mod tests {
             .map(|k| {
                 let odom = h.step(script(k)).odom.pose;
                 let truth = h.truth().pose;
-                ([truth.x, truth.y, truth.theta], [odom.x, odom.y, odom.theta])
+                (
+                    [truth.x, truth.y, truth.theta],
+                    [odom.x, odom.y, odom.theta],
+                )
             })
             .unzip()
     }
@@ -91,7 +106,11 @@ mod tests {
         let (truth_again, odom_again) = run(42);
         assert_eq!(truth, truth_again);
         assert_eq!(odom, odom_again);
-        assert!(truth.last().unwrap()[0] > 2.0, "the chair drove: {:?}", truth.last());
+        assert!(
+            truth.last().unwrap()[0] > 2.0,
+            "the chair drove: {:?}",
+            truth.last()
+        );
         // Manual driving is open loop, so only the estimate sees the sensor noise.
         assert_ne!(odom, run(43).1, "the seed reaches the sensors");
     }
@@ -115,10 +134,20 @@ mod tests {
     fn driving_into_a_post_is_one_collision_and_the_chair_stops_at_it() {
         let corridor = resolve("corridor").unwrap();
         let mut h = Harness::new(&corridor, ChairId::new("t").unwrap(), 5);
-        h.sim.add_obstacle("post", Outline::Circle { center: [1.5, 0.0], radius: 0.2 }, [0.0, 1.0]);
+        h.sim.add_obstacle(
+            "post",
+            Outline::Circle {
+                center: [1.5, 0.0],
+                radius: 0.2,
+            },
+            [0.0, 1.0],
+        );
         let mut events = Vec::new();
         for _ in 0..300 {
-            let out = h.step(vec![Command::Joy(Joystick { forward: 0.5, turn: 0.0 })]);
+            let out = h.step(vec![Command::Joy(Joystick {
+                forward: 0.5,
+                turn: 0.0,
+            })]);
             events.extend(out.events.into_iter().filter(|e| e.kind == "collision"));
         }
         assert_eq!(events.len(), 1, "{events:?}");

@@ -6,7 +6,7 @@
 //! sensor is at that instant, so a moving chair's cloud carries the same motion
 //! distortion as a real one.
 
-use conav_protocol::{CloudPoint, Mount, Pose2, PointCloud};
+use conav_protocol::{CloudPoint, Mount, PointCloud, Pose2};
 
 use crate::geometry::{Column, Solid, World};
 use crate::rng::Rng;
@@ -100,7 +100,11 @@ impl LidarModel {
         let (s, c) = base.theta.sin_cos();
         let (mx, my) = (f64::from(self.mount.x), f64::from(self.mount.y));
         (
-            [base.x + c * mx - s * my, base.y + s * mx + c * my, f64::from(self.mount.z)],
+            [
+                base.x + c * mx - s * my,
+                base.y + s * mx + c * my,
+                f64::from(self.mount.z),
+            ],
             base.theta + f64::from(self.mount.yaw),
         )
     }
@@ -147,13 +151,30 @@ impl LidarModel {
     }
 
     /// One whole revolution from a chair standing still at `base`.
-    pub fn full_scan(&self, world: &World, extra: &[Solid], base: Pose2, stamp: f64, rng: &mut Rng) -> PointCloud {
+    pub fn full_scan(
+        &self,
+        world: &World,
+        extra: &[Solid],
+        base: Pose2,
+        stamp: f64,
+        rng: &mut Rng,
+    ) -> PointCloud {
         let lasers = Lasers::default();
         let mut col = Column::default();
         let mut points = Vec::with_capacity(self.columns * 16);
         let dt = self.column_interval_s();
         for c in 0..self.columns {
-            self.cast_column(world, extra, base, c, c as f64 * dt, &lasers, rng, &mut col, &mut points);
+            self.cast_column(
+                world,
+                extra,
+                base,
+                c,
+                c as f64 * dt,
+                &lasers,
+                rng,
+                &mut col,
+                &mut points,
+            );
         }
         PointCloud {
             stamp,
@@ -190,11 +211,32 @@ mod tests {
     fn a_wall_ahead_is_seen_at_its_distance_by_every_ring() {
         // A tall wall 3 m ahead of the sensor (near enough for the −15° ring to reach it
         // before it would dip below floor level), no floor, no noise.
-        let lidar = LidarModel { noise_std_m: 0.0, mount: Mount { z: 0.85, ..Mount::default() }, ..LidarModel::default() };
-        let wall = Solid::new(0, Solid::rectangle([3.1, 0.0], 0.2, 40.0, 0.0), 0.0, 10.0, 100);
-        let world = World { solids: vec![wall], floor: false, ceiling_m: None };
+        let lidar = LidarModel {
+            noise_std_m: 0.0,
+            mount: Mount {
+                z: 0.85,
+                ..Mount::default()
+            },
+            ..LidarModel::default()
+        };
+        let wall = Solid::new(
+            0,
+            Solid::rectangle([3.1, 0.0], 0.2, 40.0, 0.0),
+            0.0,
+            10.0,
+            100,
+        );
+        let world = World {
+            solids: vec![wall],
+            floor: false,
+            ceiling_m: None,
+        };
         let cloud = lidar.full_scan(&world, &[], Pose2::default(), 0.0, &mut Rng::new(0));
-        let ahead: Vec<_> = cloud.points.iter().filter(|p| p.y.abs() < 1e-4 && p.x > 0.0).collect();
+        let ahead: Vec<_> = cloud
+            .points
+            .iter()
+            .filter(|p| p.y.abs() < 1e-4 && p.x > 0.0)
+            .collect();
         assert_eq!(ahead.len(), 16, "one point per ring straight ahead");
         for p in ahead {
             let elev = f64::from(p.z).atan2(f64::from(p.x)).to_degrees();
@@ -203,25 +245,53 @@ mod tests {
             assert!((f64::from(p.x) - 3.0).abs() < 1e-5, "{}", p.x);
         }
         // Column 90 looks 18° to the right (clockwise spin), fired 90 column intervals in.
-        let right: Vec<_> = cloud.points.iter().filter(|p| p.ring == 7 && (f64::from(p.y).atan2(f64::from(p.x)).to_degrees() + 18.0).abs() < 1e-3).collect();
+        let right: Vec<_> = cloud
+            .points
+            .iter()
+            .filter(|p| {
+                p.ring == 7
+                    && (f64::from(p.y).atan2(f64::from(p.x)).to_degrees() + 18.0).abs() < 1e-3
+            })
+            .collect();
         assert_eq!(right.len(), 1);
         assert!((f64::from(right[0].x) - 3.0).abs() < 1e-4);
         let t_expected = 90.0 * lidar.column_interval_s() + 14.0 * FIRING_INTERVAL_S;
-        assert!((f64::from(right[0].t) - t_expected).abs() < 1e-7, "laser id 14 is ring 7");
+        assert!(
+            (f64::from(right[0].t) - t_expected).abs() < 1e-7,
+            "laser id 14 is ring 7"
+        );
     }
 
     #[test]
     fn noise_has_the_configured_spread() {
         let lidar = LidarModel::default();
-        let wall = Solid::new(0, Solid::rectangle([5.1, 0.0], 0.2, 400.0, 0.0), 0.0, 10.0, 100);
-        let world = World { solids: vec![wall], floor: false, ceiling_m: None };
+        let wall = Solid::new(
+            0,
+            Solid::rectangle([5.1, 0.0], 0.2, 400.0, 0.0),
+            0.0,
+            10.0,
+            100,
+        );
+        let world = World {
+            solids: vec![wall],
+            floor: false,
+            ceiling_m: None,
+        };
         let base = Pose2::new(-0.25, 0.36, 0.0); // sensor at the origin
         let cloud = lidar.full_scan(&world, &[], base, 0.0, &mut Rng::new(3));
-        let errs: Vec<f64> = cloud.points.iter().filter(|p| p.x > 0.0).map(|p| f64::from(p.x) - 5.0).collect();
+        let errs: Vec<f64> = cloud
+            .points
+            .iter()
+            .filter(|p| p.x > 0.0)
+            .map(|p| f64::from(p.x) - 5.0)
+            .collect();
         let n = errs.len() as f64;
         let mean = errs.iter().sum::<f64>() / n;
         let std = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
         // x-error = range error × cos(elev) × cos(az): a little under 3 cm.
-        assert!(mean.abs() < 0.003 && std > 0.015 && std < 0.03, "{mean} {std}");
+        assert!(
+            mean.abs() < 0.003 && std > 0.015 && std < 0.03,
+            "{mean} {std}"
+        );
     }
 }

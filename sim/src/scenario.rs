@@ -30,7 +30,10 @@ pub enum ScenarioError {
     #[error("{path}: cannot read the scenario: {detail}")]
     Io { path: String, detail: String },
     #[error("{source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
     #[error("{source_name}:{line}: field `{field}`: {problem}")]
     Invalid {
         source_name: String,
@@ -43,7 +46,11 @@ pub enum ScenarioError {
 }
 
 fn builtin_names() -> String {
-    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+    BUILTIN
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 #[derive(Debug, Deserialize)]
@@ -72,7 +79,10 @@ struct WorldSpec {
 
 impl Default for WorldSpec {
     fn default() -> Self {
-        Self { floor: true, ceiling_m: None }
+        Self {
+            floor: true,
+            ceiling_m: None,
+        }
     }
 }
 
@@ -181,7 +191,10 @@ pub struct Scenario {
 
 impl Scenario {
     pub fn destination(&self, name: &str) -> Option<Pose2> {
-        self.destinations.iter().find(|(n, _)| n == name).map(|(_, p)| *p)
+        self.destinations
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, p)| *p)
     }
 }
 
@@ -213,19 +226,25 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         message: e.to_string().trim_end().to_owned(),
     })?;
     let line_of = |span: std::ops::Range<usize>| {
-        text.get(..span.start).map_or(1, |t| t.matches('\n').count() + 1)
+        text.get(..span.start)
+            .map_or(1, |t| t.matches('\n').count() + 1)
     };
-    let invalid = |span: std::ops::Range<usize>, field: &str, problem: String| ScenarioError::Invalid {
-        source_name: source_name.to_owned(),
-        line: line_of(span),
-        field: field.to_owned(),
-        problem,
-    };
+    let invalid =
+        |span: std::ops::Range<usize>, field: &str, problem: String| ScenarioError::Invalid {
+            source_name: source_name.to_owned(),
+            line: line_of(span),
+            field: field.to_owned(),
+            problem,
+        };
     let finite = |span: &std::ops::Range<usize>, field: &str, vals: &[f64]| {
         if vals.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
-            Err(invalid(span.clone(), field, "must be finite numbers".into()))
+            Err(invalid(
+                span.clone(),
+                field,
+                "must be finite numbers".into(),
+            ))
         }
     };
     let heights = |span: &std::ops::Range<usize>, z: [f64; 2]| {
@@ -233,14 +252,22 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         if z[0] < z[1] && z[0] >= 0.0 {
             Ok(())
         } else {
-            Err(invalid(span.clone(), "z", format!("needs 0 <= bottom < top, got {z:?}")))
+            Err(invalid(
+                span.clone(),
+                "z",
+                format!("needs 0 <= bottom < top, got {z:?}"),
+            ))
         }
     };
     let positive = |span: &std::ops::Range<usize>, field: &str, v: f64| {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
-            Err(invalid(span.clone(), field, format!("must be > 0, got {v}")))
+            Err(invalid(
+                span.clone(),
+                field,
+                format!("must be > 0, got {v}"),
+            ))
         }
     };
 
@@ -249,34 +276,75 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
     for (i, ob) in spec.obstacles.iter().enumerate() {
         let span = ob.span();
         let id = objects.len();
-        let label = |name: &Option<String>, kind: &str| name.clone().unwrap_or_else(|| format!("{kind} #{}", i + 1));
+        let label = |name: &Option<String>, kind: &str| {
+            name.clone().unwrap_or_else(|| format!("{kind} #{}", i + 1))
+        };
         let (name, kind) = match ob.get_ref() {
-            ObstacleSpec::Box { name, center, size, yaw, z } => {
+            ObstacleSpec::Box {
+                name,
+                center,
+                size,
+                yaw,
+                z,
+            } => {
                 finite(&span, "center", center)?;
                 finite(&span, "yaw", &[*yaw])?;
                 positive(&span, "size", size[0].min(size[1]))?;
                 heights(&span, *z)?;
-                solids.push(Solid::new(id, Solid::rectangle(*center, size[0], size[1], *yaw), z[0], z[1], 120));
+                solids.push(Solid::new(
+                    id,
+                    Solid::rectangle(*center, size[0], size[1], *yaw),
+                    z[0],
+                    z[1],
+                    120,
+                ));
                 (label(name, "box"), "box")
             }
-            ObstacleSpec::Cylinder { name, center, radius, z } => {
+            ObstacleSpec::Cylinder {
+                name,
+                center,
+                radius,
+                z,
+            } => {
                 finite(&span, "center", center)?;
                 positive(&span, "radius", *radius)?;
                 heights(&span, *z)?;
-                let outline = Outline::Circle { center: *center, radius: *radius };
+                let outline = Outline::Circle {
+                    center: *center,
+                    radius: *radius,
+                };
                 solids.push(Solid::new(id, outline, z[0], z[1], 150));
                 (label(name, "cylinder"), "cylinder")
             }
             ObstacleSpec::Polygon { name, points, z } => {
                 if points.len() < 3 {
-                    return Err(invalid(span, "points", format!("needs at least 3 points, got {}", points.len())));
+                    return Err(invalid(
+                        span,
+                        "points",
+                        format!("needs at least 3 points, got {}", points.len()),
+                    ));
                 }
-                finite(&span, "points", &points.iter().flatten().copied().collect::<Vec<_>>())?;
+                finite(
+                    &span,
+                    "points",
+                    &points.iter().flatten().copied().collect::<Vec<_>>(),
+                )?;
                 heights(&span, *z)?;
-                solids.push(Solid::new(id, Outline::Polygon(points.clone()), z[0], z[1], 120));
+                solids.push(Solid::new(
+                    id,
+                    Outline::Polygon(points.clone()),
+                    z[0],
+                    z[1],
+                    120,
+                ));
                 (label(name, "polygon"), "polygon")
             }
-            ObstacleSpec::Whiteboard { name, center, yaw, width } => {
+            ObstacleSpec::Whiteboard {
+                name,
+                center,
+                yaw,
+                width,
+            } => {
                 finite(&span, "center", center)?;
                 finite(&span, "yaw", &[*yaw])?;
                 positive(&span, "width", *width)?;
@@ -291,7 +359,10 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         if !(c.is_finite() && c > 0.0) {
             return Err(ScenarioError::Invalid {
                 source_name: source_name.to_owned(),
-                line: text.lines().position(|l| l.trim_start().starts_with("ceiling_m")).map_or(1, |p| p + 1),
+                line: text
+                    .lines()
+                    .position(|l| l.trim_start().starts_with("ceiling_m"))
+                    .map_or(1, |p| p + 1),
                 field: "world.ceiling_m".into(),
                 problem: format!("must be > 0, got {c}"),
             });
@@ -308,7 +379,11 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         let d = d.get_ref();
         finite(&span, "pose", &[d.pose.x, d.pose.y, d.pose.theta])?;
         if destinations.iter().any(|(n, _)| *n == d.name) {
-            return Err(invalid(span, "name", format!("destination {:?} is defined twice", d.name)));
+            return Err(invalid(
+                span,
+                "name",
+                format!("destination {:?} is defined twice", d.name),
+            ));
         }
         destinations.push((d.name.clone(), pose(&d.pose)));
     }
@@ -326,11 +401,22 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         Some(a) => {
             let span = a.span();
             let a = a.get_ref();
-            finite(&span, "training_area", &[a.min[0], a.min[1], a.max[0], a.max[1]])?;
+            finite(
+                &span,
+                "training_area",
+                &[a.min[0], a.min[1], a.max[0], a.max[1]],
+            )?;
             if a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
-                return Err(invalid(span, "training_area", "min must be below max on both axes".into()));
+                return Err(invalid(
+                    span,
+                    "training_area",
+                    "min must be below max on both axes".into(),
+                ));
             }
-            Some(Area { min: a.min, max: a.max })
+            Some(Area {
+                min: a.min,
+                max: a.max,
+            })
         }
         None => None,
     };
@@ -339,7 +425,11 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         name: spec.name,
         description: spec.description,
         source: source_name.to_owned(),
-        world: World { solids, floor: spec.world.floor, ceiling_m: spec.world.ceiling_m },
+        world: World {
+            solids,
+            floor: spec.world.floor,
+            ceiling_m: spec.world.ceiling_m,
+        },
         objects,
         start: pose(&start),
         destinations,
@@ -360,7 +450,13 @@ fn whiteboard(object: usize, center: P2, yaw: f64, width: f64) -> Vec<Solid> {
         220,
     )];
     for d in [-end, end] {
-        out.push(Solid::new(object, Solid::rectangle(along(d), LEG_SIDE_M, LEG_SIDE_M, yaw), 0.0, BOARD_Z[0], 160));
+        out.push(Solid::new(
+            object,
+            Solid::rectangle(along(d), LEG_SIDE_M, LEG_SIDE_M, yaw),
+            0.0,
+            BOARD_Z[0],
+            160,
+        ));
         out.push(Solid::new(
             object,
             Solid::rectangle(along(d), FOOT_WIDTH_M, FOOT_LENGTH_M, yaw),
@@ -391,11 +487,23 @@ pose = { x = 3.0, y = 0.0 }
     #[test]
     fn the_corridor_is_the_study_course() {
         let s = resolve("corridor").unwrap();
-        let (a, b) = (s.destination("start").unwrap(), s.destination("end").unwrap());
+        let (a, b) = (
+            s.destination("start").unwrap(),
+            s.destination("end").unwrap(),
+        );
         let straight = (b.x - a.x).hypot(b.y - a.y);
         assert!((straight - 25.0).abs() < 1.0, "{straight}");
-        assert_eq!(s.objects.iter().filter(|o| o.kind == "whiteboard").count(), 8);
-        assert_eq!(s.objects.iter().filter(|o| o.name.contains("manikin")).count(), 2);
+        assert_eq!(
+            s.objects.iter().filter(|o| o.kind == "whiteboard").count(),
+            8
+        );
+        assert_eq!(
+            s.objects
+                .iter()
+                .filter(|o| o.name.contains("manikin"))
+                .count(),
+            2
+        );
         assert!(s.training_area.is_some());
     }
 
@@ -405,9 +513,14 @@ pose = { x = 3.0, y = 0.0 }
         let err = parse(&text, "room.toml").unwrap_err().to_string();
         assert!(err.starts_with("room.toml:12: field `radius`"), "{err}");
 
-        let text = format!("{MINIMAL}\n[[obstacle]]\nkind = \"box\"\ncenter = [1.0, 1.0]\nsize = [1.0, 1.0]\n");
+        let text = format!(
+            "{MINIMAL}\n[[obstacle]]\nkind = \"box\"\ncenter = [1.0, 1.0]\nsize = [1.0, 1.0]\n"
+        );
         let err = parse(&text, "room.toml").unwrap_err().to_string();
-        assert!(err.contains("room.toml") && err.contains("line 12") && err.contains("`z`"), "{err}");
+        assert!(
+            err.contains("room.toml") && err.contains("line 12") && err.contains("`z`"),
+            "{err}"
+        );
 
         let text = format!("{MINIMAL}\n[[obstacle]]\nkind = \"cone\"\n");
         let err = parse(&text, "room.toml").unwrap_err().to_string();
@@ -417,7 +530,10 @@ pose = { x = 3.0, y = 0.0 }
         let err = parse(&text, "room.toml").unwrap_err().to_string();
         assert!(err.contains("\"end\" is required"), "{err}");
 
-        let text = MINIMAL.replace("y = 0.0 }\n[[destination]]\nname = \"start\"", "y = 0.0, yy = 1 }\n[[destination]]\nname = \"start\"");
+        let text = MINIMAL.replace(
+            "y = 0.0 }\n[[destination]]\nname = \"start\"",
+            "y = 0.0, yy = 1 }\n[[destination]]\nname = \"start\"",
+        );
         let err = parse(&text, "room.toml").unwrap_err().to_string();
         assert!(err.contains("yy") && err.contains("line 4"), "{err}");
     }

@@ -63,10 +63,17 @@ impl ImuState {
         }
         let m = self.model;
         let dt = (now - self.last_s).max(1e-6);
-        let forward_accel = if self.samples.is_empty() && self.last_s == 0.0 { 0.0 } else { (twist.v - self.last_v) / dt };
+        let forward_accel = if self.samples.is_empty() && self.last_s == 0.0 {
+            0.0
+        } else {
+            (twist.v - self.last_v) / dt
+        };
         let accel = [forward_accel, twist.v * twist.w, GRAVITY];
         let gyro = [0.0, 0.0, twist.w];
-        let mut s = ImuSample { stamp: now, ..ImuSample::default() };
+        let mut s = ImuSample {
+            stamp: now,
+            ..ImuSample::default()
+        };
         for i in 0..3 {
             s.gyro[i] = gyro[i] + self.gyro_bias[i] + rng.gauss(m.gyro_noise_std);
             s.accel[i] = accel[i] + self.accel_bias[i] + rng.gauss(m.accel_noise_std);
@@ -86,29 +93,48 @@ impl ImuState {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EncoderModel {
     pub ticks_per_rev: f64,
-    /// Read-out jitter (ticks, standard deviation); it does not accumulate.
-    pub tick_noise_std: f64,
+    /// Counting error as a fraction of the wheel's rotation between two reads (standard
+    /// deviation): it accumulates, as scrub and missed edges do, and is zero at rest.
+    pub count_noise: f64,
 }
 
 impl Default for EncoderModel {
     fn default() -> Self {
         Self {
             ticks_per_rev: 4096.0,
-            tick_noise_std: 0.5,
+            count_noise: 0.01,
         }
     }
 }
 
-impl EncoderModel {
+/// What the encoders have counted so far.
+#[derive(Debug, Clone, Default)]
+pub struct EncoderState {
+    counted: [f64; 2],
+    last_angle: [f64; 2],
+}
+
+impl EncoderState {
     /// The counts for wheels turned `angle` (rad) since start.
-    pub fn read(&self, now: f64, angle: [f64; 2], rng: &mut Rng) -> EncoderReading {
-        let ticks = |a: f64, rng: &mut Rng| {
-            (a * self.ticks_per_rev / std::f64::consts::TAU + rng.gauss(self.tick_noise_std)).floor() as i64
-        };
+    pub fn read(
+        &mut self,
+        model: &EncoderModel,
+        now: f64,
+        angle: [f64; 2],
+        rng: &mut Rng,
+    ) -> EncoderReading {
+        let mut ticks = [0i64; 2];
+        for i in 0..2 {
+            let turned = angle[i] - self.last_angle[i];
+            self.last_angle[i] = angle[i];
+            self.counted[i] += turned * (1.0 + rng.gauss(model.count_noise));
+            ticks[i] =
+                (self.counted[i] * model.ticks_per_rev / std::f64::consts::TAU).floor() as i64;
+        }
         EncoderReading {
             stamp: now,
-            left_ticks: ticks(angle[0], rng),
-            right_ticks: ticks(angle[1], rng),
+            left_ticks: ticks[0],
+            right_ticks: ticks[1],
         }
     }
 }

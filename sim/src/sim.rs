@@ -15,7 +15,7 @@ use crate::geometry::{Column, Outline, Rect, Solid, World};
 use crate::lidar::{Lasers, LidarModel};
 use crate::rng::Rng;
 use crate::scenario::{Object, Scenario};
-use crate::sensors::{EncoderModel, ImuModel, ImuState};
+use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
 
 /// Event kind for the chair touching something.
 pub const EVENT_COLLISION: &str = "collision";
@@ -65,6 +65,7 @@ pub struct Sim {
     steps: u64,
     lidar: LidarState,
     imu: ImuState,
+    encoders: EncoderState,
     contacts: Contacts,
     events: Vec<Event>,
     hit: Vec<usize>,
@@ -78,7 +79,8 @@ pub struct Sim {
 impl Sim {
     pub fn new(scenario: &Scenario, cfg: SimConfig, seed: u64) -> Self {
         let mut root = Rng::new(seed);
-        let (rng_chair, rng_lidar, mut rng_imu, rng_encoders) = (root.fork(), root.fork(), root.fork(), root.fork());
+        let (rng_chair, rng_lidar, mut rng_imu, rng_encoders) =
+            (root.fork(), root.fork(), root.fork(), root.fork());
         let imu = ImuState::new(cfg.imu, &mut rng_imu);
         Self {
             cfg,
@@ -95,6 +97,7 @@ impl Sim {
                 done: None,
             },
             imu,
+            encoders: EncoderState::default(),
             contacts: Contacts::new(scenario.objects.len()),
             events: Vec::new(),
             hit: Vec::new(),
@@ -142,7 +145,12 @@ impl Sim {
 
     fn footprint(&self, pose: Pose2) -> Rect {
         let g = &self.cfg.chair.geometry;
-        Rect::new([pose.x, pose.y], pose.theta, 0.5 * g.length_m, 0.5 * g.width_m)
+        Rect::new(
+            [pose.x, pose.y],
+            pose.theta,
+            0.5 * g.length_m,
+            0.5 * g.width_m,
+        )
     }
 
     fn self_body(&self, pose: Pose2) -> Vec<Solid> {
@@ -152,7 +160,13 @@ impl Sim {
         let (c, l, w, h) = SELF_BODY;
         let (s, co) = pose.theta.sin_cos();
         let center = [pose.x + co * c[0] - s * c[1], pose.y + s * c[0] + co * c[1]];
-        vec![Solid::new(usize::MAX, Solid::rectangle(center, l, w, pose.theta), 0.0, h, 60)]
+        vec![Solid::new(
+            usize::MAX,
+            Solid::rectangle(center, l, w, pose.theta),
+            0.0,
+            h,
+            60,
+        )]
     }
 
     /// Advances one physics step.
@@ -162,16 +176,31 @@ impl Sim {
         let before = self.chair.pose;
         let proposed = self.chair.propose(t0, dt, &mut self.rng_chair);
         let model = self.cfg.chair;
-        overlapping(&self.world, &self.footprint(proposed), model.clearance_m, model.height_m, &mut self.hit);
+        overlapping(
+            &self.world,
+            &self.footprint(proposed),
+            model.clearance_m,
+            model.height_m,
+            &mut self.hit,
+        );
         let grown = self.footprint(before).grown(RELEASE_MARGIN_M);
-        overlapping(&self.world, &grown, model.clearance_m, model.height_m, &mut self.near);
+        overlapping(
+            &self.world,
+            &grown,
+            model.clearance_m,
+            model.height_m,
+            &mut self.near,
+        );
         if self.hit.is_empty() {
             self.chair.commit(proposed);
         } else {
             self.chair.block();
         }
         for obj in self.contacts.update(&self.hit, &self.near) {
-            let name = self.objects.get(obj).map_or("an obstacle", |o| o.name.as_str());
+            let name = self
+                .objects
+                .get(obj)
+                .map_or("an obstacle", |o| o.name.as_str());
             self.events.push(Event {
                 stamp: t0 + dt,
                 kind: EVENT_COLLISION.into(),
@@ -218,7 +247,8 @@ impl Sim {
             );
             lidar.next_column += 1;
             if lidar.next_column == lm.columns {
-                let points = std::mem::replace(&mut lidar.points, Vec::with_capacity(lm.columns * 16));
+                let points =
+                    std::mem::replace(&mut lidar.points, Vec::with_capacity(lm.columns * 16));
                 lidar.done = Some(PointCloud {
                     stamp: lidar.revolution_start_s,
                     scan_duration_s: lm.scan_duration_s(),
@@ -239,8 +269,13 @@ impl Sim {
     /// Places a new obstacle while the simulation runs (a pedestrian stepping in).
     pub fn add_obstacle(&mut self, name: &str, outline: Outline, z: [f64; 2]) {
         let id = self.objects.len();
-        self.objects.push(Object { name: name.into(), kind: "added" });
-        self.world.solids.push(Solid::new(id, outline, z[0], z[1], 150));
+        self.objects.push(Object {
+            name: name.into(),
+            kind: "added",
+        });
+        self.world
+            .solids
+            .push(Solid::new(id, outline, z[0], z[1], 150));
         self.contacts.track(self.objects.len());
     }
 
@@ -270,7 +305,13 @@ impl Imu for Sim {
 
 impl Encoders for Sim {
     fn read(&mut self) -> Option<EncoderReading> {
-        Some(self.cfg.encoders.read(self.time_s(), self.chair.wheel_angle, &mut self.rng_encoders))
+        let now = self.time_s();
+        Some(self.encoders.read(
+            &self.cfg.encoders,
+            now,
+            self.chair.wheel_angle,
+            &mut self.rng_encoders,
+        ))
     }
 }
 

@@ -35,7 +35,7 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
     let beams = cfg.beams.max(1);
     let increment = std::f64::consts::TAU / beams as f64;
     let angle_min = -std::f64::consts::PI;
-    let mut ranges: Vec<Option<f32>> = vec![None; beams];
+    let mut ranges: Vec<Option<f64>> = vec![None; beams];
     for p in &cloud.points {
         let q = base_from_lidar.apply([f64::from(p.x), f64::from(p.y), f64::from(p.z)]);
         if !(cfg.min_height_m..=cfg.max_height_m).contains(&q[2]) {
@@ -46,7 +46,8 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
             continue;
         }
         let bin = ((q[1].atan2(q[0]) - angle_min) / increment) as usize % beams;
-        let r = ((r * 1000.0).round() / 1000.0) as f32;
+        // Millimetres are plenty for a display, and keep the JSON short.
+        let r = (r * 1000.0).round() / 1000.0;
         if let Some(slot) = ranges.get_mut(bin) {
             if slot.is_none_or(|old| r < old) {
                 *slot = Some(r);
@@ -72,8 +73,17 @@ mod tests {
 
     #[test]
     fn keeps_the_nearest_obstacle_point_per_bin_and_drops_the_floor() {
-        let mount = Mount { x: 0.2, z: 0.9, ..Mount::default() };
-        let pt = |x: f32, y: f32, z: f32| CloudPoint { x, y, z, ..CloudPoint::default() };
+        let mount = Mount {
+            x: 0.2,
+            z: 0.9,
+            ..Mount::default()
+        };
+        let pt = |x: f32, y: f32, z: f32| CloudPoint {
+            x,
+            y,
+            z,
+            ..CloudPoint::default()
+        };
         let cloud = PointCloud {
             stamp: 1.0,
             scan_duration_s: 0.1,
@@ -83,6 +93,10 @@ mod tests {
         let scan = project(&cloud, &ScanConfig::default());
         let ahead = ((0.0 - scan.angle_min) / scan.angle_increment) as usize;
         assert_eq!(scan.ranges[ahead], Some(2.2));
-        assert_eq!(scan.ranges.iter().flatten().count(), 1, "floor point dropped");
+        assert_eq!(
+            scan.ranges.iter().flatten().count(),
+            1,
+            "floor point dropped"
+        );
     }
 }

@@ -43,8 +43,16 @@ mod tests {
 
     #[test]
     fn yaw_then_translate() {
-        let m = Mount { x: 1.0, y: 2.0, z: 3.0, yaw: std::f32::consts::FRAC_PI_2, ..Mount::default() };
+        let m = Mount {
+            x: 1.0,
+            y: 2.0,
+            z: 3.0,
+            yaw: std::f32::consts::FRAC_PI_2,
+            ..Mount::default()
+        };
         let p = Rigid3::from_mount(&m).apply([1.0, 0.0, 0.0]);
-        assert!((p[0] - 1.0).abs() < 1e-6 && (p[1] - 3.0).abs() < 1e-6 && (p[2] - 3.0).abs() < 1e-6);
+        assert!(
+            (p[0] - 1.0).abs() < 1e-6 && (p[1] - 3.0).abs() < 1e-6 && (p[2] - 3.0).abs() < 1e-6
+        );
     }
 }

@@ -1,0 +1,45 @@
+//! The subcommands, and the Zenoh options they share.
+
+pub mod echo;
+pub mod publish;
+pub mod sim;
+
+use std::time::Duration;
+
+use anyhow::{bail, Result};
+use conav_robot::bus::SessionOptions;
+
+/// The router or chair that `echo` and `pub` reach by default: what `conav sim` listens on.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// `--connect` for the client tools: a peer that listens nowhere and reaches what it is told.
+pub fn client_options(connect: &[String], scout: bool) -> SessionOptions {
+    let connect = if connect.is_empty() {
+        vec![DEFAULT_ENDPOINT.to_owned()]
+    } else {
+        connect.to_vec()
+    };
+    SessionOptions {
+        mode: "peer",
+        listen: Vec::new(),
+        connect,
+        scout,
+    }
+}
+
+/// Parses a positive, finite number of seconds or hertz from the command line.
+pub fn positive(what: &str, value: f64) -> Result<f64> {
+    if !(value.is_finite() && value > 0.0) {
+        bail!("{what} must be a positive number, got {value}");
+    }
+    Ok(value)
+}
+
+/// `--duration` as a deadline, if given.
+pub fn deadline(duration_s: Option<f64>) -> Result<Option<tokio::time::Instant>> {
+    duration_s
+        .map(|d| {
+            Ok(tokio::time::Instant::now() + Duration::from_secs_f64(positive("--duration", d)?))
+        })
+        .transpose()
+}

@@ -1,0 +1,119 @@
+//! `conav sim`: the simulated chair in a scenario, its node on an embedded Zenoh peer.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use conav_protocol::ChairId;
+use conav_robot::bus::{open_session, Bus, SessionOptions};
+use conav_sim::{resolve, Harness};
+use tokio::time::{sleep_until, Instant};
+use tracing::info;
+
+use super::{positive, DEFAULT_ENDPOINT};
+
+#[derive(Args)]
+pub struct SimArgs {
+    /// Built-in scenario name or path of a scenario file.
+    #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
+    scenario: String,
+    /// The chair's id: its keys live under conav/<ID>/.
+    #[arg(long, default_value = "chair1", value_name = "ID")]
+    chair: String,
+    /// Zenoh endpoint to listen on (repeatable; tcp/127.0.0.1:0 picks a free port).
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Zenoh endpoint (a router or another peer) to connect to (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Enable multicast scouting (off: only named endpoints are reached).
+    #[arg(long)]
+    scout: bool,
+    /// Seed of every random draw in the simulation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    speed: f64,
+    /// Stop after this many simulated seconds.
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+    /// Run without the web UI (this build has no web UI yet, so it always runs headless).
+    #[arg(long)]
+    headless: bool,
+}
+
+pub async fn run(args: SimArgs) -> Result<()> {
+    let speed = positive("--speed", args.speed)?;
+    let duration_s = args
+        .duration
+        .map(|d| positive("--duration", d))
+        .transpose()?;
+    let chair = ChairId::new(&args.chair).context("--chair")?;
+    let scenario = resolve(&args.scenario)?;
+    let listen = if args.listen.is_empty() {
+        vec![DEFAULT_ENDPOINT.to_owned()]
+    } else {
+        args.listen
+    };
+    let opts = SessionOptions {
+        mode: "peer",
+        listen,
+        connect: args.connect,
+        scout: args.scout,
+    };
+    let session = open_session(&opts).await?;
+    let locators: Vec<String> = session
+        .info()
+        .locators()
+        .await
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    let mut bus = Bus::open(session, chair.clone()).await?;
+    let mut harness = Harness::new(&scenario, chair.clone(), args.seed);
+    let period = harness.period_s();
+    // One line on stdout that scripts (and the tests) read to find the chair.
+    println!(
+        "conav sim: chair {chair} in {} ({}), listening on {}",
+        scenario.name,
+        scenario.source,
+        locators.join(" ")
+    );
+    info!(
+        speed,
+        seed = args.seed,
+        headless = args.headless,
+        "simulation running"
+    );
+
+    let start = Instant::now();
+    let mut cycles: u64 = 0;
+    let ctrl_c = tokio::signal::ctrl_c();
+    tokio::pin!(ctrl_c);
+    loop {
+        let now = harness.sim.time_s();
+        if duration_s.is_some_and(|d| now >= d - 1e-9) {
+            break;
+        }
+        let inbox = bus.take_commands(now).await?;
+        let out = harness.step(inbox.commands);
+        bus.publish(&out).await?;
+        bus.publish_truth(&harness.truth()).await?;
+        cycles += 1;
+        let due = start + Duration::from_secs_f64(cycles as f64 * period / speed);
+        tokio::select! {
+            _ = sleep_until(due) => {}
+            _ = &mut ctrl_c => break,
+        }
+    }
+    let truth = harness.truth();
+    println!(
+        "conav sim: stopped at {:.2} s simulated, chair at ({:.2}, {:.2}), {} collision(s)",
+        truth.stamp,
+        truth.pose.x,
+        truth.pose.y,
+        harness.sim.collisions()
+    );
+    Ok(())
+}

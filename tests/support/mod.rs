@@ -1,0 +1,136 @@
+//! Shared by the end-to-end tests: the `conav sim` process on a free loopback port, and a
+//! Zenoh client that collects decoded samples.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use conav_protocol::{decode, JsonMessage};
+use conav_robot::bus::{open_session, SessionOptions};
+
+/// A running `conav sim`, killed when dropped.
+pub struct SimProcess {
+    child: Child,
+    pub endpoint: String,
+}
+
+impl SimProcess {
+    /// Starts `conav sim --listen tcp/127.0.0.1:0 --headless <extra>` and reads the
+    /// endpoint it reports.
+    pub fn start(extra: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_conav"))
+            .args(["sim", "--listen", "tcp/127.0.0.1:0", "--headless"])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("conav sim starts");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut line = String::new();
+        BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("first line");
+        let endpoint = line
+            .split_whitespace()
+            .find(|w| w.starts_with("tcp/"))
+            .unwrap_or_else(|| panic!("no endpoint in {line:?}"))
+            .to_owned();
+        Self { child, endpoint }
+    }
+}
+
+impl Drop for SimProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A client session connected to `endpoint` only.
+pub async fn connect(endpoint: &str) -> zenoh::Session {
+    open_session(&SessionOptions {
+        mode: "peer",
+        listen: Vec::new(),
+        connect: vec![endpoint.to_owned()],
+        scout: false,
+    })
+    .await
+    .expect("client session")
+}
+
+/// Every sample of one key, decoded, with its arrival time.
+pub struct Collector<M> {
+    samples: Arc<Mutex<Vec<(Instant, M)>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl<M: JsonMessage + Clone + Send + 'static> Collector<M> {
+    pub async fn subscribe(session: &zenoh::Session, key: &str) -> Self {
+        let samples = Arc::new(Mutex::new(Vec::new()));
+        let sink = samples.clone();
+        let subscriber = session
+            .declare_subscriber(key.to_owned())
+            .callback(move |s| {
+                let msg = decode::<M>(&s.payload().to_bytes())
+                    .expect("the robot publishes valid messages");
+                sink.lock().unwrap().push((Instant::now(), msg));
+            })
+            .await
+            .expect("subscribe");
+        Self {
+            samples,
+            _subscriber: subscriber,
+        }
+    }
+
+    /// Waits until a sample that arrives from now on satisfies `pred`; returns its arrival.
+    pub async fn wait_for(&self, timeout: Duration, pred: impl Fn(&M) -> bool) -> Option<Instant> {
+        self.wait_since(self.count(), timeout, pred).await
+    }
+
+    /// Waits until any sample received so far or later satisfies `pred`.
+    pub async fn wait_any(&self, timeout: Duration, pred: impl Fn(&M) -> bool) -> Option<Instant> {
+        self.wait_since(0, timeout, pred).await
+    }
+
+    async fn wait_since(
+        &self,
+        from: usize,
+        timeout: Duration,
+        pred: impl Fn(&M) -> bool,
+    ) -> Option<Instant> {
+        let start = Instant::now();
+        loop {
+            {
+                let samples = self.samples.lock().unwrap();
+                if let Some((t, _)) = samples.iter().skip(from).find(|(_, m)| pred(m)) {
+                    return Some(*t);
+                }
+            }
+            if start.elapsed() > timeout {
+                return None;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+
+    pub fn latest(&self) -> Option<M> {
+        self.samples.lock().unwrap().last().map(|(_, m)| m.clone())
+    }
+
+    pub fn count(&self) -> usize {
+        self.samples.lock().unwrap().len()
+    }
+
+    pub fn all(&self) -> Vec<M> {
+        self.samples
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|(_, m)| m.clone())
+            .collect()
+    }
+}

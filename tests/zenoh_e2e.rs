@@ -1,0 +1,132 @@
+//! End to end over Zenoh on loopback: the `conav sim` binary on a free port, a client that
+//! subscribes to its odometry and drives it with joystick messages, as a developer would.
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use conav_protocol::{Event, Odometry, Status};
+use support::{connect, SimProcess};
+
+const JOY_FORWARD: &[u8] = br#"{"forward": 0.4, "turn": 0}"#;
+
+/// Publishes `payload` on `key` at 20 Hz for `how_long`.
+async fn publish_for(session: &zenoh::Session, key: &str, payload: &[u8], how_long: Duration) {
+    let start = Instant::now();
+    while start.elapsed() < how_long {
+        session.put(key, payload.to_vec()).await.expect("put");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn joystick_drives_silence_stops_and_estop_holds() {
+    let sim = SimProcess::start(&["--chair", "e2e", "--seed", "3"]);
+    let session = connect(&sim.endpoint).await;
+    let odom = support::Collector::<Odometry>::subscribe(&session, "conav/e2e/state/odom").await;
+    let status = support::Collector::<Status>::subscribe(&session, "conav/e2e/state/status").await;
+    odom.wait_for(Duration::from_secs(10), |_| true)
+        .await
+        .expect("odometry is published");
+
+    // Forward: the chair moves within 1 s of the first joystick message.
+    let t0 = Instant::now();
+    let x0 = odom.latest().expect("odom").pose.x;
+    let drive = publish_for(
+        &session,
+        "conav/e2e/cmd/joy",
+        JOY_FORWARD,
+        Duration::from_secs(2),
+    );
+    let moved = async {
+        odom.wait_for(Duration::from_secs(1), |o| {
+            o.pose.x > x0 + 0.02 && o.twist.v > 0.05
+        })
+        .await
+    };
+    let ((), moved) = tokio::join!(drive, moved);
+    let moved_at = moved.expect("the chair moved forward within 1 s");
+    assert!(moved_at - t0 <= Duration::from_secs(1));
+
+    // Silence: the watchdog stops it within 1 s of the last message.
+    let last_message = Instant::now();
+    let stopped = odom
+        .wait_for(Duration::from_millis(1000), |o| o.twist.v.abs() < 0.05)
+        .await
+        .expect("the chair stopped within 1 s of the last joystick message");
+    eprintln!(
+        "moved after {:?}, stopped {:?} after the last message",
+        moved_at - t0,
+        stopped - last_message
+    );
+    assert!(stopped - last_message <= Duration::from_millis(1000));
+    let s = status
+        .wait_for(Duration::from_secs(1), |s| s.joystick_timeout)
+        .await;
+    assert!(s.is_some(), "the status reports the joystick timeout");
+
+    // E-stop: engaged, then joystick messages are ignored.
+    session
+        .put("conav/e2e/cmd/estop", br#"{"engaged": true}"#.to_vec())
+        .await
+        .expect("put");
+    status
+        .wait_for(Duration::from_secs(2), |s| s.estop)
+        .await
+        .expect("the status shows the e-stop engaged");
+    let x_before = odom.latest().expect("odom").pose.x;
+    publish_for(
+        &session,
+        "conav/e2e/cmd/joy",
+        JOY_FORWARD,
+        Duration::from_millis(1500),
+    )
+    .await;
+    let x_after = odom.latest().expect("odom").pose.x;
+    assert!(
+        (x_after - x_before).abs() < 0.01,
+        "moved {} m under e-stop",
+        x_after - x_before
+    );
+    assert!(status.latest().expect("status").command.v == 0.0);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_malformed_command_is_rejected_with_an_event_and_the_chair_keeps_running() {
+    let sim = SimProcess::start(&["--chair", "bad"]);
+    let session = connect(&sim.endpoint).await;
+    let events =
+        support::Collector::<Event>::subscribe(&session, "conav/bad/event/command_rejected").await;
+    let odom = support::Collector::<Odometry>::subscribe(&session, "conav/bad/state/odom").await;
+    odom.wait_for(Duration::from_secs(10), |_| true)
+        .await
+        .expect("odometry is published");
+    session
+        .put(
+            "conav/bad/cmd/joy",
+            br#"{"forward": "fast", "turn": 0}"#.to_vec(),
+        )
+        .await
+        .expect("put");
+    session
+        .put("conav/bad/cmd/joy", b"\xff\x00 not json".to_vec())
+        .await
+        .expect("put");
+    let first = events
+        .wait_any(Duration::from_secs(2), |e| e.message.contains("forward"))
+        .await;
+    assert!(
+        first.is_some(),
+        "rejection names the field: {:?}",
+        events.all()
+    );
+    events
+        .wait_any(Duration::from_secs(2), |e| {
+            e.message.contains("not valid JSON")
+        })
+        .await
+        .expect("rejection says the payload is not JSON");
+    let before = odom.count();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(odom.count() > before + 5, "odometry keeps flowing");
+}
