@@ -159,7 +159,7 @@ impl Solid {
         }
         match &self.outline {
             Outline::Circle { center, radius } => {
-                let local = rect.to_local(*center);
+                let local = rect.local_of(*center);
                 let closest = [
                     local[0].clamp(-rect.half_length, rect.half_length),
                     local[1].clamp(-rect.half_width, rect.half_width),
@@ -235,14 +235,14 @@ impl Rect {
         self.half_length.hypot(self.half_width)
     }
 
-    fn to_local(&self, p: P2) -> P2 {
+    fn local_of(&self, p: P2) -> P2 {
         let (s, c) = self.yaw.sin_cos();
         let d = sub(p, self.center);
         [c * d[0] + s * d[1], -s * d[0] + c * d[1]]
     }
 
     pub fn contains(&self, p: P2) -> bool {
-        let l = self.to_local(p);
+        let l = self.local_of(p);
         l[0].abs() <= self.half_length && l[1].abs() <= self.half_width
     }
 

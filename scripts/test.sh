@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Installs what the tests need on a fresh Debian machine, then runs every check and test:
+# formatting, lints, and the whole workspace's tests (unit, property, end-to-end over
+# Zenoh on loopback, the CLI, and the README's Python example).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+apt_install() {
+    if command -v apt-get >/dev/null 2>&1; then
+        if [ "$(id -u)" = 0 ]; then
+            apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@"
+        else
+            sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@"
+        fi
+    else
+        echo "test.sh: please install: $*" >&2
+        exit 1
+    fi
+}
+
+# Rust: the toolchain itself comes from rustup; the linker from the C compiler.
+if ! command -v cargo >/dev/null 2>&1; then
+    echo "test.sh: cargo not found; install Rust with rustup (https://rustup.rs)" >&2
+    exit 1
+fi
+command -v cc >/dev/null 2>&1 || apt_install build-essential
+if command -v rustup >/dev/null 2>&1; then
+    rustup component add rustfmt clippy >/dev/null 2>&1 || true
+fi
+
+# Python with the stock eclipse-zenoh package, in a private virtual environment.
+command -v python3 >/dev/null 2>&1 || apt_install python3
+python3 -m venv --help >/dev/null 2>&1 || apt_install python3-venv
+venv=target/python
+if ! "$venv/bin/python" -c "import zenoh" >/dev/null 2>&1; then
+    rm -rf "$venv"
+    python3 -m venv "$venv" || { apt_install python3-venv && python3 -m venv "$venv"; }
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.2"
+fi
+export CONAV_PYTHON="$PWD/$venv/bin/python"
+
+cargo fmt --all -- --check
+cargo clippy --release --workspace --all-targets -- -D warnings
+cargo test --release --workspace

@@ -1,0 +1,182 @@
+//! The `conav` command line: clear errors that exit non-zero, and `echo`/`pub` against a
+//! running simulator.
+
+mod support;
+
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use support::SimProcess;
+
+fn conav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args(args)
+        .output()
+        .expect("conav runs")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A loopback port that nothing listens on (bound, then released).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn unknown_scenario_and_unreadable_file_are_clear_errors() {
+    let out = conav(&["sim", "--scenario", "hallway", "--duration", "1"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("unknown scenario \"hallway\"") && err.contains("corridor"),
+        "{err}"
+    );
+
+    let out = conav(&[
+        "sim",
+        "--scenario",
+        "/nonexistent/course.toml",
+        "--duration",
+        "1",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("/nonexistent/course.toml: cannot read"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn a_bad_scenario_file_names_its_line_and_field() {
+    let dir = std::env::temp_dir().join(format!("conav-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("broken.toml");
+    std::fs::write(
+        &path,
+        "name = \"broken\"\n[chair]\nstart = { x = 0.0, y = \"here\" }\n",
+    )
+    .unwrap();
+    let out = conav(&[
+        "sim",
+        "--scenario",
+        path.to_str().unwrap(),
+        "--duration",
+        "1",
+    ]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("broken.toml") && err.contains("line 3"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_endpoint_in_use_is_a_clear_error() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let endpoint = format!("tcp/{}", taken.local_addr().unwrap());
+    let out = conav(&["sim", "--listen", &endpoint, "--duration", "1"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains(&endpoint) && err.contains("in use"), "{err}");
+}
+
+#[test]
+fn an_unreachable_router_is_a_clear_error() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let out = conav(&["echo", "conav/**", "--connect", &endpoint]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains(&endpoint) && err.contains("connect"), "{err}");
+}
+
+#[test]
+fn pub_checks_the_message_before_sending_it() {
+    let out = conav(&[
+        "pub",
+        "conav/chair1/cmd/joy",
+        r#"{"forward": 3, "turn": 0}"#,
+    ]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("field `forward`"), "{}", stderr(&out));
+    let out = conav(&["pub", "conav/chair1/cmd/joy", "not json"]);
+    assert!(!out.status.success());
+    let out = conav(&["pub", "conav/*/cmd/joy", r#"{"forward": 0, "turn": 0}"#]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("wildcard"), "{}", stderr(&out));
+    let out = conav(&["sim", "--speed", "0"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--speed"), "{}", stderr(&out));
+}
+
+#[test]
+fn echo_prints_json_lines_and_pub_drives_the_chair() {
+    let sim = SimProcess::start(&["--chair", "cli"]);
+    let out = conav(&[
+        "echo",
+        "conav/cli/**",
+        "--connect",
+        &sim.endpoint,
+        "--count",
+        "60",
+        "--duration",
+        "10",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each line is JSON"))
+        .collect();
+    assert_eq!(lines.len(), 60);
+    for l in &lines {
+        assert!(l["key"].as_str().unwrap().starts_with("conav/cli/"));
+        assert!(
+            l["timestamp"].is_string(),
+            "samples carry Zenoh timestamps: {l}"
+        );
+    }
+    let odom = lines
+        .iter()
+        .find(|l| l["key"] == "conav/cli/state/odom")
+        .expect("odom");
+    assert_eq!(odom["payload"]["version"], 1);
+    assert!(odom["payload"]["pose"]["x"].is_number());
+    if let Some(cloud) = lines.iter().find(|l| l["key"] == "conav/cli/sensor/cloud") {
+        assert!(cloud["payload"]["points"].as_u64().unwrap() > 1000);
+        assert!(
+            cloud.to_string().len() < 500,
+            "binary payloads are summarised"
+        );
+    }
+
+    let out = conav(&[
+        "pub",
+        "conav/cli/cmd/joy",
+        r#"{"forward": 0.6, "turn": 0}"#,
+        "--rate",
+        "20",
+        "--duration",
+        "1.5",
+        "--connect",
+        &sim.endpoint,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = conav(&[
+        "echo",
+        "conav/cli/sim/truth",
+        "--connect",
+        &sim.endpoint,
+        "--count",
+        "1",
+    ]);
+    let truth: Value = serde_json::from_slice(&out.stdout).expect("one JSON line");
+    let x = truth["payload"]["pose"]["x"].as_f64().unwrap();
+    assert!(x > 0.3, "the chair drove forward: x = {x}");
+}
