@@ -208,7 +208,7 @@ proptest! {
 
     #[test]
     fn scan_round_trips(ranges in proptest::collection::vec(proptest::option::of(0.0f64..100.0), 0..400)) {
-        let m = Scan { stamp: 1.0, frame: "base_link".into(), angle_min: -3.14, angle_increment: 0.01,
+        let m = Scan { stamp: 1.0, frame: "base_link".into(), angle_min: -std::f64::consts::PI, angle_increment: 0.01,
             range_min: 0.1, range_max: 100.0, ranges };
         prop_assert_eq!(decode::<Scan>(&encode(&m)).unwrap(), m);
     }
