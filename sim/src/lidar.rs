@@ -195,6 +195,22 @@ mod tests {
     use super::*;
     use crate::geometry::Solid;
 
+    /// A tall wall, 400 m wide, whose face is at `x` (no floor, no ceiling).
+    fn wall_ahead(x: f64) -> World {
+        let wall = Solid::new(
+            0,
+            Solid::rectangle([x + 0.1, 0.0], 0.2, 400.0, 0.0),
+            0.0,
+            10.0,
+            100,
+        );
+        World {
+            solids: vec![wall],
+            floor: false,
+            ceiling_m: None,
+        }
+    }
+
     #[test]
     fn rings_span_minus_15_to_15_every_2_degrees() {
         let rings = ring_of_laser();
@@ -219,18 +235,7 @@ mod tests {
             },
             ..LidarModel::default()
         };
-        let wall = Solid::new(
-            0,
-            Solid::rectangle([3.1, 0.0], 0.2, 40.0, 0.0),
-            0.0,
-            10.0,
-            100,
-        );
-        let world = World {
-            solids: vec![wall],
-            floor: false,
-            ceiling_m: None,
-        };
+        let world = wall_ahead(3.0);
         let cloud = lidar.full_scan(&world, &[], Pose2::default(), 0.0, &mut Rng::new(0));
         let ahead: Vec<_> = cloud
             .points
@@ -265,18 +270,7 @@ mod tests {
     #[test]
     fn noise_has_the_configured_spread() {
         let lidar = LidarModel::default();
-        let wall = Solid::new(
-            0,
-            Solid::rectangle([5.1, 0.0], 0.2, 400.0, 0.0),
-            0.0,
-            10.0,
-            100,
-        );
-        let world = World {
-            solids: vec![wall],
-            floor: false,
-            ceiling_m: None,
-        };
+        let world = wall_ahead(5.0);
         let base = Pose2::new(-0.25, 0.36, 0.0); // sensor at the origin
         let cloud = lidar.full_scan(&world, &[], base, 0.0, &mut Rng::new(3));
         let errs: Vec<f64> = cloud

@@ -48,6 +48,20 @@ impl Default for SimConfig {
 /// The seat, backrest and rider in `base_link`: x from −0.40 to 0.20 m, y ±0.26 m, up to 1.35 m.
 const SELF_BODY: ([f64; 2], f64, f64, f64) = ([-0.10, 0.0], 0.60, 0.52, 1.35);
 
+/// The chair's own seat and rider as a solid in the world, for the chair at `pose`.
+pub fn self_body_at(pose: Pose2) -> Solid {
+    let (c, l, w, h) = SELF_BODY;
+    let (s, co) = pose.theta.sin_cos();
+    let center = [pose.x + co * c[0] - s * c[1], pose.y + s * c[0] + co * c[1]];
+    Solid::new(
+        usize::MAX,
+        Solid::rectangle(center, l, w, pose.theta),
+        0.0,
+        h,
+        60,
+    )
+}
+
 struct LidarState {
     lasers: Lasers,
     column: Column,
@@ -154,19 +168,11 @@ impl Sim {
     }
 
     fn self_body(&self, pose: Pose2) -> Vec<Solid> {
-        if !self.cfg.self_body {
-            return Vec::new();
+        if self.cfg.self_body {
+            vec![self_body_at(pose)]
+        } else {
+            Vec::new()
         }
-        let (c, l, w, h) = SELF_BODY;
-        let (s, co) = pose.theta.sin_cos();
-        let center = [pose.x + co * c[0] - s * c[1], pose.y + s * c[0] + co * c[1]];
-        vec![Solid::new(
-            usize::MAX,
-            Solid::rectangle(center, l, w, pose.theta),
-            0.0,
-            h,
-            60,
-        )]
     }
 
     /// Advances one physics step.

@@ -6,10 +6,9 @@ use conav_protocol::{describe, parse_key};
 use conav_robot::bus::{open_session, zenoh_error};
 use serde_json::{json, Value};
 use tokio::time::sleep_until;
-use zenoh::key_expr::KeyExpr;
 use zenoh::sample::Sample;
 
-use super::{client_options, deadline};
+use super::{client_options, deadline, key_expr};
 
 #[derive(Args)]
 pub struct EchoArgs {
@@ -48,13 +47,7 @@ pub fn sample_line(sample: &Sample) -> Value {
 }
 
 pub async fn run(args: EchoArgs) -> Result<()> {
-    let keyexpr = KeyExpr::try_from(args.keyexpr.clone()).map_err(|e| {
-        anyhow::anyhow!(
-            "invalid key expression {:?}: {}",
-            args.keyexpr,
-            zenoh_error(&e)
-        )
-    })?;
+    let keyexpr = key_expr(&args.keyexpr)?;
     let until = deadline(args.duration)?;
     let session = open_session(&client_options(&args.connect, args.scout)).await?;
     let subscriber = session.declare_subscriber(keyexpr).await.map_err(|e| {

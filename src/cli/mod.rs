@@ -27,6 +27,16 @@ pub fn client_options(connect: &[String], scout: bool) -> SessionOptions {
     }
 }
 
+/// Parses a key expression given on the command line.
+pub fn key_expr(text: &str) -> Result<zenoh::key_expr::KeyExpr<'static>> {
+    zenoh::key_expr::KeyExpr::try_from(text.to_owned()).map_err(|e| {
+        anyhow::anyhow!(
+            "invalid key expression {text:?}: {}",
+            conav_robot::bus::zenoh_error(&e)
+        )
+    })
+}
+
 /// Parses a positive, finite number of seconds or hertz from the command line.
 pub fn positive(what: &str, value: f64) -> Result<f64> {
     if !(value.is_finite() && value > 0.0) {

@@ -9,9 +9,8 @@ use conav_robot::bus::{open_session, zenoh_error};
 use tokio::time::{sleep, Instant};
 use tracing::warn;
 use zenoh::bytes::Encoding;
-use zenoh::key_expr::KeyExpr;
 
-use super::{client_options, deadline, positive};
+use super::{client_options, deadline, key_expr, positive};
 
 #[derive(Args)]
 pub struct PubArgs {
@@ -40,13 +39,7 @@ pub struct PubArgs {
 const MATCH_WAIT: Duration = Duration::from_secs(2);
 
 pub async fn run(args: PubArgs) -> Result<()> {
-    let keyexpr = KeyExpr::try_from(args.keyexpr.clone()).map_err(|e| {
-        anyhow::anyhow!(
-            "invalid key expression {:?}: {}",
-            args.keyexpr,
-            zenoh_error(&e)
-        )
-    })?;
+    let keyexpr = key_expr(&args.keyexpr)?;
     if keyexpr.as_str().contains(['*', '$']) {
         bail!(
             "{}: publish on a concrete key, not a wildcard",
