@@ -7,6 +7,7 @@
 
 pub mod bus;
 pub mod config;
+pub mod control;
 pub mod hal;
 pub mod node;
 pub mod odometry;

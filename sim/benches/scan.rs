@@ -13,7 +13,10 @@ fn full_scan(c: &mut Criterion) {
     let corridor = resolve("corridor").expect("built-in corridor");
     let lidar = LidarModel::default();
     let mut rng = Rng::new(7);
-    for (label, pose) in [("start", corridor.start), ("zigzag", Pose2::new(12.0, 0.0, 0.3))] {
+    for (label, pose) in [
+        ("start", corridor.start),
+        ("zigzag", Pose2::new(12.0, 0.0, 0.3)),
+    ] {
         let body = [self_body_at(pose)];
         c.bench_function(&format!("vlp16_full_scan_corridor_{label}"), |b| {
             b.iter(|| lidar.full_scan(&corridor.world, &body, pose, 0.0, &mut rng))

@@ -1,0 +1,667 @@
+//! The shared-control MPC: one convex QP per cycle (real-time iteration), solved by Clarabel.
+//!
+//! Unicycle state s = (x, y, θ), control u = (v, ω), horizon N steps of `dt`. The QP's
+//! variables are z = [s_0 … s_N, u_0 … u_{N−1}, σ_0 … σ_{N−1}]; its cost tracks the blended
+//! reference ŝ, penalises effort and changes of command, and charges ρ for every unit of
+//! slack. Dynamics are linearised around the nominal (last solution, shifted); obstacles are
+//! discrete-time control-barrier rows h_j(p_{k+1}) ≥ (1−γ)·h_j(p_k) − σ_k with h_j the
+//! clearance to obstacle j minus the chair's radius and margin, linearised the same way.
+//! One slack per step (shared by that step's obstacles) keeps every QP feasible without
+//! coupling rows of different steps, so the KKT system factors with little fill. Speed, turn
+//! rate and their changes are bounded. The sparsity pattern never changes, so the solver is
+//! built once (presolve off) and each cycle only overwrites values.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use conav_protocol::{Pose2, Twist2};
+
+use crate::odometry::wrap_angle;
+
+/// Settings of the MPC, with the defaults used on the chair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcConfig {
+    pub horizon: usize,
+    pub dt_s: f64,
+    /// Weights on (x, y) and on θ of the state error.
+    pub q_pos: f64,
+    pub q_theta: f64,
+    /// Weights on v and ω.
+    pub r_v: f64,
+    pub r_w: f64,
+    /// Weights on the change of v and ω between steps.
+    pub s_dv: f64,
+    pub s_dw: f64,
+    /// Cost per metre of CBF slack (exact penalty) and a small quadratic term.
+    pub slack_linear: f64,
+    pub slack_quadratic: f64,
+    /// CBF decay γ ∈ (0, 1]: smaller keeps farther away for longer.
+    pub gamma: f64,
+    /// Obstacle slots: at most this many obstacle points become CBF rows.
+    pub max_obstacles: usize,
+    /// Chair radius for the CBF (m) and the extra margin kept (m).
+    pub chair_radius_m: f64,
+    pub margin_m: f64,
+    pub v_min: f64,
+    pub v_max: f64,
+    pub w_max: f64,
+    pub a_max: f64,
+    pub alpha_max: f64,
+    /// A solve that takes longer than this is treated as failed (s).
+    pub time_budget_s: f64,
+    pub max_iter: u32,
+}
+
+impl Default for MpcConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 25,
+            dt_s: 0.1,
+            q_pos: 10.0,
+            q_theta: 1.0,
+            r_v: 0.1,
+            r_w: 0.1,
+            s_dv: 2.0,
+            s_dw: 1.0,
+            slack_linear: 1e5,
+            slack_quadratic: 1e3,
+            gamma: 0.3,
+            max_obstacles: 20,
+            chair_radius_m: 0.45,
+            margin_m: 0.05,
+            v_min: -0.3,
+            v_max: 1.0,
+            w_max: 1.0,
+            a_max: 0.6,
+            alpha_max: 2.0,
+            time_budget_s: 0.025,
+            max_iter: 40,
+        }
+    }
+}
+
+/// What a solve did, for the status message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcReport {
+    pub status: String,
+    pub ok: bool,
+    pub iterations: u32,
+    pub solve_time_s: f64,
+    /// The largest CBF slack used (m): > 0 means a barrier had to give.
+    pub slack_max: f64,
+}
+
+/// A solved horizon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcSolution {
+    pub command: Twist2,
+    pub states: Vec<Pose2>,
+    pub controls: Vec<Twist2>,
+    pub report: MpcReport,
+}
+
+/// Why there is no usable solution.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcFailure {
+    pub report: MpcReport,
+}
+
+/// Builds a CSC matrix whose pattern is fixed by the order entries are emitted in.
+struct Pattern {
+    /// For each emitted entry, its index in `nzval`.
+    slot: Vec<usize>,
+    matrix: CscMatrix<f64>,
+}
+
+impl Pattern {
+    fn new(rows: usize, cols: usize, entries: &[(usize, usize, f64)]) -> Self {
+        let mut order: Vec<usize> = (0..entries.len()).collect();
+        order.sort_by_key(|&i| (entries[i].1, entries[i].0));
+        let mut colptr = vec![0usize; cols + 1];
+        let mut rowval = Vec::with_capacity(entries.len());
+        let mut nzval = Vec::with_capacity(entries.len());
+        let mut slot = vec![0usize; entries.len()];
+        for (nz, &i) in order.iter().enumerate() {
+            let (r, c, v) = entries[i];
+            colptr[c + 1] += 1;
+            rowval.push(r);
+            nzval.push(v);
+            slot[i] = nz;
+        }
+        for c in 0..cols {
+            colptr[c + 1] += colptr[c];
+        }
+        Self {
+            slot,
+            matrix: CscMatrix::new(rows, cols, colptr, rowval, nzval),
+        }
+    }
+
+    /// The values in `nzval` order for entries emitted in the original order.
+    fn values(&self, entries: &[(usize, usize, f64)]) -> Vec<f64> {
+        let mut v = vec![0.0; self.matrix.nzval.len()];
+        for (i, e) in entries.iter().enumerate() {
+            v[self.slot[i]] = e.2;
+        }
+        v
+    }
+}
+
+/// One obstacle for a CBF row: centre (m) and radius (m; 0 for a LiDAR point).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+}
+
+impl Obstacle {
+    pub fn point(x: f64, y: f64) -> Self {
+        Self { x, y, radius: 0.0 }
+    }
+}
+
+pub struct Mpc {
+    cfg: MpcConfig,
+    n_vars: usize,
+    n_eq: usize,
+    n_ineq: usize,
+    p: Pattern,
+    a: Pattern,
+    solver: Option<DefaultSolver<f64>>,
+    /// The nominal (x̄, ū) of the next solve: last solution shifted.
+    nominal: Option<(Vec<Pose2>, Vec<Twist2>)>,
+}
+
+impl Mpc {
+    pub fn new(cfg: MpcConfig) -> Self {
+        let n = cfg.horizon;
+        let m = cfg.max_obstacles;
+        let n_vars = 3 * (n + 1) + 2 * n + n;
+        let n_eq = 3 * (n + 1);
+        let n_ineq = n * m + 8 * n + n;
+        let p_entries = Self::cost_matrix(&cfg);
+        let p = Pattern::new(n_vars, n_vars, &p_entries);
+        let zero_states = vec![Pose2::default(); n + 1];
+        let zero_controls = vec![Twist2::default(); n];
+        let a_entries = Self::constraint_matrix(&cfg, &zero_states, &zero_controls, &[]).0;
+        let a = Pattern::new(n_eq + n_ineq, n_vars, &a_entries);
+        Self {
+            cfg,
+            n_vars,
+            n_eq,
+            n_ineq,
+            p,
+            a,
+            solver: None,
+            nominal: None,
+        }
+    }
+
+    pub fn config(&self) -> &MpcConfig {
+        &self.cfg
+    }
+
+    /// Forgets the nominal trajectory: the next solve starts from a rollout.
+    pub fn reset(&mut self) {
+        self.nominal = None;
+    }
+
+    fn xi(k: usize, i: usize) -> usize {
+        3 * k + i
+    }
+
+    fn ui(cfg: &MpcConfig, k: usize, j: usize) -> usize {
+        3 * (cfg.horizon + 1) + 2 * k + j
+    }
+
+    /// The slack of step k's barrier rows.
+    fn si(cfg: &MpcConfig, k: usize) -> usize {
+        3 * (cfg.horizon + 1) + 2 * cfg.horizon + k
+    }
+
+    /// The constant quadratic cost, upper triangle, as (row, col, value) with row ≤ col.
+    fn cost_matrix(cfg: &MpcConfig) -> Vec<(usize, usize, f64)> {
+        let n = cfg.horizon;
+        let mut e = Vec::new();
+        // s_0 is fixed by an equality row; give it a tiny weight to keep P's pattern simple.
+        for k in 0..=n {
+            let w = if k == 0 {
+                [1e-6; 3]
+            } else {
+                [cfg.q_pos, cfg.q_pos, cfg.q_theta]
+            };
+            for i in 0..3 {
+                e.push((Self::xi(k, i), Self::xi(k, i), 2.0 * w[i]));
+            }
+        }
+        let r = [cfg.r_v, cfg.r_w];
+        let s = [cfg.s_dv, cfg.s_dw];
+        for k in 0..n {
+            for j in 0..2 {
+                // u_k appears in (u_k − u_{k−1}) and, if k < n−1, in (u_{k+1} − u_k).
+                let ds = if k + 1 < n { 2.0 * s[j] } else { s[j] };
+                e.push((Self::ui(cfg, k, j), Self::ui(cfg, k, j), 2.0 * (r[j] + ds)));
+                if k + 1 < n {
+                    e.push((Self::ui(cfg, k, j), Self::ui(cfg, k + 1, j), -2.0 * s[j]));
+                }
+            }
+        }
+        for k in 0..n {
+            e.push((
+                Self::si(cfg, k),
+                Self::si(cfg, k),
+                2.0 * cfg.slack_quadratic,
+            ));
+        }
+        e
+    }
+
+    /// The constraint matrix entries (in a fixed order) and the right-hand side.
+    fn constraint_matrix(
+        cfg: &MpcConfig,
+        xs: &[Pose2],
+        us: &[Twist2],
+        obstacles: &[Obstacle],
+    ) -> (Vec<(usize, usize, f64)>, Vec<f64>) {
+        let n = cfg.horizon;
+        let m = cfg.max_obstacles;
+        let dt = cfg.dt_s;
+        let mut e = Vec::new();
+        let n_eq = 3 * (n + 1);
+        let mut b = vec![0.0; n_eq + n * m + 8 * n + n];
+        // s_0 = measured state (b filled by the caller).
+        for i in 0..3 {
+            e.push((i, Self::xi(0, i), 1.0));
+        }
+        // s_{k+1} − A_k s_k − B_k u_k = f(s̄_k, ū_k) − A_k s̄_k − B_k ū_k
+        for k in 0..n {
+            let (xb, ub) = (xs[k], us[k]);
+            let (sn, cs) = xb.theta.sin_cos();
+            let row = 3 + 3 * k;
+            e.push((row, Self::xi(k + 1, 0), 1.0));
+            e.push((row, Self::xi(k, 0), -1.0));
+            e.push((row, Self::xi(k, 2), dt * ub.v * sn));
+            e.push((row, Self::ui(cfg, k, 0), -dt * cs));
+            e.push((row + 1, Self::xi(k + 1, 1), 1.0));
+            e.push((row + 1, Self::xi(k, 1), -1.0));
+            e.push((row + 1, Self::xi(k, 2), -dt * ub.v * cs));
+            e.push((row + 1, Self::ui(cfg, k, 0), -dt * sn));
+            e.push((row + 2, Self::xi(k + 1, 2), 1.0));
+            e.push((row + 2, Self::xi(k, 2), -1.0));
+            e.push((row + 2, Self::ui(cfg, k, 1), -dt));
+            // f − A s̄ − B ū: the x and y rows keep the θ-linearisation constant.
+            b[row] = dt * ub.v * sn * xb.theta;
+            b[row + 1] = -dt * ub.v * cs * xb.theta;
+            b[row + 2] = 0.0;
+        }
+        // CBF rows: −n̄_{k+1}·p_{k+1} + (1−γ) n̄_k·p_k − σ_k ≤ h̄_{k+1} − n̄_{k+1}·p̄_{k+1} − (1−γ)(h̄_k − n̄_k·p̄_k)
+        let r = cfg.chair_radius_m + cfg.margin_m;
+        let g = 1.0 - cfg.gamma;
+        let mut row = n_eq;
+        for j in 0..m {
+            let ob = obstacles.get(j);
+            for k in 0..n {
+                let lin = |p: Pose2| -> ([f64; 2], f64) {
+                    match ob {
+                        Some(o) => {
+                            let d = [p.x - o.x, p.y - o.y];
+                            let dist = d[0].hypot(d[1]).max(1e-6);
+                            ([d[0] / dist, d[1] / dist], dist - r - o.radius)
+                        }
+                        None => ([0.0, 0.0], 0.0),
+                    }
+                };
+                let (n0, h0) = lin(xs[k]);
+                let (n1, h1) = lin(xs[k + 1]);
+                e.push((row, Self::xi(k + 1, 0), -n1[0]));
+                e.push((row, Self::xi(k + 1, 1), -n1[1]));
+                e.push((row, Self::xi(k, 0), g * n0[0]));
+                e.push((row, Self::xi(k, 1), g * n0[1]));
+                e.push((row, Self::si(cfg, k), if ob.is_some() { -1.0 } else { 0.0 }));
+                b[row] = if ob.is_some() {
+                    let p1 = xs[k + 1];
+                    let p0 = xs[k];
+                    h1 - (n1[0] * p1.x + n1[1] * p1.y) - g * (h0 - (n0[0] * p0.x + n0[1] * p0.y))
+                } else {
+                    1e3
+                };
+                row += 1;
+            }
+        }
+        // Bounds on u and on its change; b filled by the caller for k = 0 (needs u_{−1}).
+        for k in 0..n {
+            for (j, lim, rate) in [
+                (0, (cfg.v_max, -cfg.v_min), cfg.a_max),
+                (1, (cfg.w_max, cfg.w_max), cfg.alpha_max),
+            ] {
+                e.push((row, Self::ui(cfg, k, j), 1.0));
+                b[row] = lim.0;
+                e.push((row + 1, Self::ui(cfg, k, j), -1.0));
+                b[row + 1] = lim.1;
+                e.push((row + 2, Self::ui(cfg, k, j), 1.0));
+                e.push((row + 3, Self::ui(cfg, k, j), -1.0));
+                if k > 0 {
+                    e.push((row + 2, Self::ui(cfg, k - 1, j), -1.0));
+                    e.push((row + 3, Self::ui(cfg, k - 1, j), 1.0));
+                }
+                b[row + 2] = rate * dt;
+                b[row + 3] = rate * dt;
+                row += 4;
+            }
+        }
+        for k in 0..n {
+            e.push((row, Self::si(cfg, k), -1.0));
+            b[row] = 0.0;
+            row += 1;
+        }
+        (e, b)
+    }
+
+    /// The rows of the rate bounds of step 0, whose right-hand side holds u_{−1}.
+    fn rate_rows_k0(&self) -> [(usize, usize, f64); 4] {
+        let base = self.n_eq + self.cfg.horizon * self.cfg.max_obstacles;
+        [
+            (base + 2, 0, 1.0),  // v_0 − v_{−1} ≤ a dt
+            (base + 3, 0, -1.0), // v_{−1} − v_0 ≤ a dt
+            (base + 6, 1, 1.0),
+            (base + 7, 1, -1.0),
+        ]
+    }
+
+    fn settings(&self) -> DefaultSettings<f64> {
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .max_iter(self.cfg.max_iter)
+            .time_limit(self.cfg.time_budget_s)
+            .tol_gap_abs(1e-4)
+            .tol_gap_rel(1e-4)
+            .tol_feas(1e-5)
+            // Refinement doubles the cost of each iteration; at control tolerances the
+            // regularised factorisation is accurate enough without it.
+            .iterative_refinement_enable(false)
+            .build()
+            .unwrap_or_default()
+    }
+
+    /// The nominal trajectory: the last solution shifted by one step, or a rollout of the
+    /// previous command from `state`.
+    fn nominal(&self, state: Pose2, previous: Twist2) -> (Vec<Pose2>, Vec<Twist2>) {
+        let n = self.cfg.horizon;
+        let controls = match &self.nominal {
+            Some((_, us)) if us.len() == n => {
+                let mut c: Vec<Twist2> = us[1..].to_vec();
+                c.push(*us.last().unwrap_or(&previous));
+                c
+            }
+            _ => vec![previous; n],
+        };
+        let mut states = Vec::with_capacity(n + 1);
+        states.push(state);
+        for u in &controls {
+            let s = *states.last().unwrap_or(&state);
+            states.push(step(s, *u, self.cfg.dt_s));
+        }
+        (states, controls)
+    }
+
+    /// Solves one horizon from `state` with the command `previous` in force, tracking
+    /// `reference` (N + 1 states, the first ignored) and avoiding `obstacles`.
+    pub fn solve(
+        &mut self,
+        state: Pose2,
+        previous: Twist2,
+        reference: &[Pose2],
+        obstacles: &[Obstacle],
+    ) -> Result<MpcSolution, MpcFailure> {
+        let started = Instant::now();
+        let cfg = self.cfg;
+        let n = cfg.horizon;
+        let fail = |status: &str| MpcFailure {
+            report: MpcReport {
+                status: status.into(),
+                ok: false,
+                iterations: 0,
+                solve_time_s: started.elapsed().as_secs_f64(),
+                slack_max: 0.0,
+            },
+        };
+        if reference.len() != n + 1 {
+            return Err(fail("reference has the wrong length"));
+        }
+        let finite = |p: &Pose2| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite();
+        if !finite(&state)
+            || !reference.iter().all(finite)
+            || !previous.v.is_finite()
+            || !previous.w.is_finite()
+        {
+            return Err(fail("non-finite input"));
+        }
+        let (xs, us) = self.nominal(state, previous);
+        // Unwrap the reference headings and the nominal relative to the current heading.
+        let unwrap = |a: f64| state.theta + wrap_angle(a - state.theta);
+        let xs: Vec<Pose2> = xs
+            .into_iter()
+            .map(|p| Pose2::new(p.x, p.y, unwrap(p.theta)))
+            .collect();
+        let mut obs: Vec<Obstacle> = obstacles
+            .iter()
+            .copied()
+            .filter(|o| o.x.is_finite() && o.y.is_finite() && o.radius.is_finite())
+            .collect();
+        obs.truncate(cfg.max_obstacles);
+
+        let (entries, mut b) = Self::constraint_matrix(&cfg, &xs, &us, &obs);
+        b[0] = state.x;
+        b[1] = state.y;
+        b[2] = state.theta;
+        for (row, j, sign) in self.rate_rows_k0() {
+            let prev = if j == 0 { previous.v } else { previous.w };
+            b[row] += sign * prev;
+        }
+        let mut q = vec![0.0; self.n_vars];
+        let mut prev_theta = state.theta;
+        for (k, r) in reference.iter().enumerate().skip(1) {
+            let theta = prev_theta + wrap_angle(r.theta - prev_theta);
+            prev_theta = theta;
+            q[Self::xi(k, 0)] = -2.0 * cfg.q_pos * r.x;
+            q[Self::xi(k, 1)] = -2.0 * cfg.q_pos * r.y;
+            q[Self::xi(k, 2)] = -2.0 * cfg.q_theta * theta;
+        }
+        q[Self::ui(&cfg, 0, 0)] = -2.0 * cfg.s_dv * previous.v;
+        q[Self::ui(&cfg, 0, 1)] = -2.0 * cfg.s_dw * previous.w;
+        for k in 0..n {
+            q[Self::si(&cfg, k)] = cfg.slack_linear;
+        }
+        let a_values = self.a.values(&entries);
+
+        let solver = match &mut self.solver {
+            Some(s) => {
+                if s.update_A(&a_values).is_err()
+                    || s.update_q(&q).is_err()
+                    || s.update_b(&b).is_err()
+                {
+                    return Err(fail("solver data update refused"));
+                }
+                s
+            }
+            None => {
+                let mut a = self.a.matrix.clone();
+                a.nzval.copy_from_slice(&a_values);
+                let cones = [
+                    SupportedConeT::ZeroConeT(self.n_eq),
+                    SupportedConeT::NonnegativeConeT(self.n_ineq),
+                ];
+                match DefaultSolver::new(&self.p.matrix, &q, &a, &b, &cones, self.settings()) {
+                    Ok(s) => self.solver.insert(s),
+                    Err(_) => return Err(fail("solver setup failed")),
+                }
+            }
+        };
+        solver.solve();
+        let sol = &solver.solution;
+        let elapsed = started.elapsed().as_secs_f64();
+        let status = sol.status;
+        let x = &sol.x;
+        let ok = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+            && x.iter().all(|v| v.is_finite())
+            && elapsed <= cfg.time_budget_s;
+        let slack_max = (0..n)
+            .map(|k| x.get(Self::si(&cfg, k)).copied().unwrap_or(0.0))
+            .fold(0.0, f64::max);
+        let report = MpcReport {
+            status: if elapsed > cfg.time_budget_s && !matches!(status, SolverStatus::MaxTime) {
+                "late".into()
+            } else {
+                format!("{status:?}")
+            },
+            ok,
+            iterations: sol.iterations,
+            solve_time_s: elapsed,
+            slack_max,
+        };
+        if !ok {
+            self.nominal = None;
+            return Err(MpcFailure { report });
+        }
+        let states: Vec<Pose2> = (0..=n)
+            .map(|k| {
+                Pose2::new(
+                    x[Self::xi(k, 0)],
+                    x[Self::xi(k, 1)],
+                    wrap_angle(x[Self::xi(k, 2)]),
+                )
+            })
+            .collect();
+        let controls: Vec<Twist2> = (0..n)
+            .map(|k| Twist2::new(x[Self::ui(&cfg, k, 0)], x[Self::ui(&cfg, k, 1)]))
+            .collect();
+        let command = controls[0];
+        self.nominal = Some((states.clone(), controls.clone()));
+        Ok(MpcSolution {
+            command,
+            states,
+            controls,
+            report,
+        })
+    }
+}
+
+/// One unicycle step.
+pub fn step(s: Pose2, u: Twist2, dt: f64) -> Pose2 {
+    Pose2::new(
+        s.x + dt * u.v * s.theta.cos(),
+        s.y + dt * u.v * s.theta.sin(),
+        s.theta + dt * u.w,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn straight_reference(cfg: &MpcConfig, from: Pose2, v: f64) -> Vec<Pose2> {
+        (0..=cfg.horizon)
+            .map(|k| Pose2::new(from.x + v * cfg.dt_s * k as f64, from.y, 0.0))
+            .collect()
+    }
+
+    #[test]
+    fn a_two_step_problem_has_the_hand_computed_solution() {
+        // N = 2, no θ error, no obstacles. From rest, tracking x_1 = x_2 = d along a line,
+        // the symmetric optimum with only position weights has v_0 = d/dt and v_1 = 0 when
+        // effort and change costs vanish and the rate bounds are wide.
+        let cfg = MpcConfig {
+            horizon: 2,
+            r_v: 0.0,
+            r_w: 0.0,
+            s_dv: 0.0,
+            s_dw: 0.0,
+            q_theta: 1.0,
+            a_max: 100.0,
+            alpha_max: 100.0,
+            max_obstacles: 1,
+            time_budget_s: 1.0,
+            ..MpcConfig::default()
+        };
+        let mut mpc = Mpc::new(cfg);
+        let d = 0.05;
+        let reference = vec![
+            Pose2::default(),
+            Pose2::new(d, 0.0, 0.0),
+            Pose2::new(d, 0.0, 0.0),
+        ];
+        let sol = mpc
+            .solve(Pose2::default(), Twist2::default(), &reference, &[])
+            .unwrap();
+        assert!(
+            (sol.controls[0].v - d / cfg.dt_s).abs() < 1e-3,
+            "{:?}",
+            sol.controls
+        );
+        assert!(sol.controls[1].v.abs() < 1e-3, "{:?}", sol.controls);
+        assert!(sol.controls.iter().all(|u| u.w.abs() < 1e-6));
+        assert!((sol.states[2].x - d).abs() < 1e-4);
+        assert!(sol.report.ok && sol.report.slack_max < 1e-6);
+    }
+
+    #[test]
+    fn speed_and_acceleration_bounds_hold() {
+        let cfg = MpcConfig::default();
+        let mut mpc = Mpc::new(cfg);
+        let far = straight_reference(&cfg, Pose2::default(), 5.0);
+        let sol = mpc
+            .solve(Pose2::default(), Twist2::default(), &far, &[])
+            .unwrap();
+        let mut prev = 0.0;
+        for u in &sol.controls {
+            assert!(u.v <= cfg.v_max + 1e-4);
+            assert!(
+                u.v - prev <= cfg.a_max * cfg.dt_s + 1e-4,
+                "{} -> {}",
+                prev,
+                u.v
+            );
+            prev = u.v;
+        }
+        assert!(sol.command.v > 0.0);
+    }
+
+    #[test]
+    fn the_barrier_keeps_the_chair_off_an_obstacle_on_its_line() {
+        let cfg = MpcConfig::default();
+        let mut mpc = Mpc::new(cfg);
+        let obstacle = Obstacle::point(2.0, 0.0);
+        let mut state = Pose2::default();
+        let mut command = Twist2::default();
+        let mut closest = f64::INFINITY;
+        for _ in 0..60 {
+            let reference = straight_reference(&cfg, Pose2::new(state.x, 0.0, 0.0), 0.8);
+            let sol = mpc.solve(state, command, &reference, &[obstacle]).unwrap();
+            command = sol.command;
+            state = step(state, command, cfg.dt_s);
+            closest = closest.min((state.x - obstacle.x).hypot(state.y - obstacle.y));
+        }
+        assert!(closest >= cfg.chair_radius_m, "came within {closest} m");
+    }
+
+    #[test]
+    fn an_impossible_time_budget_is_a_failure_not_a_command() {
+        let cfg = MpcConfig {
+            time_budget_s: 1e-9,
+            ..MpcConfig::default()
+        };
+        let mut mpc = Mpc::new(cfg);
+        let reference = straight_reference(&cfg, Pose2::default(), 0.8);
+        let err = mpc
+            .solve(Pose2::default(), Twist2::default(), &reference, &[])
+            .unwrap_err();
+        assert!(!err.report.ok);
+    }
+}
