@@ -79,6 +79,8 @@ pub enum Topic {
     Mode,
     /// `cmd/estop`: engage or release the emergency stop.
     Estop,
+    /// `cmd/preferences`: the rider's path preferences.
+    Preferences,
     /// `event/<kind>`: something happened (a collision, a watchdog stop, …).
     Event(String),
     /// `alive`: the liveliness token of a running chair.
@@ -89,7 +91,7 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 13] = [
+    pub const FIXED: [Topic; 14] = [
         Topic::Odom,
         Topic::Status,
         Topic::Scan,
@@ -101,6 +103,7 @@ impl Topic {
         Topic::Joy,
         Topic::Mode,
         Topic::Estop,
+        Topic::Preferences,
         Topic::Alive,
         Topic::Truth,
     ];
@@ -125,6 +128,7 @@ impl Topic {
             Topic::Joy => "cmd/joy".into(),
             Topic::Mode => "cmd/mode".into(),
             Topic::Estop => "cmd/estop".into(),
+            Topic::Preferences => "cmd/preferences".into(),
             Topic::Event(kind) => format!("event/{kind}"),
             Topic::Alive => "alive".into(),
             Topic::Truth => "sim/truth".into(),

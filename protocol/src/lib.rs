@@ -6,6 +6,7 @@
 //! docs/protocol.md is the reader's version of this crate.
 
 pub mod cloud;
+pub mod grid;
 pub mod json;
 pub mod keys;
 pub mod messages;
@@ -13,9 +14,14 @@ pub mod messages;
 use thiserror::Error;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
+pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, KeyError, Topic};
-pub use messages::{Estop, Event, Joystick, Mode, Odometry, Pose2, Scan, Severity, Status, Twist2};
+pub use messages::{
+    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, Joystick, LocalPlan, Mode,
+    ModeCommand, Odometry, Pose2, Preferences, SafetyState, Scan, Severity, SolverReport, Status,
+    Twist2, Zone,
+};
 
 /// Why a payload was refused.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
@@ -50,10 +56,13 @@ impl DecodeError {
 }
 
 /// A command the robot acts on, decoded from a `cmd/*` sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Command {
     Joy(Joystick),
     Estop(Estop),
+    Mode(Mode),
+    Goal(GoalCommand),
+    Preferences(Preferences),
 }
 
 /// Decodes the payload of a command key.
@@ -61,6 +70,9 @@ pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeEr
     match topic {
         Topic::Joy => decode::<Joystick>(payload).map(Command::Joy),
         Topic::Estop => decode::<Estop>(payload).map(Command::Estop),
+        Topic::Mode => decode::<ModeCommand>(payload).map(|m| Command::Mode(m.mode)),
+        Topic::Goal => decode::<GoalCommand>(payload).map(Command::Goal),
+        Topic::Preferences => decode::<Preferences>(payload).map(Command::Preferences),
         other => Err(DecodeError::Unsupported(other.suffix())),
     }
 }
@@ -75,7 +87,13 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Event(_) => Event::encoding(),
         Topic::Joy => Joystick::encoding(),
         Topic::Estop => Estop::encoding(),
-        _ => return None,
+        Topic::Mode => ModeCommand::encoding(),
+        Topic::Goal => GoalCommand::encoding(),
+        Topic::Preferences => Preferences::encoding(),
+        Topic::PlanGlobal => GlobalPlan::encoding(),
+        Topic::PlanLocal => LocalPlan::encoding(),
+        Topic::Grid => grid::GRID_ENCODING.into(),
+        Topic::Alive => return None,
     })
 }
 
@@ -100,6 +118,18 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Event(_) => show::<Event>(payload),
         Topic::Joy => show::<Joystick>(payload),
         Topic::Estop => show::<Estop>(payload),
+        Topic::Mode => show::<ModeCommand>(payload),
+        Topic::Goal => show::<GoalCommand>(payload),
+        Topic::Preferences => show::<Preferences>(payload),
+        Topic::PlanGlobal => show::<GlobalPlan>(payload),
+        Topic::PlanLocal => show::<LocalPlan>(payload),
+        Topic::Grid => {
+            let g = grid::decode_grid(payload)?;
+            Ok(
+                json!({"schema": "conav.grid.v1", "bytes": payload.len(), "stamp": g.stamp,
+                "width": g.width, "height": g.height, "resolution": g.resolution_m, "origin": g.origin}),
+            )
+        }
         Topic::Cloud => {
             let (stamp, points) = cloud::peek_cloud(payload)?;
             Ok(

@@ -146,6 +146,18 @@ pub struct Status {
     pub command: Twist2,
     /// Node cycles since start.
     pub cycles: u64,
+    /// The pose estimate in `map` (the odometry placed by the initial pose).
+    #[serde(default)]
+    pub pose: Pose2,
+    /// The blend weight η of shared control (0 outside shared mode).
+    #[serde(default)]
+    pub eta: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<GoalStatus>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverReport>,
+    #[serde(default)]
+    pub safety: SafetyState,
 }
 
 impl JsonMessage for Status {
@@ -232,4 +244,277 @@ impl JsonMessage for Scan {
         }
         Ok(())
     }
+}
+
+/// A rectangle on the floor of the `map` frame (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Zone {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+}
+
+impl Zone {
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (self.min[0]..=self.max[0]).contains(&x) && (self.min[1]..=self.max[1]).contains(&y)
+    }
+}
+
+/// The most no-go zones and via points a preference message may carry.
+pub const MAX_ZONES: usize = 32;
+pub const MAX_VIA: usize = 16;
+
+fn default_wall_distance() -> f64 {
+    0.8
+}
+
+fn default_wall_weight() -> f64 {
+    1.0
+}
+
+/// `cmd/preferences`: how the rider likes to be driven; the global planner's cost layer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preferences {
+    /// Preferred clearance from walls and obstacles (m); closer costs more.
+    #[serde(default = "default_wall_distance")]
+    pub wall_distance_m: f64,
+    /// How much the clearance preference weighs against path length (0 = ignore it).
+    #[serde(default = "default_wall_weight")]
+    pub wall_weight: f64,
+    /// Areas never to enter.
+    #[serde(default)]
+    pub no_go: Vec<Zone>,
+    /// Points to pass through, in order, on the way to the goal (m, `map`).
+    #[serde(default)]
+    pub via: Vec<[f64; 2]>,
+}
+
+impl Default for Preferences {
+    fn default() -> Self {
+        Self {
+            wall_distance_m: default_wall_distance(),
+            wall_weight: default_wall_weight(),
+            no_go: Vec::new(),
+            via: Vec::new(),
+        }
+    }
+}
+
+impl JsonMessage for Preferences {
+    const SCHEMA: &'static str = "conav.preferences";
+    const VERSION_REQUIRED: bool = false;
+    fn validate(&self) -> Result<(), DecodeError> {
+        in_range("wall_distance_m", self.wall_distance_m, 0.0, 5.0)?;
+        in_range("wall_weight", self.wall_weight, 0.0, 100.0)?;
+        if self.no_go.len() > MAX_ZONES {
+            return Err(DecodeError::Field {
+                field: "no_go".into(),
+                problem: format!("at most {MAX_ZONES} zones"),
+            });
+        }
+        if self.via.len() > MAX_VIA {
+            return Err(DecodeError::Field {
+                field: "via".into(),
+                problem: format!("at most {MAX_VIA} points"),
+            });
+        }
+        for (i, z) in self.no_go.iter().enumerate() {
+            for (k, v) in z.min.iter().chain(&z.max).enumerate() {
+                finite(
+                    &format!("no_go[{i}].{}", if k < 2 { "min" } else { "max" }),
+                    *v,
+                )?;
+            }
+            if z.min[0] > z.max[0] || z.min[1] > z.max[1] {
+                return Err(DecodeError::Field {
+                    field: format!("no_go[{i}]"),
+                    problem: "min must not exceed max".into(),
+                });
+            }
+        }
+        for (i, p) in self.via.iter().enumerate() {
+            finite(&format!("via[{i}]"), p[0])?;
+            finite(&format!("via[{i}]"), p[1])?;
+        }
+        Ok(())
+    }
+}
+
+/// `cmd/goal`: where to go — a pose, a named destination, or cancel. Exactly one.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalCommand {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<Pose2>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub destination: Option<String>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cancel: bool,
+}
+
+impl JsonMessage for GoalCommand {
+    const SCHEMA: &'static str = "conav.goal";
+    const VERSION_REQUIRED: bool = false;
+    fn validate(&self) -> Result<(), DecodeError> {
+        let given = usize::from(self.pose.is_some())
+            + usize::from(self.destination.is_some())
+            + usize::from(self.cancel);
+        if given != 1 {
+            return Err(DecodeError::Field {
+                field: "(message)".into(),
+                problem: "give exactly one of `pose`, `destination` or `cancel: true`".into(),
+            });
+        }
+        if let Some(p) = &self.pose {
+            p.validate("pose")?;
+        }
+        if let Some(d) = &self.destination {
+            if d.is_empty() || d.len() > 64 {
+                return Err(DecodeError::Field {
+                    field: "destination".into(),
+                    problem: "1 to 64 characters".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `cmd/mode`: switch between manual, shared and autonomous driving.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeCommand {
+    pub mode: Mode,
+}
+
+impl JsonMessage for ModeCommand {
+    const SCHEMA: &'static str = "conav.mode";
+    const VERSION_REQUIRED: bool = false;
+    fn validate(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+/// The most points a published path or horizon may carry.
+pub const MAX_PATH_POINTS: usize = 20_000;
+
+/// `plan/global`: the global path, in `map`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GlobalPlan {
+    pub stamp: f64,
+    pub frame: String,
+    pub goal: Pose2,
+    pub length_m: f64,
+    pub points: Vec<[f64; 2]>,
+}
+
+impl JsonMessage for GlobalPlan {
+    const SCHEMA: &'static str = "conav.plan_global";
+    const VERSION_REQUIRED: bool = true;
+    fn validate(&self) -> Result<(), DecodeError> {
+        finite("stamp", self.stamp)?;
+        self.goal.validate("goal")?;
+        if self.points.len() > MAX_PATH_POINTS {
+            return Err(DecodeError::Field {
+                field: "points".into(),
+                problem: format!("at most {MAX_PATH_POINTS}"),
+            });
+        }
+        for (i, p) in self.points.iter().enumerate() {
+            finite(&format!("points[{i}]"), p[0])?;
+            finite(&format!("points[{i}]"), p[1])?;
+        }
+        Ok(())
+    }
+}
+
+/// What the MPC solver did this cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverReport {
+    pub status: String,
+    pub ok: bool,
+    pub iterations: u32,
+    pub solve_time_ms: f64,
+    /// The largest barrier slack used (m); > 0 means a barrier had to give.
+    pub slack_max: f64,
+}
+
+/// `plan/local`: the shared controller's horizon, in `map`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocalPlan {
+    pub stamp: f64,
+    pub frame: String,
+    /// The blend weight η: 0 = the plan leads, 1 = the rider leads.
+    pub eta: f64,
+    /// The MPC's predicted states.
+    pub predicted: Vec<Pose2>,
+    /// ŝ: the blended reference it tracked.
+    pub reference: Vec<Pose2>,
+    /// s_user: the rider's command rolled out.
+    pub user: Vec<Pose2>,
+    /// s_global: the global path sampled at the reference speed.
+    pub global: Vec<Pose2>,
+    pub solver: SolverReport,
+}
+
+impl JsonMessage for LocalPlan {
+    const SCHEMA: &'static str = "conav.plan_local";
+    const VERSION_REQUIRED: bool = true;
+    fn validate(&self) -> Result<(), DecodeError> {
+        finite("stamp", self.stamp)?;
+        in_range("eta", self.eta, 0.0, 1.0)?;
+        for (name, v) in [
+            ("predicted", &self.predicted),
+            ("reference", &self.reference),
+            ("user", &self.user),
+            ("global", &self.global),
+        ] {
+            if v.len() > MAX_PATH_POINTS {
+                return Err(DecodeError::Field {
+                    field: name.into(),
+                    problem: format!("at most {MAX_PATH_POINTS}"),
+                });
+            }
+            for (i, p) in v.iter().enumerate() {
+                p.validate(&format!("{name}[{i}]"))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where a goal stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GoalState {
+    Active,
+    Reached,
+    Failed,
+    Cancelled,
+}
+
+/// The goal part of the status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalStatus {
+    pub state: GoalState,
+    pub target: Pose2,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub destination: Option<String>,
+    /// Path length still to go (m).
+    pub remaining_m: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// The safety supervisor's verdict this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SafetyState {
+    #[default]
+    Clear,
+    /// Something is in the slow-down zone: speed is capped.
+    Slow,
+    /// Something is in the stop zone: motion toward it is stopped.
+    Stop,
 }

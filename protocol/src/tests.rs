@@ -115,8 +115,39 @@ fn commands_dispatch_by_topic() {
         decode_command(&Topic::Estop, br#"{"engaged": false}"#).unwrap(),
         Command::Estop(Estop { engaged: false })
     );
+    assert_eq!(
+        decode_command(&Topic::Mode, br#"{"mode": "shared"}"#).unwrap(),
+        Command::Mode(Mode::Shared)
+    );
+    let goal = decode_command(&Topic::Goal, br#"{"destination": "end"}"#).unwrap();
+    assert_eq!(
+        goal,
+        Command::Goal(GoalCommand {
+            destination: Some("end".into()),
+            ..GoalCommand::default()
+        })
+    );
+    assert!(
+        decode_command(&Topic::Goal, b"{}").is_err(),
+        "a goal needs one of pose, destination, cancel"
+    );
+    assert!(decode_command(&Topic::Goal, br#"{"cancel": true, "destination": "end"}"#).is_err());
+    assert!(decode_command(&Topic::Mode, br#"{"mode": "turbo"}"#).is_err());
+    let prefs = decode_command(
+        &Topic::Preferences,
+        br#"{"wall_distance_m": 1.0, "no_go": [{"min": [0, 0], "max": [1, 1]}]}"#,
+    );
+    assert!(
+        matches!(prefs, Ok(Command::Preferences(p)) if p.no_go.len() == 1 && p.wall_weight == 1.0)
+    );
+    let err = decode_command(
+        &Topic::Preferences,
+        br#"{"no_go": [{"min": [2, 0], "max": [1, 1]}]}"#,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("no_go[0]"), "{err}");
     assert!(matches!(
-        decode_command(&Topic::Goal, b"{}"),
+        decode_command(&Topic::Status, b"{}"),
         Err(DecodeError::Unsupported(_))
     ));
 }

@@ -12,6 +12,7 @@ pub mod hal;
 pub mod node;
 pub mod odometry;
 pub mod perception;
+pub mod planning;
 pub mod safety;
 pub mod teleop;
 

@@ -5,7 +5,8 @@
 //! command, the state to publish, and the events. Same inputs, same outputs.
 
 use conav_protocol::{
-    ChairId, Command, Event, Mode, Odometry as OdomMsg, PointCloud, Scan, Severity, Status, Twist2,
+    ChairId, Command, Event, Mode, Odometry as OdomMsg, PointCloud, Pose2, Scan, Severity, Status,
+    Twist2,
 };
 
 use crate::config::NodeConfig;
@@ -82,6 +83,7 @@ impl Node {
             match cmd {
                 Command::Joy(j) => self.supervisor.on_joystick(j, now),
                 Command::Estop(e) => events.extend(self.supervisor.on_estop(e.engaged, now)),
+                _ => {}
             }
         }
 
@@ -133,6 +135,11 @@ impl Node {
                 awaiting_neutral: self.supervisor.awaiting_neutral(),
                 command,
                 cycles: self.cycles,
+                pose: Pose2::default(),
+                eta: 0.0,
+                goal: None,
+                solver: None,
+                safety: Default::default(),
             },
             events,
             cloud: inputs.cloud,

@@ -1,0 +1,8 @@
+//! Planning: the footprint-aware costmap with the rider's preference layer, and the global
+//! planner on it.
+
+pub mod astar;
+pub mod costmap;
+
+pub use astar::{plan, PlanError};
+pub use costmap::Costmap;
