@@ -235,8 +235,8 @@ impl Mpc {
             } else {
                 [cfg.q_pos, cfg.q_pos, cfg.q_theta]
             };
-            for i in 0..3 {
-                e.push((Self::xi(k, i), Self::xi(k, i), 2.0 * w[i]));
+            for (i, wi) in w.iter().enumerate() {
+                e.push((Self::xi(k, i), Self::xi(k, i), 2.0 * wi));
             }
         }
         let r = [cfg.r_v, cfg.r_w];

@@ -146,8 +146,8 @@ impl Costmap {
         for y in 0..self.height {
             for x in 0..self.width {
                 let (i, c) = (y * self.width + x, (y / f) * w + x / f);
-                for l in 0..4 {
-                    blocked[l][c] &= self.blocked[l][i];
+                for (coarse, fine) in blocked.iter_mut().zip(&self.blocked) {
+                    coarse[c] &= fine[i];
                 }
                 extra[c] = extra[c].min(self.extra[i]);
                 clearance[c] = clearance[c].max(self.clearance[i]);
