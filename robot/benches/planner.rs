@@ -19,7 +19,7 @@ fn floor() -> OccupancyGrid {
             // Partitions between rooms every 8 m across the middle band.
             let partition = (12.0..28.0).contains(&y) && (x.rem_euclid(8.0) - 4.0).abs() < 0.1;
             // Pillars 0.4 m square every 6 m in the corridors.
-            let pillar = (y < 12.0 || y > 28.0)
+            let pillar = !(12.0..=28.0).contains(&y)
                 && ((x - 3.0).rem_euclid(6.0) < 0.4)
                 && (((y - 6.0).abs() < 0.2) || ((y - 34.0).abs() < 0.2));
             if outer || room_wall(12.0, 2.0) || room_wall(28.0, 6.0) || partition || pillar {
