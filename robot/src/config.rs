@@ -1,5 +1,9 @@
 //! Every setting of the node in one place, with the defaults for the CoNav chair.
 
+use crate::navigation::NavConfig;
+use crate::perception::obstacles::ObstacleConfig;
+use crate::safety::ZoneConfig;
+
 /// The drive geometry of the chair as the node knows it (nominal, from the data sheet).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChairGeometry {
@@ -56,6 +60,12 @@ pub struct NodeConfig {
     /// No joystick message for this long → brake to a stop (s).
     pub joystick_timeout_s: f64,
     pub geometry: ChairGeometry,
+    /// Shared and autonomous driving: planner, MPC, blend.
+    pub nav: NavConfig,
+    /// The collision monitor's zones.
+    pub zones: ZoneConfig,
+    /// What of the LiDAR cloud counts as an obstacle.
+    pub obstacles: ObstacleConfig,
 }
 
 impl Default for NodeConfig {
@@ -71,6 +81,9 @@ impl Default for NodeConfig {
             deadzone: 0.05,
             joystick_timeout_s: 0.5,
             geometry: ChairGeometry::default(),
+            nav: NavConfig::default(),
+            zones: ZoneConfig::default(),
+            obstacles: ObstacleConfig::default(),
         }
     }
 }

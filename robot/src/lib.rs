@@ -9,6 +9,7 @@ pub mod bus;
 pub mod config;
 pub mod control;
 pub mod hal;
+pub mod navigation;
 pub mod node;
 pub mod odometry;
 pub mod perception;

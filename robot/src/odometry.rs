@@ -9,8 +9,9 @@ use conav_protocol::{Pose2, Twist2};
 use crate::config::ChairGeometry;
 use crate::hal::{EncoderReading, ImuSample};
 
-/// How fast the gyro-bias estimate follows the stationary mean (per sample).
-const BIAS_GAIN: f64 = 0.02;
+/// The gyro-bias estimate is the running mean of the stationary samples, until it has this
+/// many; then it follows slow drift with gain 1 / BIAS_WINDOW.
+const BIAS_WINDOW: f64 = 2000.0;
 
 #[derive(Debug, Clone)]
 pub struct Odometry {
@@ -20,6 +21,7 @@ pub struct Odometry {
     last: Option<EncoderReading>,
     last_imu_stamp: Option<f64>,
     gyro_bias: f64,
+    bias_samples: f64,
 }
 
 impl Odometry {
@@ -31,6 +33,7 @@ impl Odometry {
             last: None,
             last_imu_stamp: None,
             gyro_bias: 0.0,
+            bias_samples: 0.0,
         }
     }
 
@@ -72,7 +75,8 @@ impl Odometry {
                 let h = (s.stamp - prev_stamp).max(0.0);
                 self.last_imu_stamp = Some(s.stamp);
                 if stationary {
-                    self.gyro_bias += BIAS_GAIN * (s.gyro[2] - self.gyro_bias);
+                    self.bias_samples = (self.bias_samples + 1.0).min(BIAS_WINDOW);
+                    self.gyro_bias += (s.gyro[2] - self.gyro_bias) / self.bias_samples;
                 }
                 integrated += (s.gyro[2] - self.gyro_bias) * h;
                 covered += h;

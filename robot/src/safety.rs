@@ -8,7 +8,7 @@
 //! controller brakes at its programmed deceleration, as the R-Net does when the stick
 //! is released.
 
-use conav_protocol::{Event, Joystick, Severity};
+use conav_protocol::{Event, Joystick, SafetyState, Severity, Twist2};
 
 use crate::config::NodeConfig;
 use crate::teleop::is_neutral;
@@ -176,5 +176,78 @@ mod tests {
         s.on_joystick(CENTRE, 0.5);
         s.on_joystick(FWD, 0.6);
         assert_eq!(s.check(0.6).0, Gate::Drive(FWD));
+    }
+}
+
+/// Event kind raised when the collision monitor stops the chair.
+pub const EVENT_SAFETY_STOP: &str = "safety_stop";
+
+/// Stop and slow-down zones around the footprint, like a collision monitor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZoneConfig {
+    /// An obstacle point within this distance of the footprint stops motion toward it (m).
+    pub stop_margin_m: f64,
+    /// Within this distance, speed toward it is capped at `slow_speed_mps` (m).
+    pub slow_margin_m: f64,
+    pub slow_speed_mps: f64,
+}
+
+impl Default for ZoneConfig {
+    fn default() -> Self {
+        Self {
+            stop_margin_m: 0.04,
+            slow_margin_m: 0.2,
+            slow_speed_mps: 0.3,
+        }
+    }
+}
+
+/// Checks `cmd` against obstacle points in `base_link`; returns the command allowed and the
+/// verdict. Only motion toward a point is limited, so the chair can always back away.
+pub fn guard(
+    points_base: &[[f64; 2]],
+    half_length_m: f64,
+    half_width_m: f64,
+    cfg: &ZoneConfig,
+    cmd: Twist2,
+) -> (Twist2, SafetyState) {
+    let within =
+        |p: &[f64; 2], m: f64| p[0].abs() <= half_length_m + m && p[1].abs() <= half_width_m + m;
+    let toward = |p: &[f64; 2]| (cmd.v > 0.0 && p[0] > 0.0) || (cmd.v < 0.0 && p[0] < 0.0);
+    let mut out = cmd;
+    let mut state = SafetyState::Clear;
+    for p in points_base {
+        if !toward(p) {
+            continue;
+        }
+        if within(p, cfg.stop_margin_m) {
+            out.v = 0.0;
+            state = SafetyState::Stop;
+            break;
+        }
+        if within(p, cfg.slow_margin_m) {
+            out.v = out.v.clamp(-cfg.slow_speed_mps, cfg.slow_speed_mps);
+            state = SafetyState::Slow;
+        }
+    }
+    (out, state)
+}
+
+#[cfg(test)]
+mod zone_tests {
+    use super::*;
+
+    #[test]
+    fn stops_toward_near_points_slows_near_ones_and_lets_the_chair_back_away() {
+        let cfg = ZoneConfig::default();
+        let fwd = Twist2::new(0.8, 0.0);
+        let (cmd, s) = guard(&[[0.46, 0.0]], 0.435, 0.32, &cfg, fwd);
+        assert_eq!((cmd.v, s), (0.0, SafetyState::Stop));
+        let (cmd, s) = guard(&[[0.6, 0.0]], 0.435, 0.32, &cfg, fwd);
+        assert_eq!((cmd.v, s), (0.3, SafetyState::Slow));
+        let (cmd, s) = guard(&[[0.46, 0.0]], 0.435, 0.32, &cfg, Twist2::new(-0.3, 0.0));
+        assert_eq!((cmd.v, s), (-0.3, SafetyState::Clear));
+        let (cmd, s) = guard(&[[2.0, 0.0]], 0.435, 0.32, &cfg, fwd);
+        assert_eq!((cmd, s), (fwd, SafetyState::Clear));
     }
 }

@@ -58,6 +58,13 @@ impl RateLimiter {
         self.current
     }
 
+    /// Takes `cmd` as the command now in force (another controller produced it), so that
+    /// the next limited step starts from it.
+    pub fn set(&mut self, cmd: Twist2) -> Twist2 {
+        self.current = cmd;
+        cmd
+    }
+
     /// Drops the command to zero at once (a stop: the chair's own controller brakes).
     pub fn halt(&mut self) -> Twist2 {
         self.current = Twist2::default();

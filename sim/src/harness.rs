@@ -2,10 +2,15 @@
 //! CLI runs in real time, and that tests and the study run as fast as the CPU allows.
 
 use conav_protocol::{ChairId, Command, Odometry};
+use conav_robot::navigation::MapData;
 use conav_robot::{cycle, Node, NodeConfig, Outputs};
 
+use crate::raster::rasterize;
 use crate::scenario::Scenario;
 use crate::sim::{Sim, SimConfig};
+
+/// Cell size of the map handed to the node (m).
+pub const MAP_RESOLUTION_M: f64 = 0.05;
 
 pub struct Harness {
     pub sim: Sim,
@@ -25,7 +30,10 @@ impl Harness {
         )
     }
 
-    /// The node period is rounded to a whole number of physics steps.
+    /// The node period is rounded to a whole number of physics steps. The node gets the
+    /// scenario as its map (rasterised at 5 cm, with the named destinations) and the
+    /// chair's start as its initial pose, as an operator would set it; from then on it
+    /// knows only what its sensors tell it.
     pub fn with_config(
         scenario: &Scenario,
         chair: ChairId,
@@ -38,9 +46,19 @@ impl Harness {
             period_s: f64::from(substeps) * sim.step_s,
             ..node
         };
+        let map = MapData {
+            grid: rasterize(
+                &scenario.world,
+                MAP_RESOLUTION_M,
+                sim.chair.clearance_m,
+                sim.chair.height_m,
+                0.5,
+            ),
+            destinations: scenario.destinations.clone(),
+        };
         Self {
             sim: Sim::new(scenario, sim, seed),
-            node: Node::new(chair, node_cfg),
+            node: Node::with_map(chair, node_cfg, map, scenario.start),
             substeps,
         }
     }
@@ -155,5 +173,87 @@ mod tests {
         let x = h.truth().pose.x;
         assert!(x < 1.5 - 0.2 - 0.435 + 0.01 && x > 0.8, "{x}");
         assert_eq!(h.sim.collisions(), 1);
+    }
+}
+
+#[cfg(test)]
+mod navigation_tests {
+    use conav_protocol::{Event, GoalCommand, GoalState, Mode, Pose2};
+
+    use super::*;
+    use crate::scenario::resolve;
+
+    fn corridor(seed: u64) -> Harness {
+        Harness::new(
+            &resolve("corridor").unwrap(),
+            ChairId::new("nav").unwrap(),
+            seed,
+        )
+    }
+
+    fn goto(destination: &str) -> Command {
+        Command::Goal(GoalCommand {
+            destination: Some(destination.into()),
+            ..GoalCommand::default()
+        })
+    }
+
+    /// Runs until `done` or `limit_s` of simulated time; returns the events and the trail.
+    fn run(
+        h: &mut Harness,
+        limit_s: f64,
+        mut script: impl FnMut(f64) -> Vec<Command>,
+        mut done: impl FnMut(&Outputs) -> bool,
+    ) -> (Vec<Event>, Vec<Pose2>, bool) {
+        let mut events = Vec::new();
+        let mut trail = Vec::new();
+        while h.sim.time_s() < limit_s {
+            let t = h.sim.time_s();
+            let out = h.step(script(t));
+            events.extend(out.events.iter().cloned());
+            trail.push(h.truth().pose);
+            if done(&out) {
+                return (events, trail, true);
+            }
+        }
+        (events, trail, false)
+    }
+
+    #[test]
+    fn autonomous_from_start_to_end_without_a_collision() {
+        let mut h = corridor(11);
+        // Two seconds at rest first: the gyro's bias is learned while the wheels stand still.
+        let (events, trail, reached) = run(
+            &mut h,
+            120.0,
+            |t| match t {
+                t if (2.0..2.02).contains(&t) => vec![Command::Mode(Mode::Autonomous), goto("end")],
+                _ => vec![],
+            },
+            |o| {
+                o.status
+                    .goal
+                    .as_ref()
+                    .is_some_and(|g| g.state == GoalState::Reached)
+            },
+        );
+        let collisions: Vec<_> = events.iter().filter(|e| e.kind == "collision").collect();
+        let end = trail.last().unwrap();
+        eprintln!(
+            "reached {reached} at {:.1} s, truth ({:.2}, {:.2}), {} events",
+            h.sim.time_s(),
+            end.x,
+            end.y,
+            events.len()
+        );
+        for e in events.iter().filter(|e| e.kind != "collision").take(20) {
+            eprintln!("  {:.1} {} {}", e.stamp, e.kind, e.message);
+        }
+        assert!(collisions.is_empty(), "{collisions:?}");
+        assert!(reached, "the goal was reached within 120 s");
+        assert!(
+            (end.x - 25.0).abs() < 0.5 && end.y.abs() < 0.5,
+            "the chair is at the end: {end:?}"
+        );
     }
 }

@@ -48,11 +48,16 @@ impl PathTracker {
     }
 
     /// Moves the projection forward to the segment nearest `at` (never backwards, and only
-    /// within a few metres, so a path that folds back is followed in order).
+    /// within a few metres past the best match, so a path that folds back is followed in
+    /// order).
     fn project(&mut self, at: Pose2) -> (usize, f64) {
         let mut best = (self.progress, 0.0, f64::INFINITY);
         let mut walked = 0.0;
         for i in self.progress..self.points.len().saturating_sub(1) {
+            // Look no farther than 3 m of path past the best match so far.
+            if walked > 3.0 {
+                break;
+            }
             let (a, b) = (self.points[i], self.points[i + 1]);
             let d = [b[0] - a[0], b[1] - a[1]];
             let len2 = d[0] * d[0] + d[1] * d[1];
@@ -65,11 +70,10 @@ impl PathTracker {
             let dist = (p[0] - at.x).hypot(p[1] - at.y);
             if dist < best.2 {
                 best = (i, t, dist);
+                // Count only the path after the match.
+                walked = -(len2.sqrt() * t);
             }
             walked += len2.sqrt();
-            if walked > 3.0 {
-                break;
-            }
         }
         self.progress = best.0;
         (best.0, best.1)
@@ -151,6 +155,13 @@ mod tests {
         let near_end = path.sample(Pose2::new(9.9, 0.0, 0.0), 0.5, 25, 0.1);
         assert!(near_end.iter().all(|p| p.x <= 10.0 + 1e-9));
         assert!((near_end[25].x - 10.0).abs() < 0.02, "{:?}", near_end[25]);
+    }
+
+    #[test]
+    fn the_projection_moves_past_a_long_first_segment() {
+        let mut path = PathTracker::new(vec![[0.0, 0.0], [3.3, -0.5], [4.1, -0.3], [5.4, 0.5]]);
+        let s = path.sample(Pose2::new(3.56, -0.40, 0.2), 0.5, 5, 0.1);
+        assert!(s[0].x > 3.5, "{:?}", s[0]);
     }
 
     #[test]

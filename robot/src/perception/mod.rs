@@ -1,4 +1,5 @@
 //! Perception: what the node makes of its sensors' raw data.
 
+pub mod obstacles;
 pub mod scan;
 pub mod transform;
