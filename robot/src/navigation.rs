@@ -53,6 +53,14 @@ pub struct NavConfig {
     pub obstacle_reach_m: f64,
     /// Points closer together than this count as one barrier (m).
     pub obstacle_spacing_m: f64,
+    /// Obstacle points are remembered this long after last seen (s): the VLP-16 cannot see
+    /// a whiteboard's 10 cm feet within 2.8 m, so the chair must remember them from afar.
+    pub memory_s: f64,
+    /// … and forgotten beyond this distance from the chair (m).
+    pub memory_radius_m: f64,
+    /// From command to motion (s): the drive's latency plus part of its motor lag. Each
+    /// solve starts from where the commands already sent will have taken the chair.
+    pub actuation_delay_s: f64,
 }
 
 impl Default for NavConfig {
@@ -75,6 +83,9 @@ impl Default for NavConfig {
             give_up_s: 20.0,
             obstacle_reach_m: 3.0,
             obstacle_spacing_m: 0.2,
+            memory_s: 10.0,
+            memory_radius_m: 7.0,
+            actuation_delay_s: 0.2,
         }
     }
 }
@@ -113,7 +124,9 @@ pub struct Navigator {
     goal: Option<Goal>,
     mpc: Mpc,
     pub blend: Blend,
-    /// Sensed obstacle points (map frame) of the latest scan.
+    /// Remembered obstacle points (map frame), one per 5 cm cell: last seen, position.
+    memory: std::collections::BTreeMap<(i64, i64), (f64, [f64; 2])>,
+    /// The remembered points, as a list.
     sensed: Vec<[f64; 2]>,
     /// Of those, the ones the static map does not explain.
     news: Vec<[f64; 2]>,
@@ -138,12 +151,18 @@ impl Navigator {
             goal: None,
             mpc: Mpc::new(cfg.mpc),
             blend: Blend::new(cfg.blend),
+            memory: std::collections::BTreeMap::new(),
             sensed: Vec::new(),
             news: Vec::new(),
             local: None,
             pending_plan: None,
             events: Vec::new(),
         }
+    }
+
+    /// The MPC, for tools and fault-injection tests.
+    pub fn mpc_mut(&mut self) -> &mut Mpc {
+        &mut self.mpc
     }
 
     pub fn map(&self) -> &MapData {
@@ -247,8 +266,24 @@ impl Navigator {
         });
     }
 
-    /// Folds in a scan's obstacle points (map frame) and rebuilds the local grid around `pose`.
-    pub fn sense(&mut self, points_map: Vec<[f64; 2]>, pose: Pose2) {
+    /// The remembered obstacle points (map frame).
+    pub fn obstacles(&self) -> &[[f64; 2]] {
+        &self.sensed
+    }
+
+    /// Folds in a scan's obstacle points (map frame) seen at `now`, forgets what is old or
+    /// far, and rebuilds the local grid around `pose`.
+    pub fn sense(&mut self, scan_map: Vec<[f64; 2]>, pose: Pose2, now: f64) {
+        let cell = 0.05;
+        for p in scan_map {
+            let key = ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+            self.memory.insert(key, (now, p));
+        }
+        let (keep_s, radius) = (self.cfg.memory_s, self.cfg.memory_radius_m);
+        self.memory.retain(|_, (seen, p)| {
+            now - *seen <= keep_s && (p[0] - pose.x).hypot(p[1] - pose.y) <= radius
+        });
+        let points_map: Vec<[f64; 2]> = self.memory.values().map(|(_, p)| *p).collect();
         let tol = self.cfg.known_tolerance_m;
         let grid = &self.map.grid;
         let known = |p: &[f64; 2]| {
@@ -301,7 +336,7 @@ impl Navigator {
                 let (x, y) = window.center_of(cx, cy);
                 let occupied = g
                     .cell_of(x, y)
-                    .map_or(true, |(gx, gy)| g.get(gx, gy) != Some(0));
+                    .is_none_or(|(gx, gy)| g.get(gx, gy) != Some(0));
                 if occupied {
                     window.cells[(cy * cells + cx) as usize] = OCCUPIED;
                 }
@@ -502,8 +537,11 @@ impl Navigator {
                 };
             }
         };
-        let obstacles = self.barrier_points(pose);
-        match self.mpc.solve(pose, previous, &reference, &obstacles) {
+        // Plan from where the chair will be once the command in flight has acted.
+        let start = crate::control::mpc::step(pose, previous, cfg.actuation_delay_s);
+        let start = Pose2::new(start.x, start.y, crate::odometry::wrap_angle(start.theta));
+        let obstacles = self.barrier_points(start);
+        match self.mpc.solve(start, previous, &reference, &obstacles) {
             Ok(sol) => {
                 let report = sol.report.clone();
                 Control {

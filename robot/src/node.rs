@@ -188,6 +188,15 @@ impl Node {
         self.nav.as_ref()
     }
 
+    /// The obstacle points the collision monitor watches, in `base_link`.
+    pub fn watched_obstacles(&self) -> &[[f64; 2]] {
+        &self.obstacles_base
+    }
+
+    pub fn navigator_mut(&mut self) -> Option<&mut Navigator> {
+        self.nav.as_mut()
+    }
+
     pub fn mode(&self) -> Mode {
         self.mode
     }
@@ -292,17 +301,23 @@ impl Node {
                     [q.x, q.y]
                 })
                 .collect();
-            self.obstacles_base = points_map
+            self.last_cloud_s = Some(now);
+            // With a navigator, the supervisor watches what it remembers (it covers the
+            // sensor's blind zone near the chair); without, the scan itself.
+            let watched = match &mut self.nav {
+                Some(nav) => {
+                    nav.sense(points_map, pose, now);
+                    nav.obstacles().to_vec()
+                }
+                None => points_map,
+            };
+            self.obstacles_base = watched
                 .iter()
                 .map(|p| {
                     let q = relative(pose, Pose2::new(p[0], p[1], 0.0));
                     [q.x, q.y]
                 })
                 .collect();
-            self.last_cloud_s = Some(now);
-            if let Some(nav) = &mut self.nav {
-                nav.sense(points_map, pose);
-            }
         }
         if let Some(nav) = &mut self.nav {
             nav.replan_if_needed(now, pose);

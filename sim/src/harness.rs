@@ -150,9 +150,12 @@ mod tests {
 
     #[test]
     fn driving_into_a_post_is_one_collision_and_the_chair_stops_at_it() {
+        // The drive is commanded directly, past the node and its collision monitor (which
+        // would stop the chair short of the post), to test the simulator's contacts.
+        use conav_robot::hal::Drive;
         let corridor = resolve("corridor").unwrap();
-        let mut h = Harness::new(&corridor, ChairId::new("t").unwrap(), 5);
-        h.sim.add_obstacle(
+        let mut sim = Sim::new(&corridor, SimConfig::default(), 5);
+        sim.add_obstacle(
             "post",
             Outline::Circle {
                 center: [1.5, 0.0],
@@ -161,26 +164,51 @@ mod tests {
             [0.0, 1.0],
         );
         let mut events = Vec::new();
-        for _ in 0..300 {
+        for _ in 0..1200 {
+            sim.send(conav_protocol::Twist2::new(0.5, 0.0));
+            sim.step();
+            events.extend(sim.take_events());
+        }
+        assert_eq!(events.len(), 1, "{events:?}");
+        assert!(events[0].message.contains("post"));
+        let x = sim.pose().x;
+        assert!(x < 1.5 - 0.2 - 0.435 + 0.01 && x > 0.8, "{x}");
+        assert_eq!(sim.collisions(), 1);
+    }
+
+    #[test]
+    fn the_collision_monitor_stops_a_manual_rider_short_of_the_post() {
+        let corridor = resolve("corridor").unwrap();
+        let mut h = Harness::new(&corridor, ChairId::new("t").unwrap(), 5);
+        h.sim.add_obstacle(
+            "post",
+            Outline::Circle {
+                center: [2.5, 0.0],
+                radius: 0.2,
+            },
+            [0.0, 1.0],
+        );
+        let mut events = Vec::new();
+        for _ in 0..400 {
             let out = h.step(vec![Command::Joy(Joystick {
                 forward: 0.5,
                 turn: 0.0,
             })]);
-            events.extend(out.events.into_iter().filter(|e| e.kind == "collision"));
+            events.extend(out.events);
         }
-        assert_eq!(events.len(), 1, "{events:?}");
-        assert!(events[0].message.contains("post"));
-        let x = h.truth().pose.x;
-        assert!(x < 1.5 - 0.2 - 0.435 + 0.01 && x > 0.8, "{x}");
-        assert_eq!(h.sim.collisions(), 1);
+        assert!(events.iter().all(|e| e.kind != "collision"), "{events:?}");
+        assert!(events.iter().any(|e| e.kind == "safety_stop"));
+        let gap = 2.5 - 0.2 - 0.435 - h.truth().pose.x;
+        assert!(gap > 0.0 && gap < 0.3, "stopped {gap:.2} m short");
     }
 }
 
 #[cfg(test)]
 mod navigation_tests {
-    use conav_protocol::{Event, GoalCommand, GoalState, Mode, Pose2};
+    use conav_protocol::{Event, GoalCommand, GoalState, Joystick, Mode, Pose2};
 
     use super::*;
+    use crate::geometry::Outline;
     use crate::scenario::resolve;
 
     fn corridor(seed: u64) -> Harness {
@@ -254,6 +282,231 @@ mod navigation_tests {
         assert!(
             (end.x - 25.0).abs() < 0.5 && end.y.abs() < 0.5,
             "the chair is at the end: {end:?}"
+        );
+    }
+
+    fn joy(forward: f64, turn: f64) -> Command {
+        Command::Joy(Joystick { forward, turn })
+    }
+
+    fn collisions(events: &[Event]) -> Vec<&Event> {
+        events.iter().filter(|e| e.kind == "collision").collect()
+    }
+
+    /// Signed distance of `p` from the polyline (> 0: left of the direction of travel).
+    fn offset_from(path: &[[f64; 2]], p: Pose2) -> f64 {
+        let mut best = (f64::INFINITY, 0.0);
+        for w in path.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let t = (((p.x - a[0]) * d[0] + (p.y - a[1]) * d[1]) / len2).clamp(0.0, 1.0);
+            let q = [a[0] + t * d[0], a[1] + t * d[1]];
+            let dist = (p.x - q[0]).hypot(p.y - q[1]);
+            if dist < best.0 {
+                let side = d[0] * (p.y - a[1]) - d[1] * (p.x - a[0]);
+                best = (dist, dist * side.signum());
+            }
+        }
+        best.1
+    }
+
+    #[test]
+    fn shared_a_push_left_bends_the_path_then_the_plan_takes_over() {
+        let mut h = corridor(12);
+        let mut plan: Vec<[f64; 2]> = Vec::new();
+        let mut trail = Vec::new();
+        let mut events = Vec::new();
+        let mut reached_at = None;
+        let mut eta_during_push: f64 = 0.0;
+        while h.sim.time_s() < 120.0 && reached_at.is_none() {
+            let t = h.sim.time_s();
+            // The rider holds the stick (20 Hz), pushes it forward-left from 4 s to 6 s.
+            let mut cmds = Vec::new();
+            if (2.0..2.02).contains(&t) {
+                cmds.push(Command::Mode(Mode::Shared));
+                cmds.push(goto("end"));
+            }
+            if ((t * 1000.0).round() as i64) % 50 == 0 {
+                cmds.push(if (4.0..6.0).contains(&t) {
+                    joy(0.8, 0.8)
+                } else {
+                    joy(0.0, 0.0)
+                });
+            }
+            let out = h.step(cmds);
+            if let Some(p) = &out.global_plan {
+                if plan.is_empty() {
+                    plan.clone_from(&p.points);
+                }
+            }
+            if (4.0..6.5).contains(&t) {
+                eta_during_push = eta_during_push.max(out.status.eta);
+            }
+            events.extend(out.events.iter().cloned());
+            trail.push((t, h.truth().pose));
+            if out
+                .status
+                .goal
+                .as_ref()
+                .is_some_and(|g| g.state == GoalState::Reached)
+            {
+                reached_at = Some(t);
+            }
+        }
+        assert!(collisions(&events).is_empty(), "{:?}", collisions(&events));
+        assert!(!plan.is_empty());
+        let max_left = trail
+            .iter()
+            .filter(|(t, _)| (4.0..8.0).contains(t))
+            .map(|(_, p)| offset_from(&plan, *p))
+            .fold(f64::MIN, f64::max);
+        let before = trail
+            .iter()
+            .filter(|(t, _)| (3.0..4.0).contains(t))
+            .map(|(_, p)| offset_from(&plan, *p).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            eta_during_push > 0.8,
+            "the rider took the lead: η = {eta_during_push}"
+        );
+        assert!(
+            max_left > 0.25 && max_left > before + 0.2,
+            "deviated left by {max_left:.2} m (before: {before:.2} m)"
+        );
+        // Back on the plan: a few seconds after the push the chair follows it again.
+        let later = trail
+            .iter()
+            .filter(|(t, _)| (12.0..14.0).contains(t))
+            .map(|(_, p)| offset_from(&plan, *p).abs())
+            .fold(0.0, f64::max);
+        assert!(later < 0.2, "returned to the plan: {later:.2} m off");
+        assert!(reached_at.is_some(), "and reached the end");
+    }
+
+    #[test]
+    fn manual_follows_the_joystick() {
+        let mut h = corridor(13);
+        let (events, trail, _) = run(
+            &mut h,
+            6.0,
+            |t| {
+                if t < 3.0 {
+                    vec![joy(0.5, 0.0)]
+                } else {
+                    vec![joy(0.0, 0.6)]
+                }
+            },
+            |_| false,
+        );
+        assert!(collisions(&events).is_empty());
+        let at = |s: f64| trail[((s / 0.02) as usize).min(trail.len() - 1)];
+        assert!(
+            at(3.0).x > 0.8 && at(3.0).y.abs() < 0.05,
+            "drove straight ahead: {:?}",
+            at(3.0)
+        );
+        assert!(
+            at(6.0).theta > at(3.0).theta + 1.0,
+            "turned left on the spot: {:?}",
+            at(6.0)
+        );
+        assert!(
+            (at(6.0).x - at(3.0).x).abs() < 0.3,
+            "stopped, then turned in place"
+        );
+    }
+
+    #[test]
+    fn an_obstacle_stepping_in_is_avoided_or_waited_for_never_hit() {
+        let mut h = corridor(14);
+        let mut events = Vec::new();
+        let mut placed = false;
+        let mut reached = false;
+        while h.sim.time_s() < 120.0 && !reached {
+            let t = h.sim.time_s();
+            let cmds = if (2.0..2.02).contains(&t) {
+                vec![Command::Mode(Mode::Autonomous), goto("end")]
+            } else {
+                vec![]
+            };
+            let out = h.step(cmds);
+            events.extend(out.events.iter().cloned());
+            reached = out
+                .status
+                .goal
+                .as_ref()
+                .is_some_and(|g| g.state == GoalState::Reached);
+            // At 14 s, a pedestrian steps onto the path 1.8 m ahead of the chair.
+            if !placed && t >= 14.0 {
+                let p = h.truth().pose;
+                let at = [p.x + 1.8 * p.theta.cos(), p.y + 1.8 * p.theta.sin()];
+                h.sim.add_obstacle(
+                    "pedestrian",
+                    Outline::Circle {
+                        center: at,
+                        radius: 0.25,
+                    },
+                    [0.0, 1.75],
+                );
+                placed = true;
+            }
+        }
+        assert!(placed);
+        assert!(collisions(&events).is_empty(), "{:?}", collisions(&events));
+        let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
+        if reached {
+            assert!(
+                kinds.contains(&"replanned"),
+                "reached the end around it: {kinds:?}"
+            );
+        } else {
+            // No way past: the chair waited, then gave the goal up, standing still.
+            assert!(kinds.contains(&"goal_failed"), "{kinds:?}");
+            assert!(
+                h.truth().twist.v.abs() < 0.02,
+                "stopped: {:?}",
+                h.truth().twist
+            );
+        }
+        eprintln!("pedestrian: reached {reached}, events {kinds:?}");
+    }
+
+    #[test]
+    fn a_failing_solver_brakes_the_chair_and_says_so() {
+        let mut h = corridor(15);
+        let (_, _, _) = run(
+            &mut h,
+            7.0,
+            |t| {
+                if (2.0..2.02).contains(&t) {
+                    vec![Command::Mode(Mode::Autonomous), goto("end")]
+                } else {
+                    vec![]
+                }
+            },
+            |_| false,
+        );
+        assert!(
+            h.truth().twist.v > 0.3,
+            "driving before the fault: {:?}",
+            h.truth().twist
+        );
+        h.node
+            .navigator_mut()
+            .unwrap()
+            .mpc_mut()
+            .set_time_budget(1e-9);
+        let (events, _, _) = run(&mut h, 9.0, |_| vec![], |_| false);
+        let fallbacks = events
+            .iter()
+            .filter(|e| e.kind == "solver_fallback")
+            .count();
+        assert!(fallbacks > 0, "solver_fallback raised");
+        assert!(
+            h.truth().twist.v.abs() < 0.02,
+            "stopped: {:?}",
+            h.truth().twist
         );
     }
 }

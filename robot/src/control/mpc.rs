@@ -206,6 +206,12 @@ impl Mpc {
         &self.cfg
     }
 
+    /// Changes the time budget of a solve (the solver is set up again on the next solve).
+    pub fn set_time_budget(&mut self, seconds: f64) {
+        self.cfg.time_budget_s = seconds;
+        self.solver = None;
+    }
+
     /// Forgets the nominal trajectory: the next solve starts from a rollout.
     pub fn reset(&mut self) {
         self.nominal = None;

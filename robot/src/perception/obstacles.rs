@@ -20,7 +20,9 @@ pub struct ObstacleConfig {
     pub max_range_m: f64,
     pub floor_clearance_m: f64,
     pub max_height_m: f64,
-    /// The chair's own body in `base_link`: x from, x to, y from, y to (m).
+    /// The chair's own body in `base_link`: x from, x to, y from, y to (m). It is larger
+    /// than the seat and rider by the sensor's range noise (3σ ≈ 9 cm), which smears their
+    /// returns outward along the rays.
     pub self_body: [f64; 4],
     pub voxel_m: f64,
 }
@@ -32,7 +34,7 @@ impl Default for ObstacleConfig {
             max_range_m: 15.0,
             floor_clearance_m: 0.04,
             max_height_m: 1.45,
-            self_body: [-0.47, 0.33, -0.42, 0.34],
+            self_body: [-0.52, 0.32, -0.42, 0.38],
             voxel_m: 0.05,
         }
     }
