@@ -6,11 +6,13 @@
 //! `command_rejected` event naming the key and field, never a panic), and publishes the
 //! node's outputs at their documented rates.
 
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc, Mutex};
 
+use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
-    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, key, keys, parse_key, ChairId,
-    Command, Event, JsonMessage, Odometry, Scan, Severity, Status, Topic,
+    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys,
+    parse_key, ChairId, Command, Event, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan,
+    Severity, Status, Topic,
 };
 use thiserror::Error;
 use tracing::warn;
@@ -18,7 +20,8 @@ use zenoh::bytes::Encoding;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::{Config, Session};
+use zenoh::query::Queryable;
+use zenoh::{Config, Session, Wait};
 
 use crate::node::Outputs;
 use crate::safety::event;
@@ -152,10 +155,48 @@ pub struct Bus {
     scan: Publisher<'static>,
     cloud: Publisher<'static>,
     truth: Publisher<'static>,
+    grid: Publisher<'static>,
+    plan_global: Publisher<'static>,
+    plan_local: Publisher<'static>,
     inbound: mpsc::Receiver<Inbound>,
     next_status_s: f64,
+    /// The latest map and global plan, for late joiners' queries.
+    latest_map: Arc<Mutex<Option<Vec<u8>>>>,
+    latest_plan: Arc<Mutex<Option<Vec<u8>>>>,
     _commands: Subscriber<()>,
+    _map_queryable: Queryable<()>,
+    _plan_queryable: Queryable<()>,
     _alive: LivelinessToken,
+}
+
+/// Answers `get` on `key` with the latest value held in `latest`.
+async fn latest_value_queryable(
+    session: &Session,
+    key: String,
+    encoding: String,
+    latest: Arc<Mutex<Option<Vec<u8>>>>,
+) -> Result<Queryable<()>, BusError> {
+    let reply_key = key.clone();
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let value = latest.lock().ok().and_then(|v| v.clone());
+            if let Some(bytes) = value {
+                let sent = query
+                    .reply(reply_key.clone(), bytes)
+                    .encoding(Encoding::from(encoding.clone()))
+                    .wait();
+                if let Err(e) = sent {
+                    warn!(key = %reply_key, error = %zenoh_error(&e), "could not answer a query");
+                }
+            }
+        })
+        .await
+        .map_err(|e| BusError::Declare {
+            what: "a queryable",
+            key,
+            detail: zenoh_error(&e),
+        })
 }
 
 impl Bus {
@@ -183,6 +224,21 @@ impl Bus {
         let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
         let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
         let truth = publisher(Topic::Truth, Odometry::encoding(), drop).await?;
+        let block = CongestionControl::Block;
+        let grid = publisher(Topic::Grid, GRID_ENCODING.into(), block).await?;
+        let plan_global = publisher(Topic::PlanGlobal, GlobalPlan::encoding(), block).await?;
+        let plan_local = publisher(Topic::PlanLocal, LocalPlan::encoding(), drop).await?;
+        let latest_map = Arc::new(Mutex::new(None));
+        let latest_plan = Arc::new(Mutex::new(None));
+        let map_queryable =
+            latest_value_queryable(&session, key(&chair, &Topic::Grid), GRID_ENCODING.into(), latest_map.clone()).await?;
+        let plan_queryable = latest_value_queryable(
+            &session,
+            key(&chair, &Topic::PlanGlobal),
+            GlobalPlan::encoding(),
+            latest_plan.clone(),
+        )
+        .await?;
 
         let (tx, inbound) = mpsc::channel();
         let cmd_key = keys::command_wildcard(&chair);
@@ -231,9 +287,16 @@ impl Bus {
             scan,
             cloud,
             truth,
+            grid,
+            plan_global,
+            plan_local,
             inbound,
             next_status_s: f64::NEG_INFINITY,
+            latest_map,
+            latest_plan,
             _commands: commands,
+            _map_queryable: map_queryable,
+            _plan_queryable: plan_queryable,
             _alive: alive,
         })
     }
@@ -265,7 +328,8 @@ impl Bus {
     }
 
     /// Publishes one cycle's outputs: odometry every cycle, status at 5 Hz, scan and cloud
-    /// when a revolution completed, every event.
+    /// when a revolution completed, the map and the global plan when they change (and keeps
+    /// them for queries), the local plan at each MPC solve, every event.
     pub async fn publish(&mut self, out: &Outputs) -> Result<(), BusError> {
         put(&self.odom, encode(&out.odom)).await?;
         if out.status.stamp >= self.next_status_s {
@@ -282,6 +346,23 @@ impl Bus {
         }
         if let Some(cloud) = &out.cloud {
             put(&self.cloud, encode_cloud(cloud)).await?;
+        }
+        if let Some(map) = &out.map {
+            let bytes = encode_grid(map);
+            if let Ok(mut latest) = self.latest_map.lock() {
+                *latest = Some(bytes.clone());
+            }
+            put(&self.grid, bytes).await?;
+        }
+        if let Some(plan) = &out.global_plan {
+            let bytes = encode(plan);
+            if let Ok(mut latest) = self.latest_plan.lock() {
+                *latest = Some(bytes.clone());
+            }
+            put(&self.plan_global, bytes).await?;
+        }
+        if let Some(plan) = &out.local_plan {
+            put(&self.plan_local, encode(plan)).await?;
         }
         for ev in &out.events {
             self.publish_event(ev).await?;
