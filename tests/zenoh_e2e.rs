@@ -5,7 +5,9 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use conav_protocol::{decode_grid, Event, GlobalPlan, GoalState, LocalPlan, Mode, Odometry, Status};
+use conav_protocol::{
+    decode_grid, Event, GlobalPlan, GoalState, LocalPlan, Mode, Odometry, Status,
+};
 use support::{connect, SimProcess};
 
 const JOY_FORWARD: &[u8] = br#"{"forward": 0.4, "turn": 0}"#;
@@ -137,9 +139,12 @@ async fn a_late_joiner_gets_the_map_and_a_goal_is_planned_and_driven() {
     let session = connect(&sim.endpoint).await;
     let odom = support::Collector::<Odometry>::subscribe(&session, "conav/nav/state/odom").await;
     let status = support::Collector::<Status>::subscribe(&session, "conav/nav/state/status").await;
-    let plans = support::Collector::<GlobalPlan>::subscribe(&session, "conav/nav/plan/global").await;
+    let plans =
+        support::Collector::<GlobalPlan>::subscribe(&session, "conav/nav/plan/global").await;
     let local = support::Collector::<LocalPlan>::subscribe(&session, "conav/nav/plan/local").await;
-    odom.wait_for(Duration::from_secs(10), |_| true).await.expect("odometry is published");
+    odom.wait_for(Duration::from_secs(10), |_| true)
+        .await
+        .expect("odometry is published");
 
     // The map was published before we joined: ask for it.
     let replies = session.get("conav/nav/map/grid").await.expect("get");
@@ -150,23 +155,60 @@ async fn a_late_joiner_gets_the_map_and_a_goal_is_planned_and_driven() {
     let sample = reply.result().expect("the map, not an error");
     let grid = decode_grid(&sample.payload().to_bytes()).expect("a valid grid");
     assert_eq!(grid.resolution_m, 0.05);
-    assert!(grid.width > 600 && grid.cells.iter().any(|&c| c == 100), "the corridor: {}×{}", grid.width, grid.height);
+    assert!(
+        grid.width > 600 && grid.cells.iter().any(|&c| c == 100),
+        "the corridor: {}×{}",
+        grid.width,
+        grid.height
+    );
 
     // Let the gyro settle, then send the chair to the end of the course on its own.
     tokio::time::sleep(Duration::from_secs(2)).await;
-    session.put("conav/nav/cmd/mode", br#"{"mode": "autonomous"}"#.to_vec()).await.expect("put");
-    session.put("conav/nav/cmd/goal", br#"{"destination": "end"}"#.to_vec()).await.expect("put");
-    plans.wait_any(Duration::from_secs(3), |p| p.points.len() >= 2 && (p.goal.x - 25.0).abs() < 1e-9).await.expect("a global plan to the end");
-    local.wait_any(Duration::from_secs(3), |l| l.predicted.len() == 26 && l.eta == 0.0).await.expect("MPC horizons");
+    session
+        .put("conav/nav/cmd/mode", br#"{"mode": "autonomous"}"#.to_vec())
+        .await
+        .expect("put");
+    session
+        .put("conav/nav/cmd/goal", br#"{"destination": "end"}"#.to_vec())
+        .await
+        .expect("put");
+    plans
+        .wait_any(Duration::from_secs(3), |p| {
+            p.points.len() >= 2 && (p.goal.x - 25.0).abs() < 1e-9
+        })
+        .await
+        .expect("a global plan to the end");
+    local
+        .wait_any(Duration::from_secs(3), |l| {
+            l.predicted.len() == 26 && l.eta == 0.0
+        })
+        .await
+        .expect("MPC horizons");
     status
-        .wait_any(Duration::from_secs(3), |s| s.goal.as_ref().is_some_and(|g| g.state == GoalState::Active) && s.mode == Mode::Autonomous)
+        .wait_any(Duration::from_secs(3), |s| {
+            s.goal
+                .as_ref()
+                .is_some_and(|g| g.state == GoalState::Active)
+                && s.mode == Mode::Autonomous
+        })
         .await
         .expect("the status shows the active goal");
-    odom.wait_for(Duration::from_secs(3), |o| o.pose.x > 0.3).await.expect("the chair drives toward it");
-    session.put("conav/nav/cmd/goal", br#"{"cancel": true}"#.to_vec()).await.expect("put");
+    odom.wait_for(Duration::from_secs(3), |o| o.pose.x > 0.3)
+        .await
+        .expect("the chair drives toward it");
+    session
+        .put("conav/nav/cmd/goal", br#"{"cancel": true}"#.to_vec())
+        .await
+        .expect("put");
     status
-        .wait_for(Duration::from_secs(3), |s| s.goal.as_ref().is_some_and(|g| g.state == GoalState::Cancelled))
+        .wait_for(Duration::from_secs(3), |s| {
+            s.goal
+                .as_ref()
+                .is_some_and(|g| g.state == GoalState::Cancelled)
+        })
         .await
         .expect("cancelled");
-    odom.wait_for(Duration::from_secs(3), |o| o.twist.v.abs() < 0.02).await.expect("and stops");
+    odom.wait_for(Duration::from_secs(3), |o| o.twist.v.abs() < 0.02)
+        .await
+        .expect("and stops");
 }

@@ -10,9 +10,9 @@ use std::sync::{mpsc, Arc, Mutex};
 
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
-    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys,
-    parse_key, ChairId, Command, Event, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan,
-    Severity, Status, Topic,
+    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys, parse_key,
+    ChairId, Command, Event, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan, Severity, Status,
+    Topic,
 };
 use thiserror::Error;
 use tracing::warn;
@@ -230,8 +230,13 @@ impl Bus {
         let plan_local = publisher(Topic::PlanLocal, LocalPlan::encoding(), drop).await?;
         let latest_map = Arc::new(Mutex::new(None));
         let latest_plan = Arc::new(Mutex::new(None));
-        let map_queryable =
-            latest_value_queryable(&session, key(&chair, &Topic::Grid), GRID_ENCODING.into(), latest_map.clone()).await?;
+        let map_queryable = latest_value_queryable(
+            &session,
+            key(&chair, &Topic::Grid),
+            GRID_ENCODING.into(),
+            latest_map.clone(),
+        )
+        .await?;
         let plan_queryable = latest_value_queryable(
             &session,
             key(&chair, &Topic::PlanGlobal),

@@ -2,13 +2,15 @@
 //! speed and acceleration limits, wheel-radius error and optional slip.
 //!
 //! A command sent now is applied `command_latency_s` later (the lag the study's riders
-//! felt); each motor follows its wheel-speed target through a first-order lag and an
-//! acceleration limit. The encoders see the wheels turn; the chair moves by what the
-//! ground takes of it.
+//! felt). Each wheel's speed is closed-loop: a PID on the wheel's encoder speed sets the
+//! motor effort, and the motor answers the effort through a first-order lag, an
+//! acceleration limit and a rolling-resistance loss that the PID's integrator makes up.
+//! The encoders see the wheels turn; the chair moves by what the ground takes of it.
 
 use std::collections::VecDeque;
 
 use conav_protocol::{Pose2, Twist2};
+use conav_robot::control::pid::{Pid, PidGains};
 use conav_robot::ChairGeometry;
 
 use crate::rng::Rng;
@@ -29,6 +31,10 @@ pub struct ChairModel {
     pub command_latency_s: f64,
     /// Standard deviation of the fraction of wheel travel lost to slip, per step.
     pub slip_std: f64,
+    /// Fraction of the motor's effort lost to rolling resistance and the rider's weight.
+    pub load_loss: f64,
+    /// The motor board's wheel-speed loop.
+    pub pid: PidGains,
     /// Height of chair and rider (m): obstacles lower than `clearance_m` or starting
     /// above this are not touched.
     pub height_m: f64,
@@ -45,6 +51,8 @@ impl Default for ChairModel {
             motor_lag_s: 0.10,
             command_latency_s: 0.15,
             slip_std: 0.0,
+            load_loss: 0.08,
+            pid: PidGains::default(),
             height_m: 1.35,
             clearance_m: 0.02,
         }
@@ -64,6 +72,7 @@ pub struct Chair {
     angle_before: [f64; 2],
     pending: VecDeque<(f64, Twist2)>,
     applied: Twist2,
+    pid: [Pid; 2],
 }
 
 impl Chair {
@@ -77,6 +86,7 @@ impl Chair {
             angle_before: [0.0; 2],
             pending: VecDeque::new(),
             applied: Twist2::default(),
+            pid: [Pid::new(model.pid), Pid::new(model.pid)],
         }
     }
 
@@ -116,8 +126,11 @@ impl Chair {
         let mut ground = [0.0; 2];
         self.angle_before = self.wheel_angle;
         for i in 0..2 {
-            let want = target[i] / g.wheel_radius_m;
-            let d = ((want - self.wheel_rate[i]) * blend).clamp(-max_step, max_step);
+            // Wheel-speed loop (surface speeds, m/s) on the encoder's speed.
+            let measured = self.wheel_rate[i] * g.wheel_radius_m;
+            let effort = self.pid[i].update(target[i], measured, dt);
+            let steady = effort * m.max_wheel_speed_mps * (1.0 - m.load_loss) / g.wheel_radius_m;
+            let d = ((steady - self.wheel_rate[i]) * blend).clamp(-max_step, max_step);
             self.wheel_rate[i] += d;
             let turned = self.wheel_rate[i] * dt;
             self.wheel_angle[i] += turned;
@@ -142,6 +155,9 @@ impl Chair {
     /// The proposed motion hit something: the chair stays and its wheels stall.
     pub fn block(&mut self) {
         self.wheel_rate = [0.0; 2];
+        for pid in &mut self.pid {
+            pid.reset();
+        }
         self.wheel_angle = self.angle_before;
         self.twist = Twist2::default();
     }
@@ -181,6 +197,24 @@ mod tests {
     }
 
     #[test]
+    fn the_wheel_pid_makes_up_the_load_loss() {
+        // Without the integrator the 8 % loss would leave the chair 8 % slow.
+        let model = ChairModel {
+            wheel_radius_error: [0.0; 2],
+            command_latency_s: 0.0,
+            ..ChairModel::default()
+        };
+        let mut chair = Chair::new(model, Pose2::default());
+        let mut rng = Rng::new(1);
+        chair.command(0.0, Twist2::new(0.8, 0.0));
+        for k in 0..1000 {
+            let p = chair.propose(f64::from(k) * 0.005, 0.005, &mut rng);
+            chair.commit(p);
+        }
+        assert!((chair.twist.v - 0.8).abs() < 2e-3, "{}", chair.twist.v);
+    }
+
+    #[test]
     fn turning_in_place_keeps_the_position() {
         let model = ChairModel {
             wheel_radius_error: [0.0; 2],
@@ -189,11 +223,15 @@ mod tests {
         let mut chair = Chair::new(model, Pose2::default());
         let mut rng = Rng::new(1);
         chair.command(0.0, Twist2::new(0.0, 1.0));
-        for k in 0..400 {
+        for k in 0..1200 {
             let p = chair.propose(f64::from(k) * 0.005, 0.005, &mut rng);
             chair.commit(p);
         }
         assert!(chair.pose.x.abs() < 1e-9 && chair.pose.y.abs() < 1e-9);
-        assert!((chair.twist.w - 1.0).abs() < 1e-3);
+        assert!(
+            (chair.twist.w - 1.0).abs() < 1e-3,
+            "the wheel PID reaches the rate: {}",
+            chair.twist.w
+        );
     }
 }

@@ -25,7 +25,7 @@ impl Default for PidGains {
     }
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Pid {
     gains: PidGains,
     integral: f64,
