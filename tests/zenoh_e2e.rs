@@ -156,7 +156,7 @@ async fn a_late_joiner_gets_the_map_and_a_goal_is_planned_and_driven() {
     let grid = decode_grid(&sample.payload().to_bytes()).expect("a valid grid");
     assert_eq!(grid.resolution_m, 0.05);
     assert!(
-        grid.width > 600 && grid.cells.iter().any(|&c| c == 100),
+        grid.width > 600 && grid.cells.contains(&100),
         "the corridor: {}×{}",
         grid.width,
         grid.height

@@ -15,6 +15,9 @@ use conav_robot::ChairGeometry;
 
 use crate::rng::Rng;
 
+/// Below this wheel speed a zero command engages the parking brake (m/s).
+const PARK_BELOW_MPS: f64 = 0.03;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChairModel {
     /// The nominal geometry (what the node is told).
@@ -126,8 +129,14 @@ impl Chair {
         let mut ground = [0.0; 2];
         self.angle_before = self.wheel_angle;
         for i in 0..2 {
-            // Wheel-speed loop (surface speeds, m/s) on the encoder's speed.
+            // Wheel-speed loop (surface speeds, m/s) on the encoder's speed. Asked to stop and
+            // nearly stopped, the motor board engages the parking brake and clears its loop.
             let measured = self.wheel_rate[i] * g.wheel_radius_m;
+            if target[i] == 0.0 && measured.abs() < PARK_BELOW_MPS {
+                self.pid[i].reset();
+                self.wheel_rate[i] = 0.0;
+                continue;
+            }
             let effort = self.pid[i].update(target[i], measured, dt);
             let steady = effort * m.max_wheel_speed_mps * (1.0 - m.load_loss) / g.wheel_radius_m;
             let d = ((steady - self.wheel_rate[i]) * blend).clamp(-max_step, max_step);
