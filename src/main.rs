@@ -23,6 +23,8 @@ enum Command {
     Echo(cli::echo::EchoArgs),
     /// Publish a JSON message on a key (once, or at a rate).
     Pub(cli::publish::PubArgs),
+    /// Serve the web UI alone, bridging a remote chair or a router.
+    Ui(cli::ui::UiArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +51,7 @@ fn main() -> std::process::ExitCode {
             Command::Sim(args) => cli::sim::run(args).await,
             Command::Echo(args) => cli::echo::run(args).await,
             Command::Pub(args) => cli::publish::run(args).await,
+            Command::Ui(args) => cli::ui::run(args).await,
         }
     });
     match result {

@@ -158,6 +158,9 @@ pub struct Status {
     pub solver: Option<SolverReport>,
     #[serde(default)]
     pub safety: SafetyState,
+    /// Named destinations of the map, for goal pickers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub destinations: Vec<String>,
 }
 
 impl JsonMessage for Status {

@@ -445,6 +445,17 @@ impl Node {
                 goal,
                 solver: self.solver.clone(),
                 safety,
+                destinations: self
+                    .nav
+                    .as_ref()
+                    .map(|n| {
+                        n.map()
+                            .destinations
+                            .iter()
+                            .map(|(name, _)| name.clone())
+                            .collect()
+                    })
+                    .unwrap_or_default(),
             },
             events,
             cloud: inputs.cloud,

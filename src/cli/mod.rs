@@ -3,6 +3,7 @@
 pub mod echo;
 pub mod publish;
 pub mod sim;
+pub mod ui;
 
 use std::time::Duration;
 
@@ -11,6 +12,25 @@ use conav_robot::bus::SessionOptions;
 
 /// The router or chair that `echo` and `pub` reach by default: what `conav sim` listens on.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+/// Where the web UI listens by default.
+pub const DEFAULT_HTTP: &str = "127.0.0.1:8080";
+
+/// Starts the web UI on `session` with fresh tokens.
+pub async fn start_ui(
+    session: zenoh::Session,
+    http: std::net::SocketAddr,
+) -> Result<conav_ui::UiServer> {
+    let tokens =
+        conav_ui::Tokens::generate().map_err(|e| anyhow::anyhow!("cannot make UI tokens: {e}"))?;
+    Ok(conav_ui::start(session, http, tokens).await?)
+}
+
+/// The ready-to-open URLs, one line each, on stdout.
+pub fn print_urls(ui: &conav_ui::UiServer) {
+    for role in conav_ui::Role::ALL {
+        println!("conav ui: {:<9} {}", role.name(), ui.url(role));
+    }
+}
 
 /// `--connect` for the client tools: a peer that listens nowhere and reaches what it is told.
 pub fn client_options(connect: &[String], scout: bool) -> SessionOptions {

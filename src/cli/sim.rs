@@ -10,7 +10,7 @@ use conav_sim::{resolve, Harness};
 use tokio::time::{sleep_until, Instant};
 use tracing::info;
 
-use super::{positive, DEFAULT_ENDPOINT};
+use super::{positive, start_ui, DEFAULT_ENDPOINT, DEFAULT_HTTP};
 
 #[derive(Args)]
 pub struct SimArgs {
@@ -38,9 +38,12 @@ pub struct SimArgs {
     /// Stop after this many simulated seconds.
     #[arg(long, value_name = "SECS")]
     duration: Option<f64>,
-    /// Run without the web UI (this build has no web UI yet, so it always runs headless).
+    /// Run without the web UI.
     #[arg(long)]
     headless: bool,
+    /// Where the web UI listens (loopback by default; see README to expose it with TLS).
+    #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
+    http: std::net::SocketAddr,
 }
 
 pub async fn run(args: SimArgs) -> Result<()> {
@@ -70,6 +73,11 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .iter()
         .map(ToString::to_string)
         .collect();
+    let ui = if args.headless {
+        None
+    } else {
+        Some(start_ui(session.clone(), args.http).await?)
+    };
     let mut bus = Bus::open(session, chair.clone()).await?;
     let mut harness = Harness::new(&scenario, chair.clone(), args.seed);
     let period = harness.period_s();
@@ -86,6 +94,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
         headless = args.headless,
         "simulation running"
     );
+    if let Some(ui) = &ui {
+        super::print_urls(ui);
+    }
 
     let start = Instant::now();
     let mut cycles: u64 = 0;

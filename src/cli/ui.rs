@@ -1,0 +1,33 @@
+//! `conav ui`: the web UI alone, against a remote chair or a router.
+
+use anyhow::Result;
+use clap::Args;
+use conav_robot::bus::open_session;
+
+use super::{client_options, print_urls, start_ui, DEFAULT_HTTP};
+
+#[derive(Args)]
+pub struct UiArgs {
+    /// Zenoh endpoint of the chair or router (repeatable; default tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Enable multicast scouting.
+    #[arg(long)]
+    scout: bool,
+    /// Where the web UI listens (loopback by default).
+    #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
+    http: std::net::SocketAddr,
+}
+
+pub async fn run(args: UiArgs) -> Result<()> {
+    let session = open_session(&client_options(&args.connect, args.scout)).await?;
+    let ui = start_ui(session.clone(), args.http).await?;
+    print_urls(&ui);
+    tokio::signal::ctrl_c().await?;
+    ui.abort();
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("closing the Zenoh session: {e}"))?;
+    Ok(())
+}

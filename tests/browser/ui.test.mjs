@@ -1,0 +1,107 @@
+// The web UI in real headless Chromium (Debian's chromium package), against `conav sim`.
+// Rider: the chair is drawn; picking `end` reaches the robot; dragging the joystick drives
+// it; E-STOP engages. Caregiver: the trajectories are drawn and there are no drive controls.
+// Screenshots of both views go to target/browser-artifacts/.
+
+import { test, before, after } from "node:test";
+import assert from "node:assert/strict";
+import { spawn } from "node:child_process";
+import { mkdirSync } from "node:fs";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import { chromium } from "playwright-core";
+
+const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
+const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
+const artifacts = join(root, "target", "browser-artifacts");
+mkdirSync(artifacts, { recursive: true });
+
+let sim, browser;
+const urls = {};
+
+before(async () => {
+  sim = spawn(bin, ["sim", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "web"], { stdio: ["ignore", "pipe", "inherit"] });
+  await new Promise((resolve, reject) => {
+    let out = "";
+    const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 20000);
+    sim.stdout.on("data", (d) => {
+      out += d;
+      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      if (urls.rider && urls.caregiver && urls.viewer) { clearTimeout(timer); resolve(); }
+    });
+    sim.on("exit", (code) => reject(new Error(`conav sim exited with ${code}`)));
+  });
+  browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+      "--disable-component-update", "--disable-sync"],
+  });
+});
+
+after(async () => {
+  if (browser) await browser.close();
+  if (sim) sim.kill();
+});
+
+const until = (page, fn, arg, timeout = 10000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
+
+test("a wrong token gets 401", async () => {
+  const res = await fetch(urls.rider.replace(/token=\w+/, "token=wrong"));
+  assert.equal(res.status, 401);
+});
+
+test("rider and caregiver views in a real browser", async () => {
+  const rider = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  await rider.goto(urls.rider);
+  await until(rider, () => window.conav.drawn.chair && window.conav.gridImage);
+  assert.equal(await rider.textContent("#conn"), "connected");
+
+  // Pick the `end` destination: the robot's status reports the goal back.
+  await rider.click('[data-destination="end"]');
+  await until(rider, () => window.conav.status?.goal?.destination === "end" && window.conav.status.goal.state === "active");
+
+  // Shared mode, then drag the on-screen joystick forward: cmd/joy arrives (the rider's
+  // share η rises on the robot) and the chair moves.
+  await rider.click('[data-mode="shared"]');
+  await until(rider, () => window.conav.status?.mode === "shared");
+  const pad = await rider.locator("#joy").boundingBox();
+  const [cx, cy] = [pad.x + pad.width / 2, pad.y + pad.height / 2];
+  await rider.mouse.move(cx, cy);
+  await rider.mouse.down();
+  await rider.mouse.move(cx, cy - pad.height * 0.4, { steps: 5 });
+  await until(rider, () => window.conav.status && window.conav.status.eta > 0.3 && !window.conav.status.joystick_timeout);
+  const x0 = await rider.evaluate(() => window.conav.status.pose.x);
+
+  // The caregiver sees the shared controller's paths, and cannot drive.
+  const care = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  await care.goto(urls.caregiver);
+  await until(care, () => window.conav.drawn.chair && window.conav.local?.user?.length > 0 && window.conav.drawn.paths >= 4);
+  assert.equal(await care.locator("#joy").count(), 0);
+  assert.equal(await care.locator("[data-mode]").count(), 0);
+  assert.equal(await care.locator("[data-destination]").count(), 0);
+  assert.equal(await care.locator("#estop").count(), 1);
+  await care.screenshot({ path: join(artifacts, "caregiver.png") });
+
+  await until(rider, (x) => window.conav.status.pose.x > x + 0.05, x0);
+  await rider.mouse.up();
+
+  // E-STOP: engaged on the robot, and plain to see.
+  await rider.click("#estop");
+  await until(rider, () => window.conav.status?.estop === true);
+  assert.equal(await rider.getAttribute("#estop", "aria-pressed"), "true");
+  await rider.screenshot({ path: join(artifacts, "rider.png") });
+  await until(care, () => window.conav.status?.estop === true);
+});
+
+test("the page notices a lost link within a second", async () => {
+  const page = await browser.newPage();
+  await page.goto(urls.viewer);
+  await until(page, () => window.conav.connected);
+  assert.equal(await page.locator("#estop").count(), 0, "a viewer has no E-STOP");
+  sim.kill("SIGSTOP"); // the server freezes: no close frame, just silence
+  const t0 = Date.now();
+  await until(page, () => !window.conav.connected, undefined, 3000);
+  sim.kill("SIGCONT");
+  assert.ok(Date.now() - t0 <= 1500, `noticed after ${Date.now() - t0} ms`);
+  await until(page, () => window.conav.connected, undefined, 5000);
+});

@@ -1,0 +1,113 @@
+//! Roles and tokens: who may see and who may drive.
+//!
+//! Three roles, each with its own token, generated at start-up (or given in config) and
+//! printed as ready-to-open URLs whose path names the role. The WebSocket checks the token;
+//! each command is checked against the role before it reaches Zenoh.
+
+use std::fmt;
+
+use conav_protocol::Topic;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// May drive, set goals and modes, and engage the e-stop.
+    Rider,
+    /// Sees everything, may engage the e-stop, may not drive.
+    Caregiver,
+    /// Sees.
+    Viewer,
+}
+
+impl Role {
+    pub const ALL: [Role; 3] = [Role::Rider, Role::Caregiver, Role::Viewer];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Rider => "rider",
+            Role::Caregiver => "caregiver",
+            Role::Viewer => "viewer",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// May this role send a command on `topic`?
+    pub fn may_send(self, topic: &Topic) -> bool {
+        match self {
+            Role::Rider => topic.is_command(),
+            Role::Caregiver => *topic == Topic::Estop,
+            Role::Viewer => false,
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One token per role.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tokens {
+    pub rider: String,
+    pub caregiver: String,
+    pub viewer: String,
+}
+
+impl Tokens {
+    /// Fresh random tokens (128 bits each, from the operating system).
+    pub fn generate() -> std::io::Result<Self> {
+        let fresh = || -> std::io::Result<String> {
+            use std::io::Read;
+            let mut bytes = [0u8; 16];
+            std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
+            Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+        };
+        Ok(Self {
+            rider: fresh()?,
+            caregiver: fresh()?,
+            viewer: fresh()?,
+        })
+    }
+
+    pub fn token(&self, role: Role) -> &str {
+        match role {
+            Role::Rider => &self.rider,
+            Role::Caregiver => &self.caregiver,
+            Role::Viewer => &self.viewer,
+        }
+    }
+
+    /// The role a token grants, comparing in constant time.
+    pub fn role_of(&self, token: &str) -> Option<Role> {
+        let same = |a: &str, b: &str| {
+            a.len() == b.len()
+                && a.bytes()
+                    .zip(b.bytes())
+                    .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+                    == 0
+        };
+        Role::ALL.into_iter().find(|r| same(self.token(*r), token))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roles_and_tokens() {
+        let t = Tokens::generate().unwrap();
+        assert_eq!(t.rider.len(), 32);
+        assert_ne!(t.rider, t.caregiver);
+        assert_eq!(t.role_of(&t.caregiver), Some(Role::Caregiver));
+        assert_eq!(t.role_of("nope"), None);
+        assert!(Role::Rider.may_send(&Topic::Joy));
+        assert!(!Role::Caregiver.may_send(&Topic::Joy) && Role::Caregiver.may_send(&Topic::Estop));
+        assert!(!Role::Viewer.may_send(&Topic::Estop));
+        assert!(!Role::Rider.may_send(&Topic::Odom));
+    }
+}

@@ -1,0 +1,128 @@
+//! The Zenoh side of the bridge: every chair's samples into the hub, commands out.
+//!
+//! JSON messages become text frames `{"type": "sample", "chair", "topic", "payload"}`;
+//! the grid and the cloud become binary frames: one byte 1, a u16 (LE) length, the UTF-8
+//! `<chair>/<topic>`, then the payload as published. Events go into the hub's history;
+//! liveliness tokens make the chair list. Maps published before the bridge started are
+//! fetched from the robot's queryable when a chair appears.
+
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+
+use conav_protocol::{describe, keys, parse_key, ChairId, Topic};
+use tracing::warn;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+use crate::hub::{Frame, Hub};
+
+/// The binary frame of one sample.
+pub fn binary_frame(chair: &ChairId, topic: &Topic, payload: &[u8]) -> Frame {
+    let name = format!("{chair}/{}", topic.suffix());
+    let mut out = Vec::with_capacity(3 + name.len() + payload.len());
+    out.push(1u8);
+    out.extend_from_slice(&(name.len() as u16).to_le_bytes());
+    out.extend_from_slice(name.as_bytes());
+    out.extend_from_slice(payload);
+    Frame::Binary(out)
+}
+
+/// Turns a robot sample into a frame for browsers; None for keys browsers do not get.
+pub fn frame_of(key: &str, payload: &[u8]) -> Option<(String, Frame, bool)> {
+    let (chair, topic) = parse_key(key).ok()?;
+    if topic.is_command() || topic == Topic::Alive {
+        return None;
+    }
+    let slot = format!("{chair}/{}", topic.suffix());
+    if matches!(topic, Topic::Grid | Topic::Cloud) {
+        return Some((slot, binary_frame(&chair, &topic, payload), false));
+    }
+    // Only well-formed messages reach the browsers.
+    if let Err(e) = describe(&topic, payload) {
+        warn!(%key, error = %e, "not forwarding a malformed sample");
+        return None;
+    }
+    let text = std::str::from_utf8(payload).ok()?;
+    let json = format!(
+        r#"{{"type":"sample","chair":"{chair}","topic":"{}","payload":{text}}}"#,
+        topic.suffix()
+    );
+    Some((slot, Frame::Text(json), matches!(topic, Topic::Event(_))))
+}
+
+/// Keeps the Zenoh subscriptions alive.
+pub struct Bridge {
+    _samples: Subscriber<()>,
+    _alive: Subscriber<()>,
+}
+
+/// Subscribes to every chair's keys and keeps `hub` current.
+pub async fn start(session: &Session, hub: Arc<Hub>) -> zenoh::Result<Bridge> {
+    let sink = hub.clone();
+    let samples = session
+        .declare_subscriber("conav/**")
+        .callback(move |s| {
+            let bytes = s.payload().to_bytes();
+            if let Some((slot, frame, is_event)) = frame_of(s.key_expr().as_str(), &bytes) {
+                if is_event {
+                    sink.event(frame);
+                } else {
+                    sink.put(&slot, frame);
+                }
+            }
+        })
+        .await?;
+    let chairs = Arc::new(Mutex::new(BTreeSet::<String>::new()));
+    let (list, sink, fetch_session) = (chairs.clone(), hub.clone(), session.clone());
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys::alive_wildcard())
+        .history(true)
+        .callback(move |s| {
+            let Ok((chair, _)) = parse_key(s.key_expr().as_str()) else {
+                return;
+            };
+            let appeared = {
+                let Ok(mut set) = list.lock() else { return };
+                let changed = match s.kind() {
+                    SampleKind::Put => set.insert(chair.to_string()),
+                    SampleKind::Delete => set.remove(chair.as_str()),
+                };
+                if changed {
+                    let names: Vec<&String> = set.iter().collect();
+                    let json = serde_json::json!({"type": "chairs", "chairs": names}).to_string();
+                    sink.put("chairs", Frame::Text(json));
+                }
+                changed && s.kind() == SampleKind::Put
+            };
+            if appeared {
+                // Ask for what it published before we listened: its map and plan.
+                let (session, hub) = (fetch_session.clone(), sink.clone());
+                tokio::spawn(async move {
+                    for topic in [Topic::Grid, Topic::PlanGlobal] {
+                        fetch_latest(&session, &hub, &keys::key(&chair, &topic)).await;
+                    }
+                });
+            }
+        })
+        .await?;
+    Ok(Bridge {
+        _samples: samples,
+        _alive: alive,
+    })
+}
+
+async fn fetch_latest(session: &Session, hub: &Hub, key: &str) {
+    let Ok(replies) = session.get(key).await else {
+        return;
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            let bytes = sample.payload().to_bytes();
+            if let Some((slot, frame, _)) = frame_of(sample.key_expr().as_str(), &bytes) {
+                hub.put(&slot, frame);
+            }
+        }
+    }
+}

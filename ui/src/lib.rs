@@ -1,0 +1,15 @@
+//! conav-ui: the web UI's server.
+//!
+//! [`server`] serves the browser app (static/) by role and one WebSocket per browser;
+//! [`bridge`] subscribes to every chair on Zenoh and keeps the [`hub`] current; [`ws`]
+//! sends each browser what changed and turns its commands into `cmd/*` puts after
+//! checking them against its [`auth`] role.
+
+pub mod auth;
+pub mod bridge;
+pub mod hub;
+pub mod server;
+pub mod ws;
+
+pub use auth::{Role, Tokens};
+pub use server::{start, UiError, UiServer};

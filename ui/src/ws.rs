@@ -1,0 +1,190 @@
+//! One browser's WebSocket: frames out as they change, commands in after checks.
+//!
+//! Out: a hello with the role, every changed slot of the hub (latest only), events, and a
+//! heartbeat every 250 ms so the page notices a dead link within a second. In: JSON
+//! commands `{"type": "cmd", "chair", "topic": "cmd/joy", "payload": {...}}` and pings.
+//! A command is checked for form (the robot's own decoder), for the role, and against a
+//! rate limit; a refusal is an error frame, logged, and the socket stays open. The robot's
+//! watchdogs, not a close frame, are what stop the chair when commands cease.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::extract::ws::{Message, WebSocket};
+use conav_protocol::{decode_command, encoding_for, keys, ChairId, Topic};
+use futures_util::{SinkExt, StreamExt};
+use serde_json::{json, Value};
+use tracing::{info, warn};
+use zenoh::bytes::Encoding;
+use zenoh::Session;
+
+use crate::auth::Role;
+use crate::hub::{Frame, Hub};
+
+/// Commands a client may send per second (burst of the same size).
+pub const COMMANDS_PER_S: f64 = 60.0;
+const HEARTBEAT: Duration = Duration::from_millis(250);
+
+/// A token bucket.
+struct RateLimit {
+    tokens: f64,
+    at: Instant,
+}
+
+impl RateLimit {
+    fn allow(&mut self) -> bool {
+        let now = Instant::now();
+        self.tokens = (self.tokens + now.duration_since(self.at).as_secs_f64() * COMMANDS_PER_S)
+            .min(COMMANDS_PER_S);
+        self.at = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+fn error_frame(code: u16, message: &str) -> Message {
+    Message::Text(
+        json!({"type": "error", "code": code, "message": message})
+            .to_string()
+            .into(),
+    )
+}
+
+/// Checks and publishes one client frame; Err is the error frame to send back.
+async fn handle_text(
+    session: &Session,
+    role: Role,
+    text: &str,
+    limit: &mut RateLimit,
+) -> Result<Option<Message>, Message> {
+    let v: Value =
+        serde_json::from_str(text).map_err(|e| error_frame(400, &format!("not JSON: {e}")))?;
+    match v.get("type").and_then(Value::as_str) {
+        Some("ping") => {
+            return Ok(Some(Message::Text(
+                json!({"type": "pong"}).to_string().into(),
+            )))
+        }
+        Some("cmd") => {}
+        other => {
+            return Err(error_frame(
+                400,
+                &format!("unknown frame type {other:?}: expected \"cmd\" or \"ping\""),
+            ))
+        }
+    }
+    let chair = v
+        .get("chair")
+        .and_then(Value::as_str)
+        .ok_or_else(|| error_frame(400, "field `chair` missing"))?;
+    let chair =
+        ChairId::new(chair).map_err(|e| error_frame(400, &format!("field `chair`: {e}")))?;
+    let suffix = v
+        .get("topic")
+        .and_then(Value::as_str)
+        .ok_or_else(|| error_frame(400, "field `topic` missing"))?;
+    let key = format!("{}/{chair}/{suffix}", keys::ROOT);
+    let topic = keys::parse_key(&key)
+        .map(|(_, t)| t)
+        .ok()
+        .filter(Topic::is_command)
+        .ok_or_else(|| error_frame(400, &format!("field `topic`: {suffix:?} is not a command (cmd/joy, cmd/goal, cmd/mode, cmd/estop, cmd/preferences)")))?;
+    if !role.may_send(&topic) {
+        warn!(%role, %key, "refused: the role may not send this");
+        return Err(error_frame(403, &format!("a {role} may not send {suffix}")));
+    }
+    if !limit.allow() {
+        return Err(error_frame(
+            429,
+            &format!("more than {COMMANDS_PER_S} commands a second"),
+        ));
+    }
+    let payload = v.get("payload").cloned().unwrap_or(Value::Null).to_string();
+    decode_command(&topic, payload.as_bytes())
+        .map_err(|e| error_frame(400, &format!("{suffix}: {e}")))?;
+    let encoding = encoding_for(&topic).unwrap_or_else(|| "application/json".into());
+    session
+        .put(key.clone(), payload.into_bytes())
+        .encoding(Encoding::from(encoding))
+        .await
+        .map_err(|e| error_frame(503, &format!("could not publish on {key}: {e}")))?;
+    Ok(None)
+}
+
+fn to_message(frame: Frame) -> Message {
+    match frame {
+        Frame::Text(t) => Message::Text(t.into()),
+        Frame::Binary(b) => Message::Binary(b.into()),
+    }
+}
+
+/// Serves one WebSocket until it closes.
+pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Session) {
+    let (mut tx, mut rx) = socket.split();
+    let hello =
+        json!({"type": "hello", "role": role.name(), "heartbeat_ms": HEARTBEAT.as_millis() as u64});
+    if tx
+        .send(Message::Text(hello.to_string().into()))
+        .await
+        .is_err()
+    {
+        return;
+    }
+    let mut limit = RateLimit {
+        tokens: COMMANDS_PER_S,
+        at: Instant::now(),
+    };
+    let mut seen = 0u64;
+    let mut heartbeat = tokio::time::interval(HEARTBEAT);
+    let started = Instant::now();
+    info!(%role, "browser connected");
+    loop {
+        // Register for the next change before reading, so no change slips between.
+        let changed = hub.notified();
+        tokio::pin!(changed);
+        changed.as_mut().enable();
+        let (frames, next) = hub.since(seen);
+        seen = next;
+        for f in frames {
+            if tx.send(to_message(f)).await.is_err() {
+                return;
+            }
+        }
+        tokio::select! {
+            _ = &mut changed => {}
+            _ = heartbeat.tick() => {
+                let beat = json!({"type": "heartbeat", "t": started.elapsed().as_secs_f64()});
+                if tx.send(Message::Text(beat.to_string().into())).await.is_err() {
+                    return;
+                }
+            }
+            msg = rx.next() => match msg {
+                Some(Ok(Message::Text(text))) => {
+                    let reply = match handle_text(&session, role, text.as_str(), &mut limit).await {
+                        Ok(r) => r,
+                        Err(e) => Some(e),
+                    };
+                    if let Some(r) = reply {
+                        if tx.send(r).await.is_err() {
+                            return;
+                        }
+                    }
+                }
+                Some(Ok(Message::Binary(_))) => {
+                    if tx.send(error_frame(400, "binary frames are not accepted")).await.is_err() {
+                        return;
+                    }
+                }
+                Some(Ok(_)) => {}
+                Some(Err(_)) | None => {
+                    info!(%role, "browser disconnected");
+                    return;
+                }
+            },
+        }
+    }
+}
