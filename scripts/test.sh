@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the tests need on a fresh Debian machine, then runs every check and test:
-# formatting, lints, and the whole workspace's tests (unit, property, end-to-end over
-# Zenoh on loopback, the CLI, and the README's Python example).
+# formatting, lints, the whole workspace's tests (unit, property, end-to-end over Zenoh on
+# loopback, the CLI, the web server, the README's Python example), and the web UI in
+# headless Chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -39,6 +40,12 @@ if ! "$venv/bin/python" -c "import zenoh" >/dev/null 2>&1; then
 fi
 export CONAV_PYTHON="$PWD/$venv/bin/python"
 
+# Chromium (Debian's package) and Node.js with playwright-core for the browser tests.
+command -v chromium >/dev/null 2>&1 || apt_install chromium
+command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install nodejs npm
+(cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
+
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 cargo test --release --workspace
+CONAV_BIN="$PWD/target/release/conav" node --test tests/browser/

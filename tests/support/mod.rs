@@ -15,30 +15,67 @@ use conav_robot::bus::{open_session, SessionOptions};
 pub struct SimProcess {
     child: Child,
     pub endpoint: String,
+    /// The web UI's URLs by role, when it was started with one.
+    pub urls: std::collections::HashMap<String, String>,
 }
 
 impl SimProcess {
     /// Starts `conav sim --listen tcp/127.0.0.1:0 --headless <extra>` and reads the
     /// endpoint it reports.
     pub fn start(extra: &[&str]) -> Self {
+        let mut args = vec!["--headless"];
+        args.extend_from_slice(extra);
+        Self::spawn(&args, false)
+    }
+
+    /// Starts it with the web UI on a free loopback port and reads the URLs it prints.
+    pub fn start_with_ui(extra: &[&str]) -> Self {
+        let mut args = vec!["--http", "127.0.0.1:0"];
+        args.extend_from_slice(extra);
+        Self::spawn(&args, true)
+    }
+
+    fn spawn(extra: &[&str], ui: bool) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_conav"))
-            .args(["sim", "--listen", "tcp/127.0.0.1:0", "--headless"])
+            .args(["sim", "--listen", "tcp/127.0.0.1:0"])
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
             .expect("conav sim starts");
         let stdout = child.stdout.take().expect("stdout");
+        let mut reader = BufReader::new(stdout);
         let mut line = String::new();
-        BufReader::new(stdout)
-            .read_line(&mut line)
-            .expect("first line");
+        reader.read_line(&mut line).expect("first line");
         let endpoint = line
             .split_whitespace()
             .find(|w| w.starts_with("tcp/"))
             .unwrap_or_else(|| panic!("no endpoint in {line:?}"))
             .to_owned();
-        Self { child, endpoint }
+        let mut urls = std::collections::HashMap::new();
+        while ui && urls.len() < 3 {
+            line.clear();
+            if reader.read_line(&mut line).unwrap_or(0) == 0 {
+                panic!("conav sim printed no UI URLs");
+            }
+            let words: Vec<&str> = line.split_whitespace().collect();
+            if let ["conav", "ui:", role, url] = words.as_slice() {
+                urls.insert((*role).to_owned(), (*url).to_owned());
+            }
+        }
+        Self { child, endpoint, urls }
+    }
+
+    /// The WebSocket URL with `token`.
+    pub fn ws_url(&self, token: &str) -> String {
+        let page = self.urls.get("rider").expect("started with the UI");
+        let host = page.trim_start_matches("http://").split('/').next().unwrap_or_default();
+        format!("ws://{host}/ws?token={token}")
+    }
+
+    /// A role's token.
+    pub fn token(&self, role: &str) -> String {
+        self.urls[role].rsplit("token=").next().unwrap_or_default().to_owned()
     }
 }
 
