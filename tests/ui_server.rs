@@ -13,12 +13,18 @@ use tokio_tungstenite::{connect_async, MaybeTlsStream, WebSocketStream};
 type Socket = WebSocketStream<MaybeTlsStream<tokio::net::TcpStream>>;
 
 async fn open(sim: &SimProcess, role: &str) -> Socket {
-    let (ws, _) = connect_async(sim.ws_url(&sim.token(role))).await.expect("websocket");
+    let (ws, _) = connect_async(sim.ws_url(&sim.token(role)))
+        .await
+        .expect("websocket");
     ws
 }
 
 /// The next text frame whose JSON satisfies `pred`, within `timeout`.
-async fn next_matching(ws: &mut Socket, timeout: Duration, pred: impl Fn(&Value) -> bool) -> Option<Value> {
+async fn next_matching(
+    ws: &mut Socket,
+    timeout: Duration,
+    pred: impl Fn(&Value) -> bool,
+) -> Option<Value> {
     let deadline = Instant::now() + timeout;
     while let Ok(Some(Ok(msg))) = tokio::time::timeout_at(deadline.into(), ws.next()).await {
         if let Message::Text(t) = msg {
@@ -40,7 +46,10 @@ async fn a_missing_or_wrong_token_is_401() {
     }
     let page = sim.urls["caregiver"].replace(&sim.token("caregiver"), &sim.token("rider"));
     let status = reqwest_status(&page).await;
-    assert_eq!(status, 401, "a rider's token does not open the caregiver page");
+    assert_eq!(
+        status, 401,
+        "a rider's token does not open the caregiver page"
+    );
 }
 
 /// The HTTP status of a GET, by hand (no HTTP client dependency for one request).
@@ -54,29 +63,47 @@ async fn reqwest_status(url: &str) -> u16 {
     let mut head = vec![0u8; 64];
     let n = stream.read(&mut head).await.expect("read");
     let text = String::from_utf8_lossy(&head[..n]);
-    text.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0)
+    text.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_caregiver_may_stop_but_not_drive_and_bad_frames_keep_the_socket_open() {
     let sim = SimProcess::start_with_ui(&["--chair", "ui2"]);
     let mut care = open(&sim, "caregiver").await;
-    let hello = next_matching(&mut care, Duration::from_secs(5), |v| v["type"] == "hello").await.expect("hello");
+    let hello = next_matching(&mut care, Duration::from_secs(5), |v| v["type"] == "hello")
+        .await
+        .expect("hello");
     assert_eq!(hello["role"], "caregiver");
 
     let drive = json!({"type": "cmd", "chair": "ui2", "topic": "cmd/joy", "payload": {"forward": 1, "turn": 0}});
-    care.send(Message::Text(drive.to_string().into())).await.unwrap();
-    let refused = next_matching(&mut care, Duration::from_secs(3), |v| v["type"] == "error").await.expect("an error frame");
+    care.send(Message::Text(drive.to_string().into()))
+        .await
+        .unwrap();
+    let refused = next_matching(&mut care, Duration::from_secs(3), |v| v["type"] == "error")
+        .await
+        .expect("an error frame");
     assert_eq!(refused["code"], 403);
 
-    for bad in ["not json", r#"{"type": "dance"}"#, r#"{"type": "cmd", "chair": "ui2", "topic": "cmd/estop", "payload": {"engaged": "yes"}}"#] {
+    for bad in [
+        "not json",
+        r#"{"type": "dance"}"#,
+        r#"{"type": "cmd", "chair": "ui2", "topic": "cmd/estop", "payload": {"engaged": "yes"}}"#,
+    ] {
         care.send(Message::Text(bad.into())).await.unwrap();
-        let err = next_matching(&mut care, Duration::from_secs(3), |v| v["type"] == "error").await.expect("an error frame");
+        let err = next_matching(&mut care, Duration::from_secs(3), |v| v["type"] == "error")
+            .await
+            .expect("an error frame");
         assert_eq!(err["code"], 400, "{bad}: {err}");
     }
     // Still open, and the e-stop goes through.
-    let stop = json!({"type": "cmd", "chair": "ui2", "topic": "cmd/estop", "payload": {"engaged": true}});
-    care.send(Message::Text(stop.to_string().into())).await.unwrap();
+    let stop =
+        json!({"type": "cmd", "chair": "ui2", "topic": "cmd/estop", "payload": {"engaged": true}});
+    care.send(Message::Text(stop.to_string().into()))
+        .await
+        .unwrap();
     let status = next_matching(&mut care, Duration::from_secs(5), |v| {
         v["type"] == "sample" && v["topic"] == "state/status" && v["payload"]["estop"] == true
     })
@@ -96,12 +123,22 @@ async fn a_rider_drives_and_a_slow_client_does_not_delay_a_fast_one() {
     let mut odometry = 0;
     let mut moving = false;
     while started.elapsed() < Duration::from_secs(3) {
-        rider.send(Message::Text(drive.to_string().into())).await.unwrap();
-        if let Some(v) = next_matching(&mut rider, Duration::from_millis(200), |v| v["topic"] == "state/odom").await {
+        rider
+            .send(Message::Text(drive.to_string().into()))
+            .await
+            .unwrap();
+        if let Some(v) = next_matching(&mut rider, Duration::from_millis(200), |v| {
+            v["topic"] == "state/odom"
+        })
+        .await
+        {
             odometry += 1;
             moving |= v["payload"]["twist"]["v"].as_f64().unwrap_or(0.0) > 0.1;
         }
     }
-    assert!(odometry >= 10, "the rider kept getting odometry: {odometry} samples");
+    assert!(
+        odometry >= 10,
+        "the rider kept getting odometry: {odometry} samples"
+    );
     assert!(moving, "and the joystick drove the chair");
 }

@@ -63,19 +63,31 @@ impl SimProcess {
                 urls.insert((*role).to_owned(), (*url).to_owned());
             }
         }
-        Self { child, endpoint, urls }
+        Self {
+            child,
+            endpoint,
+            urls,
+        }
     }
 
     /// The WebSocket URL with `token`.
     pub fn ws_url(&self, token: &str) -> String {
         let page = self.urls.get("rider").expect("started with the UI");
-        let host = page.trim_start_matches("http://").split('/').next().unwrap_or_default();
+        let host = page
+            .trim_start_matches("http://")
+            .split('/')
+            .next()
+            .unwrap_or_default();
         format!("ws://{host}/ws?token={token}")
     }
 
     /// A role's token.
     pub fn token(&self, role: &str) -> String {
-        self.urls[role].rsplit("token=").next().unwrap_or_default().to_owned()
+        self.urls[role]
+            .rsplit("token=")
+            .next()
+            .unwrap_or_default()
+            .to_owned()
     }
 }
 

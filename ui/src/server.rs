@@ -7,6 +7,7 @@ use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{header, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
+use axum::serve::ListenerExt;
 use axum::Router;
 use serde::Deserialize;
 use thiserror::Error;
@@ -153,6 +154,12 @@ pub async fn start(
         .route("/static/{name}", get(asset))
         .route("/{role}", get(page))
         .with_state(state);
+    // No Nagle: a joystick frame must not wait for the previous one's acknowledgement.
+    let listener = listener.tap_io(|tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::warn!(error = %e, "could not disable Nagle's algorithm on a UI connection");
+        }
+    });
     let task = tokio::spawn(async move {
         if let Err(e) = axum::serve(listener, app).await {
             tracing::error!(error = %e, "the web UI stopped");

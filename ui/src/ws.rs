@@ -110,6 +110,8 @@ async fn handle_text(
     session
         .put(key.clone(), payload.into_bytes())
         .encoding(Encoding::from(encoding))
+        // Commands skip the transport's batching: a joystick message should not wait.
+        .express(true)
         .await
         .map_err(|e| error_frame(503, &format!("could not publish on {key}: {e}")))?;
     Ok(None)
