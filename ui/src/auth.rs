@@ -73,6 +73,33 @@ impl Tokens {
         })
     }
 
+    /// Fresh tokens, except where `given(role)` names one (from configuration, e.g. the
+    /// `CONAV_RIDER_TOKEN` environment variable). A given token must be 16–128 characters
+    /// of `A-Z a-z 0-9 _ -`, so it is hard to guess and safe in a URL.
+    pub fn generate_or(given: impl Fn(Role) -> Option<String>) -> Result<Self, String> {
+        let mut t = Self::generate().map_err(|e| format!("cannot make tokens: {e}"))?;
+        for role in Role::ALL {
+            let Some(v) = given(role) else { continue };
+            let ok = (16..=128).contains(&v.len())
+                && v.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !ok {
+                return Err(format!(
+                    "the {role} token must be 16-128 characters of A-Z, a-z, 0-9, '_' or '-'"
+                ));
+            }
+            match role {
+                Role::Rider => t.rider = v,
+                Role::Caregiver => t.caregiver = v,
+                Role::Viewer => t.viewer = v,
+            }
+        }
+        if t.rider == t.caregiver || t.rider == t.viewer || t.caregiver == t.viewer {
+            return Err("each role needs its own token".into());
+        }
+        Ok(t)
+    }
+
     pub fn token(&self, role: Role) -> &str {
         match role {
             Role::Rider => &self.rider,
@@ -109,5 +136,12 @@ mod tests {
         assert!(!Role::Caregiver.may_send(&Topic::Joy) && Role::Caregiver.may_send(&Topic::Estop));
         assert!(!Role::Viewer.may_send(&Topic::Estop));
         assert!(!Role::Rider.may_send(&Topic::Odom));
+        let set = Tokens::generate_or(|r| {
+            (r == Role::Caregiver).then(|| "care-token-0123456789".to_string())
+        })
+        .unwrap();
+        assert_eq!(set.role_of("care-token-0123456789"), Some(Role::Caregiver));
+        assert!(Tokens::generate_or(|_| Some("short".into())).is_err());
+        assert!(Tokens::generate_or(|_| Some("same-token-for-everyone".into())).is_err());
     }
 }

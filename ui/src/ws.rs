@@ -1,8 +1,10 @@
 //! One browser's WebSocket: frames out as they change, commands in after checks.
 //!
 //! Out: a hello with the role, every changed slot of the hub (latest only), events, and a
-//! heartbeat every 250 ms so the page notices a dead link within a second. In: JSON
-//! commands `{"type": "cmd", "chair", "topic": "cmd/joy", "payload": {...}}` and pings.
+//! heartbeat every 250 ms so the page notices a dead link within a second. Clouds (about
+//! 0.5 MB each) only to a client that asks with `{"type": "options", "cloud": true}`, so
+//! they never crowd out the state on a slow link. In: JSON commands
+//! `{"type": "cmd", "chair", "topic": "cmd/joy", "payload": {...}}`, options and pings.
 //! A command is checked for form (the robot's own decoder), for the role, and against a
 //! rate limit; a refusal is an error frame, logged, and the socket stays open. The robot's
 //! watchdogs, not a close frame, are what stop the chair when commands cease.
@@ -54,12 +56,33 @@ fn error_frame(code: u16, message: &str) -> Message {
     )
 }
 
+/// What a client asked for.
+#[derive(Debug, Default)]
+struct Options {
+    cloud: bool,
+}
+
+/// True for a binary frame that carries a LiDAR cloud.
+fn is_cloud(frame: &Frame) -> bool {
+    match frame {
+        Frame::Binary(b) => {
+            let n = b
+                .get(1..3)
+                .map_or(0, |l| usize::from(u16::from_le_bytes([l[0], l[1]])));
+            b.get(3..3 + n)
+                .is_some_and(|name| name.ends_with(b"/sensor/cloud"))
+        }
+        Frame::Text(_) => false,
+    }
+}
+
 /// Checks and publishes one client frame; Err is the error frame to send back.
 async fn handle_text(
     session: &Session,
     role: Role,
     text: &str,
     limit: &mut RateLimit,
+    options: &mut Options,
 ) -> Result<Option<Message>, Message> {
     let v: Value =
         serde_json::from_str(text).map_err(|e| error_frame(400, &format!("not JSON: {e}")))?;
@@ -69,11 +92,15 @@ async fn handle_text(
                 json!({"type": "pong"}).to_string().into(),
             )))
         }
+        Some("options") => {
+            options.cloud = v.get("cloud").and_then(Value::as_bool).unwrap_or(false);
+            return Ok(None);
+        }
         Some("cmd") => {}
         other => {
             return Err(error_frame(
                 400,
-                &format!("unknown frame type {other:?}: expected \"cmd\" or \"ping\""),
+                &format!("unknown frame type {other:?}: expected \"cmd\", \"options\" or \"ping\""),
             ))
         }
     }
@@ -140,6 +167,7 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
         tokens: COMMANDS_PER_S,
         at: Instant::now(),
     };
+    let mut options = Options::default();
     let mut seen = 0u64;
     let mut heartbeat = tokio::time::interval(HEARTBEAT);
     let started = Instant::now();
@@ -151,7 +179,7 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
         changed.as_mut().enable();
         let (frames, next) = hub.since(seen);
         seen = next;
-        for f in frames {
+        for f in frames.into_iter().filter(|f| options.cloud || !is_cloud(f)) {
             if tx.send(to_message(f)).await.is_err() {
                 return;
             }
@@ -166,7 +194,7 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
             }
             msg = rx.next() => match msg {
                 Some(Ok(Message::Text(text))) => {
-                    let reply = match handle_text(&session, role, text.as_str(), &mut limit).await {
+                    let reply = match handle_text(&session, role, text.as_str(), &mut limit, &mut options).await {
                         Ok(r) => r,
                         Err(e) => Some(e),
                     };
