@@ -48,4 +48,4 @@ command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 cargo test --release --workspace
-CONAV_BIN="$PWD/target/release/conav" node --test tests/browser/
+CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/

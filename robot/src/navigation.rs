@@ -133,6 +133,8 @@ pub struct Navigator {
     local: Option<Costmap>,
     pending_plan: Option<GlobalPlan>,
     events: Vec<Event>,
+    /// The last solve failed: the next failure raises no new event.
+    solver_failing: bool,
 }
 
 fn show(p: Pose2) -> String {
@@ -157,6 +159,7 @@ impl Navigator {
             local: None,
             pending_plan: None,
             events: Vec::new(),
+            solver_failing: false,
         }
     }
 
@@ -543,6 +546,7 @@ impl Navigator {
         let obstacles = self.barrier_points(start);
         match self.mpc.solve(start, previous, &reference, &obstacles) {
             Ok(sol) => {
+                self.solver_failing = false;
                 let report = sol.report.clone();
                 Control {
                     command: Some(sol.command),
@@ -560,16 +564,18 @@ impl Navigator {
                 }
             }
             Err(f) => {
-                self.events.push(event(
-                    now,
-                    EVENT_SOLVER_FALLBACK,
-                    Severity::Critical,
-                    format!(
-                        "MPC solve failed ({}, {:.1} ms): braking",
-                        f.report.status,
-                        f.report.solve_time_s * 1e3
-                    ),
-                ));
+                if !std::mem::replace(&mut self.solver_failing, true) {
+                    self.events.push(event(
+                        now,
+                        EVENT_SOLVER_FALLBACK,
+                        Severity::Critical,
+                        format!(
+                            "MPC solve failed ({}, {:.1} ms): braking",
+                            f.report.status,
+                            f.report.solve_time_s * 1e3
+                        ),
+                    ));
+                }
                 Control {
                     command: None,
                     local_plan: None,

@@ -93,9 +93,10 @@ pub struct Node {
     /// The MPC's command, held until the next solve, and when it was made.
     mpc_command: Option<(f64, Twist2)>,
     solver: Option<SolverReport>,
-    solver_failed: Edge,
     safety: SafetyState,
     safety_edge: Edge,
+    /// η of the last MPC step.
+    eta: f64,
 }
 
 /// How much pose history is kept for de-skewing (s): more than one LiDAR revolution.
@@ -164,9 +165,9 @@ impl Node {
             history: std::collections::VecDeque::new(),
             mpc_command: None,
             solver: None,
-            solver_failed: Edge::default(),
             safety: SafetyState::Clear,
             safety_edge: Edge::default(),
+            eta: 0.0,
         }
     }
 
@@ -332,7 +333,6 @@ impl Node {
             events.extend(watchdog);
         }
         let mut local_plan = None;
-        let mut eta = 0.0;
         let command = match (self.mode, gate) {
             (_, _) if !encoders_fresh || self.supervisor.estop_engaged() => self.limiter.halt(),
             (Mode::Manual, Gate::Drive(j)) => self
@@ -363,19 +363,15 @@ impl Node {
                         .nav
                         .as_mut()
                         .expect("modes other than manual need a map");
-                    eta = if mode == Mode::Shared {
+                    let eta = if mode == Mode::Shared {
                         nav.blend.eta(now)
                     } else {
                         0.0
                     };
                     let control = nav.control(now, pose, user, eta, self.limiter.current());
+                    self.eta = control.local_plan.as_ref().map_or(eta, |lp| lp.eta);
                     self.solver = control.report.as_ref().map(solver_report);
-                    let failed = control.report.as_ref().is_some_and(|r| !r.ok);
-                    self.solver_failed.rises(failed);
                     local_plan = control.local_plan;
-                    if let Some(lp) = &local_plan {
-                        eta = lp.eta;
-                    }
                     self.mpc_command = control.command.map(|c| (now, c));
                 }
                 match self.mpc_command {
@@ -441,7 +437,11 @@ impl Node {
                 command,
                 cycles: self.cycles,
                 pose,
-                eta,
+                eta: if self.mode == Mode::Shared {
+                    self.eta
+                } else {
+                    0.0
+                },
                 goal,
                 solver: self.solver.clone(),
                 safety,

@@ -30,6 +30,7 @@ before(async () => {
       if (urls.rider && urls.caregiver && urls.viewer) { clearTimeout(timer); resolve(); }
     });
     sim.on("exit", (code) => reject(new Error(`conav sim exited with ${code}`)));
+    sim.on("error", (e) => reject(new Error(`cannot start ${bin}: ${e.message} (build it with cargo build --release, or set CONAV_BIN)`)));
   });
   browser = await chromium.launch({
     executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
