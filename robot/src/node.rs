@@ -358,11 +358,8 @@ impl Node {
                 };
                 let dt = self.cfg.nav.mpc.dt_s;
                 let due = self.mpc_command.is_none_or(|(t, _)| now - t >= dt - 1e-9);
-                if due {
-                    let nav = self
-                        .nav
-                        .as_mut()
-                        .expect("modes other than manual need a map");
+                // Shared and autonomous modes are only entered with a map (`set_mode`).
+                if let (true, Some(nav)) = (due, self.nav.as_mut()) {
                     let eta = if mode == Mode::Shared {
                         nav.blend.eta(now)
                     } else {
