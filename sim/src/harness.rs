@@ -509,4 +509,68 @@ mod navigation_tests {
             h.truth().twist
         );
     }
+
+    /// A 12 m × 6 m hall, room enough to go round someone.
+    const HALL: &str = r#"
+name = "hall"
+[world]
+ceiling_m = 3.0
+[chair]
+start = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "start"
+pose = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "end"
+pose = { x = 11.0, y = 3.0 }
+[[obstacle]]
+kind = "polygon"
+name = "walls"
+points = [[0.0, 0.0], [12.0, 0.0], [12.0, 6.0], [0.0, 6.0], [0.0, 5.9], [11.9, 5.9], [11.9, 0.1], [0.1, 0.1], [0.1, 5.9], [0.0, 5.9]]
+z = [0.0, 3.0]
+"#;
+
+    #[test]
+    fn in_the_open_a_pedestrian_on_the_path_is_planned_around() {
+        let hall = crate::scenario::parse(HALL, "hall.toml").unwrap();
+        let mut h = Harness::new(&hall, ChairId::new("hall").unwrap(), 16);
+        let mut events = Vec::new();
+        let mut placed = false;
+        let mut reached = false;
+        while h.sim.time_s() < 60.0 && !reached {
+            let t = h.sim.time_s();
+            let cmds = if (2.0..2.02).contains(&t) {
+                vec![Command::Mode(Mode::Autonomous), goto("end")]
+            } else {
+                vec![]
+            };
+            let out = h.step(cmds);
+            events.extend(out.events.iter().cloned());
+            reached = out
+                .status
+                .goal
+                .as_ref()
+                .is_some_and(|g| g.state == GoalState::Reached);
+            if !placed && h.truth().pose.x >= 3.0 {
+                // Someone steps onto the straight path 2.5 m ahead.
+                let p = h.truth().pose;
+                h.sim.add_obstacle(
+                    "pedestrian",
+                    Outline::Circle {
+                        center: [p.x + 2.5, p.y],
+                        radius: 0.25,
+                    },
+                    [0.0, 1.75],
+                );
+                placed = true;
+            }
+        }
+        let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
+        assert!(placed && reached, "reached the end: {kinds:?}");
+        assert!(collisions(&events).is_empty(), "{:?}", collisions(&events));
+        assert!(
+            kinds.contains(&"replanned"),
+            "planned around the pedestrian: {kinds:?}"
+        );
+    }
 }
