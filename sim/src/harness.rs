@@ -417,13 +417,19 @@ mod navigation_tests {
         );
     }
 
-    #[test]
-    fn an_obstacle_stepping_in_is_avoided_or_waited_for_never_hit() {
-        let mut h = corridor(14);
+    /// Drives autonomously to `end` (goal sent at 2 s) for up to `limit_s`; once `due` says
+    /// so, a pedestrian steps onto the path `ahead_m` in front of the chair. Returns the
+    /// events and whether the goal was reached.
+    fn run_with_pedestrian(
+        h: &mut Harness,
+        limit_s: f64,
+        ahead_m: f64,
+        due: impl Fn(&Harness) -> bool,
+    ) -> (Vec<Event>, bool) {
         let mut events = Vec::new();
         let mut placed = false;
         let mut reached = false;
-        while h.sim.time_s() < 120.0 && !reached {
+        while h.sim.time_s() < limit_s && !reached {
             let t = h.sim.time_s();
             let cmds = if (2.0..2.02).contains(&t) {
                 vec![Command::Mode(Mode::Autonomous), goto("end")]
@@ -437,10 +443,9 @@ mod navigation_tests {
                 .goal
                 .as_ref()
                 .is_some_and(|g| g.state == GoalState::Reached);
-            // At 14 s, a pedestrian steps onto the path 1.8 m ahead of the chair.
-            if !placed && t >= 14.0 {
+            if !placed && due(h) {
                 let p = h.truth().pose;
-                let at = [p.x + 1.8 * p.theta.cos(), p.y + 1.8 * p.theta.sin()];
+                let at = [p.x + ahead_m * p.theta.cos(), p.y + ahead_m * p.theta.sin()];
                 h.sim.add_obstacle(
                     "pedestrian",
                     Outline::Circle {
@@ -452,7 +457,15 @@ mod navigation_tests {
                 placed = true;
             }
         }
-        assert!(placed);
+        assert!(placed, "the pedestrian stepped in");
+        (events, reached)
+    }
+
+    #[test]
+    fn an_obstacle_stepping_in_is_avoided_or_waited_for_never_hit() {
+        let mut h = corridor(14);
+        // At 14 s, a pedestrian steps onto the path 1.8 m ahead of the chair.
+        let (events, reached) = run_with_pedestrian(&mut h, 120.0, 1.8, |h| h.sim.time_s() >= 14.0);
         assert!(collisions(&events).is_empty(), "{:?}", collisions(&events));
         let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
         if reached {
@@ -534,39 +547,10 @@ z = [0.0, 3.0]
     fn in_the_open_a_pedestrian_on_the_path_is_planned_around() {
         let hall = crate::scenario::parse(HALL, "hall.toml").unwrap();
         let mut h = Harness::new(&hall, ChairId::new("hall").unwrap(), 16);
-        let mut events = Vec::new();
-        let mut placed = false;
-        let mut reached = false;
-        while h.sim.time_s() < 60.0 && !reached {
-            let t = h.sim.time_s();
-            let cmds = if (2.0..2.02).contains(&t) {
-                vec![Command::Mode(Mode::Autonomous), goto("end")]
-            } else {
-                vec![]
-            };
-            let out = h.step(cmds);
-            events.extend(out.events.iter().cloned());
-            reached = out
-                .status
-                .goal
-                .as_ref()
-                .is_some_and(|g| g.state == GoalState::Reached);
-            if !placed && h.truth().pose.x >= 3.0 {
-                // Someone steps onto the straight path 2.5 m ahead.
-                let p = h.truth().pose;
-                h.sim.add_obstacle(
-                    "pedestrian",
-                    Outline::Circle {
-                        center: [p.x + 2.5, p.y],
-                        radius: 0.25,
-                    },
-                    [0.0, 1.75],
-                );
-                placed = true;
-            }
-        }
+        // Someone steps onto the straight path 2.5 m ahead once the chair is under way.
+        let (events, reached) = run_with_pedestrian(&mut h, 60.0, 2.5, |h| h.truth().pose.x >= 3.0);
         let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
-        assert!(placed && reached, "reached the end: {kinds:?}");
+        assert!(reached, "reached the end: {kinds:?}");
         assert!(collisions(&events).is_empty(), "{:?}", collisions(&events));
         assert!(
             kinds.contains(&"replanned"),
