@@ -353,18 +353,10 @@ impl Bus {
             put(&self.cloud, encode_cloud(cloud)).await?;
         }
         if let Some(map) = &out.map {
-            let bytes = encode_grid(map);
-            if let Ok(mut latest) = self.latest_map.lock() {
-                *latest = Some(bytes.clone());
-            }
-            put(&self.grid, bytes).await?;
+            put_latest(&self.grid, &self.latest_map, encode_grid(map)).await?;
         }
         if let Some(plan) = &out.global_plan {
-            let bytes = encode(plan);
-            if let Ok(mut latest) = self.latest_plan.lock() {
-                *latest = Some(bytes.clone());
-            }
-            put(&self.plan_global, bytes).await?;
+            put_latest(&self.plan_global, &self.latest_plan, encode(plan)).await?;
         }
         if let Some(plan) = &out.local_plan {
             put(&self.plan_local, encode(plan)).await?;
@@ -396,6 +388,18 @@ impl Bus {
                 detail: zenoh_error(&e),
             })
     }
+}
+
+/// Publishes `bytes` and keeps them for the key's queryable.
+async fn put_latest(
+    publisher: &Publisher<'static>,
+    latest: &Mutex<Option<Vec<u8>>>,
+    bytes: Vec<u8>,
+) -> Result<(), BusError> {
+    if let Ok(mut held) = latest.lock() {
+        *held = Some(bytes.clone());
+    }
+    put(publisher, bytes).await
 }
 
 async fn put(publisher: &Publisher<'static>, bytes: Vec<u8>) -> Result<(), BusError> {

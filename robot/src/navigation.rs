@@ -315,7 +315,8 @@ impl Navigator {
             })
             .collect();
         self.sensed = points_map;
-        self.local = Some(self.local_grid(pose));
+        // The local grid only serves the blocked-path check, so only with a goal under way.
+        self.local = self.has_active_goal().then(|| self.local_grid(pose));
     }
 
     /// The static map around `pose`, plus the scan's news, as a costmap.

@@ -93,7 +93,6 @@ pub struct Node {
     /// The MPC's command, held until the next solve, and when it was made.
     mpc_command: Option<(f64, Twist2)>,
     solver: Option<SolverReport>,
-    safety: SafetyState,
     safety_edge: Edge,
     /// η of the last MPC step.
     eta: f64,
@@ -165,7 +164,6 @@ impl Node {
             history: std::collections::VecDeque::new(),
             mpc_command: None,
             solver: None,
-            safety: SafetyState::Clear,
             safety_edge: Edge::default(),
             eta: 0.0,
         }
@@ -398,7 +396,6 @@ impl Node {
                 "obstacle in the stop zone: motion toward it stopped".into(),
             ));
         }
-        self.safety = safety;
 
         if let Some(nav) = &mut self.nav {
             events.extend(nav.take_events());
