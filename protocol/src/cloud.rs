@@ -28,7 +28,7 @@ pub const CLOUD_POINT_BYTES: usize = 20;
 pub const CLOUD_ENCODING: &str = "application/octet-stream;conav.cloud.v1";
 
 /// A rigid mounting pose of a sensor on the chair: translation (m) and roll, pitch, yaw (rad).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Mount {
     pub x: f32,
     pub y: f32,
@@ -39,7 +39,7 @@ pub struct Mount {
 }
 
 /// One LiDAR return.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct CloudPoint {
     pub x: f32,
     pub y: f32,
@@ -51,7 +51,7 @@ pub struct CloudPoint {
 }
 
 /// One full LiDAR revolution.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct PointCloud {
     pub stamp: f64,
     pub scan_duration_s: f32,

@@ -29,7 +29,7 @@ pub const UNKNOWN: u8 = 255;
 /// A grid larger than this many cells (1 km × 1 km at 5 cm) is refused.
 pub const GRID_MAX_CELLS: u64 = 400_000_000;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OccupancyGrid {
     pub stamp: f64,
     pub resolution_m: f32,

@@ -9,6 +9,8 @@ use std::fmt;
 
 use thiserror::Error;
 
+use crate::events::EventKind;
+
 /// The first chunk of every key.
 pub const ROOT: &str = "conav";
 
@@ -82,7 +84,7 @@ pub enum Topic {
     /// `cmd/preferences`: the rider's path preferences.
     Preferences,
     /// `event/<kind>`: something happened (a collision, a watchdog stop, …).
-    Event(String),
+    Event(EventKind),
     /// `alive`: the liveliness token of a running chair.
     Alive,
     /// `sim/truth`: the simulator's ground-truth pose (map → base_link). Simulator only.
@@ -108,10 +110,12 @@ impl Topic {
         Topic::Truth,
     ];
 
-    /// An event topic; `kind` must be a valid key chunk (e.g. `collision`).
+    /// The event topic of a kind named on the wire (e.g. `collision`).
     pub fn event(kind: &str) -> Result<Self, KeyError> {
         check_chunk("event kind", kind)?;
-        Ok(Topic::Event(kind.to_owned()))
+        EventKind::parse(kind)
+            .map(Topic::Event)
+            .ok_or_else(|| KeyError::UnknownEvent(kind.to_owned()))
     }
 
     /// The part of the key after `conav/<chair>/`.
@@ -129,16 +133,46 @@ impl Topic {
             Topic::Mode => "cmd/mode".into(),
             Topic::Estop => "cmd/estop".into(),
             Topic::Preferences => "cmd/preferences".into(),
-            Topic::Event(kind) => format!("event/{kind}"),
+            Topic::Event(kind) => format!("event/{}", kind.as_str()),
             Topic::Alive => "alive".into(),
             Topic::Truth => "sim/truth".into(),
         }
     }
 
+    /// Who writes the key and who reads it.
+    pub fn direction(&self) -> Direction {
+        match self {
+            Topic::Goal | Topic::Joy | Topic::Mode | Topic::Estop | Topic::Preferences => {
+                Direction::Command
+            }
+            Topic::Odom
+            | Topic::Status
+            | Topic::Scan
+            | Topic::Cloud
+            | Topic::Grid
+            | Topic::PlanGlobal
+            | Topic::PlanLocal
+            | Topic::Event(_)
+            | Topic::Alive => Direction::State,
+            Topic::Truth => Direction::Simulator,
+        }
+    }
+
     /// True for the keys a client writes to and the robot reads (`cmd/*`).
     pub fn is_command(&self) -> bool {
-        matches!(self, Topic::Goal | Topic::Joy | Topic::Mode | Topic::Estop)
+        self.direction() == Direction::Command
     }
+}
+
+/// Which way a key's samples flow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// `cmd/*`: written by clients (the UI bridge, a developer), read by the robot.
+    Command,
+    /// Written by the robot, read by everyone.
+    State,
+    /// Written by the simulator only: ground truth for scoring and display.
+    Simulator,
 }
 
 /// The full key of `topic` on `chair`: `conav/<chair>/<suffix>`.
@@ -187,6 +221,8 @@ pub enum KeyError {
     BadChunk { what: &'static str, value: String },
     #[error("{0:?} is not a CoNav key (expected conav/<chair>/<topic>, see docs/protocol.md)")]
     Unknown(String),
+    #[error("{0:?} is not a CoNav event kind (see docs/protocol.md)")]
+    UnknownEvent(String),
 }
 
 #[cfg(test)]
@@ -215,6 +251,20 @@ mod tests {
     }
 
     #[test]
+    fn every_command_key_is_a_command_and_no_other() {
+        for topic in Topic::FIXED {
+            assert_eq!(
+                topic.is_command(),
+                topic.suffix().starts_with("cmd/"),
+                "{}",
+                topic.suffix()
+            );
+        }
+        assert!(Topic::Preferences.is_command());
+        assert_eq!(Topic::Truth.direction(), Direction::Simulator);
+    }
+
+    #[test]
     fn wildcards_and_junk_are_rejected() {
         for bad in ["", "a/b", "*", "**", "a$b", "chair 1", &"x".repeat(65)] {
             assert!(ChairId::new(bad).is_err(), "{bad:?}");
@@ -227,6 +277,7 @@ mod tests {
             "conav/*/state/odom",
             "conav/chair1/event/",
             "conav/chair1/event/a/b",
+            "conav/chair1/event/stuck",
         ] {
             assert!(parse_key(bad).is_err(), "{bad:?}");
         }

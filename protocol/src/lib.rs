@@ -6,6 +6,7 @@
 //! docs/protocol.md is the reader's version of this crate.
 
 pub mod cloud;
+pub mod events;
 pub mod grid;
 pub mod json;
 pub mod keys;
@@ -14,9 +15,10 @@ pub mod messages;
 use thiserror::Error;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
+pub use events::EventKind;
 pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{decode, encode, JsonMessage};
-pub use keys::{key, parse_key, ChairId, KeyError, Topic};
+pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, Joystick, LocalPlan, Mode,
     ModeCommand, Odometry, Pose2, Preferences, SafetyState, Scan, Severity, SolverReport, Status,
@@ -55,8 +57,10 @@ impl DecodeError {
     }
 }
 
-/// A command the robot acts on, decoded from a `cmd/*` sample.
-#[derive(Debug, Clone, PartialEq)]
+/// A command the robot acts on, decoded from a `cmd/*` sample. (Serialised, for cycle
+/// recordings, as `{"joy": {...}}`, `{"mode": "shared"}`, …)
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Command {
     Joy(Joystick),
     Estop(Estop),

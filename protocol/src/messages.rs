@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::events::EventKind;
 use crate::json::{finite, in_range, JsonMessage};
 use crate::DecodeError;
 
@@ -152,6 +153,10 @@ pub struct Status {
     /// The blend weight η of shared control (0 outside shared mode).
     #[serde(default)]
     pub eta: f64,
+    /// The rider's share of the driving: η averaged over the time spent in shared mode
+    /// since the node started (0 = the plan drove, 1 = the rider did; 0 before any).
+    #[serde(default)]
+    pub rider_share: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<GoalStatus>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -186,7 +191,7 @@ pub enum Severity {
 pub struct Event {
     pub stamp: f64,
     /// The same as the key's last chunk, e.g. `collision`.
-    pub kind: String,
+    pub kind: EventKind,
     pub severity: Severity,
     /// In plain words.
     pub message: String,

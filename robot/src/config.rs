@@ -1,11 +1,18 @@
-//! Every setting of the node in one place, with the defaults for the CoNav chair.
+//! Every setting of the node, with the defaults for the CoNav chair: one struct per stage,
+//! gathered in [`NodeConfig`]. Units are in the names; docs/configuration.md lists them all.
 
-use crate::navigation::NavConfig;
-use crate::perception::obstacles::ObstacleConfig;
-use crate::safety::ZoneConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::perception::scan::ScanConfig;
+use crate::stages::guard::ZoneConfig;
+use crate::stages::health::HealthConfig;
+use crate::stages::perceive::PerceptionConfig;
+use crate::stages::plan::GoalConfig;
+use crate::stages::solve::ControlConfig;
+use crate::control::blend::BlendConfig;
 
 /// The drive geometry of the chair as the node knows it (nominal, from the data sheet).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChairGeometry {
     /// Drive wheel radius (m): the Q6 Edge 2.0's 14-inch drive wheels.
     pub wheel_radius_m: f64,
@@ -38,11 +45,9 @@ impl ChairGeometry {
     }
 }
 
-/// Limits and timings of manual driving and of the watchdogs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NodeConfig {
-    /// Control cycle period (s): 50 Hz.
-    pub period_s: f64,
+/// Manual driving: the joystick's mapping to velocity and the limits on every command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DriveLimits {
     /// Top forward speed at full joystick (m/s); an indoor setting.
     pub max_speed_mps: f64,
     /// Top reverse speed at full joystick (m/s).
@@ -57,21 +62,11 @@ pub struct NodeConfig {
     pub max_turn_accel_rps2: f64,
     /// Joystick deflections below this are neutral.
     pub deadzone: f64,
-    /// No joystick message for this long → brake to a stop (s).
-    pub joystick_timeout_s: f64,
-    pub geometry: ChairGeometry,
-    /// Shared and autonomous driving: planner, MPC, blend.
-    pub nav: NavConfig,
-    /// The collision monitor's zones.
-    pub zones: ZoneConfig,
-    /// What of the LiDAR cloud counts as an obstacle.
-    pub obstacles: ObstacleConfig,
 }
 
-impl Default for NodeConfig {
+impl Default for DriveLimits {
     fn default() -> Self {
         Self {
-            period_s: 0.02,
             max_speed_mps: 1.0,
             max_reverse_mps: 0.4,
             max_turn_rate_rps: 1.0,
@@ -79,11 +74,52 @@ impl Default for NodeConfig {
             max_decel_mps2: 1.2,
             max_turn_accel_rps2: 2.5,
             deadzone: 0.05,
-            joystick_timeout_s: 0.5,
+        }
+    }
+}
+
+/// The node's settings, stage by stage in the order of the cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NodeConfig {
+    /// Control cycle period (s): 50 Hz.
+    pub period_s: f64,
+    pub geometry: ChairGeometry,
+    /// Watchdogs on the encoders, the LiDAR and the joystick.
+    pub health: HealthConfig,
+    /// Pose history kept for de-skewing (localise).
+    pub history_s: f64,
+    /// What of the LiDAR cloud counts as an obstacle, and how it is remembered (perceive).
+    pub perception: PerceptionConfig,
+    /// The goal lifecycle and the global planner (plan).
+    pub goal: GoalConfig,
+    /// The rider's joystick in manual driving (arbitrate).
+    pub drive: DriveLimits,
+    /// The blend weight η of shared control (arbitrate).
+    pub blend: BlendConfig,
+    /// The MPC and its inputs (solve).
+    pub control: ControlConfig,
+    /// The collision monitor's zones (guard).
+    pub zones: ZoneConfig,
+    /// The planar scan published for user interfaces (report).
+    pub scan: ScanConfig,
+}
+
+impl Default for NodeConfig {
+    /// The CoNav chair's.
+    fn default() -> Self {
+        Self {
+            period_s: 0.02,
             geometry: ChairGeometry::default(),
-            nav: NavConfig::default(),
+            health: HealthConfig::default(),
+            // More than one LiDAR revolution.
+            history_s: 0.5,
+            perception: PerceptionConfig::default(),
+            goal: GoalConfig::default(),
+            drive: DriveLimits::default(),
+            blend: BlendConfig::default(),
+            control: ControlConfig::default(),
             zones: ZoneConfig::default(),
-            obstacles: ObstacleConfig::default(),
+            scan: ScanConfig::default(),
         }
     }
 }

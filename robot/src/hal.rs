@@ -2,12 +2,14 @@
 //!
 //! The simulator implements these today; drivers for the VLP-16, the Witmotion IMU, the
 //! wheel encoders and the R-Net motor board will implement them on the chair. The node
-//! never sees anything else of the outside world.
+//! never sees anything else of the outside world. A clock is the main loop's: it stamps
+//! [`crate::Inputs::now`]; the node itself reads none.
 
 use conav_protocol::{PointCloud, Twist2};
+use serde::{Deserialize, Serialize};
 
 /// One IMU reading in the `base_link` frame (the IMU is mounted axis-aligned with it).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ImuSample {
     pub stamp: f64,
     /// Angular rate (rad/s) about x, y, z.
@@ -17,7 +19,7 @@ pub struct ImuSample {
 }
 
 /// Cumulative encoder counts of the two drive wheels (forward rotation counts up).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct EncoderReading {
     pub stamp: f64,
     pub left_ticks: i64,

@@ -1,21 +1,24 @@
-//! conav-robot: the onboard process as a library.
+//! conav-robot: the onboard process's core, as a library with no I/O of its own.
 //!
-//! [`hal`] is the hardware it reads and drives; [`node`] is one control cycle, pure and
-//! steppable; [`bus`] is the Zenoh edge that feeds commands in and publishes what the
-//! node produces. Everything between (odometry, driving, safety, perception) is plain
-//! code that tests can call directly.
+//! [`node`] is one control cycle, pure and steppable with time passed in: a pipeline of
+//! [`stages`] (health → localise → perceive → plan → arbitrate → solve → guard → report)
+//! over the algorithms in [`perception`], [`planning`] and [`control`]. [`hal`] names the
+//! hardware a main loop reads and drives; [`record`] records a run's inputs and replays
+//! them bit for bit. No async, no Zenoh, no clock: the Zenoh edge is the `conav-bus` crate,
+//! and the simulator (`conav-sim`) implements [`hal`].
 
-pub mod bus;
 pub mod config;
 pub mod control;
+pub mod geometry;
 pub mod hal;
-pub mod navigation;
 pub mod node;
 pub mod odometry;
 pub mod perception;
 pub mod planning;
-pub mod safety;
+pub mod record;
+pub mod stages;
 pub mod teleop;
 
-pub use config::{ChairGeometry, NodeConfig};
-pub use node::{cycle, Inputs, Node, Outputs};
+pub use config::{ChairGeometry, DriveLimits, NodeConfig};
+pub use node::{cycle, read_inputs, Inputs, Node, Outputs};
+pub use stages::plan::MapData;

@@ -7,6 +7,7 @@
 use conav_protocol::{Pose2, Twist2};
 
 use crate::config::ChairGeometry;
+use crate::geometry::wrap_angle;
 use crate::hal::{EncoderReading, ImuSample};
 
 /// The gyro-bias estimate is the running mean of the stationary samples, until it has this
@@ -99,16 +100,6 @@ impl Odometry {
     }
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(std::f64::consts::TAU);
-    if w > std::f64::consts::PI {
-        w - std::f64::consts::TAU
-    } else {
-        w
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,14 +160,5 @@ mod tests {
             "{}",
             odo.pose().theta
         );
-    }
-
-    #[test]
-    fn wrap_angle_stays_in_range() {
-        for a in [-10.0, -3.2, 0.0, 3.2, 7.0, 100.0] {
-            let w = wrap_angle(a);
-            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI);
-            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9);
-        }
     }
 }

@@ -2,10 +2,10 @@
 
 use conav_protocol::{Joystick, Twist2};
 
-use crate::config::NodeConfig;
+use crate::config::DriveLimits;
 
 /// Maps deflections to velocities: deadzone, rescale, speed limits.
-pub fn joystick_to_twist(joy: Joystick, cfg: &NodeConfig) -> Twist2 {
+pub fn joystick_to_twist(joy: Joystick, cfg: &DriveLimits) -> Twist2 {
     let shape = |x: f64| {
         let x = x.clamp(-1.0, 1.0);
         if x.abs() < cfg.deadzone {
@@ -24,7 +24,7 @@ pub fn joystick_to_twist(joy: Joystick, cfg: &NodeConfig) -> Twist2 {
 }
 
 /// True when both axes are inside the deadzone.
-pub fn is_neutral(joy: Joystick, cfg: &NodeConfig) -> bool {
+pub fn is_neutral(joy: Joystick, cfg: &DriveLimits) -> bool {
     joy.forward.abs() < cfg.deadzone && joy.turn.abs() < cfg.deadzone
 }
 
@@ -41,8 +41,7 @@ impl RateLimiter {
 
     /// Moves toward `target` by at most one cycle's worth of acceleration.
     /// Slowing down (toward zero) may use the larger deceleration limit.
-    pub fn step(&mut self, target: Twist2, cfg: &NodeConfig) -> Twist2 {
-        let dt = cfg.period_s;
+    pub fn step(&mut self, target: Twist2, cfg: &DriveLimits, dt: f64) -> Twist2 {
         let v = self.current.v;
         let slowing = target.v.abs() < v.abs() || target.v.signum() != v.signum();
         let dv_max = if slowing {
@@ -75,10 +74,11 @@ impl RateLimiter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::NodeConfig;
 
     #[test]
     fn full_deflection_gives_the_limits_and_the_deadzone_gives_nothing() {
-        let cfg = NodeConfig::default();
+        let cfg = DriveLimits::default();
         let t = joystick_to_twist(
             Joystick {
                 forward: 1.0,
@@ -107,16 +107,17 @@ mod tests {
 
     #[test]
     fn acceleration_is_limited_and_braking_is_quicker() {
-        let cfg = NodeConfig::default();
+        let cfg = DriveLimits::default();
+        let dt = NodeConfig::default().period_s;
         let mut rl = RateLimiter::default();
-        let up = rl.step(Twist2::new(1.0, 0.0), &cfg);
-        assert!((up.v - cfg.max_accel_mps2 * cfg.period_s).abs() < 1e-12);
+        let up = rl.step(Twist2::new(1.0, 0.0), &cfg, dt);
+        assert!((up.v - cfg.max_accel_mps2 * dt).abs() < 1e-12);
         for _ in 0..200 {
-            rl.step(Twist2::new(1.0, 0.0), &cfg);
+            rl.step(Twist2::new(1.0, 0.0), &cfg, dt);
         }
         assert_eq!(rl.current().v, 1.0);
-        let down = rl.step(Twist2::default(), &cfg);
-        assert!((1.0 - down.v - cfg.max_decel_mps2 * cfg.period_s).abs() < 1e-12);
+        let down = rl.step(Twist2::default(), &cfg, dt);
+        assert!((1.0 - down.v - cfg.max_decel_mps2 * dt).abs() < 1e-12);
         assert_eq!(rl.halt(), Twist2::default());
     }
 }

@@ -10,7 +10,7 @@
 use std::collections::VecDeque;
 
 use conav_protocol::{Pose2, Twist2};
-use conav_robot::control::pid::{Pid, PidGains};
+use crate::pid::{Pid, PidGains};
 use conav_robot::ChairGeometry;
 
 use crate::rng::Rng;
@@ -153,7 +153,7 @@ impl Chair {
         Pose2::new(
             self.pose.x + ds * mid.cos(),
             self.pose.y + ds * mid.sin(),
-            conav_robot::odometry::wrap_angle(self.pose.theta + dtheta),
+            conav_robot::geometry::wrap_angle(self.pose.theta + dtheta),
         )
     }
 

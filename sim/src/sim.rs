@@ -6,7 +6,7 @@
 //! traits, so the node drives it exactly as it would drive the real chair. One seed, one
 //! run: all randomness comes from [`Rng`] streams forked from it.
 
-use conav_protocol::{CloudPoint, Event, Odometry, PointCloud, Pose2, Severity, Twist2};
+use conav_protocol::{CloudPoint, Event, EventKind, Odometry, PointCloud, Pose2, Twist2};
 use conav_robot::hal::{Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar};
 
 use crate::chair::{Chair, ChairModel};
@@ -16,9 +16,6 @@ use crate::lidar::{Lasers, LidarModel};
 use crate::rng::Rng;
 use crate::scenario::{Object, Scenario};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
-
-/// Event kind for the chair touching something.
-pub const EVENT_COLLISION: &str = "collision";
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
@@ -207,13 +204,11 @@ impl Sim {
                 .objects
                 .get(obj)
                 .map_or("an obstacle", |o| o.name.as_str());
-            self.events.push(Event {
-                stamp: t0 + dt,
-                kind: EVENT_COLLISION.into(),
-                severity: Severity::Critical,
-                message: format!("the chair touched {name}"),
-                pose: Some(self.chair.pose),
-            });
+            self.events.push(
+                EventKind::Collision
+                    .at(t0 + dt, format!("the chair touched {name}"))
+                    .with_pose(self.chair.pose),
+            );
         }
         self.steps += 1;
         let t1 = self.time_s();
@@ -234,12 +229,7 @@ impl Sim {
                 break;
             }
             let f = ((t_col - t0) / (t1 - t0)).clamp(0.0, 1.0);
-            let dtheta = conav_robot::odometry::wrap_angle(after.theta - before.theta);
-            let pose = Pose2::new(
-                before.x + f * (after.x - before.x),
-                before.y + f * (after.y - before.y),
-                before.theta + f * dtheta,
-            );
+            let pose = conav_robot::geometry::interpolate(before, after, f);
             lm.cast_column(
                 &self.world,
                 &extra,

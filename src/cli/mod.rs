@@ -8,7 +8,7 @@ pub mod ui;
 use std::time::Duration;
 
 use anyhow::{bail, Result};
-use conav_robot::bus::SessionOptions;
+use conav_bus::SessionOptions;
 
 /// The router or chair that `echo` and `pub` reach by default: what `conav sim` listens on.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -52,7 +52,7 @@ pub fn key_expr(text: &str) -> Result<zenoh::key_expr::KeyExpr<'static>> {
     zenoh::key_expr::KeyExpr::try_from(text.to_owned()).map_err(|e| {
         anyhow::anyhow!(
             "invalid key expression {text:?}: {}",
-            conav_robot::bus::zenoh_error(&e)
+            conav_bus::zenoh_error(&e)
         )
     })
 }

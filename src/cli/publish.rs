@@ -5,7 +5,7 @@ use std::time::Duration;
 use anyhow::{bail, Result};
 use clap::Args;
 use conav_protocol::{describe, encoding_for, parse_key};
-use conav_robot::bus::{open_session, zenoh_error};
+use conav_bus::{open_session, zenoh_error};
 use tokio::time::{sleep, Instant};
 use tracing::warn;
 use zenoh::bytes::Encoding;

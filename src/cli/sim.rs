@@ -1,14 +1,14 @@
 //! `conav sim`: the simulated chair in a scenario, its node on an embedded Zenoh peer.
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use clap::Args;
-use conav_protocol::ChairId;
-use conav_robot::bus::{open_session, Bus, SessionOptions};
+use conav_bus::runner::Runner;
+use conav_bus::{open_session, zenoh_error, Bus, SessionOptions};
+use conav_protocol::{encode, key, ChairId, JsonMessage, Odometry, Topic};
 use conav_sim::{resolve, Harness};
-use tokio::time::{sleep_until, Instant};
+use tokio::time::sleep_until;
 use tracing::info;
+use zenoh::bytes::Encoding;
 
 use super::{positive, start_ui, DEFAULT_ENDPOINT, DEFAULT_HTTP};
 
@@ -78,6 +78,14 @@ pub async fn run(args: SimArgs) -> Result<()> {
     } else {
         Some(start_ui(session.clone(), args.http).await?)
     };
+    // Ground truth is the simulator's, published beside the robot's keys, never through them.
+    let truth_key = key(&chair, &Topic::Truth);
+    let truth_publisher = session
+        .declare_publisher(truth_key.clone())
+        .encoding(Encoding::from(Odometry::encoding()))
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot declare {truth_key}: {}", zenoh_error(&e)))?;
     let mut bus = Bus::open(session, chair.clone()).await?;
     let mut harness = Harness::new(&scenario, chair.clone(), args.seed);
     let period = harness.period_s();
@@ -98,8 +106,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         super::print_urls(ui);
     }
 
-    let start = Instant::now();
-    let mut cycles: u64 = 0;
+    let mut runner = Runner::new(period, speed);
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     loop {
@@ -107,14 +114,15 @@ pub async fn run(args: SimArgs) -> Result<()> {
         if duration_s.is_some_and(|d| now >= d - 1e-9) {
             break;
         }
-        let inbox = bus.take_commands(now).await?;
-        let out = harness.step(inbox.commands);
-        bus.publish(&out).await?;
-        bus.publish_truth(&harness.truth()).await?;
-        cycles += 1;
-        let due = start + Duration::from_secs_f64(cycles as f64 * period / speed);
+        runner
+            .tick(&mut bus, now, |commands| harness.step(commands))
+            .await?;
+        truth_publisher
+            .put(encode(&harness.truth()))
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot publish on {truth_key}: {}", zenoh_error(&e)))?;
         tokio::select! {
-            _ = sleep_until(due) => {}
+            _ = sleep_until(runner.next_deadline()) => {}
             _ = &mut ctrl_c => break,
         }
     }

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use conav_robot::bus::open_session;
+use conav_bus::open_session;
 
 use super::{client_options, print_urls, start_ui, DEFAULT_HTTP};
 

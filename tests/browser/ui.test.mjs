@@ -1,6 +1,8 @@
 // The web UI in real headless Chromium (Debian's chromium package), against `conav sim`.
+// The app's ES modules are served, the event vocabulary generated from the protocol crate.
 // Rider: the chair is drawn; picking `end` reaches the robot; dragging the joystick drives
-// it; E-STOP engages. Caregiver: the trajectories are drawn and there are no drive controls.
+// it; E-STOP engages. Caregiver: the trajectories are drawn, the rider's share is the robot's,
+// there are no drive controls, and an E-STOP shows in the alert list under its label.
 // Screenshots of both views go to target/browser-artifacts/.
 
 import { test, before, after } from "node:test";
@@ -51,6 +53,28 @@ test("a wrong token gets 401", async () => {
   assert.equal(res.status, 401);
 });
 
+const MODULES = ["app.js", "socket.js", "codec.js", "state.js", "mapview.js", "controls.js", "alerts.js", "vocabulary.js"];
+
+test("the app's modules are served as JavaScript, the event vocabulary from the protocol", async () => {
+  const rider = new URL(urls.rider);
+  const token = rider.searchParams.get("token");
+  for (const name of MODULES) {
+    const res = await fetch(`${rider.origin}/static/${name}?token=${token}`);
+    assert.equal(res.status, 200, name);
+    assert.match(res.headers.get("content-type") ?? "", /^text\/javascript\b/, name);
+    await res.arrayBuffer();
+  }
+  assert.equal((await fetch(`${rider.origin}/static/nothing.js?token=${token}`)).status, 404);
+
+  const page = await browser.newPage();
+  await page.goto(urls.viewer);
+  const kinds = await page.evaluate(() => import("/static/vocabulary.js").then((m) => Object.keys(m.EVENT_KINDS)));
+  for (const k of ["no_progress", "goal_failed", "command_rejected", "mode_refused"]) {
+    assert.ok(kinds.includes(k), `vocabulary.js lacks ${k}: ${kinds}`);
+  }
+  await page.close();
+});
+
 test("rider and caregiver views in a real browser", async () => {
   const rider = await browser.newPage({ viewport: { width: 1024, height: 768 } });
   await rider.goto(urls.rider);
@@ -81,6 +105,9 @@ test("rider and caregiver views in a real browser", async () => {
   assert.equal(await care.locator("[data-mode]").count(), 0);
   assert.equal(await care.locator("[data-destination]").count(), 0);
   assert.equal(await care.locator("#estop").count(), 1);
+  // "Rider control" is the robot's own figure, not one the page works out.
+  await until(care, () => typeof window.conav.status?.rider_share === "number"
+    && document.getElementById("control").textContent === `${Math.round(100 * window.conav.status.rider_share)} %`);
   await care.screenshot({ path: join(artifacts, "caregiver.png") });
 
   await until(rider, (x) => window.conav.status.pose.x > x + 0.05, x0);
@@ -92,6 +119,40 @@ test("rider and caregiver views in a real browser", async () => {
   assert.equal(await rider.getAttribute("#estop", "aria-pressed"), "true");
   await rider.screenshot({ path: join(artifacts, "rider.png") });
   await until(care, () => window.conav.status?.estop === true);
+});
+
+test("the caregiver reads an E-STOP under its label from vocabulary.js", async () => {
+  const rider = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  const care = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  await rider.goto(urls.rider);
+  await care.goto(urls.caregiver);
+  await until(rider, () => window.conav.status != null);
+  await until(care, () => window.conav.status != null);
+  const label = await care.evaluate(() => import("/static/vocabulary.js").then((m) => m.EVENT_KINDS.estop.label));
+  assert.equal(label, "emergency stop");
+  // The test before may have left the E-STOP engaged: start from released. An engaged
+  // E-STOP pulses, which Playwright takes for "not stable": click it regardless.
+  if (await rider.evaluate(() => window.conav.status.estop)) {
+    await rider.click("#estop", { force: true });
+    await until(rider, () => window.conav.status.estop === false);
+  }
+  await until(care, () => window.conav.status.estop === false);
+
+  // The bridge replays recent events to a new page, so look only at the alerts after now.
+  // Every event is one item of #alerts, the newest first.
+  const seen = await care.evaluate(() => window.conav.events.length);
+  await rider.click("#estop");
+  await until(rider, () => window.conav.status.estop === true);
+  await until(care, ([n, label]) => [...document.querySelectorAll("#alerts li")]
+    .slice(0, window.conav.events.length - n)
+    .some((li) => li.textContent.includes(`· ${label}: `)), [seen, label]);
+  await care.screenshot({ path: join(artifacts, "caregiver-alerts.png") });
+
+  await rider.click("#estop", { force: true });
+  await until(rider, () => window.conav.status.estop === false);
+  await until(care, () => window.conav.status.estop === false);
+  await rider.close();
+  await care.close();
 });
 
 test("the page notices a lost link within a second", async () => {

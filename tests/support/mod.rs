@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use conav_protocol::{decode, JsonMessage};
-use conav_robot::bus::{open_session, SessionOptions};
+use conav_bus::{open_session, SessionOptions};
 
 /// A running `conav sim`, killed when dropped.
 pub struct SimProcess {

@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use conav_protocol::{encode, JsonMessage, Odometry, Pose2, Twist2};
-use conav_robot::bus::{open_session, SessionOptions};
+use conav_bus::{open_session, SessionOptions};
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::connect_async_with_config;
 use tokio_tungstenite::tungstenite::Message;

@@ -1,7 +1,7 @@
 //! The HTTP side: pages by role, the app's files, and the WebSocket, all behind tokens.
 
 use std::net::SocketAddr;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{header, StatusCode};
@@ -9,6 +9,7 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::serve::ListenerExt;
 use axum::Router;
+use conav_protocol::EventKind;
 use serde::Deserialize;
 use thiserror::Error;
 use zenoh::Session;
@@ -19,8 +20,29 @@ use crate::hub::Hub;
 use crate::ws;
 
 const INDEX_HTML: &str = include_str!("../../static/index.html");
-const APP_JS: &str = include_str!("../../static/app.js");
-const STYLE_CSS: &str = include_str!("../../static/style.css");
+
+const JS: &str = "text/javascript; charset=utf-8";
+const CSS: &str = "text/css; charset=utf-8";
+
+/// The browser app's files under `/static/`: name, contents, content type. Plain ES modules,
+/// no build step; `vocabulary.js` is not here but generated (see [`vocabulary_js`]).
+const ASSETS: &[(&str, &str, &str)] = &[
+    ("app.js", include_str!("../../static/app.js"), JS),
+    ("socket.js", include_str!("../../static/socket.js"), JS),
+    ("codec.js", include_str!("../../static/codec.js"), JS),
+    ("state.js", include_str!("../../static/state.js"), JS),
+    ("mapview.js", include_str!("../../static/mapview.js"), JS),
+    ("controls.js", include_str!("../../static/controls.js"), JS),
+    ("alerts.js", include_str!("../../static/alerts.js"), JS),
+    ("style.css", include_str!("../../static/style.css"), CSS),
+];
+
+/// `/static/vocabulary.js`: the event kinds' severities and labels as an ES module, generated
+/// once from [`EventKind`] so the page reads the robot's own vocabulary.
+fn vocabulary_js() -> &'static str {
+    static MODULE: OnceLock<String> = OnceLock::new();
+    MODULE.get_or_init(EventKind::browser_module)
+}
 
 #[derive(Debug, Error)]
 pub enum UiError {
@@ -72,19 +94,16 @@ async fn page(
     }
 }
 
+/// `/static/{name}`: one of [`ASSETS`], or the generated `vocabulary.js`; anything else is 404.
 async fn asset(Path(name): Path<String>) -> Response {
-    match name.as_str() {
-        "app.js" => (
-            [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
-            APP_JS,
-        )
-            .into_response(),
-        "style.css" => (
-            [(header::CONTENT_TYPE, "text/css; charset=utf-8")],
-            STYLE_CSS,
-        )
-            .into_response(),
-        _ => (StatusCode::NOT_FOUND, "404\n").into_response(),
+    if name == "vocabulary.js" {
+        return ([(header::CONTENT_TYPE, JS)], vocabulary_js()).into_response();
+    }
+    match ASSETS.iter().find(|(n, _, _)| *n == name) {
+        Some(&(_, body, content_type)) => {
+            ([(header::CONTENT_TYPE, content_type)], body).into_response()
+        }
+        None => (StatusCode::NOT_FOUND, "404\n").into_response(),
     }
 }
 

@@ -9,7 +9,7 @@ use std::collections::VecDeque;
 
 use conav_protocol::Joystick;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlendConfig {
     /// λ: with 20 Hz joystick samples, λ = 0.15 gives η ≈ 0.78 after 0.5 s of input and
     /// η ≈ 0.95 once the 1 s window is full.

@@ -1,8 +1,5 @@
-//! Control: the shared MPC, the blend weight η, the reference it tracks, the wheel PID and
-//! the R-Net drive mapping.
+//! Control: the shared MPC, the blend weight η, and the references it tracks.
 
 pub mod blend;
 pub mod mpc;
-pub mod pid;
 pub mod reference;
-pub mod rnet;

@@ -10,8 +10,13 @@
 //! coupling rows of different steps, so the KKT system factors with little fill. Speed, turn
 //! rate and their changes are bounded. The sparsity pattern never changes, so the solver is
 //! built once (presolve off) and each cycle only overwrites values.
+//!
+//! The solve's budget is a policy ([`Budget`]): an iteration count in simulation, tests and
+//! replay, so the same inputs give the same command on any machine at any load; a
+//! wall-clock deadline on a real chair, where a late command is worse than none. Under an
+//! iteration budget nothing here reads a clock.
 
-use std::time::Instant;
+use serde::{Deserialize, Serialize};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -20,10 +25,36 @@ use clarabel::solver::{
 
 use conav_protocol::{Pose2, Twist2};
 
-use crate::odometry::wrap_angle;
+use crate::geometry::wrap_angle;
+
+/// How much a solve may take.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Budget {
+    /// At most this many interior-point iterations; deterministic.
+    Iterations(u32),
+    /// At most this many iterations and this much wall-clock time (s): a real chair's.
+    Deadline { iterations: u32, seconds: f64 },
+}
+
+impl Budget {
+    pub fn iterations(self) -> u32 {
+        match self {
+            Budget::Iterations(n) | Budget::Deadline { iterations: n, .. } => n,
+        }
+    }
+
+    /// The wall-clock limit, under a deadline.
+    pub fn seconds(self) -> Option<f64> {
+        match self {
+            Budget::Iterations(_) => None,
+            Budget::Deadline { seconds, .. } => Some(seconds),
+        }
+    }
+}
 
 /// Settings of the MPC, with the defaults used on the chair.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MpcConfig {
     pub horizon: usize,
     pub dt_s: f64,
@@ -51,9 +82,8 @@ pub struct MpcConfig {
     pub w_max: f64,
     pub a_max: f64,
     pub alpha_max: f64,
-    /// A solve that takes longer than this is treated as failed (s).
-    pub time_budget_s: f64,
-    pub max_iter: u32,
+    /// What one solve may take; a solve that runs out of it has failed.
+    pub budget: Budget,
 }
 
 impl Default for MpcConfig {
@@ -78,8 +108,7 @@ impl Default for MpcConfig {
             w_max: 1.0,
             a_max: 0.6,
             alpha_max: 2.0,
-            time_budget_s: 0.025,
-            max_iter: 40,
+            budget: Budget::Iterations(40),
         }
     }
 }
@@ -206,9 +235,9 @@ impl Mpc {
         &self.cfg
     }
 
-    /// Changes the time budget of a solve (the solver is set up again on the next solve).
-    pub fn set_time_budget(&mut self, seconds: f64) {
-        self.cfg.time_budget_s = seconds;
+    /// Changes the budget of a solve (the solver is set up again on the next solve).
+    pub fn set_budget(&mut self, budget: Budget) {
+        self.cfg.budget = budget;
         self.solver = None;
     }
 
@@ -384,8 +413,8 @@ impl Mpc {
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
-            .max_iter(self.cfg.max_iter)
-            .time_limit(self.cfg.time_budget_s)
+            .max_iter(self.cfg.budget.iterations())
+            .time_limit(self.cfg.budget.seconds().unwrap_or(f64::INFINITY))
             .tol_gap_abs(1e-4)
             .tol_gap_rel(1e-4)
             .tol_feas(1e-5)
@@ -426,7 +455,6 @@ impl Mpc {
         reference: &[Pose2],
         obstacles: &[Obstacle],
     ) -> Result<MpcSolution, MpcFailure> {
-        let started = Instant::now();
         let cfg = self.cfg;
         let n = cfg.horizon;
         let fail = |status: &str| MpcFailure {
@@ -434,7 +462,7 @@ impl Mpc {
                 status: status.into(),
                 ok: false,
                 iterations: 0,
-                solve_time_s: started.elapsed().as_secs_f64(),
+                solve_time_s: 0.0,
                 slack_max: 0.0,
             },
         };
@@ -512,24 +540,27 @@ impl Mpc {
         };
         solver.solve();
         let sol = &solver.solution;
-        let elapsed = started.elapsed().as_secs_f64();
+        // Clarabel measures its own time; it is read (and reported) only under a deadline,
+        // so an iteration budget's results never depend on the machine.
+        let elapsed = cfg.budget.seconds().map(|_| sol.solve_time);
+        let late = matches!((elapsed, cfg.budget.seconds()), (Some(t), Some(limit)) if t > limit);
         let status = sol.status;
         let x = &sol.x;
         let ok = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
             && x.iter().all(|v| v.is_finite())
-            && elapsed <= cfg.time_budget_s;
+            && !late;
         let slack_max = (0..n)
             .map(|k| x.get(Self::si(&cfg, k)).copied().unwrap_or(0.0))
             .fold(0.0, f64::max);
         let report = MpcReport {
-            status: if elapsed > cfg.time_budget_s && !matches!(status, SolverStatus::MaxTime) {
+            status: if late && !matches!(status, SolverStatus::MaxTime) {
                 "late".into()
             } else {
                 format!("{status:?}")
             },
             ok,
             iterations: sol.iterations,
-            solve_time_s: elapsed,
+            solve_time_s: elapsed.unwrap_or(0.0),
             slack_max,
         };
         if !ok {
@@ -593,7 +624,6 @@ mod tests {
             a_max: 100.0,
             alpha_max: 100.0,
             max_obstacles: 1,
-            time_budget_s: 1.0,
             ..MpcConfig::default()
         };
         let mut mpc = Mpc::new(cfg);
@@ -658,16 +688,39 @@ mod tests {
     }
 
     #[test]
-    fn an_impossible_time_budget_is_a_failure_not_a_command() {
-        let cfg = MpcConfig {
-            time_budget_s: 1e-9,
-            ..MpcConfig::default()
-        };
-        let mut mpc = Mpc::new(cfg);
+    fn an_impossible_budget_is_a_failure_not_a_command() {
+        for budget in [
+            Budget::Iterations(1),
+            Budget::Deadline {
+                iterations: 40,
+                seconds: 1e-9,
+            },
+        ] {
+            let cfg = MpcConfig {
+                budget,
+                ..MpcConfig::default()
+            };
+            let mut mpc = Mpc::new(cfg);
+            let reference = straight_reference(&cfg, Pose2::default(), 0.8);
+            let err = mpc
+                .solve(Pose2::default(), Twist2::default(), &reference, &[])
+                .unwrap_err();
+            assert!(!err.report.ok, "{budget:?}");
+        }
+    }
+
+    #[test]
+    fn an_iteration_budget_reads_no_clock_and_repeats_exactly() {
+        let cfg = MpcConfig::default();
         let reference = straight_reference(&cfg, Pose2::default(), 0.8);
-        let err = mpc
-            .solve(Pose2::default(), Twist2::default(), &reference, &[])
-            .unwrap_err();
-        assert!(!err.report.ok);
+        let obstacle = [Obstacle::point(2.0, 0.1)];
+        let solve = || {
+            Mpc::new(cfg)
+                .solve(Pose2::default(), Twist2::default(), &reference, &obstacle)
+                .unwrap()
+        };
+        let (a, b) = (solve(), solve());
+        assert_eq!(a, b);
+        assert_eq!(a.report.solve_time_s, 0.0, "not measured");
     }
 }

@@ -4,7 +4,7 @@
 use conav_protocol::{Pose2, Twist2};
 
 use super::mpc::step;
-use crate::odometry::wrap_angle;
+use crate::geometry::wrap_angle;
 
 /// s_user: the rider's current command held over the horizon (N + 1 states from `from`).
 pub fn user_rollout(from: Pose2, command: Twist2, horizon: usize, dt: f64) -> Vec<Pose2> {

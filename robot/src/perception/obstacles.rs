@@ -14,7 +14,7 @@ use conav_protocol::PointCloud;
 
 use super::transform::Rigid3;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ObstacleConfig {
     pub min_range_m: f64,
     pub max_range_m: f64,

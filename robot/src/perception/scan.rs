@@ -8,7 +8,7 @@ use conav_protocol::{PointCloud, Scan};
 
 use super::transform::Rigid3;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ScanConfig {
     pub beams: usize,
     pub min_height_m: f64,

@@ -1,18 +1,22 @@
-//! The Zenoh edge: commands in, state out.
+//! conav-bus: the robot's Zenoh edge, commands in, state out, and the loop that ticks it.
 //!
 //! [`open_session`] opens a Zenoh session from CoNav's few options (used by the robot and
 //! by the CLI's tools alike). [`Bus`] declares the chair's publishers and liveliness
 //! token, decodes every `cmd/*` sample as it arrives (a bad one becomes a
 //! `command_rejected` event naming the key and field, never a panic), and publishes the
-//! node's outputs at their documented rates.
+//! node's outputs at their documented rates. [`runner::Runner`] is the real-time main loop:
+//! it ticks any cycle (a real chair's `conav_robot::cycle`, or the simulator's harness) at
+//! its period against the wall clock. The core it serves (`conav-robot`) has no I/O.
+
+pub mod runner;
 
 use std::sync::{mpsc, Arc, Mutex};
 
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
     cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys, parse_key,
-    ChairId, Command, Event, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan, Severity, Status,
-    Topic,
+    ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan,
+    Status, Topic,
 };
 use thiserror::Error;
 use tracing::warn;
@@ -23,11 +27,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::Queryable;
 use zenoh::{Config, Session, Wait};
 
-use crate::node::Outputs;
-use crate::safety::event;
+use conav_robot::Outputs;
 
-/// Event kind for a command the robot could not read.
-pub const EVENT_COMMAND_REJECTED: &str = "command_rejected";
 /// `state/status` is published at this rate (Hz); odometry at every node cycle.
 pub const STATUS_RATE_HZ: f64 = 5.0;
 
@@ -154,7 +155,6 @@ pub struct Bus {
     status: Publisher<'static>,
     scan: Publisher<'static>,
     cloud: Publisher<'static>,
-    truth: Publisher<'static>,
     grid: Publisher<'static>,
     plan_global: Publisher<'static>,
     plan_local: Publisher<'static>,
@@ -223,7 +223,6 @@ impl Bus {
         let status = publisher(Topic::Status, Status::encoding(), drop).await?;
         let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
         let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
-        let truth = publisher(Topic::Truth, Odometry::encoding(), drop).await?;
         let block = CongestionControl::Block;
         let grid = publisher(Topic::Grid, GRID_ENCODING.into(), block).await?;
         let plan_global = publisher(Topic::PlanGlobal, GlobalPlan::encoding(), block).await?;
@@ -291,7 +290,6 @@ impl Bus {
             status,
             scan,
             cloud,
-            truth,
             grid,
             plan_global,
             plan_local,
@@ -318,12 +316,7 @@ impl Bus {
                 Inbound::Command(c) => inbox.commands.push(c),
                 Inbound::Rejected { key, error } => {
                     warn!(%key, %error, "command rejected");
-                    let ev = event(
-                        now,
-                        EVENT_COMMAND_REJECTED,
-                        Severity::Warning,
-                        format!("{key}: {error}"),
-                    );
+                    let ev = EventKind::CommandRejected.at(now, format!("{key}: {error}"));
                     self.publish_event(&ev).await?;
                     inbox.rejected.push(ev);
                 }
@@ -367,18 +360,9 @@ impl Bus {
         Ok(())
     }
 
-    /// Publishes the simulator's ground truth on `sim/truth`.
-    pub async fn publish_truth(&self, truth: &Odometry) -> Result<(), BusError> {
-        put(&self.truth, encode(truth)).await
-    }
-
     /// Publishes an event on `event/<kind>`.
     pub async fn publish_event(&self, ev: &Event) -> Result<(), BusError> {
-        let topic = Topic::event(&ev.kind).map_err(|e| BusError::Publish {
-            key: format!("event/{}", ev.kind),
-            detail: zenoh_error(&e),
-        })?;
-        let k = key(&self.chair, &topic);
+        let k = key(&self.chair, &Topic::Event(ev.kind));
         self.session
             .put(k.clone(), encode(ev))
             .encoding(Encoding::from(Event::encoding()))

@@ -1,0 +1,56 @@
+//! The real-time main loop: one cycle per period against the wall clock.
+//!
+//! A main loop is the only place that knows about time passing: it stamps the cycle (the
+//! chair's clock or the simulator's), hands the node what the bus received, publishes what
+//! the node produced and sleeps until the next period. On a real chair the cycle is
+//! `conav_robot::cycle(&mut node, &mut hal, commands)`; in `conav sim` it is the harness's
+//! step, and `speed` runs simulated time faster or slower than the wall clock.
+
+use std::time::Duration;
+
+use conav_protocol::Command;
+use conav_robot::Outputs;
+use tokio::time::Instant;
+
+use crate::{Bus, BusError};
+
+pub struct Runner {
+    period_s: f64,
+    speed: f64,
+    start: Instant,
+    cycles: u64,
+}
+
+impl Runner {
+    /// A loop of `period_s` cycles, `speed` simulated seconds per wall-clock second (1 on a
+    /// real chair).
+    pub fn new(period_s: f64, speed: f64) -> Self {
+        Self {
+            period_s,
+            speed,
+            start: Instant::now(),
+            cycles: 0,
+        }
+    }
+
+    /// One cycle: the commands that arrived (rejections already published as events) into
+    /// `cycle`, its outputs onto the bus.
+    pub async fn tick(
+        &mut self,
+        bus: &mut Bus,
+        now_s: f64,
+        cycle: impl FnOnce(Vec<Command>) -> Outputs,
+    ) -> Result<Outputs, BusError> {
+        let inbox = bus.take_commands(now_s).await?;
+        let out = cycle(inbox.commands);
+        bus.publish(&out).await?;
+        self.cycles += 1;
+        Ok(out)
+    }
+
+    /// When the next cycle is due.
+    pub fn next_deadline(&self) -> Instant {
+        let elapsed_s = self.cycles as f64 * self.period_s / self.speed;
+        self.start + Duration::from_secs_f64(elapsed_s)
+    }
+}

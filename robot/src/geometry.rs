@@ -1,0 +1,162 @@
+//! Planar rigid transforms, named by their frames.
+//!
+//! A [`Pose2`] read as a transform takes coordinates in its child frame to its parent's:
+//! `map_from_base` places `base_link` in `map`. So `compose(map_from_odom, odom_from_base)`
+//! is `map_from_base`, and [`transform_point`] turns a `point_in_base` into a `point_in_map`.
+//! `Pose2` stays the wire type; these functions are the one place its algebra is written.
+//! (3D mounts live in `perception::transform`.)
+
+use std::collections::VecDeque;
+
+use conav_protocol::Pose2;
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = a.rem_euclid(std::f64::consts::TAU);
+    if w > std::f64::consts::PI {
+        w - std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+/// `a_from_b ∘ b_from_c = a_from_c`.
+pub fn compose(a_from_b: Pose2, b_from_c: Pose2) -> Pose2 {
+    let [x, y] = transform_point(a_from_b, [b_from_c.x, b_from_c.y]);
+    Pose2::new(x, y, wrap_angle(a_from_b.theta + b_from_c.theta))
+}
+
+/// `b_from_a` from `a_from_b`.
+pub fn inverse(a_from_b: Pose2) -> Pose2 {
+    let (s, c) = a_from_b.theta.sin_cos();
+    Pose2::new(
+        -c * a_from_b.x - s * a_from_b.y,
+        s * a_from_b.x - c * a_from_b.y,
+        wrap_angle(-a_from_b.theta),
+    )
+}
+
+/// `b_from_c` from `a_from_b` and `a_from_c`: where c is, seen from b.
+pub fn relative(a_from_b: Pose2, a_from_c: Pose2) -> Pose2 {
+    let [x, y] = point_relative(a_from_b, [a_from_c.x, a_from_c.y]);
+    Pose2::new(x, y, wrap_angle(a_from_c.theta - a_from_b.theta))
+}
+
+/// `point_in_a` from `a_from_b` and `point_in_b`.
+pub fn transform_point(a_from_b: Pose2, point_in_b: [f64; 2]) -> [f64; 2] {
+    let (s, c) = a_from_b.theta.sin_cos();
+    [
+        a_from_b.x + c * point_in_b[0] - s * point_in_b[1],
+        a_from_b.y + s * point_in_b[0] + c * point_in_b[1],
+    ]
+}
+
+/// `point_in_b` from `a_from_b` and `point_in_a`.
+pub fn point_relative(a_from_b: Pose2, point_in_a: [f64; 2]) -> [f64; 2] {
+    let (s, c) = a_from_b.theta.sin_cos();
+    let (dx, dy) = (point_in_a[0] - a_from_b.x, point_in_a[1] - a_from_b.y);
+    [c * dx + s * dy, -s * dx + c * dy]
+}
+
+/// The pose a fraction `f` of the way from `a` to `b` (heading the short way round).
+pub fn interpolate(a: Pose2, b: Pose2, f: f64) -> Pose2 {
+    Pose2::new(
+        a.x + f * (b.x - a.x),
+        a.y + f * (b.y - a.y),
+        wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
+    )
+}
+
+/// Recent stamped poses of one frame in another, to ask where the chair was at a past
+/// instant (a LiDAR point's firing time).
+#[derive(Debug, Clone)]
+pub struct PoseHistory {
+    span_s: f64,
+    poses: VecDeque<(f64, Pose2)>,
+}
+
+impl PoseHistory {
+    /// Keeps `span_s` seconds of poses.
+    pub fn new(span_s: f64) -> Self {
+        Self {
+            span_s,
+            poses: VecDeque::new(),
+        }
+    }
+
+    /// Adds the pose at `t` (times must not decrease) and forgets what is too old.
+    pub fn push(&mut self, t: f64, pose: Pose2) {
+        self.poses.push_back((t, pose));
+        while self.poses.front().is_some_and(|(s, _)| t - s > self.span_s) {
+            self.poses.pop_front();
+        }
+    }
+
+    /// The pose at `t`, interpolated (clamped to the ends); None while empty.
+    pub fn at(&self, t: f64) -> Option<Pose2> {
+        let (first, last) = (self.poses.front()?, self.poses.back()?);
+        if t <= first.0 {
+            return Some(first.1);
+        }
+        if t >= last.0 {
+            return Some(last.1);
+        }
+        let i = self.poses.partition_point(|(s, _)| *s <= t);
+        let (t0, a) = *self.poses.get(i.checked_sub(1)?)?;
+        let (t1, b) = *self.poses.get(i)?;
+        let f = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
+        Some(interpolate(a, b, f))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: Pose2, b: Pose2) -> bool {
+        (a.x - b.x).abs() < 1e-12 && (a.y - b.y).abs() < 1e-12 && (a.theta - b.theta).abs() < 1e-12
+    }
+
+    #[test]
+    fn compose_inverse_and_relative_agree() {
+        let map_from_odom = Pose2::new(2.0, -1.0, 0.7);
+        let odom_from_base = Pose2::new(0.5, 0.25, -2.9);
+        let map_from_base = compose(map_from_odom, odom_from_base);
+        assert!(close(
+            compose(inverse(map_from_odom), map_from_base),
+            odom_from_base
+        ));
+        assert!(close(relative(map_from_odom, map_from_base), odom_from_base));
+        assert!(close(
+            compose(map_from_base, inverse(map_from_base)),
+            Pose2::default()
+        ));
+        let point_in_base = [1.0, -0.5];
+        let point_in_map = transform_point(map_from_base, point_in_base);
+        let back = point_relative(map_from_base, point_in_map);
+        assert!((back[0] - 1.0).abs() < 1e-12 && (back[1] + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wrap_angle_stays_in_range() {
+        for a in [-10.0, -3.2, 0.0, 3.2, 7.0, 100.0] {
+            let w = wrap_angle(a);
+            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI);
+            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn history_interpolates_the_short_way_round_and_forgets() {
+        let mut h = PoseHistory::new(0.5);
+        assert!(h.at(0.0).is_none());
+        h.push(0.0, Pose2::new(0.0, 0.0, 3.0));
+        h.push(0.1, Pose2::new(1.0, 0.0, -3.0));
+        let mid = h.at(0.05).unwrap();
+        assert!((mid.x - 0.5).abs() < 1e-12);
+        assert!(mid.theta.abs() > 3.0, "through ±π, not through 0: {mid:?}");
+        assert_eq!(h.at(-1.0).unwrap().x, 0.0);
+        h.push(0.7, Pose2::new(7.0, 0.0, 0.0));
+        assert_eq!(h.at(0.0).unwrap().x, 7.0, "older than 0.5 s forgotten");
+    }
+}

@@ -1,0 +1,334 @@
+//! Record a run's cycle inputs and replay them: the replay reproduces every output.
+//!
+//! A [`Recording`] is what it takes to rebuild the node (chair, config, map, initial pose)
+//! and every [`Inputs`] it was given. Stepping a fresh node through them gives the same
+//! [`Outputs`], bit for bit: the node reads no clock, draws no random numbers and solves
+//! on an iteration budget. [`fingerprint`] summarises one cycle's outputs so long runs can
+//! be compared without keeping them.
+//!
+//! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (1), then frames of a
+//! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`
+//! the map (`conav.grid.v1`, optional), then per cycle `I` its inputs (JSON, without the
+//! cloud) and, when a revolution completed, `C` its cloud (`conav.cloud.v1`). A reader
+//! refuses anything else with an error naming the frame and the offset.
+
+use std::hash::Hasher;
+use std::io::{self, Read, Write};
+
+use conav_protocol::{
+    decode_cloud, decode_grid, encode_cloud, encode_grid, ChairId, OccupancyGrid, Pose2,
+};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::config::NodeConfig;
+use crate::node::{Inputs, Node, Outputs};
+use crate::stages::plan::MapData;
+
+const MAGIC: &[u8; 8] = b"CONAVCYC";
+const VERSION: u16 = 1;
+/// No frame is larger than this (a cloud of 3 million points).
+const MAX_FRAME_BYTES: u32 = 64 << 20;
+
+/// What rebuilds the node a run started with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub chair: String,
+    pub config: NodeConfig,
+    /// Where the chair started in the map (None: no map).
+    pub initial_pose: Option<Pose2>,
+    pub destinations: Vec<(String, Pose2)>,
+    /// Where the run came from, for people: scenario, seed, command line.
+    pub source: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    pub header: Header,
+    pub map: Option<OccupancyGrid>,
+    pub cycles: Vec<Inputs>,
+}
+
+#[derive(Debug, Error)]
+pub enum RecordError {
+    #[error("cannot read or write the recording: {0}")]
+    Io(#[from] io::Error),
+    #[error("not a CoNav cycle recording at byte {offset}: {problem}")]
+    Format { offset: u64, problem: String },
+    #[error("frame {frame} ({tag}) at byte {offset}: {problem}")]
+    Frame {
+        frame: usize,
+        tag: char,
+        offset: u64,
+        problem: String,
+    },
+    #[error("the recording names chair {0:?}, which is not a valid chair id")]
+    Chair(String),
+}
+
+impl Recording {
+    /// A recording of a node built with these arguments, with no cycles yet.
+    pub fn new(header: Header, map: Option<OccupancyGrid>) -> Self {
+        Self {
+            header,
+            map,
+            cycles: Vec::new(),
+        }
+    }
+
+    /// A fresh node, as the recorded one was built.
+    pub fn node(&self) -> Result<Node, RecordError> {
+        let chair = ChairId::new(&self.header.chair)
+            .map_err(|_| RecordError::Chair(self.header.chair.clone()))?;
+        Ok(match (&self.map, self.header.initial_pose) {
+            (Some(grid), Some(pose)) => Node::with_map(
+                chair,
+                self.header.config,
+                MapData {
+                    grid: grid.clone(),
+                    destinations: self.header.destinations.clone(),
+                },
+                pose,
+            ),
+            _ => Node::new(chair, self.header.config),
+        })
+    }
+
+    /// Steps a fresh node through every recorded cycle; the fingerprint of each output.
+    pub fn replay(&self) -> Result<Vec<u64>, RecordError> {
+        let mut node = self.node()?;
+        Ok(self
+            .cycles
+            .iter()
+            .map(|inputs| fingerprint(&node.step(inputs.clone())))
+            .collect())
+    }
+
+    pub fn write_to(&self, w: impl Write) -> Result<(), RecordError> {
+        let mut writer = RecordWriter::new(w, &self.header, self.map.as_ref())?;
+        for inputs in &self.cycles {
+            writer.write(inputs)?;
+        }
+        writer.finish()
+    }
+
+    pub fn read_from(mut r: impl Read) -> Result<Self, RecordError> {
+        let mut bytes = Vec::new();
+        r.read_to_end(&mut bytes)?;
+        parse(&bytes)
+    }
+}
+
+/// Writes a recording cycle by cycle, as a run goes.
+pub struct RecordWriter<W: Write> {
+    out: W,
+}
+
+impl<W: Write> RecordWriter<W> {
+    pub fn new(mut out: W, header: &Header, map: Option<&OccupancyGrid>) -> Result<Self, RecordError> {
+        out.write_all(MAGIC)?;
+        out.write_all(&VERSION.to_le_bytes())?;
+        let mut w = Self { out };
+        w.frame(b'H', &to_json(header)?)?;
+        if let Some(map) = map {
+            w.frame(b'M', &encode_grid(map))?;
+        }
+        Ok(w)
+    }
+
+    pub fn write(&mut self, inputs: &Inputs) -> Result<(), RecordError> {
+        let without_cloud = Inputs {
+            cloud: None,
+            ..inputs.clone()
+        };
+        self.frame(b'I', &to_json(&without_cloud)?)?;
+        if let Some(cloud) = &inputs.cloud {
+            self.frame(b'C', &encode_cloud(cloud))?;
+        }
+        Ok(())
+    }
+
+    pub fn finish(mut self) -> Result<(), RecordError> {
+        Ok(self.out.flush()?)
+    }
+
+    fn frame(&mut self, tag: u8, payload: &[u8]) -> Result<(), RecordError> {
+        let len = u32::try_from(payload.len())
+            .ok()
+            .filter(|n| *n <= MAX_FRAME_BYTES)
+            .ok_or_else(|| RecordError::Format {
+                offset: 0,
+                problem: format!("a {} frame of {} bytes is too large", tag as char, payload.len()),
+            })?;
+        self.out.write_all(&[tag])?;
+        self.out.write_all(&len.to_le_bytes())?;
+        Ok(self.out.write_all(payload)?)
+    }
+}
+
+fn to_json(value: &impl Serialize) -> Result<Vec<u8>, RecordError> {
+    serde_json::to_vec(value).map_err(|e| RecordError::Io(io::Error::other(e)))
+}
+
+fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
+    let format = |offset: usize, problem: &str| RecordError::Format {
+        offset: offset as u64,
+        problem: problem.into(),
+    };
+    if bytes.get(..8) != Some(MAGIC.as_slice()) {
+        return Err(format(0, "it does not start with CONAVCYC"));
+    }
+    let version = bytes
+        .get(8..10)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .ok_or_else(|| format(8, "the version is missing"))?;
+    if version != VERSION {
+        return Err(format(8, &format!("version {version} (this build reads {VERSION})")));
+    }
+    let mut at = 10usize;
+    let mut header = None;
+    let mut map = None;
+    let mut cycles: Vec<Inputs> = Vec::new();
+    let mut frame = 0usize;
+    while at < bytes.len() {
+        let start = at;
+        let (tag, len) = match bytes.get(at..at + 5) {
+            Some(h) => (h[0], u32::from_le_bytes([h[1], h[2], h[3], h[4]])),
+            None => return Err(format(at, "a frame header is cut short")),
+        };
+        let bad = |problem: String| RecordError::Frame {
+            frame,
+            tag: tag as char,
+            offset: start as u64,
+            problem,
+        };
+        if len > MAX_FRAME_BYTES {
+            return Err(bad(format!("{len} bytes is more than a frame may hold")));
+        }
+        at += 5;
+        let payload = bytes
+            .get(at..at + len as usize)
+            .ok_or_else(|| bad(format!("{len} bytes announced, {} left", bytes.len() - at)))?;
+        at += len as usize;
+        match (tag, &header) {
+            (b'H', None) => {
+                header = Some(serde_json::from_slice::<Header>(payload).map_err(|e| bad(e.to_string()))?)
+            }
+            (b'H', Some(_)) => return Err(bad("a second header".into())),
+            (_, None) => return Err(bad("the header must come first".into())),
+            (b'M', _) if map.is_none() && cycles.is_empty() => {
+                map = Some(decode_grid(payload).map_err(|e| bad(e.to_string()))?)
+            }
+            (b'I', _) => cycles.push(serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?),
+            (b'C', _) => {
+                let cloud = decode_cloud(payload).map_err(|e| bad(e.to_string()))?;
+                match cycles.last_mut() {
+                    Some(last) if last.cloud.is_none() => last.cloud = Some(cloud),
+                    _ => return Err(bad("a cloud without a cycle to belong to".into())),
+                }
+            }
+            _ => return Err(bad("a frame of this kind does not belong here".into())),
+        }
+        frame += 1;
+    }
+    let header = header.ok_or_else(|| format(at, "no header"))?;
+    Ok(Recording { header, map, cycles })
+}
+
+/// A hash of everything in one cycle's outputs. Floats enter through their shortest
+/// round-trip decimal form, so two fingerprints agree exactly when the outputs are the same
+/// bit for bit (NaN payloads aside).
+pub fn fingerprint(outputs: &Outputs) -> u64 {
+    struct Hashing(std::collections::hash_map::DefaultHasher);
+    impl std::fmt::Write for Hashing {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            self.0.write(s.as_bytes());
+            Ok(())
+        }
+    }
+    let mut h = Hashing(std::collections::hash_map::DefaultHasher::new());
+    // Writing into a hasher cannot fail.
+    let _ = std::fmt::write(&mut h, format_args!("{outputs:?}"));
+    h.0.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use conav_protocol::{CloudPoint, Command, Joystick, PointCloud};
+
+    use super::*;
+    use crate::hal::EncoderReading;
+
+    fn sample() -> Recording {
+        let mut rec = Recording::new(
+            Header {
+                chair: "rec".into(),
+                config: NodeConfig::default(),
+                initial_pose: Some(Pose2::new(1.0, 2.0, 0.5)),
+                destinations: vec![("end".into(), Pose2::new(5.0, 2.0, 0.0))],
+                source: "test".into(),
+            },
+            Some(OccupancyGrid::new(0.05, 4, 3, [0.0, 0.0, 0.0])),
+        );
+        for k in 0..10 {
+            let now = 0.02 * f64::from(k);
+            rec.cycles.push(Inputs {
+                now,
+                encoders: Some(EncoderReading {
+                    stamp: now,
+                    left_ticks: 7 * i64::from(k),
+                    right_ticks: 7 * i64::from(k) + 1,
+                }),
+                imu: Vec::new(),
+                cloud: (k % 5 == 0).then(|| PointCloud {
+                    stamp: now,
+                    scan_duration_s: 0.1,
+                    points: vec![CloudPoint {
+                        x: 1.5,
+                        y: -0.25,
+                        z: 0.3,
+                        t: 0.01,
+                        ring: 3,
+                        intensity: 40,
+                    }],
+                    ..PointCloud::default()
+                }),
+                commands: vec![Command::Joy(Joystick {
+                    forward: 0.1 * f64::from(k),
+                    turn: -0.3,
+                })],
+            });
+        }
+        rec
+    }
+
+    #[test]
+    fn the_file_form_round_trips_exactly() {
+        let rec = sample();
+        let mut bytes = Vec::new();
+        rec.write_to(&mut bytes).unwrap();
+        assert_eq!(Recording::read_from(bytes.as_slice()).unwrap(), rec);
+        assert_eq!(rec.replay().unwrap(), rec.replay().unwrap());
+    }
+
+    #[test]
+    fn broken_files_are_refused_with_the_place_named() {
+        let mut bytes = Vec::new();
+        sample().write_to(&mut bytes).unwrap();
+        let err = Recording::read_from(&b"NOTCONAV"[..]).unwrap_err();
+        assert!(err.to_string().contains("CONAVCYC"), "{err}");
+        let cut = Recording::read_from(&bytes[..bytes.len() - 3]).unwrap_err();
+        assert!(cut.to_string().contains("announced"), "{cut}");
+        let mut junk = bytes.clone();
+        junk[15] = b'{' ^ 0x55;
+        let err = Recording::read_from(junk.as_slice()).unwrap_err();
+        assert!(err.to_string().contains("frame 0 (H)"), "{err}");
+        // Every truncation and a flipped byte anywhere: an error or a recording, never a panic.
+        for n in 0..bytes.len() {
+            let _ = Recording::read_from(&bytes[..n]);
+            let mut flipped = bytes.clone();
+            flipped[n] ^= 0xff;
+            let _ = Recording::read_from(flipped.as_slice());
+        }
+    }
+}

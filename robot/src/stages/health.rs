@@ -1,0 +1,221 @@
+//! Stage 1, health: the watchdogs on every input the chair's motion depends on.
+//!
+//! Each source (wheel encoders, LiDAR, the rider's joystick) has a timeout; a source that
+//! falls silent raises one event when the silence starts and none while it lasts. The
+//! verdict is what the later stages may rely on this cycle. What a silence means is decided
+//! downstream: silent encoders stop every mode, a silent LiDAR stops shared and autonomous
+//! driving, a silent joystick stops manual and shared driving.
+
+use conav_protocol::{Event, EventKind, Joystick};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HealthConfig {
+    /// Encoders silent this long → stop (s).
+    pub encoder_timeout_s: f64,
+    /// No LiDAR revolution this long → stop shared and autonomous driving (s).
+    pub lidar_timeout_s: f64,
+    /// No joystick message this long → stop manual and shared driving (s).
+    pub joystick_timeout_s: f64,
+}
+
+impl Default for HealthConfig {
+    fn default() -> Self {
+        Self {
+            encoder_timeout_s: 0.2,
+            lidar_timeout_s: 0.5,
+            joystick_timeout_s: 0.5,
+        }
+    }
+}
+
+/// What the watchdogs found this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    pub encoders_ok: bool,
+    pub lidar_ok: bool,
+    /// The rider's latest joystick, while it is fresh.
+    pub joystick: Option<Joystick>,
+}
+
+/// One watched source: when it was last heard, and whether its silence was reported.
+#[derive(Debug, Clone, Copy)]
+struct Watch {
+    last_s: Option<f64>,
+    silent: bool,
+}
+
+impl Watch {
+    /// `silent` starts true: nothing heard yet is no news.
+    fn new(silent: bool) -> Self {
+        Self {
+            last_s: None,
+            silent,
+        }
+    }
+
+    /// Fresh at `now`? Returns (fresh, whether a silence starts now).
+    fn check(&mut self, now: f64, timeout_s: f64) -> (bool, bool) {
+        let fresh = self.last_s.is_some_and(|t| now - t <= timeout_s);
+        let starts = !fresh && self.last_s.is_some() && !self.silent;
+        self.silent = !fresh;
+        (fresh, starts)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Health {
+    cfg: HealthConfig,
+    encoders: Watch,
+    lidar: Watch,
+    joystick: Watch,
+    last_joystick: Joystick,
+}
+
+impl Health {
+    pub fn new(cfg: HealthConfig) -> Self {
+        Self {
+            cfg,
+            encoders: Watch::new(false),
+            lidar: Watch::new(false),
+            // The chair starts braked with no joystick heard: that is no news.
+            joystick: Watch::new(true),
+            last_joystick: Joystick::default(),
+        }
+    }
+
+    /// A joystick sample arrived at `now`.
+    pub fn joystick_heard(&mut self, joy: Joystick, now: f64) {
+        self.joystick.last_s = Some(now);
+        self.last_joystick = joy;
+    }
+
+    /// True while the joystick watchdog holds the chair.
+    pub fn joystick_timed_out(&self) -> bool {
+        self.joystick.silent
+    }
+
+    /// This cycle's verdict. `lidar_needed`: a silent LiDAR matters in this mode (the event
+    /// is raised only then); `joystick_needed`: likewise for the joystick.
+    pub fn check(
+        &mut self,
+        now: f64,
+        encoders_heard: bool,
+        lidar_heard: bool,
+        needs: Needs,
+        events: &mut Vec<Event>,
+    ) -> Verdict {
+        if encoders_heard {
+            self.encoders.last_s = Some(now);
+        }
+        if lidar_heard {
+            self.lidar.last_s = Some(now);
+        }
+        let cfg = self.cfg;
+        let (encoders_ok, encoders_lost) = self.encoders.check(now, cfg.encoder_timeout_s);
+        if encoders_lost {
+            events.push(EventKind::SensorTimeout.at(
+                now,
+                format!(
+                    "wheel encoders silent for {} s: stopping",
+                    cfg.encoder_timeout_s
+                ),
+            ));
+        }
+        let lidar_ok = if needs.lidar {
+            let (ok, lost) = self.lidar.check(now, cfg.lidar_timeout_s);
+            if lost {
+                events.push(EventKind::SensorTimeout.at(
+                    now,
+                    format!("LiDAR silent for {} s: stopping", cfg.lidar_timeout_s),
+                ));
+            }
+            ok
+        } else {
+            // Not watched in this mode: a later silence counts from when it matters.
+            self.lidar.silent = false;
+            self.lidar
+                .last_s
+                .is_some_and(|t| now - t <= cfg.lidar_timeout_s)
+        };
+        let (joystick_fresh, joystick_lost) = self.joystick.check(now, cfg.joystick_timeout_s);
+        if joystick_lost && needs.joystick {
+            events.push(EventKind::JoystickTimeout.at(
+                now,
+                format!(
+                    "no joystick message for {} s: stopping",
+                    cfg.joystick_timeout_s
+                ),
+            ));
+        }
+        Verdict {
+            encoders_ok,
+            lidar_ok,
+            joystick: joystick_fresh.then_some(self.last_joystick),
+        }
+    }
+}
+
+/// Which sources the current mode depends on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Needs {
+    pub lidar: bool,
+    pub joystick: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FWD: Joystick = Joystick {
+        forward: 1.0,
+        turn: 0.0,
+    };
+    const ALL: Needs = Needs {
+        lidar: true,
+        joystick: true,
+    };
+
+    #[test]
+    fn joystick_silence_stops_once_with_one_event() {
+        let mut h = Health::new(HealthConfig::default());
+        let mut events = Vec::new();
+        h.joystick_heard(FWD, 0.0);
+        assert_eq!(h.check(0.4, true, true, ALL, &mut events).joystick, Some(FWD));
+        assert_eq!(h.check(0.6, true, true, ALL, &mut events).joystick, None);
+        assert_eq!(events.len(), 1);
+        assert_eq!(events[0].kind, EventKind::JoystickTimeout);
+        h.check(0.7, true, true, ALL, &mut events);
+        assert_eq!(events.len(), 1, "one event per silence, not per cycle");
+        h.joystick_heard(FWD, 0.8);
+        assert_eq!(h.check(0.8, true, true, ALL, &mut events).joystick, Some(FWD));
+    }
+
+    #[test]
+    fn a_silent_lidar_is_reported_only_where_it_matters() {
+        let mut h = Health::new(HealthConfig::default());
+        let mut events = Vec::new();
+        let manual = Needs {
+            lidar: false,
+            joystick: true,
+        };
+        h.check(0.0, true, true, manual, &mut events);
+        assert!(!h.check(1.0, true, false, manual, &mut events).lidar_ok);
+        assert!(events.is_empty(), "{events:?}");
+        assert!(!h.check(1.02, true, false, ALL, &mut events).lidar_ok);
+        assert_eq!(events.len(), 1);
+        assert!(events[0].message.contains("LiDAR"));
+    }
+
+    #[test]
+    fn silent_encoders_raise_one_critical_event() {
+        let mut h = Health::new(HealthConfig::default());
+        let mut events = Vec::new();
+        assert!(h.check(0.0, true, true, ALL, &mut events).encoders_ok);
+        for k in 1..20 {
+            h.check(0.05 * f64::from(k), false, true, ALL, &mut events);
+        }
+        assert_eq!(events.len(), 1);
+        assert_eq!(events[0].kind, EventKind::SensorTimeout);
+    }
+}

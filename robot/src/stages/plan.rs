@@ -1,0 +1,385 @@
+//! Stage 4, plan: the goal lifecycle and the global path.
+//!
+//! A goal is an explicit state machine that runs every cycle in every mode:
+//!
+//! ```text
+//!  cmd/goal ──▶ Planning ──path──▶ Following ──within tolerance, stopped──▶ Reached
+//!                  │                 │    ▲
+//!                  │ no path         │    │ new path around it
+//!                  ▼                 ▼    │
+//!               Failed ◀──give up── Blocked { since }      (cancel: ──▶ Cancelled)
+//! ```
+//!
+//! Paths are planned on the footprint-aware costmap with the rider's preference layer.
+//! While following, the path ahead is checked against the local grid (perception's news);
+//! when something new blocks it, the plan is made again around it, retried every
+//! `replan_retry_s` and given up after `give_up_s`. A goal that comes no `progress_m`
+//! closer in `no_progress_s` raises `no_progress`, once per episode.
+
+use conav_protocol::grid::OccupancyGrid;
+use conav_protocol::{
+    Event, EventKind, GlobalPlan, GoalCommand, GoalState, GoalStatus, Pose2, Preferences,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::config::ChairGeometry;
+use crate::control::reference::PathTracker;
+use crate::planning::{plan, Costmap};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GoalConfig {
+    /// Within this distance of the goal (m) …
+    pub goal_tolerance_m: f64,
+    /// … and slower than this (m/s), it is reached.
+    pub reached_speed_mps: f64,
+    /// Extra margin around the footprint when planning (m).
+    pub plan_margin_m: f64,
+    /// How far ahead along the path the local grid is checked for new obstacles (m) …
+    pub lookahead_m: f64,
+    /// … in steps of this length (m), starting past the chair's own footprint (m).
+    pub check_step_m: f64,
+    pub check_skip_m: f64,
+    /// While the path is blocked and no new one is found, retry this often (s) …
+    pub replan_retry_s: f64,
+    /// … and give the goal up after this long (s).
+    pub give_up_s: f64,
+    /// An active goal that comes no `progress_m` (m) closer in `no_progress_s` (s) is
+    /// reported as not progressing.
+    pub progress_m: f64,
+    pub no_progress_s: f64,
+}
+
+impl Default for GoalConfig {
+    fn default() -> Self {
+        Self {
+            goal_tolerance_m: 0.25,
+            reached_speed_mps: 0.1,
+            plan_margin_m: 0.05,
+            lookahead_m: 4.0,
+            check_step_m: 0.05,
+            check_skip_m: 0.6,
+            replan_retry_s: 1.0,
+            give_up_s: 20.0,
+            progress_m: 0.2,
+            no_progress_s: 10.0,
+        }
+    }
+}
+
+/// The map the robot navigates in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapData {
+    pub grid: OccupancyGrid,
+    pub destinations: Vec<(String, Pose2)>,
+}
+
+/// Where a goal is in its lifecycle.
+#[derive(Debug, Clone)]
+pub enum Phase {
+    /// Accepted; the first path is being planned (or re-planned after new preferences).
+    Planning,
+    Following(PathTracker),
+    /// The path ran into something new and no way round is known yet.
+    Blocked { since: f64 },
+    Reached,
+    Failed(String),
+    Cancelled,
+}
+
+impl Phase {
+    fn active(&self) -> bool {
+        matches!(
+            self,
+            Phase::Planning | Phase::Following(_) | Phase::Blocked { .. }
+        )
+    }
+
+    fn wire(&self) -> GoalState {
+        match self {
+            Phase::Planning | Phase::Following(_) | Phase::Blocked { .. } => GoalState::Active,
+            Phase::Reached => GoalState::Reached,
+            Phase::Failed(_) => GoalState::Failed,
+            Phase::Cancelled => GoalState::Cancelled,
+        }
+    }
+}
+
+struct Goal {
+    target: Pose2,
+    name: Option<String>,
+    phase: Phase,
+    last_try: f64,
+    /// The best remaining distance so far, since when, and whether its lack was told.
+    progress: (f64, f64, bool),
+}
+
+impl Goal {
+    fn describe(&self) -> String {
+        self.name
+            .clone()
+            .unwrap_or_else(|| format!("({:.2}, {:.2})", self.target.x, self.target.y))
+    }
+
+    fn remaining_m(&self, pose: Pose2) -> f64 {
+        match &self.phase {
+            Phase::Following(path) => path.remaining_m(pose),
+            _ => (self.target.x - pose.x).hypot(self.target.y - pose.y),
+        }
+    }
+}
+
+pub struct Planner {
+    cfg: GoalConfig,
+    costmap: Costmap,
+    destinations: Vec<(String, Pose2)>,
+    goal: Option<Goal>,
+    new_plan: Option<GlobalPlan>,
+    /// The controller must forget its warm start (a new goal, a new path, a cancel).
+    controller_reset: bool,
+}
+
+impl Planner {
+    pub fn new(cfg: GoalConfig, geometry: ChairGeometry, map: &MapData) -> Self {
+        Self {
+            cfg,
+            costmap: Costmap::new(&map.grid, geometry.length_m, geometry.width_m, cfg.plan_margin_m),
+            destinations: map.destinations.clone(),
+            goal: None,
+            new_plan: None,
+            controller_reset: false,
+        }
+    }
+
+    pub fn destinations(&self) -> &[(String, Pose2)] {
+        &self.destinations
+    }
+
+    pub fn has_active_goal(&self) -> bool {
+        self.goal.as_ref().is_some_and(|g| g.phase.active())
+    }
+
+    /// The goal's phase, for tests and tools.
+    pub fn phase(&self) -> Option<&Phase> {
+        self.goal.as_ref().map(|g| &g.phase)
+    }
+
+    /// Takes a `cmd/goal`.
+    pub fn command(&mut self, cmd: GoalCommand, now: f64, events: &mut Vec<Event>) {
+        self.controller_reset = true;
+        if cmd.cancel {
+            if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {
+                g.phase = Phase::Cancelled;
+            }
+            return;
+        }
+        let (target, name) = match (cmd.destination, cmd.pose) {
+            (Some(d), _) => match self.destinations.iter().find(|(n, _)| *n == d) {
+                Some((_, p)) => (*p, Some(d)),
+                None => {
+                    let known: Vec<&str> =
+                        self.destinations.iter().map(|(n, _)| n.as_str()).collect();
+                    let reason = format!("unknown destination {d:?} (known: {})", known.join(", "));
+                    events.push(EventKind::GoalFailed.at(now, format!("goal not accepted: {reason}")));
+                    self.goal = Some(Goal {
+                        target: Pose2::default(),
+                        name: Some(d),
+                        phase: Phase::Failed(reason),
+                        last_try: now,
+                        progress: (f64::INFINITY, now, false),
+                    });
+                    return;
+                }
+            },
+            (None, Some(p)) => (p, None),
+            (None, None) => return,
+        };
+        self.goal = Some(Goal {
+            target,
+            name,
+            phase: Phase::Planning,
+            last_try: f64::NEG_INFINITY,
+            progress: (f64::INFINITY, now, false),
+        });
+    }
+
+    /// Takes `cmd/preferences`: an active goal is planned again under them.
+    pub fn set_preferences(&mut self, prefs: Preferences) {
+        self.costmap.set_preferences(prefs);
+        if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {
+            if let Phase::Following(_) = g.phase {
+                g.phase = Phase::Planning;
+            }
+            g.last_try = f64::NEG_INFINITY;
+        }
+    }
+
+    /// One cycle of the lifecycle at `pose`, the command in force moving at `speed_mps`,
+    /// with the local grid (while a goal is under way) and the news that blocked it.
+    pub fn update(
+        &mut self,
+        now: f64,
+        pose: Pose2,
+        speed_mps: f64,
+        local: Option<&Costmap>,
+        news: &[[f64; 2]],
+        events: &mut Vec<Event>,
+    ) {
+        let cfg = self.cfg;
+        let Some(goal) = self.goal.as_mut().filter(|g| g.phase.active()) else {
+            return;
+        };
+        let distance = (goal.target.x - pose.x).hypot(goal.target.y - pose.y);
+        if distance <= cfg.goal_tolerance_m && speed_mps.abs() < cfg.reached_speed_mps {
+            goal.phase = Phase::Reached;
+            events.push(EventKind::GoalReached.at(now, format!("reached {}", goal.describe())));
+            return;
+        }
+        self.check_progress(now, pose, events);
+        let blocked = self.path_blocked(pose, local);
+        let Some(goal) = self.goal.as_mut() else { return };
+        if matches!(goal.phase, Phase::Following(_)) && !blocked {
+            return;
+        }
+        if now - goal.last_try < cfg.replan_retry_s {
+            return;
+        }
+        goal.last_try = now;
+        let replanning = !matches!(goal.phase, Phase::Planning);
+        if blocked {
+            // Plan around what the scan shows.
+            self.costmap.set_sensed(news);
+        }
+        let via = self.costmap.preferences().via.clone();
+        let target = goal.target;
+        let result = plan(&self.costmap, [pose.x, pose.y], [target.x, target.y], &via);
+        let Some(goal) = self.goal.as_mut() else { return };
+        match result {
+            Ok(points) => {
+                let length_m = points
+                    .windows(2)
+                    .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+                    .sum();
+                if replanning {
+                    events.push(EventKind::Replanned.at(
+                        now,
+                        format!(
+                            "path blocked ahead: new path of {length_m:.1} m to {}",
+                            goal.describe()
+                        ),
+                    ));
+                }
+                goal.phase = Phase::Following(PathTracker::new(points.clone()));
+                self.new_plan = Some(GlobalPlan {
+                    stamp: now,
+                    frame: "map".into(),
+                    goal: target,
+                    length_m,
+                    points,
+                });
+                self.controller_reset = true;
+            }
+            Err(e) => {
+                let since = match goal.phase {
+                    Phase::Blocked { since } => since,
+                    _ => now,
+                };
+                if now - since >= cfg.give_up_s || !replanning {
+                    events.push(EventKind::GoalFailed.at(now, format!("goal {}: {e}", goal.describe())));
+                    goal.phase = Phase::Failed(e.to_string());
+                } else {
+                    goal.phase = Phase::Blocked { since };
+                }
+            }
+        }
+    }
+
+    /// Raises `no_progress` once when an active goal has come no closer for a while.
+    fn check_progress(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
+        let cfg = self.cfg;
+        let Some(goal) = self.goal.as_mut() else { return };
+        let remaining = goal.remaining_m(pose);
+        let (best, since, told) = goal.progress;
+        if remaining < best - cfg.progress_m || !best.is_finite() {
+            goal.progress = (remaining, now, false);
+        } else if now - since >= cfg.no_progress_s && !told {
+            goal.progress.2 = true;
+            let waited = now - since;
+            events.push(EventKind::NoProgress.at(
+                now,
+                format!("no progress toward {} for {waited:.0} s", goal.describe()),
+            ));
+        }
+    }
+
+    /// True when the path ahead of `pose` runs into something new in the local grid:
+    /// blocked there, though the static map leaves it free.
+    fn path_blocked(&self, pose: Pose2, local: Option<&Costmap>) -> bool {
+        let (Some(local), Some(Phase::Following(path))) =
+            (local, self.goal.as_ref().map(|g| &g.phase))
+        else {
+            return false;
+        };
+        let cfg = self.cfg;
+        let mut walked = 0.0;
+        let mut started = false;
+        for w in path.points.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let steps = (len / cfg.check_step_m).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let f = k as f64 / steps as f64;
+                let p = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let d = (p[0] - pose.x).hypot(p[1] - pose.y);
+                // Only ahead of the chair, past its own footprint.
+                if !started {
+                    started = d < cfg.check_skip_m;
+                    continue;
+                }
+                if d < cfg.check_skip_m {
+                    continue;
+                }
+                walked += len / steps as f64;
+                if walked > cfg.lookahead_m {
+                    return false;
+                }
+                let q = [p[0] + 1e-3 * (b[0] - a[0]), p[1] + 1e-3 * (b[1] - a[1])];
+                if !local.segment_free(p, q) && self.costmap.segment_free(p, q) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// s_global: the path from the chair's projection on it, `n` steps of `dt` at `speed`;
+    /// None unless a path is being followed.
+    pub fn reference(&mut self, pose: Pose2, speed: f64, n: usize, dt: f64) -> Option<Vec<Pose2>> {
+        match self.goal.as_mut().map(|g| &mut g.phase) {
+            Some(Phase::Following(path)) => Some(path.sample(pose, speed, n, dt)),
+            _ => None,
+        }
+    }
+
+    /// A path made this cycle, to publish.
+    pub fn take_plan(&mut self) -> Option<GlobalPlan> {
+        self.new_plan.take()
+    }
+
+    /// True once after the controller's warm start became stale.
+    pub fn take_controller_reset(&mut self) -> bool {
+        std::mem::take(&mut self.controller_reset)
+    }
+
+    pub fn status(&self, pose: Pose2) -> Option<GoalStatus> {
+        self.goal.as_ref().map(|g| GoalStatus {
+            state: g.phase.wire(),
+            target: g.target,
+            destination: g.name.clone(),
+            remaining_m: g.remaining_m(pose),
+            reason: match &g.phase {
+                Phase::Failed(reason) => Some(reason.clone()),
+                _ => None,
+            },
+        })
+    }
+}

@@ -1,0 +1,42 @@
+//! Stage 8, report: what the cycle tells the world (odometry, status, the scan for user
+//! interfaces, the map when it changed, plans, events).
+
+use conav_protocol::{
+    Event, GlobalPlan, LocalPlan, OccupancyGrid, Odometry, Pose2, Status, Twist2,
+};
+
+use crate::config::NodeConfig;
+use crate::node::{Inputs, Outputs};
+use crate::perception::scan::project;
+
+#[allow(clippy::too_many_arguments)]
+pub fn outputs(
+    cfg: &NodeConfig,
+    inputs: Inputs,
+    command: Twist2,
+    odom_from_base: Pose2,
+    twist: Twist2,
+    status: Status,
+    events: Vec<Event>,
+    map: Option<OccupancyGrid>,
+    global_plan: Option<GlobalPlan>,
+    local_plan: Option<LocalPlan>,
+) -> Outputs {
+    Outputs {
+        command,
+        odom: Odometry {
+            stamp: inputs.now,
+            frame: "odom".into(),
+            child_frame: "base_link".into(),
+            pose: odom_from_base,
+            twist,
+        },
+        status,
+        events,
+        scan: inputs.cloud.as_ref().map(|c| project(c, &cfg.scan)),
+        cloud: inputs.cloud,
+        map,
+        global_plan,
+        local_plan,
+    }
+}

@@ -1,0 +1,232 @@
+//! Stage 6, solve: the shared MPC, once every `mpc.dt_s`, its command held in between.
+//!
+//! Each solve tracks the reference the arbiter asked for (the rider's rollout, the plan's,
+//! or their blend by η), avoids the nearest remembered obstacle points as barriers, and
+//! starts from where the command already in flight will have taken the chair (the drive's
+//! latency). A failed solve stops the chair and raises one `solver_fallback` per episode;
+//! the held command is always the current plan's, never a stale one.
+
+use conav_protocol::{Event, EventKind, LocalPlan, Pose2, SolverReport, Twist2};
+use serde::{Deserialize, Serialize};
+
+use crate::control::mpc::{self, Mpc, MpcConfig, MpcReport, Obstacle};
+use crate::control::reference::{blend, user_rollout};
+use crate::geometry::wrap_angle;
+use crate::stages::arbitrate::Intent;
+use crate::stages::plan::Planner;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControlConfig {
+    pub mpc: MpcConfig,
+    /// Speed of the global reference (m/s).
+    pub reference_speed_mps: f64,
+    /// Obstacle points farther than this from the chair are not given to the MPC (m).
+    pub obstacle_reach_m: f64,
+    /// Points closer together than this count as one barrier (m).
+    pub obstacle_spacing_m: f64,
+    /// From command to motion (s): the drive's latency plus part of its motor lag.
+    pub actuation_delay_s: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            mpc: MpcConfig {
+                chair_radius_m: 0.5,
+                margin_m: 0.04,
+                v_max: 0.8,
+                ..MpcConfig::default()
+            },
+            reference_speed_mps: 0.6,
+            obstacle_reach_m: 3.0,
+            obstacle_spacing_m: 0.2,
+            actuation_delay_s: 0.2,
+        }
+    }
+}
+
+/// What the controller did this cycle.
+#[derive(Debug, Clone, Default)]
+pub struct Solved {
+    /// The command proposed (None: stop).
+    pub command: Option<Twist2>,
+    /// The horizon, when a solve ran this cycle and succeeded.
+    pub local_plan: Option<LocalPlan>,
+}
+
+pub struct Controller {
+    cfg: ControlConfig,
+    mpc: Mpc,
+    /// The last solve's command and when it was made, held until the next.
+    held: Option<(f64, Twist2)>,
+    report: Option<SolverReport>,
+    /// η of the last solve.
+    eta: f64,
+    failing: bool,
+}
+
+impl Controller {
+    pub fn new(cfg: ControlConfig) -> Self {
+        Self {
+            cfg,
+            mpc: Mpc::new(cfg.mpc),
+            held: None,
+            report: None,
+            eta: 0.0,
+            failing: false,
+        }
+    }
+
+    /// The MPC, for tools and fault-injection tests.
+    pub fn mpc_mut(&mut self) -> &mut Mpc {
+        &mut self.mpc
+    }
+
+    /// Forgets the held command (a mode change): the next cycle solves afresh.
+    pub fn drop_held(&mut self) {
+        self.held = None;
+    }
+
+    /// Forgets the warm start (a new goal or path).
+    pub fn reset(&mut self) {
+        self.mpc.reset();
+    }
+
+    pub fn report(&self) -> Option<&SolverReport> {
+        self.report.as_ref()
+    }
+
+    pub fn eta(&self) -> f64 {
+        self.eta
+    }
+
+    /// Runs the MPC when `intent` asks for tracking and a solve is due.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        now: f64,
+        intent: Intent,
+        map_from_base: Pose2,
+        in_force: Twist2,
+        planner: Option<&mut Planner>,
+        obstacles_in_map: &[[f64; 2]],
+        events: &mut Vec<Event>,
+    ) -> Solved {
+        let (Intent::Track { user, eta }, Some(planner)) = (intent, planner) else {
+            return Solved::default();
+        };
+        let dt = self.cfg.mpc.dt_s;
+        let due = self.held.is_none_or(|(t, _)| now - t >= dt - 1e-9);
+        let mut local_plan = None;
+        if due {
+            let n = self.cfg.mpc.horizon;
+            let user_states = user.map(|u| user_rollout(map_from_base, u, n, dt));
+            let global_states =
+                planner.reference(map_from_base, self.cfg.reference_speed_mps, n, dt);
+            let (command, plan) =
+                self.solve(now, map_from_base, in_force, user_states, global_states, eta, obstacles_in_map, events);
+            local_plan = plan;
+            self.held = command.map(|c| (now, c));
+        }
+        Solved {
+            command: self.held.map(|(_, c)| c),
+            local_plan,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn solve(
+        &mut self,
+        now: f64,
+        pose: Pose2,
+        in_force: Twist2,
+        user_states: Option<Vec<Pose2>>,
+        global_states: Option<Vec<Pose2>>,
+        eta: f64,
+        obstacles_in_map: &[[f64; 2]],
+        events: &mut Vec<Event>,
+    ) -> (Option<Twist2>, Option<LocalPlan>) {
+        let (reference, eta) = match (&user_states, &global_states) {
+            (Some(u), Some(g)) => (blend(u, g, eta), eta),
+            (Some(u), None) => (u.clone(), 1.0),
+            (None, Some(g)) => (g.clone(), 0.0),
+            (None, None) => {
+                self.mpc.reset();
+                self.eta = eta;
+                self.report = None;
+                return (None, None);
+            }
+        };
+        self.eta = eta;
+        // Plan from where the chair will be once the command in flight has acted.
+        let start = mpc::step(pose, in_force, self.cfg.actuation_delay_s);
+        let start = Pose2::new(start.x, start.y, wrap_angle(start.theta));
+        let barriers = self.barrier_points(start, obstacles_in_map);
+        match self.mpc.solve(start, in_force, &reference, &barriers) {
+            Ok(sol) => {
+                self.failing = false;
+                let report = solver_report(&sol.report);
+                self.report = Some(report.clone());
+                let plan = LocalPlan {
+                    stamp: now,
+                    frame: "map".into(),
+                    eta,
+                    predicted: sol.states,
+                    reference,
+                    user: user_states.unwrap_or_default(),
+                    global: global_states.unwrap_or_default(),
+                    solver: report,
+                };
+                (Some(sol.command), Some(plan))
+            }
+            Err(f) => {
+                if !std::mem::replace(&mut self.failing, true) {
+                    events.push(EventKind::SolverFallback.at(
+                        now,
+                        format!(
+                            "MPC solve failed ({} after {} iterations): braking",
+                            f.report.status, f.report.iterations
+                        ),
+                    ));
+                }
+                self.report = Some(solver_report(&f.report));
+                (None, None)
+            }
+        }
+    }
+
+    /// Obstacle points for the MPC: within reach, nearest first, at most one per spacing.
+    fn barrier_points(&self, pose: Pose2, obstacles_in_map: &[[f64; 2]]) -> Vec<Obstacle> {
+        let reach = self.cfg.obstacle_reach_m;
+        let mut near: Vec<(f64, [f64; 2])> = obstacles_in_map
+            .iter()
+            .map(|p| ((p[0] - pose.x).hypot(p[1] - pose.y), *p))
+            .filter(|(d, _)| *d <= reach)
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let spacing2 = self.cfg.obstacle_spacing_m.powi(2);
+        let mut out: Vec<Obstacle> = Vec::new();
+        for (_, p) in near {
+            if out.len() >= self.cfg.mpc.max_obstacles {
+                break;
+            }
+            if out
+                .iter()
+                .all(|o| (o.x - p[0]).powi(2) + (o.y - p[1]).powi(2) > spacing2)
+            {
+                out.push(Obstacle::point(p[0], p[1]));
+            }
+        }
+        out
+    }
+}
+
+pub fn solver_report(r: &MpcReport) -> SolverReport {
+    SolverReport {
+        status: r.status.clone(),
+        ok: r.ok,
+        iterations: r.iterations,
+        solve_time_ms: r.solve_time_s * 1e3,
+        slack_max: r.slack_max,
+    }
+}

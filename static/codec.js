@@ -1,0 +1,41 @@
+// Decoding the bridge's binary frames, and nothing else: no DOM, no page state, so it can be
+// read (and tried in node) on its own. A binary frame is a 1, a little-endian u16 name
+// length, the name "<chair>/<topic>" in UTF-8, then the sample; the one binary sample today
+// is the map, `<chair>/map/grid`, in the conav.grid.v1 layout: a 40-byte header ("CNGR",
+// resolution f32 at 16, width u32 at 20, height u32 at 24, origin x and y f32 at 28 and 32)
+// then one byte a cell, row 0 at the bottom (0 free to 100 occupied, 255 unknown).
+
+const FRAME_SAMPLE = 1;
+const GRID_HEADER = 40;
+const GRID_MAGIC = 0x434e4752; // "CNGR", read big-endian
+
+/**
+ * Splits a binary frame (an ArrayBuffer) into `{ chair, topic, body }`, where `body` is the
+ * byte offset of the sample in the buffer; `null` for a frame of another type or too short.
+ */
+export function decodeFrame(buf) {
+  if (buf.byteLength < 3) return null;
+  const view = new DataView(buf);
+  if (view.getUint8(0) !== FRAME_SAMPLE) return null;
+  const n = view.getUint16(1, true);
+  if (buf.byteLength < 3 + n) return null;
+  const name = new TextDecoder().decode(new Uint8Array(buf, 3, n));
+  const [chair, ...rest] = name.split("/");
+  return { chair, topic: rest.join("/"), body: 3 + n };
+}
+
+/**
+ * Reads a conav.grid.v1 map starting at byte `offset` of `buf`: `{ res, w, h, ox, oy, cells }`,
+ * `cells` a Uint8Array view of w × h bytes, row by row from the bottom; `null` if it is not a
+ * grid or is cut short.
+ */
+export function decodeGrid(buf, offset = 0) {
+  if (buf.byteLength < offset + GRID_HEADER) return null;
+  const g = new DataView(buf, offset);
+  if (g.getUint32(0, false) !== GRID_MAGIC) return null;
+  const res = g.getFloat32(16, true), w = g.getUint32(20, true), h = g.getUint32(24, true);
+  const ox = g.getFloat32(28, true), oy = g.getFloat32(32, true);
+  if (buf.byteLength < offset + GRID_HEADER + w * h) return null;
+  const cells = new Uint8Array(buf, offset + GRID_HEADER, w * h);
+  return { res, w, h, ox, oy, cells };
+}

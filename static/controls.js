@@ -1,0 +1,100 @@
+// What a person can press. The rider's: the mode buttons, the destinations, cancel, tap the
+// map for a goal (drag for its heading), the on-screen joystick (pointer or arrow keys, 20 Hz
+// while held) and a physical gamepad. The E-STOP, for the rider and the caregiver. The chair
+// selector, for everyone. Buttons show what the robot's status says, not what was pressed.
+
+import { state, switchChair } from "./state.js";
+import { send, reconnect } from "./socket.js";
+import { canvas, toWorld } from "./mapview.js";
+
+const $ = (id) => document.getElementById(id);
+
+/** Wires the controls the page still has (app.js removed the others for the role). */
+export function setupControls(role) {
+  if (role === "rider") setupRider();
+  const estop = $("estop");
+  if (estop) estop.onclick = () => send("cmd/estop", { engaged: !(state.status && state.status.estop) });
+  // Another chair: start afresh, and reconnect so the bridge sends its map and state again.
+  $("chair").onchange = (e) => {
+    switchChair(e.target.value);
+    reconnect();
+  };
+}
+
+/** Fills the chair selector, the shown chair selected. */
+export function showChairs(chairs) {
+  $("chair").replaceChildren(...chairs.map((c) => new Option(c, c, false, c === state.chair)));
+}
+
+/** Brings the E-STOP, the mode buttons and the destinations in line with a status. */
+export function showControls(s) {
+  const estop = $("estop");
+  if (estop) { estop.setAttribute("aria-pressed", String(s.estop)); estop.textContent = s.estop ? "E-STOP ON" : "E-STOP"; }
+  document.querySelectorAll("[data-mode]").forEach((b) => b.setAttribute("aria-pressed", String(b.dataset.mode === s.mode)));
+  const dests = $("dests");
+  if (dests && s.destinations && dests.childElementCount !== s.destinations.length) {
+    dests.replaceChildren(...s.destinations.map((name) => {
+      const b = document.createElement("button");
+      b.type = "button"; b.textContent = name; b.dataset.destination = name;
+      b.onclick = () => send("cmd/goal", { destination: name });
+      return b;
+    }));
+  }
+}
+
+function setupRider() {
+  document.querySelectorAll("[data-mode]").forEach((b) => { b.onclick = () => send("cmd/mode", { mode: b.dataset.mode }); });
+  $("cancel").onclick = () => send("cmd/goal", { cancel: true });
+
+  // Tap the map for a goal; drag from it to give the heading.
+  let press = null;
+  canvas.addEventListener("pointerdown", (e) => { press = { x: e.offsetX * devicePixelRatio, y: e.offsetY * devicePixelRatio }; });
+  canvas.addEventListener("pointerup", (e) => {
+    if (!press) return;
+    const [x, y] = toWorld(press.x, press.y);
+    const [x2, y2] = toWorld(e.offsetX * devicePixelRatio, e.offsetY * devicePixelRatio);
+    const dragged = Math.hypot(x2 - x, y2 - y) > 0.3;
+    const theta = dragged ? Math.atan2(y2 - y, x2 - x) : (state.status ? state.status.pose.theta : 0);
+    send("cmd/goal", { pose: { x, y, theta } });
+    press = null;
+  });
+
+  // The on-screen joystick: 20 Hz while held, zero on release, springs back.
+  const pad = $("joy"), knob = pad.querySelector(".knob");
+  let stick = null;
+  const setStick = (fwd, turn) => {
+    stick = { forward: Math.max(-1, Math.min(1, fwd)), turn: Math.max(-1, Math.min(1, turn)) };
+    const r = pad.clientWidth / 2 - knob.clientWidth / 2;
+    knob.style.transform = `translate(${-stick.turn * r}px, ${-stick.forward * r}px)`;
+    pad.setAttribute("aria-valuetext", `forward ${stick.forward.toFixed(1)}, turn ${stick.turn.toFixed(1)}`);
+  };
+  const release = () => {
+    stick = null; knob.style.transform = ""; pad.setAttribute("aria-valuetext", "centred");
+    send("cmd/joy", { forward: 0, turn: 0 });
+  };
+  const fromPointer = (e) => {
+    const r = pad.getBoundingClientRect(), half = r.width / 2;
+    setStick(-(e.clientY - r.top - half) / half, -(e.clientX - r.left - half) / half);
+  };
+  pad.addEventListener("pointerdown", (e) => { pad.setPointerCapture(e.pointerId); fromPointer(e); });
+  pad.addEventListener("pointermove", (e) => { if (stick) fromPointer(e); });
+  pad.addEventListener("pointerup", release);
+  pad.addEventListener("pointercancel", release);
+  pad.addEventListener("keydown", (e) => {
+    const k = { ArrowUp: [0.5, 0], ArrowDown: [-0.5, 0], ArrowLeft: [0, 0.5], ArrowRight: [0, -0.5] }[e.key];
+    if (k) { setStick(k[0], k[1]); e.preventDefault(); }
+  });
+  pad.addEventListener("keyup", (e) => { if (e.key.startsWith("Arrow")) release(); });
+
+  // A physical gamepad (the study's Xbox controller): left stick.
+  let padActive = false;
+  setInterval(() => {
+    if (stick) { if (send("cmd/joy", stick)) state.sentJoy++; return; }
+    const gp = [...(navigator.getGamepads ? navigator.getGamepads() : [])].find((g) => g);
+    if (!gp) return;
+    const turn = -(gp.axes[0] || 0), fwd = -(gp.axes[1] || 0);
+    const moved = Math.abs(turn) > 0.1 || Math.abs(fwd) > 0.1;
+    if (moved || padActive) { send("cmd/joy", moved ? { forward: fwd, turn } : { forward: 0, turn: 0 }); state.sentJoy++; }
+    padActive = moved;
+  }, 50);
+}
