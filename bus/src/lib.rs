@@ -15,8 +15,8 @@ use std::sync::{mpsc, Arc, Mutex};
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
     cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys, parse_key,
-    ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan,
-    Status, Topic,
+    ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan, Status,
+    Topic,
 };
 use thiserror::Error;
 use tracing::warn;

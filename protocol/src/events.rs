@@ -176,7 +176,10 @@ mod tests {
             let json = serde_json::to_string(&k).unwrap();
             assert_eq!(json, format!("\"{}\"", k.as_str()));
             assert_eq!(EventKind::parse(k.as_str()), Some(k));
-            assert!(crate::Topic::event(k.as_str()).is_ok(), "{k} is a key chunk");
+            assert!(
+                crate::Topic::event(k.as_str()).is_ok(),
+                "{k} is a key chunk"
+            );
         }
         assert_eq!(EventKind::parse("stuck"), None);
     }

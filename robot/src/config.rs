@@ -3,13 +3,13 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::blend::BlendConfig;
 use crate::perception::scan::ScanConfig;
 use crate::stages::guard::ZoneConfig;
 use crate::stages::health::HealthConfig;
 use crate::stages::perceive::PerceptionConfig;
 use crate::stages::plan::GoalConfig;
 use crate::stages::solve::ControlConfig;
-use crate::control::blend::BlendConfig;
 
 /// The drive geometry of the chair as the node knows it (nominal, from the data sheet).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

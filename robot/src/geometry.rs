@@ -126,7 +126,10 @@ mod tests {
             compose(inverse(map_from_odom), map_from_base),
             odom_from_base
         ));
-        assert!(close(relative(map_from_odom, map_from_base), odom_from_base));
+        assert!(close(
+            relative(map_from_odom, map_from_base),
+            odom_from_base
+        ));
         assert!(close(
             compose(map_from_base, inverse(map_from_base)),
             Pose2::default()

@@ -97,7 +97,9 @@ impl Node {
                 cfg.goal.plan_margin_m,
                 map.as_ref().map(|m| m.grid.clone()),
             ),
-            planner: map.as_ref().map(|m| Planner::new(cfg.goal, cfg.geometry, m)),
+            planner: map
+                .as_ref()
+                .map(|m| Planner::new(cfg.goal, cfg.geometry, m)),
             map,
             arbiter: Arbiter::new(cfg.drive, cfg.blend),
             controller: Controller::new(cfg.control),
@@ -120,7 +122,8 @@ impl Node {
         let pose = self.localiser.update(now, inputs.encoders, &inputs.imu);
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
-        self.perception.update(cloud, &self.localiser, pose, now, goal_active);
+        self.perception
+            .update(cloud, &self.localiser, pose, now, goal_active);
         self.plan(now, pose, &mut events);
         let intent = self.arbiter.decide(now, &health, &self.guard.latch);
         let solved = self.controller.run(
@@ -133,7 +136,10 @@ impl Node {
             &mut events,
         );
         let proposed = match (intent, solved.command) {
-            (Intent::Manual(target), _) => self.command.step(target, &self.cfg.drive, self.cfg.period_s),
+            (Intent::Manual(target), _) => {
+                self.command
+                    .step(target, &self.cfg.drive, self.cfg.period_s)
+            }
             (Intent::Track { .. }, Some(c)) => self.command.set(c),
             _ => self.command.halt(),
         };
@@ -162,7 +168,10 @@ impl Node {
             }
             Command::Estop(e) => events.extend(self.guard.latch.command(e.engaged, now)),
             Command::Mode(m) => {
-                if self.arbiter.set_mode(m, self.planner.is_some(), now, events) {
+                if self
+                    .arbiter
+                    .set_mode(m, self.planner.is_some(), now, events)
+                {
                     self.controller.drop_held();
                 }
             }
@@ -179,7 +188,9 @@ impl Node {
 
     /// The plan stage: the goal lifecycle on this cycle's pose and local grid.
     fn plan(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
-        let Some(planner) = &mut self.planner else { return };
+        let Some(planner) = &mut self.planner else {
+            return;
+        };
         let local = self.perception.local_grid_costmap();
         let news = self.perception.news();
         planner.update(now, pose, self.command.current().v, local, news, events);
@@ -204,10 +215,12 @@ impl Node {
         };
         self.arbiter.account(eta, self.cfg.period_s);
         let map = std::mem::take(&mut self.map_pending)
-            .then(|| self.map.as_ref().map(|m| OccupancyGrid {
-                stamp: inputs.now,
-                ..m.grid.clone()
-            }))
+            .then(|| {
+                self.map.as_ref().map(|m| OccupancyGrid {
+                    stamp: inputs.now,
+                    ..m.grid.clone()
+                })
+            })
             .flatten();
         let pose = self.localiser.map_from_base();
         let status = Status {
@@ -292,4 +305,116 @@ pub fn cycle(node: &mut Node, hal: &mut impl Hal, commands: Vec<Command>) -> Out
     let out = node.step(read_inputs(hal, commands));
     hal.send(out.command);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use conav_protocol::{Estop, Joystick};
+
+    use super::*;
+    use crate::hal::EncoderReading;
+
+    fn node() -> Node {
+        Node::new(ChairId::new("test").unwrap(), NodeConfig::default())
+    }
+
+    /// A cycle at `now` with the wheels at rest and `commands`.
+    fn at(now: f64, commands: Vec<Command>) -> Inputs {
+        Inputs {
+            now,
+            encoders: Some(EncoderReading {
+                stamp: now,
+                left_ticks: 0,
+                right_ticks: 0,
+            }),
+            commands,
+            ..Inputs::default()
+        }
+    }
+
+    const FWD: Command = Command::Joy(Joystick {
+        forward: 1.0,
+        turn: 0.0,
+    });
+
+    #[test]
+    fn joystick_drives_then_silence_stops_after_the_timeout() {
+        let mut n = node();
+        let mut t = 0.0;
+        let mut v = 0.0;
+        for _ in 0..50 {
+            t += 0.02;
+            v = n.step(at(t, vec![FWD])).command.v;
+        }
+        assert!(v > 0.5, "accelerated to {v}");
+        let last_message = t;
+        let mut stopped_at = None;
+        for _ in 0..100 {
+            t += 0.02;
+            let out = n.step(at(t, vec![]));
+            if out.command.v == 0.0 && stopped_at.is_none() {
+                stopped_at = Some(t);
+                assert!(out.status.joystick_timeout);
+                assert_eq!(out.events[0].kind, EventKind::JoystickTimeout);
+            } else if stopped_at.is_some() {
+                assert_eq!(out.command.v, 0.0, "no stale command after the stop");
+            }
+        }
+        let waited = stopped_at.expect("stopped") - last_message;
+        let timeout = NodeConfig::default().health.joystick_timeout_s;
+        assert!(waited > timeout && waited <= timeout + 0.021, "{waited}");
+    }
+
+    #[test]
+    fn estop_halts_at_once_and_ignores_the_joystick() {
+        let mut n = node();
+        for k in 1..=50 {
+            n.step(at(0.02 * f64::from(k), vec![FWD]));
+        }
+        let out = n.step(at(1.02, vec![FWD, Command::Estop(Estop { engaged: true })]));
+        assert_eq!(out.command, Twist2::default());
+        assert!(out.status.estop);
+        assert_eq!(out.events.len(), 1);
+        for k in 0..20 {
+            let out = n.step(at(1.04 + 0.02 * f64::from(k), vec![FWD]));
+            assert_eq!(out.command, Twist2::default());
+        }
+    }
+
+    #[test]
+    fn silent_encoders_stop_the_chair() {
+        let mut n = node();
+        for k in 1..=50 {
+            n.step(at(0.02 * f64::from(k), vec![FWD]));
+        }
+        let mut events = Vec::new();
+        let mut last = 1.0;
+        for k in 51..=120 {
+            let inputs = Inputs {
+                now: 0.02 * f64::from(k),
+                commands: vec![FWD],
+                ..Inputs::default()
+            };
+            let out = n.step(inputs);
+            events.extend(out.events);
+            last = out.command.v;
+        }
+        assert_eq!(last, 0.0);
+        let timeouts = events.iter().filter(|e| e.kind == EventKind::SensorTimeout);
+        assert_eq!(timeouts.count(), 1);
+    }
+
+    #[test]
+    fn without_a_map_other_modes_goals_and_preferences_are_refused() {
+        let mut n = node();
+        let out = n.step(at(0.02, vec![Command::Mode(Mode::Autonomous)]));
+        assert_eq!(out.status.mode, Mode::Manual);
+        assert_eq!(out.events[0].kind, EventKind::ModeRefused);
+        let goal = Command::Goal(conav_protocol::GoalCommand {
+            destination: Some("end".into()),
+            ..Default::default()
+        });
+        let out = n.step(at(0.04, vec![goal]));
+        assert_eq!(out.events[0].kind, EventKind::ModeRefused);
+    }
 }

@@ -125,7 +125,11 @@ pub struct RecordWriter<W: Write> {
 }
 
 impl<W: Write> RecordWriter<W> {
-    pub fn new(mut out: W, header: &Header, map: Option<&OccupancyGrid>) -> Result<Self, RecordError> {
+    pub fn new(
+        mut out: W,
+        header: &Header,
+        map: Option<&OccupancyGrid>,
+    ) -> Result<Self, RecordError> {
         out.write_all(MAGIC)?;
         out.write_all(&VERSION.to_le_bytes())?;
         let mut w = Self { out };
@@ -158,7 +162,11 @@ impl<W: Write> RecordWriter<W> {
             .filter(|n| *n <= MAX_FRAME_BYTES)
             .ok_or_else(|| RecordError::Format {
                 offset: 0,
-                problem: format!("a {} frame of {} bytes is too large", tag as char, payload.len()),
+                problem: format!(
+                    "a {} frame of {} bytes is too large",
+                    tag as char,
+                    payload.len()
+                ),
             })?;
         self.out.write_all(&[tag])?;
         self.out.write_all(&len.to_le_bytes())?;
@@ -183,7 +191,10 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
         .map(|b| u16::from_le_bytes([b[0], b[1]]))
         .ok_or_else(|| format(8, "the version is missing"))?;
     if version != VERSION {
-        return Err(format(8, &format!("version {version} (this build reads {VERSION})")));
+        return Err(format(
+            8,
+            &format!("version {version} (this build reads {VERSION})"),
+        ));
     }
     let mut at = 10usize;
     let mut header = None;
@@ -212,14 +223,18 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
         at += len as usize;
         match (tag, &header) {
             (b'H', None) => {
-                header = Some(serde_json::from_slice::<Header>(payload).map_err(|e| bad(e.to_string()))?)
+                header = Some(
+                    serde_json::from_slice::<Header>(payload).map_err(|e| bad(e.to_string()))?,
+                )
             }
             (b'H', Some(_)) => return Err(bad("a second header".into())),
             (_, None) => return Err(bad("the header must come first".into())),
             (b'M', _) if map.is_none() && cycles.is_empty() => {
                 map = Some(decode_grid(payload).map_err(|e| bad(e.to_string()))?)
             }
-            (b'I', _) => cycles.push(serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?),
+            (b'I', _) => {
+                cycles.push(serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?)
+            }
             (b'C', _) => {
                 let cloud = decode_cloud(payload).map_err(|e| bad(e.to_string()))?;
                 match cycles.last_mut() {
@@ -232,7 +247,11 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
         frame += 1;
     }
     let header = header.ok_or_else(|| format(at, "no header"))?;
-    Ok(Recording { header, map, cycles })
+    Ok(Recording {
+        header,
+        map,
+        cycles,
+    })
 }
 
 /// A hash of everything in one cycle's outputs. Floats enter through their shortest

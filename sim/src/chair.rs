@@ -9,8 +9,8 @@
 
 use std::collections::VecDeque;
 
-use conav_protocol::{Pose2, Twist2};
 use crate::pid::{Pid, PidGains};
+use conav_protocol::{Pose2, Twist2};
 use conav_robot::ChairGeometry;
 
 use crate::rng::Rng;

@@ -3,7 +3,7 @@
 
 use conav_protocol::{ChairId, Command, Odometry};
 use conav_robot::hal::Drive;
-use conav_robot::record::{Header, Recording};
+use conav_robot::record::{fingerprint, Header, Recording};
 use conav_robot::{read_inputs, MapData, Node, NodeConfig, Outputs};
 
 use crate::raster::rasterize;
@@ -17,8 +17,8 @@ pub struct Harness {
     pub sim: Sim,
     pub node: Node,
     substeps: u32,
-    /// Every cycle's inputs, while recording.
-    recording: Option<Recording>,
+    /// Every cycle's inputs, and the fingerprint of the node's outputs, while recording.
+    recording: Option<(Recording, Vec<u64>)>,
     header: Header,
     map: MapData,
 }
@@ -66,7 +66,10 @@ impl Harness {
             config: node_cfg,
             initial_pose: Some(scenario.start),
             destinations: map.destinations.clone(),
-            source: format!("scenario {} ({}), seed {seed}", scenario.name, scenario.source),
+            source: format!(
+                "scenario {} ({}), seed {seed}",
+                scenario.name, scenario.source
+            ),
         };
         Self {
             sim: Sim::new(scenario, sim, seed),
@@ -81,15 +84,15 @@ impl Harness {
     /// Records every cycle's inputs from now on; call before the first step, so that the
     /// recording can rebuild the node as it started.
     pub fn recording(mut self) -> Self {
-        self.recording = Some(Recording::new(
-            self.header.clone(),
-            Some(self.map.grid.clone()),
-        ));
+        let rec = Recording::new(self.header.clone(), Some(self.map.grid.clone()));
+        self.recording = Some((rec, Vec::new()));
         self
     }
 
-    /// The recording so far (None unless [`Harness::recording`] was asked for).
-    pub fn take_recording(&mut self) -> Option<Recording> {
+    /// The recording so far, with the fingerprint of each cycle's outputs as the node made
+    /// them (before the simulator's events joined): what a replay must reproduce. None
+    /// unless [`Harness::recording`] was asked for.
+    pub fn take_recording(&mut self) -> Option<(Recording, Vec<u64>)> {
         self.recording.take()
     }
 
@@ -107,10 +110,15 @@ impl Harness {
     /// The simulator's events (collisions) join the cycle's events.
     pub fn step(&mut self, commands: Vec<Command>) -> Outputs {
         let inputs = read_inputs(&mut self.sim, commands);
-        if let Some(rec) = &mut self.recording {
-            rec.cycles.push(inputs.clone());
-        }
-        let mut out = self.node.step(inputs);
+        let mut out = match &mut self.recording {
+            Some((rec, prints)) => {
+                rec.cycles.push(inputs.clone());
+                let out = self.node.step(inputs);
+                prints.push(fingerprint(&out));
+                out
+            }
+            None => self.node.step(inputs),
+        };
         self.sim.send(out.command);
         for _ in 0..self.substeps {
             self.sim.step();
@@ -123,4 +131,3 @@ impl Harness {
         self.sim.truth()
     }
 }
-

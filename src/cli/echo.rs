@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use clap::Args;
-use conav_protocol::{describe, parse_key};
 use conav_bus::{open_session, zenoh_error};
+use conav_protocol::{describe, parse_key};
 use serde_json::{json, Value};
 use tokio::time::sleep_until;
 use zenoh::sample::Sample;

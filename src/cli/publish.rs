@@ -4,8 +4,8 @@ use std::time::Duration;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use conav_protocol::{describe, encoding_for, parse_key};
 use conav_bus::{open_session, zenoh_error};
+use conav_protocol::{describe, encoding_for, parse_key};
 use tokio::time::{sleep, Instant};
 use tracing::warn;
 use zenoh::bytes::Encoding;

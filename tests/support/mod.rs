@@ -8,8 +8,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use conav_protocol::{decode, JsonMessage};
 use conav_bus::{open_session, SessionOptions};
+use conav_protocol::{decode, JsonMessage};
 
 /// A running `conav sim`, killed when dropped.
 pub struct SimProcess {

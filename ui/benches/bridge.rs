@@ -8,8 +8,8 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use conav_protocol::{encode, JsonMessage, Odometry, Pose2, Twist2};
 use conav_bus::{open_session, SessionOptions};
+use conav_protocol::{encode, JsonMessage, Odometry, Pose2, Twist2};
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::connect_async_with_config;
 use tokio_tungstenite::tungstenite::Message;

@@ -58,7 +58,13 @@ impl Arbiter {
     }
 
     /// Takes `cmd/mode`; shared and autonomous driving need a map. True when it changed.
-    pub fn set_mode(&mut self, mode: Mode, has_map: bool, now: f64, events: &mut Vec<Event>) -> bool {
+    pub fn set_mode(
+        &mut self,
+        mode: Mode,
+        has_map: bool,
+        now: f64,
+        events: &mut Vec<Event>,
+    ) -> bool {
         if mode != Mode::Manual && !has_map {
             events.push(EventKind::ModeRefused.at(
                 now,
@@ -95,7 +101,10 @@ impl Arbiter {
                 user: Some(joystick_to_twist(j, &self.drive)),
                 eta: self.blend.eta(now),
             },
-            (Mode::Autonomous, _) => Intent::Track { user: None, eta: 0.0 },
+            (Mode::Autonomous, _) => Intent::Track {
+                user: None,
+                eta: 0.0,
+            },
         }
     }
 

@@ -137,10 +137,10 @@ impl Guard {
         let (out, safety) = zones(points_in_base, geometry, cfg, cmd);
         let stopping = safety == SafetyState::Stop;
         if stopping && !self.stopping {
-            events.push(EventKind::SafetyStop.at(
-                now,
-                "obstacle in the stop zone: motion toward it stopped",
-            ));
+            events.push(
+                EventKind::SafetyStop
+                    .at(now, "obstacle in the stop zone: motion toward it stopped"),
+            );
         }
         self.stopping = stopping;
         (out, safety)

@@ -181,14 +181,20 @@ mod tests {
         let mut h = Health::new(HealthConfig::default());
         let mut events = Vec::new();
         h.joystick_heard(FWD, 0.0);
-        assert_eq!(h.check(0.4, true, true, ALL, &mut events).joystick, Some(FWD));
+        assert_eq!(
+            h.check(0.4, true, true, ALL, &mut events).joystick,
+            Some(FWD)
+        );
         assert_eq!(h.check(0.6, true, true, ALL, &mut events).joystick, None);
         assert_eq!(events.len(), 1);
         assert_eq!(events[0].kind, EventKind::JoystickTimeout);
         h.check(0.7, true, true, ALL, &mut events);
         assert_eq!(events.len(), 1, "one event per silence, not per cycle");
         h.joystick_heard(FWD, 0.8);
-        assert_eq!(h.check(0.8, true, true, ALL, &mut events).joystick, Some(FWD));
+        assert_eq!(
+            h.check(0.8, true, true, ALL, &mut events).joystick,
+            Some(FWD)
+        );
     }
 
     #[test]

@@ -29,7 +29,12 @@ impl Localiser {
     }
 
     /// Folds in this cycle's encoder reading and IMU samples; returns `map_from_base`.
-    pub fn update(&mut self, now: f64, encoders: Option<EncoderReading>, imu: &[ImuSample]) -> Pose2 {
+    pub fn update(
+        &mut self,
+        now: f64,
+        encoders: Option<EncoderReading>,
+        imu: &[ImuSample],
+    ) -> Pose2 {
         if let Some(enc) = encoders {
             self.odometry.update(enc, imu);
         }

@@ -80,7 +80,9 @@ pub enum Phase {
     Planning,
     Following(PathTracker),
     /// The path ran into something new and no way round is known yet.
-    Blocked { since: f64 },
+    Blocked {
+        since: f64,
+    },
     Reached,
     Failed(String),
     Cancelled,
@@ -142,7 +144,12 @@ impl Planner {
     pub fn new(cfg: GoalConfig, geometry: ChairGeometry, map: &MapData) -> Self {
         Self {
             cfg,
-            costmap: Costmap::new(&map.grid, geometry.length_m, geometry.width_m, cfg.plan_margin_m),
+            costmap: Costmap::new(
+                &map.grid,
+                geometry.length_m,
+                geometry.width_m,
+                cfg.plan_margin_m,
+            ),
             destinations: map.destinations.clone(),
             goal: None,
             new_plan: None,
@@ -179,7 +186,9 @@ impl Planner {
                     let known: Vec<&str> =
                         self.destinations.iter().map(|(n, _)| n.as_str()).collect();
                     let reason = format!("unknown destination {d:?} (known: {})", known.join(", "));
-                    events.push(EventKind::GoalFailed.at(now, format!("goal not accepted: {reason}")));
+                    events.push(
+                        EventKind::GoalFailed.at(now, format!("goal not accepted: {reason}")),
+                    );
                     self.goal = Some(Goal {
                         target: Pose2::default(),
                         name: Some(d),
@@ -236,7 +245,9 @@ impl Planner {
         }
         self.check_progress(now, pose, events);
         let blocked = self.path_blocked(pose, local);
-        let Some(goal) = self.goal.as_mut() else { return };
+        let Some(goal) = self.goal.as_mut() else {
+            return;
+        };
         if matches!(goal.phase, Phase::Following(_)) && !blocked {
             return;
         }
@@ -252,7 +263,9 @@ impl Planner {
         let via = self.costmap.preferences().via.clone();
         let target = goal.target;
         let result = plan(&self.costmap, [pose.x, pose.y], [target.x, target.y], &via);
-        let Some(goal) = self.goal.as_mut() else { return };
+        let Some(goal) = self.goal.as_mut() else {
+            return;
+        };
         match result {
             Ok(points) => {
                 let length_m = points
@@ -284,7 +297,9 @@ impl Planner {
                     _ => now,
                 };
                 if now - since >= cfg.give_up_s || !replanning {
-                    events.push(EventKind::GoalFailed.at(now, format!("goal {}: {e}", goal.describe())));
+                    events.push(
+                        EventKind::GoalFailed.at(now, format!("goal {}: {e}", goal.describe())),
+                    );
                     goal.phase = Phase::Failed(e.to_string());
                 } else {
                     goal.phase = Phase::Blocked { since };
@@ -296,7 +311,9 @@ impl Planner {
     /// Raises `no_progress` once when an active goal has come no closer for a while.
     fn check_progress(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
         let cfg = self.cfg;
-        let Some(goal) = self.goal.as_mut() else { return };
+        let Some(goal) = self.goal.as_mut() else {
+            return;
+        };
         let remaining = goal.remaining_m(pose);
         let (best, since, told) = goal.progress;
         if remaining < best - cfg.progress_m || !best.is_finite() {

@@ -123,8 +123,16 @@ impl Controller {
             let user_states = user.map(|u| user_rollout(map_from_base, u, n, dt));
             let global_states =
                 planner.reference(map_from_base, self.cfg.reference_speed_mps, n, dt);
-            let (command, plan) =
-                self.solve(now, map_from_base, in_force, user_states, global_states, eta, obstacles_in_map, events);
+            let (command, plan) = self.solve(
+                now,
+                map_from_base,
+                in_force,
+                user_states,
+                global_states,
+                eta,
+                obstacles_in_map,
+                events,
+            );
             local_plan = plan;
             self.held = command.map(|c| (now, c));
         }

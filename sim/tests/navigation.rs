@@ -1,0 +1,192 @@
+//! Shared and autonomous navigation in the corridor and in an open hall, closed loop with the
+//! simulated sensors: the goal is reached without a collision, a rider's push bends the path
+//! and the plan takes over again, a failing solver brakes, and a pedestrian stepping in is
+//! planned around or waited for, never hit.
+
+mod support;
+
+use conav_protocol::{EventKind, Mode};
+use conav_robot::control::mpc::Budget;
+use conav_sim::geometry::Outline;
+use conav_sim::{resolve, Harness};
+use support::{chair, goto, mode, offset_from, reached, run, Script};
+
+fn corridor(seed: u64) -> Harness {
+    Harness::new(&resolve("corridor").unwrap(), chair("nav"), seed)
+}
+
+/// Two seconds at rest first (the gyro's bias is learned while the wheels stand still),
+/// then `m` and the goal `end`.
+fn start(m: Mode) -> Script {
+    Script::new().at(2.0, mode(m)).at(2.0, goto("end"))
+}
+
+#[test]
+fn autonomous_from_start_to_end_without_a_collision() {
+    let mut h = corridor(11);
+    let r = run(&mut h, &start(Mode::Autonomous), 120.0, reached);
+    assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    assert!(
+        r.done_at.is_some(),
+        "the goal was reached within 120 s: {:?}",
+        r.kinds()
+    );
+    let end = h.truth().pose;
+    assert!(
+        (end.x - 25.0).abs() < 0.5 && end.y.abs() < 0.5,
+        "the chair is at the end: {end:?}"
+    );
+}
+
+#[test]
+fn shared_a_push_left_bends_the_path_then_the_plan_takes_over() {
+    let mut h = corridor(12);
+    // The rider's stick streams at rest, pushed forward-left from 4 s to 6 s.
+    let script = start(Mode::Shared)
+        .joy(0.0, 4.0, 0.0, 0.0)
+        .joy(4.0, 6.0, 0.8, 0.8)
+        .joy(6.0, 120.0, 0.0, 0.0);
+    let r = run(&mut h, &script, 120.0, reached);
+    assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    assert!(!r.plan.is_empty());
+    let offsets = |from: f64, to: f64| {
+        r.trail
+            .iter()
+            .filter(move |(t, _)| (from..to).contains(t))
+            .map(|(_, p)| offset_from(&r.plan, *p))
+    };
+    let eta_during_push = r
+        .etas
+        .iter()
+        .filter(|(t, _)| (4.0..6.5).contains(t))
+        .map(|(_, e)| *e)
+        .fold(0.0, f64::max);
+    assert!(
+        eta_during_push > 0.8,
+        "the rider took the lead: η = {eta_during_push}"
+    );
+    let max_left = offsets(4.0, 8.0).fold(f64::MIN, f64::max);
+    let before = offsets(3.0, 4.0).map(f64::abs).fold(0.0, f64::max);
+    assert!(
+        max_left > 0.25 && max_left > before + 0.2,
+        "deviated left by {max_left:.2} m (before: {before:.2} m)"
+    );
+    // Back on the plan: a few seconds after the push the chair follows it again.
+    let later = offsets(12.0, 14.0).map(f64::abs).fold(0.0, f64::max);
+    assert!(later < 0.2, "returned to the plan: {later:.2} m off");
+    assert!(r.done_at.is_some(), "and reached the end");
+}
+
+#[test]
+fn a_failing_solver_brakes_the_chair_and_says_so() {
+    let mut h = corridor(15);
+    run(&mut h, &start(Mode::Autonomous), 7.0, |_| false);
+    assert!(
+        h.truth().twist.v > 0.3,
+        "driving before the fault: {:?}",
+        h.truth().twist
+    );
+    // One iteration cannot solve the QP: every solve from now on fails.
+    h.node
+        .controller_mut()
+        .mpc_mut()
+        .set_budget(Budget::Iterations(1));
+    let r = run(&mut h, &Script::new(), 9.0, |_| false);
+    assert_eq!(
+        r.count(EventKind::SolverFallback),
+        1,
+        "one event per episode"
+    );
+    assert!(
+        h.truth().twist.v.abs() < 0.02,
+        "stopped: {:?}",
+        h.truth().twist
+    );
+}
+
+/// Drives autonomously to `end`; once `due` says so, a pedestrian steps onto the path
+/// `ahead_m` in front of the chair. Returns the run and whether the goal was reached.
+fn with_pedestrian(
+    h: &mut Harness,
+    limit_s: f64,
+    ahead_m: f64,
+    due: impl Fn(&Harness) -> bool,
+) -> (support::Run, bool) {
+    let script = start(Mode::Autonomous);
+    let mut placed = false;
+    let mut all = support::Run::default();
+    let mut done = false;
+    while h.sim.time_s() < limit_s && !done {
+        let r = run(h, &script, (h.sim.time_s() + 0.02).min(limit_s), |o| {
+            reached(o)
+        });
+        done = r.done_at.is_some();
+        all.events.extend(r.events);
+        if !placed && due(h) {
+            let p = h.truth().pose;
+            let at = [p.x + ahead_m * p.theta.cos(), p.y + ahead_m * p.theta.sin()];
+            h.sim.add_obstacle(
+                "pedestrian",
+                Outline::Circle {
+                    center: at,
+                    radius: 0.25,
+                },
+                [0.0, 1.75],
+            );
+            placed = true;
+        }
+    }
+    assert!(placed, "the pedestrian stepped in");
+    (all, done)
+}
+
+#[test]
+fn a_pedestrian_blocking_the_corridor_is_waited_for_then_the_goal_given_up_standing_still() {
+    // At 14 s, a pedestrian steps onto the path 1.8 m ahead, where the corridor leaves no
+    // way round between the boards.
+    let mut h = corridor(14);
+    let (r, reached) = with_pedestrian(&mut h, 60.0, 1.8, |h| h.sim.time_s() >= 14.0);
+    assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    assert!(!reached);
+    assert!(
+        r.kinds().contains(&EventKind::GoalFailed),
+        "{:?}",
+        r.kinds()
+    );
+    assert!(
+        h.truth().twist.v.abs() < 0.02,
+        "stopped: {:?}",
+        h.truth().twist
+    );
+}
+
+/// A 12 m × 6 m hall, room enough to go round someone.
+const HALL: &str = r#"
+name = "hall"
+[world]
+ceiling_m = 3.0
+[chair]
+start = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "start"
+pose = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "end"
+pose = { x = 11.0, y = 3.0 }
+[[obstacle]]
+kind = "polygon"
+name = "walls"
+points = [[0.0, 0.0], [12.0, 0.0], [12.0, 6.0], [0.0, 6.0], [0.0, 5.9], [11.9, 5.9], [11.9, 0.1], [0.1, 0.1], [0.1, 5.9], [0.0, 5.9]]
+z = [0.0, 3.0]
+"#;
+
+#[test]
+fn in_the_open_a_pedestrian_on_the_path_is_planned_around() {
+    let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
+    let mut h = Harness::new(&hall, chair("hall"), 16);
+    // Someone steps onto the straight path 2.5 m ahead once the chair is under way.
+    let (r, reached) = with_pedestrian(&mut h, 60.0, 2.5, |h| h.truth().pose.x >= 3.0);
+    assert!(reached, "reached the end: {:?}", r.kinds());
+    assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    assert!(r.kinds().contains(&EventKind::Replanned), "{:?}", r.kinds());
+}

@@ -1,0 +1,162 @@
+//! What the scenario tests share: scripted commands and a run loop.
+#![allow(dead_code)]
+
+use conav_protocol::{
+    ChairId, Command, Event, EventKind, GoalCommand, GoalState, Joystick, Mode, Pose2,
+};
+use conav_robot::Outputs;
+use conav_sim::Harness;
+
+/// Commands at given simulated times, and joystick streams at 20 Hz, as a rider or the UI
+/// would send them.
+#[derive(Debug, Clone, Default)]
+pub struct Script {
+    once: Vec<(f64, Command)>,
+    /// From, to, deflection: the stick held, sampled at 20 Hz.
+    streams: Vec<(f64, f64, Joystick)>,
+}
+
+/// The joystick's sample period when streaming (s).
+pub const JOY_PERIOD_S: f64 = 0.05;
+
+impl Script {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// `command` once, in the cycle that covers `t`.
+    pub fn at(mut self, t: f64, command: Command) -> Self {
+        self.once.push((t, command));
+        self
+    }
+
+    /// The stick held at (forward, turn) from `from` to `to`, sent at 20 Hz.
+    pub fn joy(mut self, from: f64, to: f64, forward: f64, turn: f64) -> Self {
+        self.streams.push((from, to, Joystick { forward, turn }));
+        self
+    }
+
+    /// The commands due in the cycle [t, t + period).
+    pub fn due(&self, t: f64, period: f64) -> Vec<Command> {
+        let within = |s: f64| s >= t - 1e-9 && s < t + period - 1e-9;
+        let mut out: Vec<Command> = self
+            .once
+            .iter()
+            .filter(|(s, _)| within(*s))
+            .map(|(_, c)| c.clone())
+            .collect();
+        for (from, to, joy) in &self.streams {
+            // The first 20 Hz tick at or after t.
+            let k = ((t - from) / JOY_PERIOD_S).ceil().max(0.0);
+            let tick = from + k * JOY_PERIOD_S;
+            if tick < *to - 1e-9 && within(tick) {
+                out.push(Command::Joy(*joy));
+            }
+        }
+        out
+    }
+}
+
+pub fn goto(destination: &str) -> Command {
+    Command::Goal(GoalCommand {
+        destination: Some(destination.into()),
+        ..GoalCommand::default()
+    })
+}
+
+pub fn mode(m: Mode) -> Command {
+    Command::Mode(m)
+}
+
+pub fn chair(name: &str) -> ChairId {
+    ChairId::new(name).expect("a valid chair id")
+}
+
+/// What a run saw.
+#[derive(Debug, Default)]
+pub struct Run {
+    pub events: Vec<Event>,
+    /// (time, true pose) per cycle.
+    pub trail: Vec<(f64, Pose2)>,
+    /// When `done` said so, if it did.
+    pub done_at: Option<f64>,
+    /// The first global plan published.
+    pub plan: Vec<[f64; 2]>,
+    /// The largest η the status showed, with its time.
+    pub etas: Vec<(f64, f64)>,
+}
+
+impl Run {
+    pub fn kinds(&self) -> Vec<EventKind> {
+        self.events.iter().map(|e| e.kind).collect()
+    }
+
+    pub fn count(&self, kind: EventKind) -> usize {
+        self.events.iter().filter(|e| e.kind == kind).count()
+    }
+
+    pub fn collisions(&self) -> Vec<&Event> {
+        self.events
+            .iter()
+            .filter(|e| e.kind == EventKind::Collision)
+            .collect()
+    }
+
+    /// The true pose at time `t` (the last cycle before it).
+    pub fn at(&self, t: f64) -> Pose2 {
+        let i = self.trail.partition_point(|(s, _)| *s <= t);
+        self.trail[i.saturating_sub(1).min(self.trail.len() - 1)].1
+    }
+}
+
+/// Steps `h` under `script` until `done` or `limit_s` of simulated time.
+pub fn run(
+    h: &mut Harness,
+    script: &Script,
+    limit_s: f64,
+    mut done: impl FnMut(&Outputs) -> bool,
+) -> Run {
+    let mut r = Run::default();
+    let period = h.period_s();
+    while h.sim.time_s() < limit_s - 1e-9 {
+        let t = h.sim.time_s();
+        let out = h.step(script.due(t, period));
+        r.events.extend(out.events.iter().cloned());
+        r.trail.push((t, h.truth().pose));
+        r.etas.push((t, out.status.eta));
+        if let (true, Some(p)) = (r.plan.is_empty(), &out.global_plan) {
+            r.plan.clone_from(&p.points);
+        }
+        if done(&out) {
+            r.done_at = Some(t);
+            break;
+        }
+    }
+    r
+}
+
+/// True once the goal is reached.
+pub fn reached(out: &Outputs) -> bool {
+    out.status
+        .goal
+        .as_ref()
+        .is_some_and(|g| g.state == GoalState::Reached)
+}
+
+/// Signed distance of `p` from the polyline (> 0: left of the direction of travel).
+pub fn offset_from(path: &[[f64; 2]], p: Pose2) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for w in path.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len2 = d[0] * d[0] + d[1] * d[1];
+        let t = (((p.x - a[0]) * d[0] + (p.y - a[1]) * d[1]) / len2).clamp(0.0, 1.0);
+        let q = [a[0] + t * d[0], a[1] + t * d[1]];
+        let dist = (p.x - q[0]).hypot(p.y - q[1]);
+        if dist < best.0 {
+            let side = d[0] * (p.y - a[1]) - d[1] * (p.x - a[0]);
+            best = (dist, dist * side.signum());
+        }
+    }
+    best.1
+}
