@@ -25,6 +25,8 @@ enum Command {
     Pub(cli::publish::PubArgs),
     /// Serve the web UI alone, bridging a remote chair or a router.
     Ui(cli::ui::UiArgs),
+    /// Replay a recorded run (`conav sim --record`) and check every output is reproduced.
+    Replay(cli::replay::ReplayArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -52,6 +54,7 @@ fn main() -> std::process::ExitCode {
             Command::Echo(args) => cli::echo::run(args).await,
             Command::Pub(args) => cli::publish::run(args).await,
             Command::Ui(args) => cli::ui::run(args).await,
+            Command::Replay(args) => cli::replay::run(&args),
         }
     });
     match result {

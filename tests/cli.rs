@@ -180,3 +180,49 @@ fn echo_prints_json_lines_and_pub_drives_the_chair() {
     let x = truth["payload"]["pose"]["x"].as_f64().unwrap();
     assert!(x > 0.3, "the chair drove forward: x = {x}");
 }
+
+#[test]
+fn a_recorded_run_replays_and_a_damaged_recording_is_refused() {
+    let dir = std::env::temp_dir().join(format!("conav-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.cycles");
+    let file = path.to_str().unwrap();
+    let out = conav(&[
+        "sim",
+        "--headless",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--speed",
+        "50",
+        "--duration",
+        "3",
+        "--record",
+        file,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = conav(&["replay", file]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        said.contains("150 cycles") && said.contains("every output reproduced"),
+        "{said}"
+    );
+    // Cut short: refused, naming what is wrong.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut.cycles");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = conav(&["replay", cut.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("cut.cycles: frame"),
+        "{}",
+        stderr(&out)
+    );
+    let out = conav(&["replay", "/nonexistent/run.cycles"]);
+    assert!(
+        stderr(&out).contains("cannot open the recording"),
+        "{}",
+        stderr(&out)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

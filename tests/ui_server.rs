@@ -142,3 +142,36 @@ async fn a_rider_drives_and_a_slow_client_does_not_delay_a_fast_one() {
     );
     assert!(moving, "and the joystick drove the chair");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_riders_preferences_reach_the_robot_and_replan_the_goal() {
+    let sim = SimProcess::start_with_ui(&["--chair", "ui4"]);
+    let mut rider = open(&sim, "rider").await;
+    let cmd = |topic: &str, payload: Value| {
+        Message::Text(
+            json!({"type": "cmd", "chair": "ui4", "topic": topic, "payload": payload})
+                .to_string()
+                .into(),
+        )
+    };
+    rider
+        .send(cmd("cmd/goal", json!({"destination": "end"})))
+        .await
+        .unwrap();
+    let first = next_matching(&mut rider, Duration::from_secs(5), |v| {
+        v["topic"] == "plan/global"
+    })
+    .await
+    .expect("a plan for the goal");
+    rider
+        .send(cmd("cmd/preferences", json!({"wall_distance_m": 0.5})))
+        .await
+        .unwrap();
+    let again = next_matching(&mut rider, Duration::from_secs(5), |v| {
+        v["type"] == "error"
+            || (v["topic"] == "plan/global" && v["payload"]["stamp"] != first["payload"]["stamp"])
+    })
+    .await
+    .expect("an answer to the preferences");
+    assert_eq!(again["topic"], "plan/global", "not refused: {again}");
+}

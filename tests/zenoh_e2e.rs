@@ -56,12 +56,12 @@ async fn joystick_drives_silence_stops_and_estop_holds() {
         .wait_for(Duration::from_millis(1000), |o| o.twist.v.abs() < 0.05)
         .await
         .expect("the chair stopped within 1 s of the last joystick message");
-    eprintln!(
+    assert!(
+        stopped - last_message <= Duration::from_millis(1000),
         "moved after {:?}, stopped {:?} after the last message",
         moved_at - t0,
         stopped - last_message
     );
-    assert!(stopped - last_message <= Duration::from_millis(1000));
     let s = status
         .wait_for(Duration::from_secs(1), |s| s.joystick_timeout)
         .await;

@@ -7,6 +7,7 @@ use crate::control::blend::BlendConfig;
 use crate::perception::scan::ScanConfig;
 use crate::stages::guard::ZoneConfig;
 use crate::stages::health::HealthConfig;
+use crate::stages::localise::LocaliseConfig;
 use crate::stages::perceive::PerceptionConfig;
 use crate::stages::plan::GoalConfig;
 use crate::stages::solve::ControlConfig;
@@ -86,8 +87,8 @@ pub struct NodeConfig {
     pub geometry: ChairGeometry,
     /// Watchdogs on the encoders, the LiDAR and the joystick.
     pub health: HealthConfig,
-    /// Pose history kept for de-skewing (localise).
-    pub history_s: f64,
+    /// Odometry and the pose history (localise).
+    pub localise: LocaliseConfig,
     /// What of the LiDAR cloud counts as an obstacle, and how it is remembered (perceive).
     pub perception: PerceptionConfig,
     /// The goal lifecycle and the global planner (plan).
@@ -111,8 +112,7 @@ impl Default for NodeConfig {
             period_s: 0.02,
             geometry: ChairGeometry::default(),
             health: HealthConfig::default(),
-            // More than one LiDAR revolution.
-            history_s: 0.5,
+            localise: LocaliseConfig::default(),
             perception: PerceptionConfig::default(),
             goal: GoalConfig::default(),
             drive: DriveLimits::default(),
@@ -121,5 +121,55 @@ impl Default for NodeConfig {
             zones: ZoneConfig::default(),
             scan: ScanConfig::default(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every leaf of the settings as a dotted path, with its default.
+    fn leaves(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            serde_json::Value::Object(m) => {
+                for (k, v) in m {
+                    let path = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    leaves(&path, v, out);
+                }
+            }
+            other => out.push((prefix.to_owned(), other.to_string())),
+        }
+    }
+
+    #[test]
+    fn docs_configuration_lists_every_setting_with_its_default() {
+        let doc = include_str!("../../docs/configuration.md");
+        let mut all = Vec::new();
+        leaves(
+            "",
+            &serde_json::to_value(NodeConfig::default()).unwrap(),
+            &mut all,
+        );
+        let missing: Vec<String> = all
+            .iter()
+            .filter(|(path, default)| !doc.contains(&format!("| `{path}` | {default} |")))
+            .map(|(path, default)| format!("| `{path}` | {default} |"))
+            .collect();
+        assert!(
+            missing.is_empty(),
+            "docs/configuration.md lacks:\n{}",
+            missing.join("\n")
+        );
+    }
+
+    #[test]
+    fn settings_round_trip_through_json() {
+        let cfg = NodeConfig::default();
+        let back: NodeConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+        assert_eq!(back, cfg);
     }
 }

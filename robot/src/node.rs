@@ -90,7 +90,7 @@ impl Node {
             cycles: 0,
             map_pending: map.is_some(),
             health: Health::new(cfg.health),
-            localiser: Localiser::new(cfg.geometry, map_from_odom, cfg.history_s),
+            localiser: Localiser::new(cfg.geometry, map_from_odom, cfg.localise),
             perception: Perception::new(
                 cfg.perception,
                 cfg.geometry,

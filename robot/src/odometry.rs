@@ -10,10 +10,6 @@ use crate::config::ChairGeometry;
 use crate::geometry::wrap_angle;
 use crate::hal::{EncoderReading, ImuSample};
 
-/// The gyro-bias estimate is the running mean of the stationary samples, until it has this
-/// many; then it follows slow drift with gain 1 / BIAS_WINDOW.
-const BIAS_WINDOW: f64 = 2000.0;
-
 #[derive(Debug, Clone)]
 pub struct Odometry {
     geometry: ChairGeometry,
@@ -23,11 +19,15 @@ pub struct Odometry {
     last_imu_stamp: Option<f64>,
     gyro_bias: f64,
     bias_samples: f64,
+    bias_window: f64,
 }
 
 impl Odometry {
-    pub fn new(geometry: ChairGeometry) -> Self {
+    /// `bias_window`: the gyro-bias estimate is the running mean of the stationary samples
+    /// until it has this many; then it follows slow drift with gain 1 / `bias_window`.
+    pub fn new(geometry: ChairGeometry, bias_window: f64) -> Self {
         Self {
+            bias_window,
             geometry,
             pose: Pose2::default(),
             twist: Twist2::default(),
@@ -76,7 +76,7 @@ impl Odometry {
                 let h = (s.stamp - prev_stamp).max(0.0);
                 self.last_imu_stamp = Some(s.stamp);
                 if stationary {
-                    self.bias_samples = (self.bias_samples + 1.0).min(BIAS_WINDOW);
+                    self.bias_samples = (self.bias_samples + 1.0).min(self.bias_window);
                     self.gyro_bias += (s.gyro[2] - self.gyro_bias) / self.bias_samples;
                 }
                 integrated += (s.gyro[2] - self.gyro_bias) * h;
@@ -115,7 +115,7 @@ mod tests {
     #[test]
     fn equal_ticks_drive_straight_by_the_wheel_circumference() {
         let g = ChairGeometry::default();
-        let mut odo = Odometry::new(g);
+        let mut odo = Odometry::new(g, 2000.0);
         odo.update(reading(0.0, 0, 0), &[]);
         let rev = g.ticks_per_rev as i64;
         odo.update(reading(1.0, rev, rev), &[]);
@@ -128,7 +128,7 @@ mod tests {
     #[test]
     fn gyro_sets_heading_and_its_bias_is_learned_at_rest() {
         let g = ChairGeometry::default();
-        let mut odo = Odometry::new(g);
+        let mut odo = Odometry::new(g, 2000.0);
         let bias = 0.01;
         let imu = |t0: f64, rate: f64| -> Vec<ImuSample> {
             (1..=10)

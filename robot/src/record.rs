@@ -9,8 +9,10 @@
 //! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (1), then frames of a
 //! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`
 //! the map (`conav.grid.v1`, optional), then per cycle `I` its inputs (JSON, without the
-//! cloud) and, when a revolution completed, `C` its cloud (`conav.cloud.v1`). A reader
-//! refuses anything else with an error naming the frame and the offset.
+//! cloud), when a revolution completed `C` its cloud (`conav.cloud.v1`), and `O` the
+//! fingerprint of the outputs the node made (u64 little-endian; optional, but then for
+//! every cycle), so a replay can be checked against the run. A reader refuses anything else
+//! with an error naming the frame and the offset.
 
 use std::hash::Hasher;
 use std::io::{self, Read, Write};
@@ -47,6 +49,15 @@ pub struct Recording {
     pub header: Header,
     pub map: Option<OccupancyGrid>,
     pub cycles: Vec<Inputs>,
+    /// The fingerprint of each cycle's outputs in the recorded run (empty: not recorded).
+    pub outputs: Vec<u64>,
+}
+
+/// Where a replay first parted from the recorded run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Divergence {
+    pub cycle: usize,
+    pub stamp: f64,
 }
 
 #[derive(Debug, Error)]
@@ -73,7 +84,31 @@ impl Recording {
             header,
             map,
             cycles: Vec::new(),
+            outputs: Vec::new(),
         }
+    }
+
+    /// Adds one cycle: its inputs and the fingerprint of the outputs the node made.
+    pub fn push(&mut self, inputs: Inputs, outputs: u64) {
+        self.cycles.push(inputs);
+        self.outputs.push(outputs);
+    }
+
+    /// Replays and compares with the recorded outputs: the first cycle that differs, if any.
+    /// Without recorded outputs there is nothing to compare: Ok(None).
+    pub fn verify(&self) -> Result<Option<Divergence>, RecordError> {
+        if self.outputs.is_empty() {
+            return Ok(None);
+        }
+        let replayed = self.replay()?;
+        Ok(replayed
+            .iter()
+            .zip(&self.outputs)
+            .position(|(a, b)| a != b)
+            .map(|cycle| Divergence {
+                cycle,
+                stamp: self.cycles.get(cycle).map_or(f64::NAN, |c| c.now),
+            }))
     }
 
     /// A fresh node, as the recorded one was built.
@@ -106,8 +141,8 @@ impl Recording {
 
     pub fn write_to(&self, w: impl Write) -> Result<(), RecordError> {
         let mut writer = RecordWriter::new(w, &self.header, self.map.as_ref())?;
-        for inputs in &self.cycles {
-            writer.write(inputs)?;
+        for (k, inputs) in self.cycles.iter().enumerate() {
+            writer.write(inputs, self.outputs.get(k).copied())?;
         }
         writer.finish()
     }
@@ -140,7 +175,8 @@ impl<W: Write> RecordWriter<W> {
         Ok(w)
     }
 
-    pub fn write(&mut self, inputs: &Inputs) -> Result<(), RecordError> {
+    /// One cycle's inputs, and the fingerprint of its outputs when known.
+    pub fn write(&mut self, inputs: &Inputs, outputs: Option<u64>) -> Result<(), RecordError> {
         let without_cloud = Inputs {
             cloud: None,
             ..inputs.clone()
@@ -148,6 +184,9 @@ impl<W: Write> RecordWriter<W> {
         self.frame(b'I', &to_json(&without_cloud)?)?;
         if let Some(cloud) = &inputs.cloud {
             self.frame(b'C', &encode_cloud(cloud))?;
+        }
+        if let Some(print) = outputs {
+            self.frame(b'O', &print.to_le_bytes())?;
         }
         Ok(())
     }
@@ -200,6 +239,7 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
     let mut header = None;
     let mut map = None;
     let mut cycles: Vec<Inputs> = Vec::new();
+    let mut outputs: Vec<u64> = Vec::new();
     let mut frame = 0usize;
     while at < bytes.len() {
         let start = at;
@@ -237,20 +277,38 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
             }
             (b'C', _) => {
                 let cloud = decode_cloud(payload).map_err(|e| bad(e.to_string()))?;
+                let open = outputs.len() < cycles.len();
                 match cycles.last_mut() {
-                    Some(last) if last.cloud.is_none() => last.cloud = Some(cloud),
+                    Some(last) if last.cloud.is_none() && open => last.cloud = Some(cloud),
                     _ => return Err(bad("a cloud without a cycle to belong to".into())),
                 }
+            }
+            (b'O', _) if outputs.len() + 1 == cycles.len() => {
+                let print: [u8; 8] = payload
+                    .try_into()
+                    .map_err(|_| bad(format!("{len} bytes where a fingerprint has 8")))?;
+                outputs.push(u64::from_le_bytes(print));
             }
             _ => return Err(bad("a frame of this kind does not belong here".into())),
         }
         frame += 1;
     }
     let header = header.ok_or_else(|| format(at, "no header"))?;
+    if !outputs.is_empty() && outputs.len() != cycles.len() {
+        return Err(format(
+            at,
+            &format!(
+                "{} cycles but {} output fingerprints",
+                cycles.len(),
+                outputs.len()
+            ),
+        ));
+    }
     Ok(Recording {
         header,
         map,
         cycles,
+        outputs,
     })
 }
 
@@ -323,11 +381,21 @@ mod tests {
 
     #[test]
     fn the_file_form_round_trips_exactly() {
-        let rec = sample();
+        let mut rec = sample();
         let mut bytes = Vec::new();
         rec.write_to(&mut bytes).unwrap();
         assert_eq!(Recording::read_from(bytes.as_slice()).unwrap(), rec);
-        assert_eq!(rec.replay().unwrap(), rec.replay().unwrap());
+        rec.outputs = rec.replay().unwrap();
+        assert_eq!(rec.verify().unwrap(), None);
+        let mut bytes = Vec::new();
+        rec.write_to(&mut bytes).unwrap();
+        let back = Recording::read_from(bytes.as_slice()).unwrap();
+        assert_eq!(back, rec);
+        // A recorded output that the replay does not reproduce is found, with its cycle.
+        let mut tampered = back;
+        tampered.outputs[7] ^= 1;
+        let d = tampered.verify().unwrap().unwrap();
+        assert_eq!((d.cycle, d.stamp), (7, 0.14));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use conav_protocol::{ChairId, Command, Odometry};
 use conav_robot::hal::Drive;
 use conav_robot::record::{fingerprint, Header, Recording};
-use conav_robot::{read_inputs, MapData, Node, NodeConfig, Outputs};
+use conav_robot::{read_inputs, Inputs, MapData, Node, NodeConfig, Outputs};
 
 use crate::raster::rasterize;
 use crate::scenario::Scenario;
@@ -18,7 +18,7 @@ pub struct Harness {
     pub node: Node,
     substeps: u32,
     /// Every cycle's inputs, and the fingerprint of the node's outputs, while recording.
-    recording: Option<(Recording, Vec<u64>)>,
+    recording: Option<Recording>,
     header: Header,
     map: MapData,
 }
@@ -84,16 +84,30 @@ impl Harness {
     /// Records every cycle's inputs from now on; call before the first step, so that the
     /// recording can rebuild the node as it started.
     pub fn recording(mut self) -> Self {
-        let rec = Recording::new(self.header.clone(), Some(self.map.grid.clone()));
-        self.recording = Some((rec, Vec::new()));
+        self.recording = Some(Recording::new(
+            self.header.clone(),
+            Some(self.map.grid.clone()),
+        ));
         self
     }
 
     /// The recording so far, with the fingerprint of each cycle's outputs as the node made
     /// them (before the simulator's events joined): what a replay must reproduce. None
     /// unless [`Harness::recording`] was asked for.
-    pub fn take_recording(&mut self) -> Option<(Recording, Vec<u64>)> {
+    pub fn take_recording(&mut self) -> Option<Recording> {
         self.recording.take()
+    }
+
+    /// The cycles recorded since the last call, taken out of the recording (to write them
+    /// to a file as the run goes).
+    pub fn drain_recorded(&mut self) -> Vec<(Inputs, u64)> {
+        self.recording.as_mut().map_or_else(Vec::new, |rec| {
+            let prints = std::mem::take(&mut rec.outputs);
+            std::mem::take(&mut rec.cycles)
+                .into_iter()
+                .zip(prints)
+                .collect()
+        })
     }
 
     /// What rebuilds this harness's node: for a recording written as the run goes.
@@ -111,10 +125,10 @@ impl Harness {
     pub fn step(&mut self, commands: Vec<Command>) -> Outputs {
         let inputs = read_inputs(&mut self.sim, commands);
         let mut out = match &mut self.recording {
-            Some((rec, prints)) => {
-                rec.cycles.push(inputs.clone());
+            Some(rec) => {
+                let kept = inputs.clone();
                 let out = self.node.step(inputs);
-                prints.push(fingerprint(&out));
+                rec.push(kept, fingerprint(&out));
                 out
             }
             None => self.node.step(inputs),

@@ -16,7 +16,9 @@ fn recorded(seed: u64, script: &Script, seconds: f64) -> (Recording, Vec<u64>) {
         let t = h.sim.time_s();
         h.step(script.due(t, h.period_s()));
     }
-    h.take_recording().expect("recording was on")
+    let rec = h.take_recording().expect("recording was on");
+    let prints = rec.outputs.clone();
+    (rec, prints)
 }
 
 fn assert_replays(seed: u64, script: Script, seconds: f64) {
@@ -32,7 +34,8 @@ fn assert_replays(seed: u64, script: Script, seconds: f64) {
     let mut bytes = Vec::new();
     rec.write_to(&mut bytes).unwrap();
     let back = Recording::read_from(bytes.as_slice()).unwrap();
-    assert_eq!(back.replay().unwrap(), prints);
+    assert_eq!(back.verify().unwrap(), None);
+    assert_eq!(back.outputs, prints);
 }
 
 #[test]

@@ -2,6 +2,7 @@
 
 pub mod echo;
 pub mod publish;
+pub mod replay;
 pub mod sim;
 pub mod ui;
 

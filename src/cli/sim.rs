@@ -5,6 +5,7 @@ use clap::Args;
 use conav_bus::runner::Runner;
 use conav_bus::{open_session, zenoh_error, Bus, SessionOptions};
 use conav_protocol::{encode, key, ChairId, JsonMessage, Odometry, Topic};
+use conav_robot::record::RecordWriter;
 use conav_sim::{resolve, Harness};
 use tokio::time::sleep_until;
 use tracing::info;
@@ -44,6 +45,9 @@ pub struct SimArgs {
     /// Where the web UI listens (loopback by default; see README to expose it with TLS).
     #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
     http: std::net::SocketAddr,
+    /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav replay`.
+    #[arg(long, value_name = "FILE")]
+    record: Option<std::path::PathBuf>,
 }
 
 pub async fn run(args: SimArgs) -> Result<()> {
@@ -88,6 +92,18 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("cannot declare {truth_key}: {}", zenoh_error(&e)))?;
     let mut bus = Bus::open(session, chair.clone()).await?;
     let mut harness = Harness::new(&scenario, chair.clone(), args.seed);
+    let mut recorder = match &args.record {
+        Some(path) => {
+            harness = harness.recording();
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("--record {}: cannot create the file", path.display()))?;
+            let (header, map) = harness.header();
+            let writer = RecordWriter::new(std::io::BufWriter::new(file), header, Some(&map.grid))
+                .with_context(|| format!("--record {}", path.display()))?;
+            Some((path.clone(), writer))
+        }
+        None => None,
+    };
     let period = harness.period_s();
     // One line on stdout that scripts (and the tests) read to find the chair.
     println!(
@@ -117,6 +133,13 @@ pub async fn run(args: SimArgs) -> Result<()> {
         runner
             .tick(&mut bus, now, |commands| harness.step(commands))
             .await?;
+        if let Some((path, writer)) = &mut recorder {
+            for (inputs, outputs) in harness.drain_recorded() {
+                writer
+                    .write(&inputs, Some(outputs))
+                    .with_context(|| format!("--record {}", path.display()))?;
+            }
+        }
         truth_publisher
             .put(encode(&harness.truth()))
             .await
@@ -125,6 +148,11 @@ pub async fn run(args: SimArgs) -> Result<()> {
             _ = sleep_until(runner.next_deadline()) => {}
             _ = &mut ctrl_c => break,
         }
+    }
+    if let Some((path, writer)) = recorder {
+        writer
+            .finish()
+            .with_context(|| format!("--record {}", path.display()))?;
     }
     let truth = harness.truth();
     println!(

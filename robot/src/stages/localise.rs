@@ -6,11 +6,29 @@
 //! `map_from_base` lets perception place each LiDAR point where the chair was when it fired.
 
 use conav_protocol::{Pose2, Twist2};
+use serde::{Deserialize, Serialize};
 
 use crate::config::ChairGeometry;
 use crate::geometry::{compose, PoseHistory};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LocaliseConfig {
+    /// Pose history kept for de-skewing (s): more than one LiDAR revolution.
+    pub history_s: f64,
+    /// Stationary gyro samples averaged for the bias before it only tracks drift.
+    pub gyro_bias_window: f64,
+}
+
+impl Default for LocaliseConfig {
+    fn default() -> Self {
+        Self {
+            history_s: 0.5,
+            gyro_bias_window: 2000.0,
+        }
+    }
+}
 
 #[derive(Debug, Clone)]
 pub struct Localiser {
@@ -20,11 +38,11 @@ pub struct Localiser {
 }
 
 impl Localiser {
-    pub fn new(geometry: ChairGeometry, map_from_odom: Pose2, history_s: f64) -> Self {
+    pub fn new(geometry: ChairGeometry, map_from_odom: Pose2, cfg: LocaliseConfig) -> Self {
         Self {
-            odometry: Odometry::new(geometry),
+            odometry: Odometry::new(geometry, cfg.gyro_bias_window),
             map_from_odom,
-            history: PoseHistory::new(history_s),
+            history: PoseHistory::new(cfg.history_s),
         }
     }
 
