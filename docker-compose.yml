@@ -28,7 +28,7 @@ services:
   ui:
     build: .
     # Inside its container it must listen on all interfaces; the host sees it on loopback.
-    command: ["ui", "--connect", "tcp/zenohd:7447", "--http", "0.0.0.0:8080"]
+    command: ["ui", "--connect", "tcp/zenohd:7447", "--http", "0.0.0.0:8080", "--insecure-public"]
     environment:
       # Set these to keep the tokens across restarts; otherwise the log prints fresh ones.
       - CONAV_RIDER_TOKEN

@@ -1,8 +1,10 @@
 // CoNav browser app, the entry point: reads the role (from the page) and the token (from the
 // URL), keeps only the controls the role may use, opens the socket and routes what arrives to
-// the page state, the status panel, the map and the alerts. The pieces are plain ES modules,
-// no build step: socket.js, codec.js, state.js, mapview.js, controls.js, alerts.js, and
-// vocabulary.js, which the server generates.
+// the page state, the status panel, the map and the alerts. The status panel also says who
+// holds the joystick (the hello frame names this socket's source: `state.source`) and what
+// the chair waits for after an e-stop release. The pieces are plain ES modules, no build
+// step: socket.js, codec.js, state.js, mapview.js, controls.js, alerts.js, and vocabulary.js,
+// which the server generates.
 
 import { state, recordStatus } from "./state.js";
 import { open } from "./socket.js";
@@ -18,7 +20,7 @@ const $ = (id) => document.getElementById(id);
 // Controls exist only where the role may use them.
 if (role !== "rider") document.querySelectorAll(".rider-only").forEach((e) => e.remove());
 if (role !== "caregiver") document.querySelectorAll(".caregiver-only").forEach((e) => e.remove());
-if (role === "viewer") $("estop").remove();
+if (role === "viewer") { $("estop").remove(); $("release").remove(); }
 
 function onLink(up) {
   $("conn").textContent = up ? "connected" : "disconnected";
@@ -27,7 +29,9 @@ function onLink(up) {
 }
 
 function onText(f) {
-  if (f.type === "chairs") {
+  if (f.type === "hello") {
+    state.source = f.source ?? null;
+  } else if (f.type === "chairs") {
     state.chairs = f.chairs;
     if (!state.chair || !f.chairs.includes(state.chair)) state.chair = f.chairs[0] || null;
     showChairs(f.chairs);
@@ -74,12 +78,30 @@ function onStatus(s) {
       : `${g.destination || "point"}: ${g.state}${g.reason ? " (" + g.reason + ")" : ""}`;
   } else $("goal").textContent = "none";
   showControls(s);
+  const owner = s.joystick_owner;
+  if ($("holder")) $("holder").textContent = owner == null ? "nobody" : owner === state.source ? "you" : `another device (${owner})`;
+  const hint = hintFor(s);
+  if ($("hint").textContent !== hint) $("hint").textContent = hint;
   // The caregiver's session figures; the rider's share of the driving is the robot's own.
   if ($("dist")) {
     $("dist").textContent = `${state.distance.toFixed(1)} m`;
     $("time").textContent = `${Math.round(s.stamp - state.started)} s`;
     $("control").textContent = `${Math.round(100 * (s.rider_share ?? 0))} %`;
   }
+}
+
+// What the chair waits for after an e-stop release: a Resume (shared and autonomous, with a
+// goal under way), or the stick at neutral (manual and shared).
+function hintFor(s) {
+  if (s.estop) return "";
+  const rider = role === "rider";
+  if (s.awaiting_resume && s.goal?.state === "active" && s.mode !== "manual") {
+    return rider ? "stopped after the e-stop: press Resume to go on" : "stopped after the e-stop: waiting for the rider to resume";
+  }
+  if (s.awaiting_neutral && s.mode !== "autonomous") {
+    return rider ? "centre the joystick to drive again" : "after the e-stop: waiting for the rider to centre the joystick";
+  }
+  return "";
 }
 
 setupControls(role);

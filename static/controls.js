@@ -1,19 +1,34 @@
-// What a person can press. The rider's: the mode buttons, the destinations, cancel, tap the
-// map for a goal (drag for its heading), the on-screen joystick (pointer or arrow keys, 20 Hz
-// while held) and a physical gamepad. The E-STOP, for the rider and the caregiver. The chair
-// selector, for everyone. Buttons show what the robot's status says, not what was pressed.
+// What a person can press. The rider's: the mode buttons, the destinations, cancel, Resume
+// (after an e-stop release), tap the map for a goal (drag for its heading), the on-screen
+// joystick (pointer or arrow keys, 20 Hz while held) and a physical gamepad. The E-STOP, for
+// the rider and the caregiver: it only ever engages; releasing is a separate two-step
+// control (Release E-STOP…, then a confirm shown for 5 s). The chair selector, for everyone.
+// Buttons show what the robot's status says, not what was pressed.
 
 import { state, switchChair } from "./state.js";
 import { send, reconnect } from "./socket.js";
 import { canvas, toWorld } from "./mapview.js";
 
 const $ = (id) => document.getElementById(id);
+const CONFIRM_MS = 5000;
+let confirmTimer = 0;
 
 /** Wires the controls the page still has (app.js removed the others for the role). */
 export function setupControls(role) {
   if (role === "rider") setupRider();
+  // The E-STOP never releases, whatever the last status said.
   const estop = $("estop");
-  if (estop) estop.onclick = () => send("cmd/estop", { engaged: !(state.status && state.status.estop) });
+  if (estop) estop.onclick = () => { hideConfirm(); send("cmd/estop", { engaged: true }); };
+  // Releasing takes two presses on two different buttons, the second within 5 s.
+  if ($("estop-release")) {
+    $("estop-release").onclick = () => {
+      clearTimeout(confirmTimer);
+      $("estop-confirm").hidden = false;
+      $("estop-release").setAttribute("aria-expanded", "true");
+      confirmTimer = setTimeout(hideConfirm, CONFIRM_MS);
+    };
+    $("estop-confirm").onclick = () => { if (send("cmd/estop", { engaged: false })) hideConfirm(); };
+  }
   // Another chair: start afresh, and reconnect so the bridge sends its map and state again.
   $("chair").onchange = (e) => {
     switchChair(e.target.value);
@@ -21,15 +36,29 @@ export function setupControls(role) {
   };
 }
 
+function hideConfirm() {
+  clearTimeout(confirmTimer);
+  const confirm = $("estop-confirm"), release = $("estop-release");
+  if (!confirm) return;
+  if (document.activeElement === confirm) release.focus(); // keep the keyboard's place
+  confirm.hidden = true;
+  release.setAttribute("aria-expanded", "false");
+}
+
 /** Fills the chair selector, the shown chair selected. */
 export function showChairs(chairs) {
   $("chair").replaceChildren(...chairs.map((c) => new Option(c, c, false, c === state.chair)));
 }
 
-/** Brings the E-STOP, the mode buttons and the destinations in line with a status. */
+/** Brings the E-STOP and its release, Resume, the modes and the destinations in line with a status. */
 export function showControls(s) {
   const estop = $("estop");
   if (estop) { estop.setAttribute("aria-pressed", String(s.estop)); estop.textContent = s.estop ? "E-STOP ON" : "E-STOP"; }
+  if ($("estop-release")) {
+    $("estop-release").hidden = !s.estop;
+    if (!s.estop) hideConfirm();
+  }
+  if ($("resume")) $("resume").hidden = !(s.awaiting_resume && s.goal && s.goal.state === "active");
   document.querySelectorAll("[data-mode]").forEach((b) => b.setAttribute("aria-pressed", String(b.dataset.mode === s.mode)));
   const dests = $("dests");
   if (dests && s.destinations && dests.childElementCount !== s.destinations.length) {
@@ -45,6 +74,7 @@ export function showControls(s) {
 function setupRider() {
   document.querySelectorAll("[data-mode]").forEach((b) => { b.onclick = () => send("cmd/mode", { mode: b.dataset.mode }); });
   $("cancel").onclick = () => send("cmd/goal", { cancel: true });
+  $("resume").onclick = () => send("cmd/goal", { resume: true });
 
   // Tap the map for a goal; drag from it to give the heading.
   let press = null;

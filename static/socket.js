@@ -1,7 +1,8 @@
 // The one WebSocket to the bridge (/ws?token=…). The bridge sends a heartbeat every 250 ms,
 // and the page pings it as often; a second without any frame means the link is gone, so the
-// socket is closed and opened afresh. Frames in go to the handlers given to `open`; commands
-// out go through `send(topic, payload)`, addressed to the chair the page is showing.
+// socket is closed and opened afresh. Frames in go to the handlers given to `open` (the first,
+// `hello`, names the role and the source this socket's joystick goes under); commands out go
+// through `send(topic, payload)`, addressed to the chair the page is showing.
 
 import { state } from "./state.js";
 

@@ -175,3 +175,27 @@ async fn a_riders_preferences_reach_the_robot_and_replan_the_goal() {
     .expect("an answer to the preferences");
     assert_eq!(again["topic"], "plan/global", "not refused: {again}");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_estop_engages_after_a_burst_of_joystick_frames_on_the_same_socket() {
+    let sim = SimProcess::start_with_ui(&["--chair", "ui5"]);
+    let mut rider = open(&sim, "rider").await;
+    let joy = json!({"type": "cmd", "chair": "ui5", "topic": "cmd/joy", "payload": {"forward": 0.3, "turn": 0}});
+    for _ in 0..200 {
+        rider
+            .send(Message::Text(joy.to_string().into()))
+            .await
+            .unwrap();
+    }
+    let stop =
+        json!({"type": "cmd", "chair": "ui5", "topic": "cmd/estop", "payload": {"engaged": true}});
+    rider
+        .send(Message::Text(stop.to_string().into()))
+        .await
+        .unwrap();
+    let engaged = next_matching(&mut rider, Duration::from_secs(5), |v| {
+        v["topic"] == "state/status" && v["payload"]["estop"] == true
+    })
+    .await;
+    assert!(engaged.is_some(), "the e-stop was not rate-limited away");
+}

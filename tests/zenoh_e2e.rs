@@ -212,3 +212,68 @@ async fn a_late_joiner_gets_the_map_and_a_goal_is_planned_and_driven() {
         .await
         .expect("and stops");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn refused_commands_echo_little_nested_keys_are_answered_and_floods_are_counted() {
+    let sim = SimProcess::start(&["--chair", "junk"]);
+    let session = connect(&sim.endpoint).await;
+    let rejected =
+        support::Collector::<Event>::subscribe(&session, "conav/junk/event/command_rejected").await;
+    let status = support::Collector::<Status>::subscribe(&session, "conav/junk/state/status").await;
+    status
+        .wait_for(Duration::from_secs(10), |_| true)
+        .await
+        .expect("the chair is up");
+    // A 10 MB payload, and a 1 MB unknown field name.
+    let huge = vec![b'x'; 10 << 20];
+    session.put("conav/junk/cmd/estop", huge).await.unwrap();
+    let field = format!(r#"{{"engaged": true, "{}": 1}}"#, "f".repeat(1 << 20));
+    session.put("conav/junk/cmd/estop", field).await.unwrap();
+    // A nested command key.
+    session
+        .put(
+            "conav/junk/cmd/estop/extra",
+            br#"{"engaged": true}"#.to_vec(),
+        )
+        .await
+        .unwrap();
+    rejected
+        .wait_for(Duration::from_secs(5), |e| {
+            e.message.contains("cmd/estop/extra")
+        })
+        .await
+        .expect("the nested key is answered");
+    let all = rejected.all();
+    assert_eq!(all.len(), 3, "{all:?}");
+    assert!(all.iter().all(|e| e.message.len() < 600), "echoes are cut");
+    assert!(
+        all[0].message.contains("larger than a command may be"),
+        "{:?}",
+        all[0]
+    );
+    // None of it engaged the e-stop.
+    let s = status.latest().unwrap();
+    assert!(!s.estop);
+    // A flood of junk: at most a few events a second, the rest counted.
+    for _ in 0..500 {
+        session
+            .put("conav/junk/cmd/joy", b"junk".to_vec())
+            .await
+            .unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    session
+        .put("conav/junk/cmd/joy", b"junk".to_vec())
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let flood = rejected.all().len() - 3;
+    assert!(flood <= 12, "{flood} events for 501 refusals");
+    assert!(
+        rejected
+            .all()
+            .iter()
+            .any(|e| e.message.contains("more refused before this")),
+        "the untold are counted"
+    );
+}

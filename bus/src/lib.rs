@@ -14,9 +14,9 @@ use std::sync::{mpsc, Arc, Mutex};
 
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
-    cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys, parse_key,
-    ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry, Scan, Status,
-    Topic,
+    bounded, cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys,
+    parse_key, ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry,
+    Scan, Status, Topic, MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
 use thiserror::Error;
 use tracing::warn;
@@ -147,6 +147,19 @@ pub struct Inbox {
     pub rejected: Vec<Event>,
 }
 
+/// At most this many `command_rejected` events a second; the rest are counted and the
+/// next event says how many (a flood of junk must not become a flood of events).
+pub const REJECTION_EVENTS_PER_S: usize = 5;
+
+/// Refusals: how many in all, and the events of the current second.
+#[derive(Debug, Default)]
+struct Refusals {
+    total: u64,
+    window_start_s: f64,
+    in_window: usize,
+    untold: u64,
+}
+
 /// The chair's presence on Zenoh.
 pub struct Bus {
     chair: ChairId,
@@ -159,6 +172,7 @@ pub struct Bus {
     plan_global: Publisher<'static>,
     plan_local: Publisher<'static>,
     inbound: mpsc::Receiver<Inbound>,
+    refusals: Mutex<Refusals>,
     next_status_s: f64,
     /// The latest map and global plan, for late joiners' queries.
     latest_map: Arc<Mutex<Option<Vec<u8>>>>,
@@ -249,20 +263,23 @@ impl Bus {
         let commands = session
             .declare_subscriber(cmd_key.clone())
             .callback(move |sample| {
-                let k = sample.key_expr().as_str().to_owned();
-                let payload = sample.payload().to_bytes();
-                let msg = match parse_key(&k) {
-                    Ok((_, topic)) => match decode_command(&topic, &payload) {
+                let k = sample.key_expr().as_str();
+                let payload = sample.payload();
+                let rejected = |error: String| Inbound::Rejected {
+                    key: bounded(k, MAX_ECHO_BYTES),
+                    error: bounded(&error, MAX_ECHO_BYTES),
+                };
+                let msg = match parse_key(k) {
+                    // Refused before it is copied or parsed.
+                    Ok(_) if payload.len() > MAX_COMMAND_BYTES => rejected(format!(
+                        "{} bytes is larger than a command may be ({MAX_COMMAND_BYTES} bytes)",
+                        payload.len()
+                    )),
+                    Ok((_, topic)) => match decode_command(&topic, &payload.to_bytes()) {
                         Ok(cmd) => Inbound::Command(cmd),
-                        Err(e) => Inbound::Rejected {
-                            key: k,
-                            error: e.to_string(),
-                        },
+                        Err(e) => rejected(e.to_string()),
                     },
-                    Err(e) => Inbound::Rejected {
-                        key: k,
-                        error: e.to_string(),
-                    },
+                    Err(e) => rejected(e.to_string()),
                 };
                 // The receiver only goes away with the bus itself.
                 let _ = tx.send(msg);
@@ -294,6 +311,7 @@ impl Bus {
             plan_global,
             plan_local,
             inbound,
+            refusals: Mutex::new(Refusals::default()),
             next_status_s: f64::NEG_INFINITY,
             latest_map,
             latest_plan,
@@ -308,21 +326,51 @@ impl Bus {
         &self.session
     }
 
-    /// Everything that arrived since the last call; rejections are published as events.
+    /// Everything that arrived since the last call; rejections are published as events
+    /// (at most [`REJECTION_EVENTS_PER_S`] a second, the rest counted).
     pub async fn take_commands(&self, now: f64) -> Result<Inbox, BusError> {
         let mut inbox = Inbox::default();
         while let Ok(msg) = self.inbound.try_recv() {
             match msg {
                 Inbound::Command(c) => inbox.commands.push(c),
                 Inbound::Rejected { key, error } => {
-                    warn!(%key, %error, "command rejected");
-                    let ev = EventKind::CommandRejected.at(now, format!("{key}: {error}"));
+                    let Some(untold) = self.count_refusal(now) else {
+                        continue;
+                    };
+                    let more = if untold > 0 {
+                        format!(" ({untold} more refused before this)")
+                    } else {
+                        String::new()
+                    };
+                    warn!(%key, %error, untold, "command rejected");
+                    let ev = EventKind::CommandRejected.at(now, format!("{key}: {error}{more}"));
                     self.publish_event(&ev).await?;
                     inbox.rejected.push(ev);
                 }
             }
         }
         Ok(inbox)
+    }
+
+    /// Counts one refusal; Some(untold before it) when it may be told.
+    fn count_refusal(&self, now: f64) -> Option<u64> {
+        let mut r = self.refusals.lock().ok()?;
+        r.total += 1;
+        if now - r.window_start_s >= 1.0 {
+            r.window_start_s = now;
+            r.in_window = 0;
+        }
+        if r.in_window >= REJECTION_EVENTS_PER_S {
+            r.untold += 1;
+            return None;
+        }
+        r.in_window += 1;
+        Some(std::mem::take(&mut r.untold))
+    }
+
+    /// Commands refused since the bus opened.
+    pub fn refused_total(&self) -> u64 {
+        self.refusals.lock().map_or(0, |r| r.total)
     }
 
     /// Publishes one cycle's outputs: odometry every cycle, status at 5 Hz, scan and cloud

@@ -5,7 +5,11 @@
 //! may not), parses with the path of any bad field, and then runs the value checks. Nothing
 //! here panics on any input.
 
-use serde::{de::DeserializeOwned, Serialize};
+use std::collections::HashSet;
+use std::fmt;
+
+use serde::de::{self, DeserializeOwned, DeserializeSeed, MapAccess, SeqAccess, Visitor};
+use serde::{Deserializer, Serialize};
 use serde_json::Value;
 
 use crate::DecodeError;
@@ -44,13 +48,20 @@ pub fn encode<M: JsonMessage>(msg: &M) -> Vec<u8> {
     serde_json::to_vec(&value).unwrap_or_default()
 }
 
-/// Parses and checks a message.
+/// Parses and checks a message. A key given twice in any object is refused (JSON parsers
+/// disagree on which one wins; for `{"engaged": true, "engaged": false}` none should).
 pub fn decode<M: JsonMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     let schema = M::schema_id();
     let mut value: Value = serde_json::from_slice(bytes).map_err(|e| DecodeError::Json {
         schema: schema.clone(),
         detail: e.to_string(),
     })?;
+    if let Some(field) = duplicate_key(bytes) {
+        return Err(DecodeError::Field {
+            field,
+            problem: "given twice".into(),
+        });
+    }
     let Value::Object(map) = &mut value else {
         return Err(DecodeError::Json {
             schema,
@@ -87,6 +98,118 @@ pub fn decode<M: JsonMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     })?;
     msg.validate()?;
     Ok(msg)
+}
+
+/// The path of the first key that appears twice in one object, if any (`pose.x`, `a[2].b`).
+pub fn duplicate_key(bytes: &[u8]) -> Option<String> {
+    let mut path = Vec::new();
+    let mut found = None;
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let _ = Walk {
+        path: &mut path,
+        found: &mut found,
+    }
+    .deserialize(&mut de);
+    found
+}
+
+/// Walks a JSON document, stopping at the first duplicate key.
+struct Walk<'a> {
+    path: &'a mut Vec<String>,
+    found: &'a mut Option<String>,
+}
+
+impl Walk<'_> {
+    fn child(&mut self) -> Walk<'_> {
+        Walk {
+            path: self.path,
+            found: self.found,
+        }
+    }
+
+    fn here(&self, key: &str) -> String {
+        let mut p = self.path.concat();
+        if !p.is_empty() {
+            p.push('.');
+        }
+        p.push_str(key);
+        p
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for Walk<'_> {
+    type Value = ();
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Walk<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("any JSON value")
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_unit<E>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_seq<A: SeqAccess<'de>>(mut self, mut seq: A) -> Result<(), A::Error> {
+        let mut i = 0usize;
+        loop {
+            self.path.push(format!("[{i}]"));
+            let more = seq.next_element_seed(self.child())?;
+            self.path.pop();
+            if more.is_none() {
+                return Ok(());
+            }
+            i += 1;
+        }
+    }
+    fn visit_map<A: MapAccess<'de>>(mut self, mut map: A) -> Result<(), A::Error> {
+        let mut seen = HashSet::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if !seen.insert(key.clone()) {
+                *self.found = Some(self.here(&key));
+                return Err(de::Error::custom("duplicate key"));
+            }
+            let segment = if self.path.is_empty() {
+                key
+            } else {
+                format!(".{key}")
+            };
+            self.path.push(segment);
+            map.next_value_seed(self.child())?;
+            self.path.pop();
+        }
+        Ok(())
+    }
+}
+
+/// At most `max` bytes of `text` (cut at a character boundary and marked as cut), for
+/// echoing what a client sent back in events, logs and error frames.
+pub fn bounded(text: &str, max: usize) -> String {
+    if text.len() <= max {
+        return text.to_owned();
+    }
+    let mut end = max;
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}… (cut, {} bytes in all)", &text[..end], text.len())
 }
 
 /// Checks that a number is finite.

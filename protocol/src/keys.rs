@@ -185,9 +185,10 @@ pub fn chair_wildcard(chair: &ChairId) -> String {
     format!("{ROOT}/{chair}/**")
 }
 
-/// All `cmd/*` keys of one chair: what the robot subscribes to.
+/// Everything under one chair's `cmd/`: what the robot subscribes to (`cmd/**`, so that a
+/// nested key like `cmd/estop/extra` is answered with a refusal rather than ignored).
 pub fn command_wildcard(chair: &ChairId) -> String {
-    format!("{ROOT}/{chair}/cmd/*")
+    format!("{ROOT}/{chair}/cmd/**")
 }
 
 /// Liveliness tokens of every chair: `conav/*/alive`.

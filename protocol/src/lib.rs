@@ -17,12 +17,12 @@ use thiserror::Error;
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
 pub use events::EventKind;
 pub use grid::{decode_grid, encode_grid, OccupancyGrid};
-pub use json::{decode, encode, JsonMessage};
+pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
-    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, Joystick, LocalPlan, Mode,
-    ModeCommand, Odometry, Pose2, Preferences, SafetyState, Scan, Severity, SolverReport, Status,
-    Twist2, Zone,
+    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, JoyCommand, Joystick, LocalPlan,
+    Mode, ModeCommand, Odometry, Pose2, Preferences, SafetyState, Scan, Severity, SolverReport,
+    Status, Twist2, Zone, UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.
@@ -46,6 +46,20 @@ pub enum DecodeError {
     },
     #[error("{0} is not accepted by this build of the robot")]
     Unsupported(String),
+    #[error("{bytes} bytes is larger than a command may be ({max} bytes)")]
+    TooLarge { bytes: usize, max: usize },
+}
+
+/// A command payload larger than this is refused before it is parsed (bytes).
+pub const MAX_COMMAND_BYTES: usize = 64 * 1024;
+/// What is echoed of a refused input (in events, logs, error frames) is cut at this (bytes).
+pub const MAX_ECHO_BYTES: usize = 200;
+
+impl Command {
+    /// A `cmd/joy` with this deflection from an unnamed source.
+    pub fn joy(forward: f64, turn: f64) -> Self {
+        Command::Joy(Joystick { forward, turn }.into())
+    }
 }
 
 impl DecodeError {
@@ -62,17 +76,23 @@ impl DecodeError {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Command {
-    Joy(Joystick),
+    Joy(JoyCommand),
     Estop(Estop),
     Mode(Mode),
     Goal(GoalCommand),
     Preferences(Preferences),
 }
 
-/// Decodes the payload of a command key.
+/// Decodes the payload of a command key (at most [`MAX_COMMAND_BYTES`]).
 pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeError> {
+    if payload.len() > MAX_COMMAND_BYTES {
+        return Err(DecodeError::TooLarge {
+            bytes: payload.len(),
+            max: MAX_COMMAND_BYTES,
+        });
+    }
     match topic {
-        Topic::Joy => decode::<Joystick>(payload).map(Command::Joy),
+        Topic::Joy => decode::<JoyCommand>(payload).map(Command::Joy),
         Topic::Estop => decode::<Estop>(payload).map(Command::Estop),
         Topic::Mode => decode::<ModeCommand>(payload).map(|m| Command::Mode(m.mode)),
         Topic::Goal => decode::<GoalCommand>(payload).map(Command::Goal),
@@ -89,7 +109,7 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Scan => Scan::encoding(),
         Topic::Cloud => cloud::CLOUD_ENCODING.into(),
         Topic::Event(_) => Event::encoding(),
-        Topic::Joy => Joystick::encoding(),
+        Topic::Joy => JoyCommand::encoding(),
         Topic::Estop => Estop::encoding(),
         Topic::Mode => ModeCommand::encoding(),
         Topic::Goal => GoalCommand::encoding(),
@@ -120,7 +140,7 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Status => show::<Status>(payload),
         Topic::Scan => show::<Scan>(payload),
         Topic::Event(_) => show::<Event>(payload),
-        Topic::Joy => show::<Joystick>(payload),
+        Topic::Joy => show::<JoyCommand>(payload),
         Topic::Estop => show::<Estop>(payload),
         Topic::Mode => show::<ModeCommand>(payload),
         Topic::Goal => show::<GoalCommand>(payload),

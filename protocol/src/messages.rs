@@ -84,7 +84,7 @@ impl JsonMessage for Odometry {
     }
 }
 
-/// `cmd/joy`: the rider's joystick, both axes in [−1, 1].
+/// A joystick's deflection, both axes in [−1, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Joystick {
@@ -94,12 +94,62 @@ pub struct Joystick {
     pub turn: f64,
 }
 
-impl JsonMessage for Joystick {
+/// `cmd/joy`: one sample of an input device's stick, and who sends it.
+///
+/// One source owns the stick at a time: the first to stream, until it sends `release` or
+/// falls silent (see docs/protocol.md). The UI bridge names each browser itself.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JoyCommand {
+    pub forward: f64,
+    pub turn: f64,
+    /// The input device (1–64 of `[A-Za-z0-9_-]`); absent: `unnamed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
+    /// The owner hands the stick over (the deflection is ignored).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub release: bool,
+}
+
+/// The source of a `cmd/joy` that names none.
+pub const UNNAMED_SOURCE: &str = "unnamed";
+
+impl JoyCommand {
+    pub fn stick(&self) -> Joystick {
+        Joystick {
+            forward: self.forward,
+            turn: self.turn,
+        }
+    }
+
+    pub fn source(&self) -> &str {
+        self.source.as_deref().unwrap_or(UNNAMED_SOURCE)
+    }
+}
+
+impl From<Joystick> for JoyCommand {
+    fn from(j: Joystick) -> Self {
+        Self {
+            forward: j.forward,
+            turn: j.turn,
+            ..Self::default()
+        }
+    }
+}
+
+impl JsonMessage for JoyCommand {
     const SCHEMA: &'static str = "conav.joy";
     const VERSION_REQUIRED: bool = false;
     fn validate(&self) -> Result<(), DecodeError> {
         in_range("forward", self.forward, -1.0, 1.0)?;
-        in_range("turn", self.turn, -1.0, 1.0)
+        in_range("turn", self.turn, -1.0, 1.0)?;
+        match &self.source {
+            Some(s) if crate::keys::ChairId::new(s).is_err() => Err(DecodeError::Field {
+                field: "source".into(),
+                problem: "use 1-64 characters of A-Z, a-z, 0-9, '_' or '-'".into(),
+            }),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -143,6 +193,13 @@ pub struct Status {
     pub joystick_timeout: bool,
     /// True after an e-stop release until the joystick has been seen at neutral.
     pub awaiting_neutral: bool,
+    /// True after an e-stop release until the rider renews the goal or resumes it: no
+    /// plan-driven motion (shared, autonomous) before.
+    #[serde(default)]
+    pub awaiting_resume: bool,
+    /// The input source that holds the joystick (see `cmd/joy`), if one does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joystick_owner: Option<String>,
     /// The velocity command sent to the drive this cycle.
     pub command: Twist2,
     /// Node cycles since start.
@@ -359,6 +416,10 @@ pub struct GoalCommand {
     pub destination: Option<String>,
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cancel: bool,
+    /// Go on toward the current goal after an e-stop release (which holds the chair until
+    /// the rider says so).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub resume: bool,
 }
 
 impl JsonMessage for GoalCommand {
@@ -367,11 +428,14 @@ impl JsonMessage for GoalCommand {
     fn validate(&self) -> Result<(), DecodeError> {
         let given = usize::from(self.pose.is_some())
             + usize::from(self.destination.is_some())
-            + usize::from(self.cancel);
+            + usize::from(self.cancel)
+            + usize::from(self.resume);
         if given != 1 {
             return Err(DecodeError::Field {
                 field: "(message)".into(),
-                problem: "give exactly one of `pose`, `destination` or `cancel: true`".into(),
+                problem:
+                    "give exactly one of `pose`, `destination`, `cancel: true` or `resume: true`"
+                        .into(),
             });
         }
         if let Some(p) = &self.pose {

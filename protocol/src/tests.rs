@@ -3,6 +3,7 @@
 use proptest::prelude::*;
 
 use super::*;
+use crate::json::bounded;
 
 fn odom(x: f64, y: f64, theta: f64, v: f64, w: f64) -> Odometry {
     Odometry {
@@ -29,18 +30,23 @@ fn odometry_carries_version_and_the_documented_fields() {
 
 #[test]
 fn hand_typed_commands_need_no_version() {
-    let joy = decode::<Joystick>(br#"{"forward": 0.5, "turn": -0.25}"#).unwrap();
+    let joy = decode::<JoyCommand>(br#"{"forward": 0.5, "turn": -0.25}"#).unwrap();
     assert_eq!(
-        joy,
+        joy.stick(),
         Joystick {
             forward: 0.5,
             turn: -0.25
         }
     );
+    assert_eq!(joy.source(), "unnamed");
+    let named = decode::<JoyCommand>(br#"{"forward": 0, "turn": 0, "source": "pad-1"}"#).unwrap();
+    assert_eq!(named.source(), "pad-1");
+    let bad = decode::<JoyCommand>(br#"{"forward": 0, "turn": 0, "source": "a/b"}"#).unwrap_err();
+    assert_eq!(field_of(bad), "source");
     let estop = decode::<Estop>(br#"{"engaged": true}"#).unwrap();
     assert!(estop.engaged);
-    let joy = decode::<Joystick>(br#"{"version": 1, "forward": 0, "turn": 0}"#).unwrap();
-    assert_eq!(joy, Joystick::default());
+    let joy = decode::<JoyCommand>(br#"{"version": 1, "forward": 0, "turn": 0}"#).unwrap();
+    assert_eq!(joy, JoyCommand::default());
 }
 
 fn field_of(err: DecodeError) -> String {
@@ -61,16 +67,16 @@ fn malformed_commands_name_the_field() {
         (br#"{"forward": 0, "turn": 0, "version": "one"}"#, "version"),
     ];
     for (bytes, field) in cases {
-        let err = decode::<Joystick>(bytes).unwrap_err();
+        let err = decode::<JoyCommand>(bytes).unwrap_err();
         let text = err.to_string();
         assert_eq!(field_of(err), *field, "{}", String::from_utf8_lossy(bytes));
         assert!(!text.is_empty());
     }
-    let missing = decode::<Joystick>(br#"{"turn": 0}"#)
+    let missing = decode::<JoyCommand>(br#"{"turn": 0}"#)
         .unwrap_err()
         .to_string();
     assert!(missing.contains("forward"), "{missing}");
-    let unknown = decode::<Joystick>(br#"{"forward": 0, "turn": 0, "speed": 3}"#)
+    let unknown = decode::<JoyCommand>(br#"{"forward": 0, "turn": 0, "speed": 3}"#)
         .unwrap_err()
         .to_string();
     assert!(unknown.contains("speed"), "{unknown}");
@@ -88,7 +94,7 @@ fn nested_bad_fields_are_named_with_their_path() {
 #[test]
 fn wrong_version_junk_and_non_finite_numbers_are_rejected() {
     assert!(matches!(
-        decode::<Joystick>(br#"{"version": 2, "forward": 0, "turn": 0}"#),
+        decode::<JoyCommand>(br#"{"version": 2, "forward": 0, "turn": 0}"#),
         Err(DecodeError::Version { found: 2, .. })
     ));
     assert!(matches!(
@@ -103,10 +109,45 @@ fn wrong_version_junk_and_non_finite_numbers_are_rejected() {
         b"\xff\xfe",
         b"{\"forward\": NaN, \"turn\": 0}",
     ] {
-        assert!(decode::<Joystick>(junk).is_err());
+        assert!(decode::<JoyCommand>(junk).is_err());
     }
     // 1e999 overflows f64: serde_json refuses it rather than making an infinity.
-    assert!(decode::<Joystick>(br#"{"forward": 1e999, "turn": 0}"#).is_err());
+    assert!(decode::<JoyCommand>(br#"{"forward": 1e999, "turn": 0}"#).is_err());
+}
+
+#[test]
+fn a_key_given_twice_is_refused_with_its_path() {
+    let err = decode::<Estop>(br#"{"engaged": true, "engaged": false}"#).unwrap_err();
+    assert_eq!(field_of(err), "engaged");
+    let err = decode_command(
+        &Topic::Goal,
+        br#"{"pose": {"x": 1, "y": 2, "theta": 0, "x": 3}}"#,
+    )
+    .unwrap_err();
+    assert_eq!(field_of(err), "pose.x");
+    let err = decode::<Preferences>(br#"{"no_go": [{"min": [0, 1], "min": [2, 3]}]}"#).unwrap_err();
+    assert!(field_of(err).starts_with("no_go[0]"));
+    // The same keys in different objects are no duplicates.
+    assert!(decode_command(&Topic::Goal, br#"{"pose": {"x": 1, "y": 2, "theta": 0}}"#).is_ok());
+}
+
+#[test]
+fn an_oversized_command_is_refused_before_parsing_and_echoes_are_cut() {
+    let huge = format!(
+        r#"{{"engaged": true, "{}": 1}}"#,
+        "a".repeat(MAX_COMMAND_BYTES)
+    );
+    let err = decode_command(&Topic::Estop, huge.as_bytes()).unwrap_err();
+    assert!(matches!(err, DecodeError::TooLarge { .. }), "{err}");
+    let field = format!(r#"{{"engaged": true, "{}": 1}}"#, "b".repeat(50_000));
+    let err = decode_command(&Topic::Estop, field.as_bytes()).unwrap_err();
+    let echo = bounded(&err.to_string(), MAX_ECHO_BYTES);
+    assert!(echo.len() < 300 && echo.contains("cut"), "{echo}");
+    assert_eq!(bounded("short", 10), "short");
+    assert!(
+        bounded("ééééé", 3).starts_with('é'),
+        "cut at a character boundary"
+    );
 }
 
 #[test]
@@ -233,8 +274,8 @@ proptest! {
 
     #[test]
     fn joystick_round_trips(forward in -1.0f64..=1.0, turn in -1.0f64..=1.0) {
-        let m = Joystick { forward, turn };
-        prop_assert_eq!(decode::<Joystick>(&encode(&m)).unwrap(), m);
+        let m = JoyCommand::from(Joystick { forward, turn });
+        prop_assert_eq!(decode::<JoyCommand>(&encode(&m)).unwrap(), m);
     }
 
     #[test]
@@ -255,7 +296,7 @@ proptest! {
     #[test]
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
         let _ = decode::<Odometry>(&bytes);
-        let _ = decode::<Joystick>(&bytes);
+        let _ = decode::<JoyCommand>(&bytes);
         let _ = decode::<Status>(&bytes);
         let _ = decode::<Scan>(&bytes);
         let _ = decode::<Event>(&bytes);
@@ -273,8 +314,23 @@ proptest! {
     }
 
     #[test]
+    fn every_command_decoder_takes_any_bytes_and_its_echo_is_bounded(
+        bytes in proptest::collection::vec(any::<u8>(), 0..400),
+        json in r#"\{("(forward|turn|version|engaged|mode|destination|pose|cancel|source|x)": ?(-?[0-9.e]+|"[a-z]{0,300}"|null|true|\[\]|\{"x": ?1\}),? ?){0,6}\}"#,
+    ) {
+        for topic in Topic::FIXED.iter().filter(|t| t.is_command()) {
+            for input in [&bytes[..], json.as_bytes()] {
+                if let Err(e) = decode_command(topic, input) {
+                    let echo = bounded(&e.to_string(), MAX_ECHO_BYTES);
+                    prop_assert!(echo.len() <= MAX_ECHO_BYTES + 40, "{}", echo);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn json_like_junk_never_panics(s in r#"\{("(forward|turn|version|engaged)": ?(-?[0-9.e]+|"x"|null|true|\[\]),? ?){0,4}\}"#) {
-        let _ = decode::<Joystick>(s.as_bytes());
+        let _ = decode::<JoyCommand>(s.as_bytes());
         let _ = decode::<Estop>(s.as_bytes());
     }
 }

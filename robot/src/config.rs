@@ -8,6 +8,7 @@ use crate::perception::scan::ScanConfig;
 use crate::stages::guard::ZoneConfig;
 use crate::stages::health::HealthConfig;
 use crate::stages::localise::LocaliseConfig;
+use crate::stages::owner::OwnerConfig;
 use crate::stages::perceive::PerceptionConfig;
 use crate::stages::plan::GoalConfig;
 use crate::stages::solve::ControlConfig;
@@ -85,6 +86,8 @@ pub struct NodeConfig {
     /// Control cycle period (s): 50 Hz.
     pub period_s: f64,
     pub geometry: ChairGeometry,
+    /// Which input source holds the joystick.
+    pub owner: OwnerConfig,
     /// Watchdogs on the encoders, the LiDAR and the joystick.
     pub health: HealthConfig,
     /// Odometry and the pose history (localise).
@@ -111,6 +114,7 @@ impl Default for NodeConfig {
         Self {
             period_s: 0.02,
             geometry: ChairGeometry::default(),
+            owner: OwnerConfig::default(),
             health: HealthConfig::default(),
             localise: LocaliseConfig::default(),
             perception: PerceptionConfig::default(),

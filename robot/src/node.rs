@@ -21,6 +21,7 @@ use crate::stages::arbitrate::{Arbiter, Intent};
 use crate::stages::guard::Guard;
 use crate::stages::health::Health;
 use crate::stages::localise::Localiser;
+use crate::stages::owner::JoystickOwner;
 use crate::stages::perceive::Perception;
 use crate::stages::plan::{MapData, Planner};
 use crate::stages::report;
@@ -62,6 +63,7 @@ pub struct Node {
     cycles: u64,
     map: Option<MapData>,
     map_pending: bool,
+    owner: JoystickOwner,
     health: Health,
     localiser: Localiser,
     perception: Perception,
@@ -89,6 +91,7 @@ impl Node {
             chair,
             cycles: 0,
             map_pending: map.is_some(),
+            owner: JoystickOwner::new(cfg.owner),
             health: Health::new(cfg.health),
             localiser: Localiser::new(cfg.geometry, map_from_odom, cfg.localise),
             perception: Perception::new(
@@ -113,6 +116,7 @@ impl Node {
     pub fn step(&mut self, inputs: Inputs) -> Outputs {
         let now = inputs.now;
         let mut events = Vec::new();
+        self.owner.expire(now);
         for command in inputs.commands.iter().cloned() {
             self.take(command, now, &mut events);
         }
@@ -161,7 +165,10 @@ impl Node {
     /// Routes one command to the stage that owns it.
     fn take(&mut self, command: Command, now: f64, events: &mut Vec<Event>) {
         match command {
-            Command::Joy(j) => {
+            Command::Joy(cmd) => {
+                let Some(j) = self.owner.admit(&cmd, now, &self.cfg.drive, events) else {
+                    return;
+                };
                 self.health.joystick_heard(j, now);
                 self.arbiter.joystick(j, now);
                 self.guard.latch.joystick(j, &self.cfg.drive);
@@ -176,7 +183,14 @@ impl Node {
                 }
             }
             Command::Goal(g) => match &mut self.planner {
-                Some(p) => p.command(g, now, events),
+                Some(p) => {
+                    // Renewing or resuming a goal is the deliberate command that lets the
+                    // plan drive again after an e-stop release; cancelling is not.
+                    if !g.cancel {
+                        self.guard.latch.resume();
+                    }
+                    p.command(g, now, events);
+                }
                 None => events.push(EventKind::ModeRefused.at(now, "goals need a map")),
             },
             Command::Preferences(prefs) => match &mut self.planner {
@@ -230,6 +244,8 @@ impl Node {
             estop: self.guard.latch.engaged(),
             joystick_timeout: self.health.joystick_timed_out(),
             awaiting_neutral: self.guard.latch.awaiting_neutral(),
+            awaiting_resume: self.guard.latch.awaiting_resume(),
+            joystick_owner: self.owner.holder().map(str::to_owned),
             command,
             cycles: self.cycles,
             pose,
@@ -309,7 +325,7 @@ pub fn cycle(node: &mut Node, hal: &mut impl Hal, commands: Vec<Command>) -> Out
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::{Estop, Joystick};
+    use conav_protocol::Estop;
 
     use super::*;
     use crate::hal::EncoderReading;
@@ -332,10 +348,9 @@ mod tests {
         }
     }
 
-    const FWD: Command = Command::Joy(Joystick {
-        forward: 1.0,
-        turn: 0.0,
-    });
+    fn fwd() -> Command {
+        Command::joy(1.0, 0.0)
+    }
 
     #[test]
     fn joystick_drives_then_silence_stops_after_the_timeout() {
@@ -344,7 +359,7 @@ mod tests {
         let mut v = 0.0;
         for _ in 0..50 {
             t += 0.02;
-            v = n.step(at(t, vec![FWD])).command.v;
+            v = n.step(at(t, vec![fwd()])).command.v;
         }
         assert!(v > 0.5, "accelerated to {v}");
         let last_message = t;
@@ -369,14 +384,17 @@ mod tests {
     fn estop_halts_at_once_and_ignores_the_joystick() {
         let mut n = node();
         for k in 1..=50 {
-            n.step(at(0.02 * f64::from(k), vec![FWD]));
+            n.step(at(0.02 * f64::from(k), vec![fwd()]));
         }
-        let out = n.step(at(1.02, vec![FWD, Command::Estop(Estop { engaged: true })]));
+        let out = n.step(at(
+            1.02,
+            vec![fwd(), Command::Estop(Estop { engaged: true })],
+        ));
         assert_eq!(out.command, Twist2::default());
         assert!(out.status.estop);
         assert_eq!(out.events.len(), 1);
         for k in 0..20 {
-            let out = n.step(at(1.04 + 0.02 * f64::from(k), vec![FWD]));
+            let out = n.step(at(1.04 + 0.02 * f64::from(k), vec![fwd()]));
             assert_eq!(out.command, Twist2::default());
         }
     }
@@ -385,14 +403,14 @@ mod tests {
     fn silent_encoders_stop_the_chair() {
         let mut n = node();
         for k in 1..=50 {
-            n.step(at(0.02 * f64::from(k), vec![FWD]));
+            n.step(at(0.02 * f64::from(k), vec![fwd()]));
         }
         let mut events = Vec::new();
         let mut last = 1.0;
         for k in 51..=120 {
             let inputs = Inputs {
                 now: 0.02 * f64::from(k),
-                commands: vec![FWD],
+                commands: vec![fwd()],
                 ..Inputs::default()
             };
             let out = n.step(inputs);

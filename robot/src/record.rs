@@ -331,7 +331,7 @@ pub fn fingerprint(outputs: &Outputs) -> u64 {
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::{CloudPoint, Command, Joystick, PointCloud};
+    use conav_protocol::{CloudPoint, Command, PointCloud};
 
     use super::*;
     use crate::hal::EncoderReading;
@@ -370,10 +370,7 @@ mod tests {
                     }],
                     ..PointCloud::default()
                 }),
-                commands: vec![Command::Joy(Joystick {
-                    forward: 0.1 * f64::from(k),
-                    turn: -0.3,
-                })],
+                commands: vec![Command::joy(0.1 * f64::from(k), -0.3)],
             });
         }
         rec

@@ -32,6 +32,61 @@ pub enum Outline {
     },
 }
 
+impl Outline {
+    /// The axis-aligned box around it: (lowest corner, highest corner).
+    pub fn bounds(&self) -> (P2, P2) {
+        match self {
+            Outline::Circle { center, radius } => (
+                [center[0] - radius, center[1] - radius],
+                [center[0] + radius, center[1] + radius],
+            ),
+            Outline::Polygon(pts) => {
+                pts.iter()
+                    .fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(l, h), p| {
+                        (
+                            [l[0].min(p[0]), l[1].min(p[1])],
+                            [h[0].max(p[0]), h[1].max(p[1])],
+                        )
+                    })
+            }
+        }
+    }
+
+    /// True when `p` lies inside (even-odd rule for polygons).
+    pub fn contains(&self, p: P2) -> bool {
+        match self {
+            Outline::Circle { center, radius } => {
+                let d = sub(p, *center);
+                dot(d, d) <= radius * radius
+            }
+            Outline::Polygon(pts) => point_in_polygon(p, pts),
+        }
+    }
+}
+
+/// The first pair of edges of a closed polygon that cross each other (not at a shared
+/// vertex): a polygon that is not simple. Edges that only touch or overlap along a line,
+/// as in a "keyhole" outline of a room's walls, do not count.
+pub fn self_crossing(pts: &[P2]) -> Option<(usize, usize)> {
+    let n = pts.len();
+    let orient = |p: P2, q: P2, r: P2| cross(sub(q, p), sub(r, p));
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue; // neighbours through the closing edge
+            }
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            let (c, d) = (pts[j], pts[(j + 1) % n]);
+            let (d1, d2) = (orient(c, d, a), orient(c, d, b));
+            let (d3, d4) = (orient(a, b, c), orient(a, b, d));
+            if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+                return Some((i, j));
+            }
+        }
+    }
+    None
+}
+
 /// One solid: an outline extruded from `z_min` to `z_max` (m above the floor).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Solid {

@@ -6,7 +6,7 @@
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
 
-use crate::geometry::{Outline, Rect, World};
+use crate::geometry::{Rect, World};
 
 /// Rasterises `world` at `resolution_m`, with `margin_m` of free space around its bounds.
 pub fn rasterize(
@@ -24,25 +24,8 @@ pub fn rasterize(
     };
     let mut lo = [f64::INFINITY; 2];
     let mut hi = [f64::NEG_INFINITY; 2];
-    let bounds = |o: &Outline| -> ([f64; 2], [f64; 2]) {
-        match o {
-            Outline::Circle { center, radius } => (
-                [center[0] - radius, center[1] - radius],
-                [center[0] + radius, center[1] + radius],
-            ),
-            Outline::Polygon(pts) => {
-                pts.iter()
-                    .fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(l, h), p| {
-                        (
-                            [l[0].min(p[0]), l[1].min(p[1])],
-                            [h[0].max(p[0]), h[1].max(p[1])],
-                        )
-                    })
-            }
-        }
-    };
     for s in relevant() {
-        let (l, h) = bounds(&s.outline);
+        let (l, h) = s.outline.bounds();
         lo = [lo[0].min(l[0]), lo[1].min(l[1])];
         hi = [hi[0].max(h[0]), hi[1].max(h[1])];
     }
@@ -60,7 +43,7 @@ pub fn rasterize(
         [origin[0] as f32, origin[1] as f32, 0.0],
     );
     for s in relevant() {
-        let (l, h) = bounds(&s.outline);
+        let (l, h) = s.outline.bounds();
         let Some((x0, y0)) = grid.cell_of(l[0].max(origin[0]), l[1].max(origin[1])) else {
             continue;
         };

@@ -11,7 +11,7 @@ use serde::Deserialize;
 use thiserror::Error;
 use toml::Spanned;
 
-use crate::geometry::{Outline, Solid, World, P2};
+use crate::geometry::{self_crossing, Outline, Solid, World, P2};
 
 /// Scenarios shipped with the simulator, by name.
 pub const BUILTIN: &[(&str, &str)] = &[("corridor", include_str!("../scenarios/corridor.toml"))];
@@ -44,6 +44,14 @@ pub enum ScenarioError {
     #[error("unknown scenario {0:?}: give a built-in name ({names}) or the path of a .toml file", names = builtin_names())]
     Unknown(String),
 }
+
+/// The world may span at most this on each axis (m): its map at 5 cm stays under 16 M
+/// cells.
+pub const MAX_EXTENT_M: f64 = 200.0;
+
+/// Solids lower than this can stand where the chair is (m): a start or a destination
+/// inside one is refused. (The chair with its rider, as the simulator models it.)
+const CHAIR_HEIGHT_M: f64 = 1.35;
 
 fn builtin_names() -> String {
     BUILTIN
@@ -272,7 +280,9 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
     };
 
     let mut solids = Vec::new();
-    let mut objects = Vec::new();
+    let mut objects: Vec<Object> = Vec::new();
+    let mut extent_lo = [f64::INFINITY; 2];
+    let mut extent_hi = [f64::NEG_INFINITY; 2];
     for (i, ob) in spec.obstacles.iter().enumerate() {
         let span = ob.span();
         let id = objects.len();
@@ -330,6 +340,20 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                     &points.iter().flatten().copied().collect::<Vec<_>>(),
                 )?;
                 heights(&span, *z)?;
+                if let Some((a, b)) = self_crossing(points) {
+                    return Err(invalid(
+                        span,
+                        "points",
+                        format!(
+                            "the polygon crosses itself (edge {} from point {} and edge {} from \
+                             point {}); give a simple polygon, its points in order",
+                            a + 1,
+                            a + 1,
+                            b + 1,
+                            b + 1
+                        ),
+                    ));
+                }
                 solids.push(Solid::new(
                     id,
                     Outline::Polygon(points.clone()),
@@ -352,6 +376,29 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 (label(name, "whiteboard"), "whiteboard")
             }
         };
+        // The world must stay small enough for its 5 cm map (and for the sensors' rays).
+        for s in solids.iter().filter(|s| s.object == id) {
+            let (l, h) = s.outline.bounds();
+            extent_lo = [extent_lo[0].min(l[0]), extent_lo[1].min(l[1])];
+            extent_hi = [extent_hi[0].max(h[0]), extent_hi[1].max(h[1])];
+        }
+        let span_m = [extent_hi[0] - extent_lo[0], extent_hi[1] - extent_lo[1]];
+        if span_m[0] > MAX_EXTENT_M || span_m[1] > MAX_EXTENT_M {
+            let field = match ob.get_ref() {
+                ObstacleSpec::Box { size, .. } if size[0].max(size[1]) > MAX_EXTENT_M => "size",
+                ObstacleSpec::Polygon { .. } => "points",
+                _ => "center",
+            };
+            return Err(invalid(
+                span,
+                field,
+                format!(
+                    "with {name} the world spans {:.0} m × {:.0} m; at most {MAX_EXTENT_M} m on \
+                     a side",
+                    span_m[0], span_m[1]
+                ),
+            ));
+        }
         objects.push(Object { name, kind });
     }
 
@@ -372,12 +419,41 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
     let start_span = spec.chair.start.span();
     let start = *spec.chair.start.get_ref();
     finite(&start_span, "chair.start", &[start.x, start.y, start.theta])?;
+    // What the chair could stand in: a solid in its height band that holds the point.
+    let inside = |x: f64, y: f64| {
+        solids
+            .iter()
+            .filter(|s| s.z_min < CHAIR_HEIGHT_M && s.z_max > 0.0)
+            .find(|s| s.outline.contains([x, y]))
+            .and_then(|s| objects.get(s.object))
+            .map(|o| o.name.clone())
+    };
+    if let Some(obstacle) = inside(start.x, start.y) {
+        return Err(invalid(
+            start_span,
+            "chair.start",
+            format!(
+                "the start ({:.2}, {:.2}) is inside {obstacle}",
+                start.x, start.y
+            ),
+        ));
+    }
 
     let mut destinations: Vec<(String, Pose2)> = Vec::new();
     for d in &spec.destinations {
         let span = d.span();
         let d = d.get_ref();
         finite(&span, "pose", &[d.pose.x, d.pose.y, d.pose.theta])?;
+        if let Some(obstacle) = inside(d.pose.x, d.pose.y) {
+            return Err(invalid(
+                span,
+                "pose",
+                format!(
+                    "destination {:?} at ({:.2}, {:.2}) is inside {obstacle}",
+                    d.name, d.pose.x, d.pose.y
+                ),
+            ));
+        }
         if destinations.iter().any(|(n, _)| *n == d.name) {
             return Err(invalid(
                 span,
@@ -536,6 +612,66 @@ pose = { x = 3.0, y = 0.0 }
         );
         let err = parse(&text, "room.toml").unwrap_err().to_string();
         assert!(err.contains("yy") && err.contains("line 4"), "{err}");
+    }
+
+    /// `MINIMAL` with one more obstacle; the error it gives.
+    fn refused(obstacle: &str) -> String {
+        let text = format!("{MINIMAL}\n[[obstacle]]\n{obstacle}\n");
+        parse(&text, "room.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_world_too_large_to_map_is_refused_not_a_crash() {
+        let err =
+            refused("kind = \"box\"\ncenter = [0.0, 0.0]\nsize = [1e12, 1e12]\nz = [0.0, 1.0]");
+        assert!(err.starts_with("room.toml:12: field `size`"), "{err}");
+        assert!(err.contains("at most 200 m"), "{err}");
+        let err =
+            refused("kind = \"box\"\ncenter = [0.0, 0.0]\nsize = [2000.0, 2.0]\nz = [0.0, 1.0]");
+        assert!(err.contains("2000 m"), "{err}");
+        // Two small boxes far apart are as large a world.
+        let text = format!(
+            "{MINIMAL}\n[[obstacle]]\nkind = \"cylinder\"\ncenter = [-150.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n\
+             [[obstacle]]\nname = \"far post\"\nkind = \"cylinder\"\ncenter = [150.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n"
+        );
+        let err = parse(&text, "room.toml").unwrap_err().to_string();
+        assert!(
+            err.starts_with("room.toml:17: field `center`") && err.contains("far post"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_start_or_a_destination_inside_an_obstacle_is_refused_naming_both() {
+        let err = refused("name = \"pillar\"\nkind = \"cylinder\"\ncenter = [0.1, 0.0]\nradius = 0.3\nz = [0.0, 2.0]");
+        assert!(
+            err.contains("chair.start") && err.contains("pillar"),
+            "{err}"
+        );
+        let err = refused("name = \"crate\"\nkind = \"box\"\ncenter = [3.0, 0.0]\nsize = [1.0, 1.0]\nz = [0.0, 0.5]");
+        assert!(
+            err.starts_with("room.toml:8:") && err.contains("\"end\"") && err.contains("crate"),
+            "{err}"
+        );
+        // Under a board on legs is not inside it: its board hangs above the chair.
+        let ok = format!("{MINIMAL}\n[[obstacle]]\nkind = \"box\"\ncenter = [3.0, 0.0]\nsize = [1.0, 1.0]\nz = [1.5, 2.0]\n");
+        assert!(parse(&ok, "room.toml").is_ok());
+    }
+
+    #[test]
+    fn a_self_crossing_polygon_is_refused_and_a_keyhole_room_is_not() {
+        let err = refused("kind = \"polygon\"\npoints = [[5.0, 5.0], [7.0, 7.0], [7.0, 5.0], [5.0, 7.0]]\nz = [0.0, 1.0]");
+        assert!(
+            err.contains("`points`") && err.contains("crosses itself"),
+            "{err}"
+        );
+        let room = "kind = \"polygon\"\npoints = [[-1.0, -1.0], [5.0, -1.0], [5.0, 2.0], [-1.0, 2.0], [-1.0, 1.9], [4.9, 1.9], [4.9, -0.9], [-0.9, -0.9], [-0.9, 1.9], [-1.0, 1.9]]\nz = [0.0, 3.0]";
+        let text = format!("{MINIMAL}\n[[obstacle]]\n{room}\n");
+        assert!(
+            parse(&text, "room.toml").is_ok(),
+            "{:?}",
+            parse(&text, "room.toml").err()
+        );
     }
 
     #[test]

@@ -16,14 +16,47 @@ pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 /// Where the web UI listens by default.
 pub const DEFAULT_HTTP: &str = "127.0.0.1:8080";
 
-/// Starts the web UI on `session` with fresh tokens.
-pub async fn start_ui(
-    session: zenoh::Session,
-    http: std::net::SocketAddr,
-) -> Result<conav_ui::UiServer> {
+/// Where and how the web UI is served.
+#[derive(clap::Args, Debug, Clone)]
+pub struct HttpArgs {
+    /// Where the web UI listens (loopback by default; see README to expose it with TLS).
+    #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
+    pub http: std::net::SocketAddr,
+    /// Serve plain HTTP on an address other machines can reach (the tokens travel in the
+    /// URL: only behind a TLS proxy, or inside a container published on loopback).
+    #[arg(long)]
+    pub insecure_public: bool,
+    /// Another origin whose pages may open the socket, e.g. https://chair.example.org behind
+    /// a proxy (repeatable).
+    #[arg(long, value_name = "ORIGIN")]
+    pub allow_origin: Vec<String>,
+}
+
+/// Starts the web UI on `session` with fresh tokens; refuses a reachable plain-HTTP address
+/// unless told it is meant.
+pub async fn start_ui(session: zenoh::Session, args: &HttpArgs) -> Result<conav_ui::UiServer> {
+    let ip = args.http.ip();
+    if !ip.is_loopback() {
+        if !args.insecure_public {
+            bail!(
+                "--http {}: this serves plain HTTP beyond this machine, and the tokens travel in \
+                 the URL; serve it on loopback behind a TLS proxy (README, \"The web UI\"), or \
+                 pass --insecure-public if that is what you mean",
+                args.http
+            );
+        }
+        tracing::warn!(
+            addr = %args.http,
+            "the web UI serves plain HTTP on a reachable address: anyone who sees a URL holds its role"
+        );
+    }
     let tokens =
         conav_ui::Tokens::generate().map_err(|e| anyhow::anyhow!("cannot make UI tokens: {e}"))?;
-    Ok(conav_ui::start(session, http, tokens).await?)
+    let limits = conav_ui::Limits {
+        origins: args.allow_origin.clone(),
+        ..conav_ui::Limits::default()
+    };
+    Ok(conav_ui::start_with(session, args.http, tokens, limits).await?)
 }
 
 /// The ready-to-open URLs, one line each, on stdout.

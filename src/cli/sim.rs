@@ -11,7 +11,7 @@ use tokio::time::sleep_until;
 use tracing::info;
 use zenoh::bytes::Encoding;
 
-use super::{positive, start_ui, DEFAULT_ENDPOINT, DEFAULT_HTTP};
+use super::{positive, start_ui, HttpArgs, DEFAULT_ENDPOINT};
 
 #[derive(Args)]
 pub struct SimArgs {
@@ -42,9 +42,8 @@ pub struct SimArgs {
     /// Run without the web UI.
     #[arg(long)]
     headless: bool,
-    /// Where the web UI listens (loopback by default; see README to expose it with TLS).
-    #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
-    http: std::net::SocketAddr,
+    #[command(flatten)]
+    http: HttpArgs,
     /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav replay`.
     #[arg(long, value_name = "FILE")]
     record: Option<std::path::PathBuf>,
@@ -80,7 +79,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
     let ui = if args.headless {
         None
     } else {
-        Some(start_ui(session.clone(), args.http).await?)
+        Some(start_ui(session.clone(), &args.http).await?)
     };
     // Ground truth is the simulator's, published beside the robot's keys, never through them.
     let truth_key = key(&chair, &Topic::Truth);

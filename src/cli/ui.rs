@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::Args;
 use conav_bus::open_session;
 
-use super::{client_options, print_urls, start_ui, DEFAULT_HTTP};
+use super::{client_options, print_urls, start_ui, HttpArgs};
 
 #[derive(Args)]
 pub struct UiArgs {
@@ -14,14 +14,13 @@ pub struct UiArgs {
     /// Enable multicast scouting.
     #[arg(long)]
     scout: bool,
-    /// Where the web UI listens (loopback by default).
-    #[arg(long, default_value = DEFAULT_HTTP, value_name = "ADDR")]
-    http: std::net::SocketAddr,
+    #[command(flatten)]
+    http: HttpArgs,
 }
 
 pub async fn run(args: UiArgs) -> Result<()> {
     let session = open_session(&client_options(&args.connect, args.scout)).await?;
-    let ui = start_ui(session.clone(), args.http).await?;
+    let ui = start_ui(session.clone(), &args.http).await?;
     print_urls(&ui);
     tokio::signal::ctrl_c().await?;
     ui.abort();

@@ -1,9 +1,12 @@
 // The web UI in real headless Chromium (Debian's chromium package), against `conav sim`.
 // The app's ES modules are served, the event vocabulary generated from the protocol crate.
 // Rider: the chair is drawn; picking `end` reaches the robot; dragging the joystick drives
-// it; E-STOP engages. Caregiver: the trajectories are drawn, the rider's share is the robot's,
-// there are no drive controls, and an E-STOP shows in the alert list under its label.
-// Screenshots of both views go to target/browser-artifacts/.
+// it and the page says the rider holds the stick; E-STOP engages, and pressing it again
+// never releases: only Release E-STOP… and its confirm do; after a release in autonomous the
+// chair stays stopped until Resume. Caregiver: the trajectories are drawn, the rider's share
+// is the robot's, there are no drive controls (only the E-STOP and its release), and an
+// E-STOP shows in the alert list under its label. The tests share one `conav sim`, so each
+// starts from a state it sets. Screenshots of both views go to target/browser-artifacts/.
 
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
@@ -22,7 +25,7 @@ let sim, browser;
 const urls = {};
 
 before(async () => {
-  sim = spawn(bin, ["sim", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "web"], { stdio: ["ignore", "pipe", "inherit"] });
+  sim = spawn(bin, ["sim", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "web"], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
   await new Promise((resolve, reject) => {
     let out = "";
     const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 20000);
@@ -47,6 +50,28 @@ after(async () => {
 });
 
 const until = (page, fn, arg, timeout = 10000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
+
+// Releasing the E-STOP takes two presses: Release E-STOP…, then the confirm it shows.
+async function release(page) {
+  await page.click("#estop-release");
+  await page.click("#estop-confirm");
+  await until(page, () => window.conav.status.estop === false);
+}
+
+// A rider page on a chair in a known state: E-STOP released, no goal under way, manual.
+async function freshRider() {
+  const rider = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  await rider.goto(urls.rider);
+  await until(rider, () => window.conav.status != null && window.conav.connected);
+  if (await rider.evaluate(() => window.conav.status.estop)) await release(rider);
+  if (await rider.evaluate(() => window.conav.status.goal?.state === "active")) {
+    await rider.click("#cancel");
+    await until(rider, () => window.conav.status.goal?.state !== "active");
+  }
+  await rider.click('[data-mode="manual"]');
+  await until(rider, () => window.conav.status.mode === "manual");
+  return rider;
+}
 
 test("a wrong token gets 401", async () => {
   const res = await fetch(urls.rider.replace(/token=\w+/, "token=wrong"));
@@ -95,6 +120,9 @@ test("rider and caregiver views in a real browser", async () => {
   await rider.mouse.down();
   await rider.mouse.move(cx, cy - pad.height * 0.4, { steps: 5 });
   await until(rider, () => window.conav.status && window.conav.status.eta > 0.3 && !window.conav.status.joystick_timeout);
+  // The robot names this page's socket (from the bridge's hello) as the stick's holder.
+  assert.match(await rider.evaluate(() => window.conav.source ?? ""), /\S/, "no source from the hello frame");
+  await until(rider, () => document.getElementById("holder").textContent === "you");
   const x0 = await rider.evaluate(() => window.conav.status.pose.x);
 
   // The caregiver sees the shared controller's paths, and cannot drive.
@@ -105,6 +133,10 @@ test("rider and caregiver views in a real browser", async () => {
   assert.equal(await care.locator("[data-mode]").count(), 0);
   assert.equal(await care.locator("[data-destination]").count(), 0);
   assert.equal(await care.locator("#estop").count(), 1);
+  assert.equal(await care.locator("#estop-release").count(), 1);
+  assert.equal(await care.locator("#estop-confirm").count(), 1);
+  assert.equal(await care.locator("#resume").count(), 0);
+  assert.equal(await care.locator("#holder").count(), 0);
   // "Rider control" is the robot's own figure, not one the page works out.
   await until(care, () => typeof window.conav.status?.rider_share === "number"
     && document.getElementById("control").textContent === `${Math.round(100 * window.conav.status.rider_share)} %`);
@@ -130,12 +162,8 @@ test("the caregiver reads an E-STOP under its label from vocabulary.js", async (
   await until(care, () => window.conav.status != null);
   const label = await care.evaluate(() => import("/static/vocabulary.js").then((m) => m.EVENT_KINDS.estop.label));
   assert.equal(label, "emergency stop");
-  // The test before may have left the E-STOP engaged: start from released. An engaged
-  // E-STOP pulses, which Playwright takes for "not stable": click it regardless.
-  if (await rider.evaluate(() => window.conav.status.estop)) {
-    await rider.click("#estop", { force: true });
-    await until(rider, () => window.conav.status.estop === false);
-  }
+  // The test before may have left the E-STOP engaged: start from released.
+  if (await rider.evaluate(() => window.conav.status.estop)) await release(rider);
   await until(care, () => window.conav.status.estop === false);
 
   // The bridge replays recent events to a new page, so look only at the alerts after now.
@@ -148,11 +176,76 @@ test("the caregiver reads an E-STOP under its label from vocabulary.js", async (
     .some((li) => li.textContent.includes(`· ${label}: `)), [seen, label]);
   await care.screenshot({ path: join(artifacts, "caregiver-alerts.png") });
 
-  await rider.click("#estop", { force: true });
+  // The caregiver may release it too, with the same two presses.
+  await release(care);
   await until(rider, () => window.conav.status.estop === false);
-  await until(care, () => window.conav.status.estop === false);
   await rider.close();
   await care.close();
+});
+
+test("the E-STOP button never releases", async () => {
+  const rider = await freshRider();
+  assert.equal(await rider.isVisible("#estop-release"), false, "Release E-STOP… shown while not engaged");
+  await rider.click("#estop");
+  await until(rider, () => window.conav.status.estop === true);
+  // Pressed again (it pulses while engaged, which Playwright takes for "not stable"), and
+  // whatever the page last heard, it only ever asks to engage.
+  await rider.click("#estop", { force: true });
+  await rider.click("#estop", { force: true });
+  await rider.waitForTimeout(1000);
+  assert.equal(await rider.evaluate(() => window.conav.status.estop), true, "a press of the E-STOP released it");
+  assert.equal(await rider.getAttribute("#estop", "aria-pressed"), "true");
+  assert.equal(await rider.textContent("#estop"), "E-STOP ON");
+
+  // The confirm is shown only after Release E-STOP…, and for 5 s.
+  assert.equal(await rider.isVisible("#estop-confirm"), false);
+  await rider.click("#estop-release");
+  assert.equal(await rider.isVisible("#estop-confirm"), true);
+  const t0 = Date.now();
+  await until(rider, () => document.getElementById("estop-confirm").hidden, undefined, 7000);
+  assert.ok(Date.now() - t0 > 4000, `the confirm hid after ${Date.now() - t0} ms`);
+  assert.equal(await rider.evaluate(() => window.conav.status.estop), true);
+  // Both are buttons, big enough to press with little strength.
+  await rider.click("#estop-release");
+  for (const id of ["#estop-release", "#estop-confirm"]) {
+    assert.equal(await rider.locator(id).evaluate((e) => e.tagName), "BUTTON", id);
+    assert.ok((await rider.locator(id).boundingBox()).height >= 48, `${id} under 48 px`);
+  }
+  await rider.click("#estop-confirm");
+  await until(rider, () => window.conav.status.estop === false);
+  assert.equal(await rider.isVisible("#estop-release"), false);
+  assert.equal(await rider.isVisible("#estop-confirm"), false);
+  await rider.close();
+});
+
+test("after a release in autonomous the chair stays stopped until Resume", async () => {
+  const rider = await freshRider();
+  await rider.waitForTimeout(2500); // the robot learns the gyro bias at rest (2 s, simulated)
+  await rider.click('[data-mode="autonomous"]');
+  await until(rider, () => window.conav.status.mode === "autonomous");
+  await rider.click('[data-destination="end"]');
+  await until(rider, () => window.conav.status.command.v > 0.2, undefined, 15000);
+
+  await rider.click("#estop");
+  await until(rider, () => window.conav.status.estop === true);
+  await release(rider);
+  await until(rider, () => window.conav.status.estop === false && window.conav.status.awaiting_resume === true);
+  assert.equal(await rider.textContent("#hint"), "stopped after the e-stop: press Resume to go on");
+  // Held stopped: no plan-driven motion without a Resume.
+  const vs = await rider.evaluate(() => new Promise((resolve) => {
+    const vs = [];
+    const t = setInterval(() => vs.push(window.conav.status.command.v), 50);
+    setTimeout(() => { clearInterval(t); resolve(vs); }, 1500);
+  }));
+  assert.ok(vs.length > 20 && vs.every((v) => Math.abs(v) < 0.01), `moved before Resume: ${vs}`);
+
+  await rider.click("#resume");
+  await until(rider, () => window.conav.status.command.v > 0.1, undefined, 10000);
+  assert.equal(await rider.isVisible("#resume"), false);
+  await rider.click("#cancel");
+  await rider.click('[data-mode="manual"]');
+  await until(rider, () => window.conav.status.mode === "manual");
+  await rider.close();
 });
 
 test("the page notices a lost link within a second", async () => {
@@ -160,6 +253,7 @@ test("the page notices a lost link within a second", async () => {
   await page.goto(urls.viewer);
   await until(page, () => window.conav.connected);
   assert.equal(await page.locator("#estop").count(), 0, "a viewer has no E-STOP");
+  assert.equal(await page.locator("#estop-release, #estop-confirm, #resume").count(), 0, "a viewer releases nothing");
   sim.kill("SIGSTOP"); // the server freezes: no close frame, just silence
   const t0 = Date.now();
   await until(page, () => !window.conav.connected, undefined, 3000);

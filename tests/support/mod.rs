@@ -39,6 +39,8 @@ impl SimProcess {
         let mut child = Command::new(env!("CARGO_BIN_EXE_conav"))
             .args(["sim", "--listen", "tcp/127.0.0.1:0"])
             .args(extra)
+            // Only errors reach the test's output; warnings and progress are expected here.
+            .env("RUST_LOG", "error")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()

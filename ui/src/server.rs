@@ -1,15 +1,22 @@
 //! The HTTP side: pages by role, the app's files, and the WebSocket, all behind tokens.
+//!
+//! Connections are accepted by our own loop so that the [`Limits`] hold: at most so many
+//! open at once (the rest closed at accept), request headers within a timeout (a client
+//! that sends half a request is dropped), WebSockets capped per role, and a socket only
+//! from a page of our own origin.
 
 use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
 
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
-use axum::http::{header, StatusCode};
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
-use axum::serve::ListenerExt;
 use axum::Router;
 use conav_protocol::EventKind;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
 use serde::Deserialize;
 use thiserror::Error;
 use zenoh::Session;
@@ -17,6 +24,7 @@ use zenoh::Session;
 use crate::auth::{Role, Tokens};
 use crate::bridge::{self, Bridge};
 use crate::hub::Hub;
+use crate::limits::{origin_allowed, Counters, Limits};
 use crate::ws;
 
 const INDEX_HTML: &str = include_str!("../../static/index.html");
@@ -57,6 +65,10 @@ struct AppState {
     tokens: Arc<Tokens>,
     hub: Arc<Hub>,
     session: Session,
+    limits: Arc<Limits>,
+    counters: Arc<Counters>,
+    /// Numbers the sockets, which name them as joystick sources (`ui-rider-3`).
+    next_socket: Arc<AtomicU64>,
 }
 
 #[derive(Deserialize)]
@@ -109,13 +121,49 @@ async fn asset(Path(name): Path<String>) -> Response {
 
 async fn websocket(
     ws: WebSocketUpgrade,
+    headers: HeaderMap,
     Query(q): Query<TokenQuery>,
     State(st): State<AppState>,
 ) -> Response {
+    let text = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
+    if let Some(origin) = headers.get(header::ORIGIN) {
+        let host = text(header::HOST).unwrap_or("");
+        let allowed = origin
+            .to_str()
+            .is_ok_and(|o| origin_allowed(o, host, &st.limits));
+        if !allowed {
+            tracing::warn!(origin = ?origin, host, "refused a socket from a foreign origin");
+            return (
+                StatusCode::FORBIDDEN,
+                "403: this page's origin may not open the chair's socket\n",
+            )
+                .into_response();
+        }
+    }
     let Some(role) = q.token.as_deref().and_then(|t| st.tokens.role_of(t)) else {
         return unauthorized();
     };
-    ws.on_upgrade(move |socket| ws::serve(socket, role, st.hub, st.session))
+    let Some(slot) = st.counters.socket(role, &st.limits) else {
+        tracing::warn!(%role, "refused a socket: the role's sockets are all in use");
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("503: all {role} connections are in use; close another tab or device\n"),
+        )
+            .into_response();
+    };
+    let n = st.next_socket.fetch_add(1, Ordering::Relaxed);
+    let peer = ws::Peer {
+        role,
+        source: format!("ui-{role}-{n}"),
+        idle: st.limits.idle_socket,
+    };
+    let max = st.limits.max_message_bytes;
+    ws.max_message_size(max)
+        .max_frame_size(max)
+        .on_upgrade(move |socket| async move {
+            ws::serve(socket, peer, st.hub, st.session).await;
+            drop(slot);
+        })
 }
 
 /// A running UI server.
@@ -142,11 +190,22 @@ impl UiServer {
     }
 }
 
-/// Binds `addr`, bridges `session`'s chairs, and serves until the task is dropped.
+/// Binds `addr`, bridges `session`'s chairs, and serves until the task is dropped, with
+/// the default [`Limits`].
 pub async fn start(
     session: Session,
     addr: SocketAddr,
     tokens: Tokens,
+) -> Result<UiServer, UiError> {
+    start_with(session, addr, tokens, Limits::default()).await
+}
+
+/// [`start`] with the given limits.
+pub async fn start_with(
+    session: Session,
+    addr: SocketAddr,
+    tokens: Tokens,
+    limits: Limits,
 ) -> Result<UiServer, UiError> {
     let hub = Arc::new(Hub::default());
     let bridge = bridge::start(&session, hub.clone())
@@ -162,10 +221,15 @@ pub async fn start(
         addr,
         detail: e.to_string(),
     })?;
+    let limits = Arc::new(limits);
+    let counters = Arc::new(Counters::default());
     let state = AppState {
         tokens: Arc::new(tokens.clone()),
         hub,
         session,
+        limits: limits.clone(),
+        counters: counters.clone(),
+        next_socket: Arc::new(AtomicU64::new(1)),
     };
     let app = Router::new()
         .route("/", get(landing))
@@ -173,21 +237,59 @@ pub async fn start(
         .route("/static/{name}", get(asset))
         .route("/{role}", get(page))
         .with_state(state);
-    // No Nagle: a joystick frame must not wait for the previous one's acknowledgement.
-    let listener = listener.tap_io(|tcp| {
-        if let Err(e) = tcp.set_nodelay(true) {
-            tracing::warn!(error = %e, "could not disable Nagle's algorithm on a UI connection");
-        }
-    });
-    let task = tokio::spawn(async move {
-        if let Err(e) = axum::serve(listener, app).await {
-            tracing::error!(error = %e, "the web UI stopped");
-        }
-    });
+    let task = tokio::spawn(accept_loop(listener, app, limits, counters));
     Ok(UiServer {
         addr,
         tokens,
         _bridge: bridge,
         task,
     })
+}
+
+/// Accepts connections while fewer than the limit are open, each served with a header
+/// timeout; the rest are closed at once (shedding load before it reaches the robot).
+async fn accept_loop(
+    listener: tokio::net::TcpListener,
+    app: Router,
+    limits: Arc<Limits>,
+    counters: Arc<Counters>,
+) {
+    let mut shed: u64 = 0;
+    loop {
+        let (tcp, peer) = match listener.accept().await {
+            Ok(c) => c,
+            Err(e) => {
+                // Out of file descriptors, say: wait rather than spin.
+                tracing::warn!(error = %e, "could not accept a UI connection");
+                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        let Some(slot) = counters.connection(limits.max_connections) else {
+            shed += 1;
+            if shed.is_power_of_two() {
+                tracing::warn!(%peer, shed, "UI connections at the limit: closing new ones");
+            }
+            drop(tcp);
+            continue;
+        };
+        // No Nagle: a joystick frame must not wait for the previous one's acknowledgement.
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::warn!(error = %e, "could not disable Nagle's algorithm on a UI connection");
+        }
+        let service = TowerToHyperService::new(app.clone());
+        let header_timeout = limits.header_timeout;
+        tokio::spawn(async move {
+            let served = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(header_timeout)
+                .serve_connection(TokioIo::new(tcp), service)
+                .with_upgrades()
+                .await;
+            if let Err(e) = served {
+                tracing::debug!(%peer, error = %e, "UI connection ended");
+            }
+            drop(slot);
+        });
+    }
 }

@@ -6,14 +6,19 @@
 //! they never crowd out the state on a slow link. In: JSON commands
 //! `{"type": "cmd", "chair", "topic": "cmd/joy", "payload": {...}}`, options and pings.
 //! A command is checked for form (the robot's own decoder), for the role, and against a
-//! rate limit; a refusal is an error frame, logged, and the socket stays open. The robot's
-//! watchdogs, not a close frame, are what stop the chair when commands cease.
+//! rate limit (never an e-stop that engages); a refusal is an error frame (what it echoes
+//! is cut at 200 bytes), logged, and the socket stays open. A joystick sample is sent on
+//! under the socket's own name (`ui-rider-3`), so the robot knows which device holds the
+//! stick. A socket silent past the idle limit is closed. The robot's watchdogs, not a close
+//! frame, are what stop the chair when commands cease.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use axum::extract::ws::{Message, WebSocket};
-use conav_protocol::{decode_command, encoding_for, keys, ChairId, Topic};
+use conav_protocol::{
+    bounded, decode_command, encode, encoding_for, keys, ChairId, Command, Topic, MAX_ECHO_BYTES,
+};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 use tracing::{info, warn};
@@ -49,11 +54,22 @@ impl RateLimit {
 }
 
 fn error_frame(code: u16, message: &str) -> Message {
+    let message = bounded(message, MAX_ECHO_BYTES);
     Message::Text(
         json!({"type": "error", "code": code, "message": message})
             .to_string()
             .into(),
     )
+}
+
+/// Who is at the other end of a socket.
+#[derive(Debug, Clone)]
+pub struct Peer {
+    pub role: Role,
+    /// The name its joystick samples carry to the robot.
+    pub source: String,
+    /// Closed after this long without a frame from it.
+    pub idle: Duration,
 }
 
 /// What a client asked for.
@@ -79,11 +95,12 @@ fn is_cloud(frame: &Frame) -> bool {
 /// Checks and publishes one client frame; Err is the error frame to send back.
 async fn handle_text(
     session: &Session,
-    role: Role,
+    peer: &Peer,
     text: &str,
     limit: &mut RateLimit,
     options: &mut Options,
 ) -> Result<Option<Message>, Message> {
+    let role = peer.role;
     let v: Value =
         serde_json::from_str(text).map_err(|e| error_frame(400, &format!("not JSON: {e}")))?;
     match v.get("type").and_then(Value::as_str) {
@@ -124,15 +141,24 @@ async fn handle_text(
         warn!(%role, %key, "refused: the role may not send this");
         return Err(error_frame(403, &format!("a {role} may not send {suffix}")));
     }
-    if !limit.allow() {
+    let payload = v.get("payload").cloned().unwrap_or(Value::Null).to_string();
+    let command = decode_command(&topic, payload.as_bytes())
+        .map_err(|e| error_frame(400, &format!("{suffix}: {e}")))?;
+    // Stopping the chair is never rate-limited.
+    let engages_estop = matches!(&command, Command::Estop(e) if e.engaged);
+    if !engages_estop && !limit.allow() {
         return Err(error_frame(
             429,
             &format!("more than {COMMANDS_PER_S} commands a second"),
         ));
     }
-    let payload = v.get("payload").cloned().unwrap_or(Value::Null).to_string();
-    decode_command(&topic, payload.as_bytes())
-        .map_err(|e| error_frame(400, &format!("{suffix}: {e}")))?;
+    let payload = match command {
+        Command::Joy(mut joy) => {
+            joy.source = Some(peer.source.clone());
+            String::from_utf8(encode(&joy)).unwrap_or(payload)
+        }
+        _ => payload,
+    };
     let encoding = encoding_for(&topic).unwrap_or_else(|| "application/json".into());
     session
         .put(key.clone(), payload.into_bytes())
@@ -151,11 +177,12 @@ fn to_message(frame: Frame) -> Message {
     }
 }
 
-/// Serves one WebSocket until it closes.
-pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Session) {
+/// Serves one WebSocket until it closes or falls silent.
+pub async fn serve(socket: WebSocket, peer: Peer, hub: Arc<Hub>, session: Session) {
+    let role = peer.role;
     let (mut tx, mut rx) = socket.split();
-    let hello =
-        json!({"type": "hello", "role": role.name(), "heartbeat_ms": HEARTBEAT.as_millis() as u64});
+    let hello = json!({"type": "hello", "role": role.name(),
+        "heartbeat_ms": HEARTBEAT.as_millis() as u64, "source": peer.source});
     if tx
         .send(Message::Text(hello.to_string().into()))
         .await
@@ -171,7 +198,8 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
     let mut seen = 0u64;
     let mut heartbeat = tokio::time::interval(HEARTBEAT);
     let started = Instant::now();
-    info!(%role, "browser connected");
+    let mut heard = Instant::now();
+    info!(%role, source = %peer.source, "browser connected");
     loop {
         // Register for the next change before reading, so no change slips between.
         let changed = hub.notified();
@@ -187,6 +215,10 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
         tokio::select! {
             _ = &mut changed => {}
             _ = heartbeat.tick() => {
+                if heard.elapsed() > peer.idle {
+                    info!(%role, source = %peer.source, "browser silent: closing its socket");
+                    return;
+                }
                 let beat = json!({"type": "heartbeat", "t": started.elapsed().as_secs_f64()});
                 if tx.send(Message::Text(beat.to_string().into())).await.is_err() {
                     return;
@@ -194,7 +226,8 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
             }
             msg = rx.next() => match msg {
                 Some(Ok(Message::Text(text))) => {
-                    let reply = match handle_text(&session, role, text.as_str(), &mut limit, &mut options).await {
+                    heard = Instant::now();
+                    let reply = match handle_text(&session, &peer, text.as_str(), &mut limit, &mut options).await {
                         Ok(r) => r,
                         Err(e) => Some(e),
                     };
@@ -205,11 +238,12 @@ pub async fn serve(socket: WebSocket, role: Role, hub: Arc<Hub>, session: Sessio
                     }
                 }
                 Some(Ok(Message::Binary(_))) => {
+                    heard = Instant::now();
                     if tx.send(error_frame(400, "binary frames are not accepted")).await.is_err() {
                         return;
                     }
                 }
-                Some(Ok(_)) => {}
+                Some(Ok(_)) => heard = Instant::now(),
                 Some(Err(_)) | None => {
                     info!(%role, "browser disconnected");
                     return;

@@ -3,7 +3,8 @@
 //! The mode decides: manual, the rider's joystick within the drive limits; shared, the MPC
 //! on the blend ŝ = η·s_user + (1 − η)·s_global with η from the rider's recent input;
 //! autonomous, the MPC on the plan alone (η ≡ 0). Whatever the mode, no fresh encoders or
-//! an engaged e-stop means stop, and the LiDAR must be alive for the MPC to drive.
+//! an engaged e-stop means stop; the LiDAR must be alive for the MPC to drive, and after an
+//! e-stop release the MPC waits for the rider to renew or resume the goal.
 
 use conav_protocol::{Event, EventKind, Joystick, Mode, Twist2};
 
@@ -96,7 +97,7 @@ impl Arbiter {
         match (self.mode, rider) {
             (Mode::Manual, Some(j)) => Intent::Manual(joystick_to_twist(j, &self.drive)),
             (Mode::Manual | Mode::Shared, None) => Intent::Stop,
-            _ if !health.lidar_ok => Intent::Stop,
+            _ if !health.lidar_ok || latch.awaiting_resume() => Intent::Stop,
             (Mode::Shared, Some(j)) => Intent::Track {
                 user: Some(joystick_to_twist(j, &self.drive)),
                 eta: self.blend.eta(now),

@@ -1,8 +1,9 @@
 //! Stage 7, guard: the last word on every command, independent of the MPC.
 //!
-//! The e-stop latch wins over everything and stays latched until released; after a
-//! release the joystick must come back to neutral before the rider's stick drives again,
-//! so a stuck or held stick cannot lurch the chair. Silent encoders stop the chair. Then a
+//! The e-stop latch wins over everything and stays latched until released. A release
+//! starts no motion (ISO 13850): the joystick must come back to neutral before the rider's
+//! stick drives again, so a stuck or held stick cannot lurch the chair, and plan-driven
+//! motion (shared, autonomous) waits for the rider to renew or resume the goal. Silent encoders stop the chair. Then a
 //! collision monitor (stop and slow zones around the footprint) limits motion toward any
 //! watched obstacle point, so the chair can always back away. A stop asks the drive for zero
 //! at once; the chair's own controller brakes at its programmed deceleration, as the R-Net
@@ -34,11 +35,13 @@ impl Default for ZoneConfig {
     }
 }
 
-/// The emergency stop: engaged until released, then waiting for the stick at neutral.
+/// The emergency stop: engaged until released, then waiting for the stick at neutral and
+/// for a renewed goal or a resume.
 #[derive(Debug, Clone, Default)]
 pub struct EstopLatch {
     engaged: bool,
     awaiting_neutral: bool,
+    awaiting_resume: bool,
 }
 
 impl EstopLatch {
@@ -48,6 +51,17 @@ impl EstopLatch {
 
     pub fn awaiting_neutral(&self) -> bool {
         self.awaiting_neutral
+    }
+
+    pub fn awaiting_resume(&self) -> bool {
+        self.awaiting_resume
+    }
+
+    /// A renewed goal or a resume: plan-driven motion may start again (not while engaged).
+    pub fn resume(&mut self) {
+        if !self.engaged {
+            self.awaiting_resume = false;
+        }
     }
 
     /// Takes `cmd/estop`; an event when the latch changes.
@@ -60,10 +74,12 @@ impl EstopLatch {
             EventKind::Estop.at(now, "emergency stop engaged: chair held stopped")
         } else {
             self.awaiting_neutral = true;
+            self.awaiting_resume = true;
             EventKind::Estop
                 .at(
                     now,
-                    "emergency stop released: centre the joystick to drive again",
+                    "emergency stop released: the chair stays stopped; centre the joystick, \
+                     or resume the goal, to drive again",
                 )
                 .with_severity(Severity::Warning)
         })
@@ -170,6 +186,15 @@ mod tests {
         assert!(l.awaiting_neutral(), "a held stick must not re-arm");
         l.joystick(Joystick::default(), &drive);
         assert!(!l.awaiting_neutral());
+        assert!(
+            l.awaiting_resume(),
+            "the stick at neutral does not resume a goal"
+        );
+        l.resume();
+        assert!(!l.awaiting_resume());
+        l.command(true, 0.5);
+        l.resume();
+        assert!(l.engaged(), "a resume does not release the e-stop");
     }
 
     #[test]

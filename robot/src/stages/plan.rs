@@ -172,6 +172,10 @@ impl Planner {
 
     /// Takes a `cmd/goal`.
     pub fn command(&mut self, cmd: GoalCommand, now: f64, events: &mut Vec<Event>) {
+        if cmd.resume {
+            // Go on with the goal as it is (the e-stop latch is the node's to clear).
+            return;
+        }
         self.controller_reset = true;
         if cmd.cancel {
             if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use conav_protocol::{
-    ChairId, Command, Event, EventKind, GoalCommand, GoalState, Joystick, Mode, Pose2,
+    ChairId, Command, Event, EventKind, GoalCommand, GoalState, JoyCommand, Joystick, Mode, Pose2,
 };
 use conav_robot::Outputs;
 use conav_sim::Harness;
@@ -12,8 +12,8 @@ use conav_sim::Harness;
 #[derive(Debug, Clone, Default)]
 pub struct Script {
     once: Vec<(f64, Command)>,
-    /// From, to, deflection: the stick held, sampled at 20 Hz.
-    streams: Vec<(f64, f64, Joystick)>,
+    /// From, to, deflection, source: the stick held, sampled at 20 Hz.
+    streams: Vec<(f64, f64, Joystick, Option<String>)>,
 }
 
 /// The joystick's sample period when streaming (s).
@@ -32,7 +32,16 @@ impl Script {
 
     /// The stick held at (forward, turn) from `from` to `to`, sent at 20 Hz.
     pub fn joy(mut self, from: f64, to: f64, forward: f64, turn: f64) -> Self {
-        self.streams.push((from, to, Joystick { forward, turn }));
+        self.streams
+            .push((from, to, Joystick { forward, turn }, None));
+        self
+    }
+
+    /// The same from a named input source.
+    pub fn joy_from(mut self, source: &str, from: f64, to: f64, forward: f64, turn: f64) -> Self {
+        let stick = Joystick { forward, turn };
+        self.streams
+            .push((from, to, stick, Some(source.to_owned())));
         self
     }
 
@@ -45,12 +54,15 @@ impl Script {
             .filter(|(s, _)| within(*s))
             .map(|(_, c)| c.clone())
             .collect();
-        for (from, to, joy) in &self.streams {
+        for (from, to, joy, source) in &self.streams {
             // The first 20 Hz tick at or after t.
             let k = ((t - from) / JOY_PERIOD_S).ceil().max(0.0);
             let tick = from + k * JOY_PERIOD_S;
             if tick < *to - 1e-9 && within(tick) {
-                out.push(Command::Joy(*joy));
+                out.push(Command::Joy(JoyCommand {
+                    source: source.clone(),
+                    ..(*joy).into()
+                }));
             }
         }
         out
