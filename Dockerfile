@@ -1,9 +1,10 @@
-# The conav binary in a small image (used by docker-compose.yml).
-FROM rust:1.85-bookworm AS build
+# The conav binary in a small image (used by docker-compose.yml). The build image's Rust must
+# not be older than the workspace's rust-version (scripts/check_versions.py checks it).
+FROM rust:1.88-bookworm AS build
 WORKDIR /src
 COPY . .
-RUN cargo build --release --bin conav
+RUN cargo build --release --locked --bin conav
 
-FROM debian:bookworm-slim
+FROM debian:12.12-slim
 COPY --from=build /src/target/release/conav /usr/local/bin/conav
 ENTRYPOINT ["conav"]

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the tests need on a fresh Debian machine, then runs every check and test:
-# formatting, lints, the whole workspace's tests (unit, property, end-to-end over Zenoh on
+# the compose file, the declared Rust version, formatting, lints, the whole workspace's tests (unit, property, end-to-end over Zenoh on
 # loopback, the CLI, the web server, the README's Python example), and the web UI in
 # headless Chromium.
 set -euo pipefail
@@ -45,7 +45,14 @@ command -v chromium >/dev/null 2>&1 || apt_install chromium
 command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install nodejs npm
 (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
 
+# The compose file, parsed without an engine (Debian's docker-compose).
+command -v docker-compose >/dev/null 2>&1 || apt_install docker-compose
+docker-compose config -q
+
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
+# The declared rust-version is true for every locked crate and for the Dockerfile (after
+# clippy, so that cargo has the registry's index at hand).
+python3 scripts/check_versions.py
 cargo test --release --workspace
 CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/
