@@ -10,7 +10,10 @@ fn copy_tree(from: &Path, to: &Path) {
     for entry in std::fs::read_dir(from).unwrap() {
         let entry = entry.unwrap();
         let name = entry.file_name();
-        if ["target", ".git", "node_modules"].iter().any(|n| name == *n) {
+        if ["target", ".git", "node_modules"]
+            .iter()
+            .any(|n| name == *n)
+        {
             continue;
         }
         let (src, dst) = (entry.path(), to.join(&name));
@@ -29,8 +32,8 @@ fn check(root: &Path) -> (bool, String) {
         .arg(root)
         .output()
         .expect("python3 runs");
-    let text = String::from_utf8_lossy(&out.stdout).into_owned()
-        + &String::from_utf8_lossy(&out.stderr);
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
     (out.status.success(), text)
 }
 

@@ -4,7 +4,9 @@
 //! and every [`Inputs`] it was given. Stepping a fresh node through them gives the same
 //! [`Outputs`], bit for bit: the node reads no clock, draws no random numbers and solves
 //! on an iteration budget. [`fingerprint`] summarises one cycle's outputs so long runs can
-//! be compared without keeping them.
+//! be compared without keeping them. (A run under a wall-clock `Budget::Deadline`, as on a
+//! real chair, replays exactly as long as no solve ran out of time; the replay says where
+//! it first differs.)
 //!
 //! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (1), then frames of a
 //! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`

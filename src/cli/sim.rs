@@ -155,11 +155,13 @@ pub async fn run(args: SimArgs) -> Result<()> {
     }
     let truth = harness.truth();
     println!(
-        "conav sim: stopped at {:.2} s simulated, chair at ({:.2}, {:.2}), {} collision(s)",
+        "conav sim: stopped at {:.2} s simulated, chair at ({:.2}, {:.2}), {} collision(s), \
+         {} command(s) refused",
         truth.stamp,
         truth.pose.x,
         truth.pose.y,
-        harness.sim.collisions()
+        harness.sim.collisions(),
+        bus.refused_total()
     );
     Ok(())
 }
