@@ -1,6 +1,6 @@
 # The conav binary in a small image (used by docker-compose.yml). The build image's Rust must
 # not be older than the workspace's rust-version (scripts/check_versions.py checks it).
-FROM rust:1.88-bookworm AS build
+FROM rust:1.89-bookworm AS build
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin conav

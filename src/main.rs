@@ -27,6 +27,8 @@ enum Command {
     Ui(cli::ui::UiArgs),
     /// Replay a recorded run (`conav sim --record`) and check every output is reproduced.
     Replay(cli::replay::ReplayArgs),
+    /// Measure the pose estimate against the simulator's truth on autonomous runs.
+    Accuracy(cli::accuracy::AccuracyArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -55,6 +57,7 @@ fn main() -> std::process::ExitCode {
             Command::Pub(args) => cli::publish::run(args).await,
             Command::Ui(args) => cli::ui::run(args).await,
             Command::Replay(args) => cli::replay::run(&args),
+            Command::Accuracy(args) => cli::accuracy::run_all(&args),
         }
     });
     match result {

@@ -59,11 +59,18 @@ fn the_declared_rust_version_holds_and_a_lowered_one_is_reported() {
         .join("\n");
     std::fs::write(copy.join("Cargo.toml"), lowered).unwrap();
     let dockerfile = std::fs::read_to_string(copy.join("Dockerfile")).unwrap();
-    std::fs::write(
-        copy.join("Dockerfile"),
-        dockerfile.replace("FROM rust:1.88", "FROM rust:1.79"),
-    )
-    .unwrap();
+    let old_image: String = dockerfile
+        .lines()
+        .map(|l| match l.strip_prefix("FROM rust:") {
+            Some(rest) => format!(
+                "FROM rust:1.79{}",
+                &rest[rest.find('-').unwrap_or(rest.len())..]
+            ),
+            None => l.to_owned(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(copy.join("Dockerfile"), old_image).unwrap();
     let (ok, text) = check(&copy);
     std::fs::remove_dir_all(&copy).ok();
     assert!(!ok, "a lowered rust-version must be reported");

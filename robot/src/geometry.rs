@@ -92,6 +92,13 @@ impl PoseHistory {
         }
     }
 
+    /// Re-expresses every pose as `correction ∘ pose` (the frame they are in was moved).
+    pub fn correct(&mut self, correction: Pose2) {
+        for (_, p) in &mut self.poses {
+            *p = compose(correction, *p);
+        }
+    }
+
     /// The pose at `t`, interpolated (clamped to the ends); None while empty.
     pub fn at(&self, t: f64) -> Option<Pose2> {
         let (first, last) = (self.poses.front()?, self.poses.back()?);

@@ -16,6 +16,7 @@ pub mod odometry;
 pub mod perception;
 pub mod planning;
 pub mod record;
+pub mod slam;
 pub mod stages;
 pub mod teleop;
 

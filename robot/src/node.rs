@@ -123,7 +123,13 @@ impl Node {
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        let pose = self.localiser.update(now, inputs.encoders, &inputs.imu);
+        let mut pose = self.localiser.update(now, inputs.encoders, &inputs.imu);
+        if let Some(cloud) = &inputs.cloud {
+            let body = self.cfg.perception.obstacles.self_body;
+            if self.localiser.register(cloud, body).is_some() {
+                pose = self.localiser.map_from_base();
+            }
+        }
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
         self.perception
@@ -290,6 +296,11 @@ impl Node {
     /// The obstacle points the collision monitor watches, in `base_link`.
     pub fn watched_obstacles(&self) -> &[[f64; 2]] {
         self.perception.points_in_base()
+    }
+
+    /// The localisation stage, for tools and tests.
+    pub fn localiser(&self) -> &Localiser {
+        &self.localiser
     }
 
     /// The planner, when the node has a map.

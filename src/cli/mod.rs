@@ -1,5 +1,6 @@
 //! The subcommands, and the Zenoh options they share.
 
+pub mod accuracy;
 pub mod echo;
 pub mod publish;
 pub mod replay;

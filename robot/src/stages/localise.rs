@@ -1,17 +1,21 @@
 //! Stage 2, localise: where the chair is in `map`.
 //!
-//! Today: wheel + gyro odometry (`odom_from_base`) placed in the map by the initial pose
-//! (`map_from_odom`), as an operator sets it. The SLAM stage will correct `map_from_odom`
-//! from the LiDAR; everything downstream already works in `map`. A short history of
-//! `map_from_base` lets perception place each LiDAR point where the chair was when it fired.
+//! Wheel + gyro odometry (`odom_from_base`) at every cycle, placed in the map by
+//! `map_from_odom`: first the initial pose, as an operator sets it, then, at each LiDAR
+//! revolution, the LiDAR-inertial odometry's registered pose (`slam::LidarOdometry`), so
+//! the wheels carry the pose between revolutions and the scans correct their drift.
+//! Everything downstream works in `map`. Short histories of both poses let the odometry
+//! de-skew a revolution and perception place each point where the chair was when it fired.
 
-use conav_protocol::{Pose2, Twist2};
+use conav_protocol::{PointCloud, Pose2, Twist2};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ChairGeometry;
 use crate::geometry::{compose, PoseHistory};
+use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+use crate::slam::{LidarOdometry, LioConfig, ScanReport};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LocaliseConfig {
@@ -19,6 +23,9 @@ pub struct LocaliseConfig {
     pub history_s: f64,
     /// Stationary gyro samples averaged for the bias before it only tracks drift.
     pub gyro_bias_window: f64,
+    /// Correct the odometry with the LiDAR at each revolution.
+    pub lidar_odometry: bool,
+    pub lio: LioConfig,
 }
 
 impl Default for LocaliseConfig {
@@ -26,6 +33,8 @@ impl Default for LocaliseConfig {
         Self {
             history_s: 0.5,
             gyro_bias_window: 2000.0,
+            lidar_odometry: true,
+            lio: LioConfig::default(),
         }
     }
 }
@@ -35,6 +44,9 @@ pub struct Localiser {
     odometry: Odometry,
     map_from_odom: Pose2,
     history: PoseHistory,
+    odom_history: PoseHistory,
+    lio: Option<LidarOdometry>,
+    last_scan: Option<ScanReport>,
 }
 
 impl Localiser {
@@ -43,7 +55,36 @@ impl Localiser {
             odometry: Odometry::new(geometry, cfg.gyro_bias_window),
             map_from_odom,
             history: PoseHistory::new(cfg.history_s),
+            odom_history: PoseHistory::new(cfg.history_s),
+            lio: cfg.lidar_odometry.then(|| LidarOdometry::new(cfg.lio)),
+            last_scan: None,
         }
+    }
+
+    /// Registers a revolution (when the LiDAR odometry is on) and places the odometry in the
+    /// map by it. `self_body`: the chair's own box in `base_link`, dropped from the cloud.
+    pub fn register(&mut self, cloud: &PointCloud, self_body: [f64; 4]) -> Option<&ScanReport> {
+        let lio = self.lio.as_mut()?;
+        let history = &self.odom_history;
+        let report = lio.process(cloud, |t| history.at(t), self_body, self.map_from_odom)?;
+        if report.trusted {
+            if let Some(odom_end) = self.odom_history.at(report.end_s) {
+                let p = compose(report.map_from_base, inverse(odom_end));
+                let corrected = Pose2::new(p.x, p.y, wrap_angle(p.theta));
+                // The recent poses in `map` move with it, so this revolution's obstacle
+                // points are placed where the corrected chair was.
+                self.history
+                    .correct(compose(corrected, inverse(self.map_from_odom)));
+                self.map_from_odom = corrected;
+            }
+        }
+        self.last_scan = Some(report);
+        self.last_scan.as_ref()
+    }
+
+    /// The last revolution's registration, when the LiDAR odometry runs.
+    pub fn last_scan(&self) -> Option<&ScanReport> {
+        self.last_scan.as_ref()
     }
 
     /// Folds in this cycle's encoder reading and IMU samples; returns `map_from_base`.
@@ -56,6 +97,7 @@ impl Localiser {
         if let Some(enc) = encoders {
             self.odometry.update(enc, imu);
         }
+        self.odom_history.push(now, self.odometry.pose());
         let map_from_base = self.map_from_base();
         self.history.push(now, map_from_base);
         map_from_base

@@ -1,0 +1,153 @@
+//! The LiDAR-inertial odometry: one registration per revolution, predicted by the wheels
+//! and the gyro, against a local map it keeps.
+//!
+//! The chair drives on a floor, so each registered pose is kept planar (x, y, yaw); the
+//! map is built from the registered scans. Where a scan cannot be trusted (too few
+//! matches), the prediction stands and the map is not fed.
+
+use conav_protocol::{PointCloud, Pose2};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::config::LioConfig;
+use super::preprocess::{lift, preprocess};
+use super::registration::register;
+use super::threshold::AdaptiveThreshold;
+use super::voxel_map::VoxelMap;
+use crate::geometry::{compose, relative};
+
+/// What one revolution did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanReport {
+    /// The revolution's end (robot clock, s).
+    pub end_s: f64,
+    /// `map_from_base` then.
+    pub map_from_base: Pose2,
+    /// Points registered, and how many found a plane.
+    pub points: usize,
+    pub matches: usize,
+    pub iterations: usize,
+    /// Directions the scan saw poorly, left mostly to the wheels (a bare corridor's axis),
+    /// and the information of the weakest (in aligned points).
+    pub degenerate: usize,
+    pub weakest: f64,
+    /// False when the scan matched too little and the prediction stood.
+    pub trusted: bool,
+    /// The correspondence threshold used (m).
+    pub threshold_m: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct LidarOdometry {
+    cfg: LioConfig,
+    map: VoxelMap,
+    threshold: AdaptiveThreshold,
+    /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
+    last: Option<(f64, Pose2, Pose2)>,
+}
+
+/// The planar part of a rigid transform.
+fn planar(t: &Isometry3<f64>) -> Pose2 {
+    let (_, _, yaw) = t.rotation.euler_angles();
+    Pose2::new(t.translation.vector.x, t.translation.vector.y, yaw)
+}
+
+impl LidarOdometry {
+    pub fn new(cfg: LioConfig) -> Self {
+        Self {
+            cfg,
+            map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
+            threshold: AdaptiveThreshold::new(
+                cfg.initial_threshold_m,
+                cfg.min_motion_m,
+                cfg.max_range_m,
+            ),
+            last: None,
+        }
+    }
+
+    /// The prediction's information (1/σ²) for a step of `moved_m` and `turned_rad`.
+    fn prior(&self, moved_m: f64, turned_rad: f64) -> nalgebra::Vector6<f64> {
+        let c = &self.cfg;
+        let sigma_t = c.odom_sigma_m + c.odom_sigma_per_motion * moved_m;
+        let sigma_yaw = c.odom_sigma_rad + c.odom_sigma_per_motion * turned_rad;
+        let (floor, t, yaw) = (c.floor_sigma.powi(-2), sigma_t.powi(-2), sigma_yaw.powi(-2));
+        nalgebra::Vector6::new(floor, floor, yaw, t, t, floor)
+    }
+
+    /// Voxels in the local map.
+    pub fn map_voxels(&self) -> usize {
+        self.map.len()
+    }
+
+    /// Registers one revolution. `odom_at(t)`: `odom_from_base` at time `t`;
+    /// `map_from_odom`: the current placement of the odometry, for the first prediction.
+    pub fn process(
+        &mut self,
+        cloud: &PointCloud,
+        odom_at: impl Fn(f64) -> Option<Pose2>,
+        self_body: [f64; 4],
+        map_from_odom: Pose2,
+    ) -> Option<ScanReport> {
+        let scan = preprocess(cloud, &odom_at, self_body, &self.cfg);
+        let odom_end = odom_at(scan.end_s)?;
+        let predicted = match self.last {
+            Some((_, map_pose, odom_pose)) => compose(map_pose, relative(odom_pose, odom_end)),
+            None => compose(map_from_odom, odom_end),
+        };
+        let moved_m = self
+            .last
+            .map_or(0.0, |(_, _, o)| (odom_end.x - o.x).hypot(odom_end.y - o.y));
+        let turned_rad = self.last.map_or(0.0, |(_, _, o)| {
+            crate::geometry::wrap_angle(odom_end.theta - o.theta).abs()
+        });
+        let threshold_m = self
+            .threshold
+            .threshold_m()
+            .max(3.0 * self.cfg.scan_voxel_m);
+        let mut report = ScanReport {
+            end_s: scan.end_s,
+            map_from_base: predicted,
+            points: scan.points.len(),
+            matches: 0,
+            iterations: 0,
+            degenerate: 0,
+            weakest: 0.0,
+            trusted: true,
+            threshold_m,
+        };
+        if !self.map.is_empty() {
+            let prior = self.prior(moved_m, turned_rad);
+            let reg = register(
+                &self.map,
+                &scan.points,
+                lift(predicted),
+                &prior,
+                threshold_m,
+                &self.cfg,
+            );
+            report.matches = reg.matches;
+            report.iterations = reg.iterations;
+            report.degenerate = reg.degenerate.len();
+            report.weakest = reg.weakest;
+            report.trusted = reg.trusted;
+            if reg.trusted {
+                report.map_from_base = planar(&reg.pose);
+                let correction = lift(predicted).inverse() * lift(report.map_from_base);
+                self.threshold.update(&correction, moved_m);
+            }
+        }
+        if report.trusted {
+            let pose = lift(report.map_from_base);
+            let in_map: Vec<Vector3<f64>> = scan
+                .map_points
+                .iter()
+                .map(|p| (pose * Point3::from(*p)).coords)
+                .collect();
+            self.map.add(&in_map);
+            self.map
+                .remove_far(&pose.translation.vector, self.cfg.map_radius_m);
+        }
+        self.last = Some((scan.end_s, report.map_from_base, odom_end));
+        Some(report)
+    }
+}

@@ -1,0 +1,257 @@
+//! The local map: a hash of voxels, each with its points and the plane fitted to them
+//! (the idea of Faster-LIO's iVox, and KISS-ICP's voxel hash map, with planes).
+//!
+//! Points are in `map`. A query looks in the voxel of the point and its 26 neighbours for
+//! the plane nearest to it; the registration then pulls the point onto that plane.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// A plane fitted to a voxel's points: its centroid and unit normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    pub centroid: Vector3<f64>,
+    pub normal: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Voxel {
+    points: Vec<Vector3<f64>>,
+    plane: Option<Plane>,
+}
+
+/// A fast hash for voxel keys (three small integers, no adversary): a multiply-xorshift.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        let mut h = self.0;
+        h ^= h >> 29;
+        h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^ (h >> 32)
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0100_0000_01B3);
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.0 = (self.0.rotate_left(21) ^ (v as u32 as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.0 = (self.0 ^ v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type Voxels = HashMap<[i32; 3], Voxel, BuildHasherDefault<KeyHasher>>;
+
+#[derive(Debug, Clone)]
+pub struct VoxelMap {
+    voxel_m: f64,
+    max_points: usize,
+    planarity: f64,
+    voxels: Voxels,
+}
+
+impl VoxelMap {
+    pub fn new(voxel_m: f64, max_points: usize, planarity: f64) -> Self {
+        Self {
+            voxel_m,
+            max_points,
+            planarity,
+            voxels: Voxels::default(),
+        }
+    }
+
+    fn key(&self, p: &Vector3<f64>) -> [i32; 3] {
+        let k = |v: f64| (v / self.voxel_m).floor() as i32;
+        [k(p.x), k(p.y), k(p.z)]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    pub fn len(&self) -> usize {
+        self.voxels.len()
+    }
+
+    /// Adds points (in `map`); a full voxel takes no more. Planes of the voxels that
+    /// changed are fitted again.
+    pub fn add(&mut self, points_in_map: &[Vector3<f64>]) {
+        let mut touched = Vec::new();
+        for p in points_in_map {
+            let key = self.key(p);
+            let voxel = self.voxels.entry(key).or_default();
+            // Keep the points spread: a new one must be 5 % of a voxel from the rest.
+            let spacing2 = (0.05 * self.voxel_m).powi(2);
+            if voxel.points.len() < self.max_points
+                && voxel
+                    .points
+                    .iter()
+                    .all(|q| (q - p).norm_squared() > spacing2)
+            {
+                voxel.points.push(*p);
+                touched.push(key);
+            }
+        }
+        touched.sort_unstable();
+        touched.dedup();
+        for key in touched {
+            let planarity = self.planarity;
+            if let Some(v) = self.voxels.get_mut(&key) {
+                v.plane = fit_plane(&v.points, planarity);
+            }
+        }
+    }
+
+    /// Forgets voxels farther than `radius_m` from `center`.
+    pub fn remove_far(&mut self, center: &Vector3<f64>, radius_m: f64) {
+        let r2 = radius_m * radius_m;
+        self.voxels.retain(|_, v| {
+            v.points
+                .first()
+                .is_some_and(|p| (p - center).norm_squared() <= r2)
+        });
+    }
+
+    /// The planes of `q`'s voxel and its 26 neighbours, appended to `out`: the candidates
+    /// a point near `q` may be paired with (gathered once per scan, not per iteration).
+    pub fn planes_near(&self, q: &Vector3<f64>, out: &mut Vec<Plane>) {
+        let [kx, ky, kz] = self.key(q);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(p) = self
+                        .voxels
+                        .get(&[kx + dx, ky + dy, kz + dz])
+                        .and_then(|v| v.plane)
+                    {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Of `candidates`, the plane nearest to `q` within `max_distance_m` of it and within
+    /// one voxel and a half of its centroid: (plane, signed distance).
+    pub fn nearest_of(
+        &self,
+        candidates: &[Plane],
+        q: &Vector3<f64>,
+        max_distance_m: f64,
+    ) -> Option<(Plane, f64)> {
+        let reach2 = (1.5 * self.voxel_m).powi(2);
+        let mut best: Option<(Plane, f64)> = None;
+        for plane in candidates {
+            if (q - plane.centroid).norm_squared() > reach2 {
+                continue;
+            }
+            let d = plane.normal.dot(&(q - plane.centroid));
+            if d.abs() <= max_distance_m && best.is_none_or(|(_, b)| d.abs() < b.abs()) {
+                best = Some((*plane, d));
+            }
+        }
+        best
+    }
+
+    /// The plane nearest to `q` among its voxel's and the 26 neighbours', within
+    /// `max_distance_m` of it (point-to-plane) and of the plane's centroid (one voxel and
+    /// a half): (plane, signed distance).
+    pub fn nearest_plane(&self, q: &Vector3<f64>, max_distance_m: f64) -> Option<(Plane, f64)> {
+        let mut candidates = Vec::new();
+        self.planes_near(q, &mut candidates);
+        self.nearest_of(&candidates, q, max_distance_m)
+    }
+}
+
+/// The plane through `points` when they are flat enough: the smallest spread below
+/// `planarity` times the middle one; at least five points.
+pub fn fit_plane(points: &[Vector3<f64>], planarity: f64) -> Option<Plane> {
+    if points.len() < 5 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let centroid = points.iter().sum::<Vector3<f64>>() / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - centroid;
+        cov += d * d.transpose();
+    }
+    cov /= n;
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (small, middle) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
+    if middle <= 0.0 || small > planarity * planarity * middle {
+        return None;
+    }
+    let normal = eig.eigenvectors.column(order[0]).into_owned().normalize();
+    normal
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(Plane { centroid, normal })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wall_is_a_plane_and_a_post_is_not() {
+        let wall: Vec<Vector3<f64>> = (0..30)
+            .map(|i| {
+                Vector3::new(
+                    0.002 * f64::from(i % 3),
+                    0.05 * f64::from(i),
+                    0.03 * f64::from(i % 7),
+                )
+            })
+            .collect();
+        let p = fit_plane(&wall, 0.1).expect("flat");
+        assert!(p.normal.x.abs() > 0.95, "{:?}", p.normal);
+        let post: Vec<Vector3<f64>> = (0..30)
+            .map(|i| {
+                Vector3::new(
+                    0.01 * f64::from(i % 2),
+                    0.01 * f64::from(i % 3),
+                    0.05 * f64::from(i),
+                )
+            })
+            .collect();
+        assert!(fit_plane(&post, 0.3).is_none(), "a line is no plane");
+        // A wall with the sensor's 3 cm noise is still a wall.
+        let noisy: Vec<Vector3<f64>> = (0..40)
+            .map(|i| {
+                let f = f64::from(i);
+                Vector3::new(
+                    0.03 * (f * 1.7).sin(),
+                    0.01 * f,
+                    0.15 * (f * 0.37).cos() + 0.2,
+                )
+            })
+            .collect();
+        assert!(fit_plane(&noisy, 0.3).is_some());
+    }
+
+    #[test]
+    fn the_nearest_plane_is_found_across_voxels() {
+        let mut map = VoxelMap::new(0.4, 20, 0.1);
+        let wall: Vec<Vector3<f64>> = (0..400)
+            .map(|i| Vector3::new(2.0, 0.02 * f64::from(i % 20), 0.02 * f64::from(i / 20)))
+            .collect();
+        map.add(&wall);
+        let (plane, d) = map
+            .nearest_plane(&Vector3::new(1.9, 0.2, 0.2), 0.5)
+            .unwrap();
+        assert!((d.abs() - 0.1).abs() < 0.02, "{d}");
+        assert!(plane.normal.x.abs() > 0.99);
+        assert!(map
+            .nearest_plane(&Vector3::new(0.5, 0.2, 0.2), 0.5)
+            .is_none());
+    }
+}

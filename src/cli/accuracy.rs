@@ -1,0 +1,128 @@
+//! `conav accuracy`: how well the robot knows where it is. Drives the simulated chair
+//! autonomously from `start` to `end`, flat out, and compares the node's pose estimate in
+//! `map` with the simulator's ground truth (which only this scoring sees).
+
+use anyhow::{bail, Result};
+use clap::Args;
+use conav_protocol::{ChairId, Command, GoalCommand, GoalState, Mode};
+use conav_robot::NodeConfig;
+use conav_sim::{resolve, Harness, SimConfig};
+
+#[derive(Args)]
+pub struct AccuracyArgs {
+    /// Built-in scenario name or path of a scenario file.
+    #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
+    scenario: String,
+    /// Seeds to run (repeatable).
+    #[arg(long = "seed", default_values_t = [1u64, 2, 3])]
+    seeds: Vec<u64>,
+    /// Give up a run after this many simulated seconds.
+    #[arg(long, default_value_t = 120.0, value_name = "SECS")]
+    limit: f64,
+    /// Print each run's warnings and critical events.
+    #[arg(long)]
+    verbose: bool,
+}
+
+/// One run's figures.
+struct Figures {
+    reached: bool,
+    distance_m: f64,
+    ate_rmse_m: f64,
+    end_error_m: f64,
+    collisions: usize,
+}
+
+fn run(
+    scenario: &conav_sim::Scenario,
+    seed: u64,
+    lidar: bool,
+    limit_s: f64,
+    verbose: bool,
+) -> Result<Figures> {
+    let mut cfg = NodeConfig::default();
+    cfg.localise.lidar_odometry = lidar;
+    let chair = ChairId::new("eval")?;
+    let mut h = Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg);
+    let goal = Command::Goal(GoalCommand {
+        destination: Some("end".into()),
+        ..GoalCommand::default()
+    });
+    let (mut sq, mut n, mut distance_m) = (0.0, 0usize, 0.0);
+    let mut last = h.truth().pose;
+    let mut reached = false;
+    let mut collisions = 0;
+    while h.sim.time_s() < limit_s {
+        let t = h.sim.time_s();
+        // Two seconds at rest first: the gyro's bias is learned with the wheels still.
+        let commands = if (2.0..2.0 + h.period_s() - 1e-9).contains(&t) {
+            vec![Command::Mode(Mode::Autonomous), goal.clone()]
+        } else {
+            Vec::new()
+        };
+        let out = h.step(commands);
+        if verbose {
+            for e in out
+                .events
+                .iter()
+                .filter(|e| e.severity != conav_protocol::Severity::Info)
+            {
+                println!("      {:6.2} s  {}: {}", e.stamp, e.kind, e.message);
+            }
+        }
+        collisions += out
+            .events
+            .iter()
+            .filter(|e| e.kind == conav_protocol::EventKind::Collision)
+            .count();
+        let truth = h.truth().pose;
+        let est = out.status.pose;
+        sq += (est.x - truth.x).powi(2) + (est.y - truth.y).powi(2);
+        n += 1;
+        distance_m += (truth.x - last.x).hypot(truth.y - last.y);
+        last = truth;
+        if out
+            .status
+            .goal
+            .as_ref()
+            .is_some_and(|g| g.state == GoalState::Reached)
+        {
+            reached = true;
+            break;
+        }
+    }
+    let est = h.node.pose();
+    let truth = h.truth().pose;
+    Ok(Figures {
+        reached,
+        distance_m,
+        ate_rmse_m: (sq / n.max(1) as f64).sqrt(),
+        end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
+        collisions,
+    })
+}
+
+pub fn run_all(args: &AccuracyArgs) -> Result<()> {
+    if !(args.limit.is_finite() && args.limit > 2.0) {
+        bail!("--limit must be more than 2 s, got {}", args.limit);
+    }
+    let scenario = resolve(&args.scenario)?;
+    println!(
+        "seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions"
+    );
+    for &seed in &args.seeds {
+        for (lidar, name) in [(false, "wheels + gyro"), (true, "LiDAR-inertial")] {
+            let f = run(&scenario, seed, lidar, args.limit, args.verbose)?;
+            println!(
+                "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {}",
+                if f.reached { "yes" } else { "no" },
+                f.distance_m,
+                f.ate_rmse_m,
+                f.end_error_m,
+                100.0 * f.end_error_m / f.distance_m.max(1e-9),
+                f.collisions
+            );
+        }
+    }
+    Ok(())
+}
