@@ -6,7 +6,8 @@ mod support;
 use std::time::{Duration, Instant};
 
 use conav_protocol::{
-    decode_grid, Event, GlobalPlan, GoalState, LocalPlan, Mode, Odometry, Status,
+    decode_grid, Event, GlobalPlan, GoalState, LocalPlan, Mode, Odometry, PoseEstimate, PoseSource,
+    Status,
 };
 use support::{connect, SimProcess};
 
@@ -275,5 +276,25 @@ async fn refused_commands_echo_little_nested_keys_are_answered_and_floods_are_co
             .iter()
             .any(|e| e.message.contains("more refused before this")),
         "the untold are counted"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_pose_in_map_comes_from_the_lidar_odometry() {
+    let sim = SimProcess::start(&["--chair", "pose"]);
+    let session = connect(&sim.endpoint).await;
+    let pose =
+        support::Collector::<PoseEstimate>::subscribe(&session, "conav/pose/state/pose").await;
+    pose.wait_for(Duration::from_secs(10), |p| {
+        p.source == PoseSource::LidarOdometry && p.matches > 500 && p.frame == "map"
+    })
+    .await
+    .expect("state/pose from registered revolutions");
+    let first = pose.all();
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let per_second = pose.all().len() - first.len();
+    assert!(
+        (8..=12).contains(&per_second),
+        "{per_second} poses a second"
     );
 }

@@ -16,7 +16,7 @@ use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
     bounded, cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys,
     parse_key, ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry,
-    Scan, Status, Topic, MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
+    PoseEstimate, Scan, Status, Topic, MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
 use thiserror::Error;
 use tracing::warn;
@@ -165,6 +165,7 @@ pub struct Bus {
     chair: ChairId,
     session: Session,
     odom: Publisher<'static>,
+    pose: Publisher<'static>,
     status: Publisher<'static>,
     scan: Publisher<'static>,
     cloud: Publisher<'static>,
@@ -234,6 +235,7 @@ impl Bus {
         };
         let drop = CongestionControl::Drop;
         let odom = publisher(Topic::Odom, Odometry::encoding(), drop).await?;
+        let pose = publisher(Topic::Pose, PoseEstimate::encoding(), drop).await?;
         let status = publisher(Topic::Status, Status::encoding(), drop).await?;
         let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
         let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
@@ -304,6 +306,7 @@ impl Bus {
             chair,
             session,
             odom,
+            pose,
             status,
             scan,
             cloud,
@@ -373,11 +376,15 @@ impl Bus {
         self.refusals.lock().map_or(0, |r| r.total)
     }
 
-    /// Publishes one cycle's outputs: odometry every cycle, status at 5 Hz, scan and cloud
+    /// Publishes one cycle's outputs: odometry every cycle, the pose in `map` at each
+    /// revolution, status at 5 Hz, scan and cloud
     /// when a revolution completed, the map and the global plan when they change (and keeps
     /// them for queries), the local plan at each MPC solve, every event.
     pub async fn publish(&mut self, out: &Outputs) -> Result<(), BusError> {
         put(&self.odom, encode(&out.odom)).await?;
+        if let Some(pose) = &out.pose {
+            put(&self.pose, encode(pose)).await?;
+        }
         if out.status.stamp >= self.next_status_s {
             put(&self.status, encode(&out.status)).await?;
             let period = 1.0 / STATUS_RATE_HZ;

@@ -61,6 +61,8 @@ impl std::str::FromStr for ChairId {
 pub enum Topic {
     /// `state/odom`: the node's odometry estimate (odom → base_link), 50 Hz.
     Odom,
+    /// `state/pose`: the chair's pose in `map` and how it was found, 10 Hz.
+    Pose,
     /// `state/status`: mode, safety state, watchdogs, 5 Hz.
     Status,
     /// `sensor/scan`: a 2D projection of the LiDAR cloud for user interfaces, 10 Hz.
@@ -93,8 +95,9 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 14] = [
+    pub const FIXED: [Topic; 15] = [
         Topic::Odom,
+        Topic::Pose,
         Topic::Status,
         Topic::Scan,
         Topic::Cloud,
@@ -122,6 +125,7 @@ impl Topic {
     pub fn suffix(&self) -> String {
         match self {
             Topic::Odom => "state/odom".into(),
+            Topic::Pose => "state/pose".into(),
             Topic::Status => "state/status".into(),
             Topic::Scan => "sensor/scan".into(),
             Topic::Cloud => "sensor/cloud".into(),
@@ -146,6 +150,7 @@ impl Topic {
                 Direction::Command
             }
             Topic::Odom
+            | Topic::Pose
             | Topic::Status
             | Topic::Scan
             | Topic::Cloud

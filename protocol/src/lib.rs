@@ -21,8 +21,8 @@ pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, JoyCommand, Joystick, LocalPlan,
-    Mode, ModeCommand, Odometry, Pose2, Preferences, SafetyState, Scan, Severity, SolverReport,
-    Status, Twist2, Zone, UNNAMED_SOURCE,
+    Mode, ModeCommand, Odometry, Pose2, PoseEstimate, PoseSource, Preferences, SafetyState, Scan,
+    Severity, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.
@@ -105,6 +105,7 @@ pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeEr
 pub fn encoding_for(topic: &Topic) -> Option<String> {
     Some(match topic {
         Topic::Odom | Topic::Truth => Odometry::encoding(),
+        Topic::Pose => PoseEstimate::encoding(),
         Topic::Status => Status::encoding(),
         Topic::Scan => Scan::encoding(),
         Topic::Cloud => cloud::CLOUD_ENCODING.into(),
@@ -137,6 +138,7 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
     }
     match topic {
         Topic::Odom | Topic::Truth => show::<Odometry>(payload),
+        Topic::Pose => show::<PoseEstimate>(payload),
         Topic::Status => show::<Status>(payload),
         Topic::Scan => show::<Scan>(payload),
         Topic::Event(_) => show::<Event>(payload),

@@ -94,6 +94,43 @@ pub struct Joystick {
     pub turn: f64,
 }
 
+/// Where a pose estimate came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseSource {
+    /// Wheel + gyro odometry placed by the initial pose: drifts with distance.
+    Odometry,
+    /// A LiDAR revolution registered against the local map, fused with the odometry.
+    LidarOdometry,
+    /// The LiDAR matched too little; the odometry carried the pose this revolution.
+    OdometryFallback,
+}
+
+/// `state/pose`: the chair's pose in `map`, and how well it is known.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseEstimate {
+    pub stamp: f64,
+    pub frame: String,
+    /// `base_link` in `map`.
+    pub pose: Pose2,
+    pub source: PoseSource,
+    /// Scan points paired with the map (0 without the LiDAR odometry).
+    #[serde(default)]
+    pub matches: u32,
+    /// Directions the scan saw poorly and the wheels carried (a bare corridor's axis: 1).
+    #[serde(default)]
+    pub degenerate: u32,
+}
+
+impl JsonMessage for PoseEstimate {
+    const SCHEMA: &'static str = "conav.pose";
+    const VERSION_REQUIRED: bool = true;
+    fn validate(&self) -> Result<(), DecodeError> {
+        finite("stamp", self.stamp)?;
+        self.pose.validate("pose")
+    }
+}
+
 /// `cmd/joy`: one sample of an input device's stick, and who sends it.
 ///
 /// One source owns the stick at a time: the first to stream, until it sends `release` or

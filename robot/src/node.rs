@@ -11,7 +11,8 @@
 
 use conav_protocol::{
     ChairId, Command, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
-    Odometry as OdomMsg, PointCloud, Pose2, SafetyState, Scan, Status, Twist2,
+    Odometry as OdomMsg, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, Status,
+    Twist2,
 };
 use serde::{Deserialize, Serialize};
 
@@ -55,6 +56,8 @@ pub struct Outputs {
     pub map: Option<OccupancyGrid>,
     pub global_plan: Option<GlobalPlan>,
     pub local_plan: Option<LocalPlan>,
+    /// The pose in `map` and how it was found, at each LiDAR revolution.
+    pub pose: Option<PoseEstimate>,
 }
 
 pub struct Node {
@@ -73,6 +76,8 @@ pub struct Node {
     guard: Guard,
     /// The command in force: what the drive was last told.
     command: RateLimiter,
+    /// This cycle's `state/pose`, at each revolution.
+    pose_estimate: Option<PoseEstimate>,
 }
 
 impl Node {
@@ -108,6 +113,7 @@ impl Node {
             controller: Controller::new(cfg.control),
             guard: Guard::default(),
             command: RateLimiter::default(),
+            pose_estimate: None,
             cfg,
         }
     }
@@ -123,13 +129,7 @@ impl Node {
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        let mut pose = self.localiser.update(now, inputs.encoders, &inputs.imu);
-        if let Some(cloud) = &inputs.cloud {
-            let body = self.cfg.perception.obstacles.self_body;
-            if self.localiser.register(cloud, body).is_some() {
-                pose = self.localiser.map_from_base();
-            }
-        }
+        let pose = self.localise(now, &inputs);
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
         self.perception
@@ -166,6 +166,31 @@ impl Node {
             self.command.set(command);
         }
         self.report(inputs, command, safety, solved.local_plan, events)
+    }
+
+    /// The localise stage: odometry every cycle; at each revolution, the LiDAR odometry and
+    /// the `state/pose` it gives.
+    fn localise(&mut self, now: f64, inputs: &Inputs) -> Pose2 {
+        self.localiser.update(now, inputs.encoders, &inputs.imu);
+        self.pose_estimate = None;
+        if let Some(cloud) = &inputs.cloud {
+            let body = self.cfg.perception.obstacles.self_body;
+            let report = self.localiser.register(cloud, body).cloned();
+            let map_from_base = self.localiser.map_from_base();
+            self.pose_estimate = Some(PoseEstimate {
+                stamp: now,
+                frame: "map".into(),
+                pose: map_from_base,
+                source: match &report {
+                    None => PoseSource::Odometry,
+                    Some(r) if r.trusted => PoseSource::LidarOdometry,
+                    Some(_) => PoseSource::OdometryFallback,
+                },
+                matches: report.as_ref().map_or(0, |r| r.matches as u32),
+                degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
+            });
+        }
+        self.localiser.map_from_base()
     }
 
     /// Routes one command to the stage that owns it.
@@ -266,7 +291,7 @@ impl Node {
                 .map(|p| p.destinations().iter().map(|(n, _)| n.clone()).collect())
                 .unwrap_or_default(),
         };
-        report::outputs(
+        let mut out = report::outputs(
             &self.cfg,
             inputs,
             command,
@@ -277,7 +302,9 @@ impl Node {
             map,
             self.planner.as_mut().and_then(Planner::take_plan),
             local_plan,
-        )
+        );
+        out.pose = self.pose_estimate.take();
+        out
     }
 
     pub fn config(&self) -> &NodeConfig {

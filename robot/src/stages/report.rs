@@ -38,5 +38,6 @@ pub fn outputs(
         map,
         global_plan,
         local_plan,
+        pose: None,
     }
 }
