@@ -4,8 +4,10 @@
 
 use anyhow::{bail, Result};
 use clap::Args;
-use conav_protocol::{ChairId, Command, GoalCommand, GoalState, Mode};
+use conav_protocol::grid::{OCCUPIED, UNKNOWN};
+use conav_protocol::{ChairId, Command, GoalCommand, GoalState, Mode, OccupancyGrid};
 use conav_robot::NodeConfig;
+use conav_sim::raster::rasterize;
 use conav_sim::{resolve, Harness, SimConfig};
 
 #[derive(Args)]
@@ -31,6 +33,51 @@ struct Figures {
     ate_rmse_m: f64,
     end_error_m: f64,
     collisions: usize,
+    /// The built grid's occupied cells against the scenario's solids: precision, recall.
+    map: Option<(f64, f64)>,
+}
+
+/// Precision and recall of `built`'s occupied cells against `truth`'s, each allowed one
+/// cell of slack; recall over the true cells the built grid has seen near them.
+fn map_quality(built: &OccupancyGrid, truth: &OccupancyGrid) -> (f64, f64) {
+    let near = |g: &OccupancyGrid, x: f64, y: f64, what: &dyn Fn(u8) -> bool| {
+        let r = f64::from(g.resolution_m);
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                g.cell_of(x + f64::from(dx) * r, y + f64::from(dy) * r)
+                    .and_then(|(cx, cy)| g.get(cx, cy))
+                    .is_some_and(what)
+            })
+        })
+    };
+    let is_occ = |v: u8| v == OCCUPIED;
+    let seen = |v: u8| v != UNKNOWN;
+    let cells = |g: &OccupancyGrid| -> Vec<(f64, f64)> {
+        let w = g.width;
+        g.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v == OCCUPIED)
+            .map(|(i, _)| g.center_of(i as u32 % w, i as u32 / w))
+            .collect()
+    };
+    let built_occ = cells(built);
+    let true_pos = built_occ
+        .iter()
+        .filter(|(x, y)| near(truth, *x, *y, &is_occ))
+        .count();
+    let truth_seen: Vec<(f64, f64)> = cells(truth)
+        .into_iter()
+        .filter(|(x, y)| near(built, *x, *y, &seen))
+        .collect();
+    let found = truth_seen
+        .iter()
+        .filter(|(x, y)| near(built, *x, *y, &is_occ))
+        .count();
+    (
+        true_pos as f64 / built_occ.len().max(1) as f64,
+        found as f64 / truth_seen.len().max(1) as f64,
+    )
 }
 
 fn run(
@@ -42,6 +89,7 @@ fn run(
 ) -> Result<Figures> {
     let mut cfg = NodeConfig::default();
     cfg.localise.lidar_odometry = lidar;
+    cfg.localise.build_grid = lidar;
     let chair = ChairId::new("eval")?;
     let mut h = Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg);
     let goal = Command::Goal(GoalCommand {
@@ -93,7 +141,21 @@ fn run(
     }
     let est = h.node.pose();
     let truth = h.truth().pose;
+    let model = SimConfig::default().chair;
+    let true_grid = rasterize(
+        &scenario.world,
+        0.05,
+        model.clearance_m,
+        model.height_m,
+        0.5,
+    );
+    let map = h
+        .node
+        .localiser()
+        .built_grid(h.sim.time_s())
+        .map(|g| map_quality(&g, &true_grid));
     Ok(Figures {
+        map,
         reached,
         distance_m,
         ate_rmse_m: (sq / n.max(1) as f64).sqrt(),
@@ -107,20 +169,22 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         bail!("--limit must be more than 2 s, got {}", args.limit);
     }
     let scenario = resolve(&args.scenario)?;
-    println!(
-        "seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions"
-    );
+    println!("seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions  map precision / recall");
     for &seed in &args.seeds {
         for (lidar, name) in [(false, "wheels + gyro"), (true, "LiDAR-inertial")] {
             let f = run(&scenario, seed, lidar, args.limit, args.verbose)?;
             println!(
-                "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {}",
+                "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {:<10}  {}",
                 if f.reached { "yes" } else { "no" },
                 f.distance_m,
                 f.ate_rmse_m,
                 f.end_error_m,
                 100.0 * f.end_error_m / f.distance_m.max(1e-9),
-                f.collisions
+                f.collisions,
+                f.map.map_or_else(
+                    || "—".to_owned(),
+                    |(p, r)| format!("{:.1} % / {:.1} %", 100.0 * p, 100.0 * r)
+                )
             );
         }
     }

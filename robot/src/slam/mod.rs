@@ -10,6 +10,7 @@
 //! runs in the node, in tests and on recorded data alike.
 
 pub mod config;
+pub mod occupancy;
 pub mod odometry;
 pub mod preprocess;
 pub mod registration;

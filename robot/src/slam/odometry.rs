@@ -9,6 +9,7 @@ use conav_protocol::{PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::config::LioConfig;
+use super::occupancy::{OccupancyConfig, OccupancyMap};
 use super::preprocess::{lift, preprocess};
 use super::registration::register;
 use super::threshold::AdaptiveThreshold;
@@ -39,6 +40,8 @@ pub struct ScanReport {
 #[derive(Debug, Clone)]
 pub struct LidarOdometry {
     cfg: LioConfig,
+    /// The 2D occupancy grid built from the registered scans, when asked for.
+    occupancy: Option<OccupancyMap>,
     map: VoxelMap,
     threshold: AdaptiveThreshold,
     /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
@@ -52,9 +55,10 @@ fn planar(t: &Isometry3<f64>) -> Pose2 {
 }
 
 impl LidarOdometry {
-    pub fn new(cfg: LioConfig) -> Self {
+    pub fn new(cfg: LioConfig, occupancy: Option<OccupancyConfig>) -> Self {
         Self {
             cfg,
+            occupancy: occupancy.map(OccupancyMap::new),
             map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
             threshold: AdaptiveThreshold::new(
                 cfg.initial_threshold_m,
@@ -74,6 +78,11 @@ impl LidarOdometry {
         nalgebra::Vector6::new(floor, floor, yaw, t, t, floor)
     }
 
+    /// The occupancy grid built so far, when one is being built.
+    pub fn occupancy(&self) -> Option<&OccupancyMap> {
+        self.occupancy.as_ref()
+    }
+
     /// Voxels in the local map.
     pub fn map_voxels(&self) -> usize {
         self.map.len()
@@ -88,7 +97,8 @@ impl LidarOdometry {
         self_body: [f64; 4],
         map_from_odom: Pose2,
     ) -> Option<ScanReport> {
-        let scan = preprocess(cloud, &odom_at, self_body, &self.cfg);
+        let grid_m = self.occupancy.as_ref().map(OccupancyMap::resolution_m);
+        let scan = preprocess(cloud, &odom_at, self_body, &self.cfg, grid_m);
         let odom_end = odom_at(scan.end_s)?;
         let predicted = match self.last {
             Some((_, map_pose, odom_pose)) => compose(map_pose, relative(odom_pose, odom_end)),
@@ -144,6 +154,16 @@ impl LidarOdometry {
                 .map(|p| (pose * Point3::from(*p)).coords)
                 .collect();
             self.map.add(&in_map);
+            if let Some(occupancy) = &mut self.occupancy {
+                let plan: Vec<Vector3<f64>> = scan
+                    .plan_points
+                    .iter()
+                    .map(|p| (pose * Point3::from(*p)).coords)
+                    .collect();
+                let m = &cloud.base_from_lidar;
+                let sensor = pose * Point3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
+                occupancy.integrate(sensor.coords, &plan);
+            }
             self.map
                 .remove_far(&pose.translation.vector, self.cfg.map_radius_m);
         }

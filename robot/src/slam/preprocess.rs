@@ -27,6 +27,9 @@ pub struct Scan {
     pub points: Vec<Vector3<f64>>,
     /// Thinned to half of it, for the map (its voxels need several points for a plane).
     pub map_points: Vec<Vector3<f64>>,
+    /// Thinned to one per `grid_m` square of the floor plan (per height band: floor, the
+    /// chair's, above), for the occupancy grid.
+    pub plan_points: Vec<Vector3<f64>>,
 }
 
 /// Prepares `cloud`. `odom_at(t)` is `odom_from_base` at time `t` (None: unknown, the point
@@ -36,6 +39,7 @@ pub fn preprocess(
     odom_at: impl Fn(f64) -> Option<Pose2>,
     self_body: [f64; 4],
     cfg: &LioConfig,
+    grid_m: Option<f64>,
 ) -> Scan {
     let base_from_lidar = Rigid3::from_mount(&cloud.base_from_lidar);
     let end_s = cloud.stamp + f64::from(cloud.scan_duration_s);
@@ -43,6 +47,8 @@ pub fn preprocess(
     let [bx0, bx1, by0, by1] = self_body;
     let mut seen = HashSet::new();
     let mut seen_fine = HashSet::new();
+    let mut seen_plan = HashSet::new();
+    let mut plan_points = Vec::new();
     let mut points = Vec::new();
     let mut map_points = Vec::new();
     for p in &cloud.points {
@@ -74,11 +80,18 @@ pub fn preprocess(
         if seen_fine.insert((k(at_end.x, fine), k(at_end.y, fine), k(at_end.z, fine))) {
             map_points.push(at_end.coords);
         }
+        if let Some(grid_m) = grid_m {
+            let band = (at_end.z / 0.5).floor().clamp(-1.0, 4.0) as i64;
+            if seen_plan.insert((k(at_end.x, grid_m), k(at_end.y, grid_m), band)) {
+                plan_points.push(at_end.coords);
+            }
+        }
     }
     Scan {
         end_s,
         points,
         map_points,
+        plan_points,
     }
 }
 
@@ -125,8 +138,8 @@ mod tests {
         };
         let no_body = [0.0, 0.0, 0.0, 0.0];
         let odom_at = |t: f64| Some(Pose2::new(0.0, 0.0, t.clamp(0.0, 0.1)));
-        let skewed = preprocess(&cloud, |_| None, no_body, &cfg);
-        let deskewed = preprocess(&cloud, odom_at, no_body, &cfg);
+        let skewed = preprocess(&cloud, |_| None, no_body, &cfg, None);
+        let deskewed = preprocess(&cloud, odom_at, no_body, &cfg, None);
         // At the end the chair faces yaw 0.1: the wall is the line x' = 3 rotated by −0.1.
         let spread = |pts: &[Vector3<f64>]| {
             let (s, c) = 0.1f64.sin_cos();
@@ -156,7 +169,7 @@ mod tests {
             ..CloudPoint::default()
         });
         let body = [-0.52, 0.32, -0.42, 0.38];
-        let scan = preprocess(&cloud, |_| None, body, &LioConfig::default());
+        let scan = preprocess(&cloud, |_| None, body, &LioConfig::default(), None);
         assert!(scan
             .points
             .iter()

@@ -15,6 +15,7 @@ use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+use crate::slam::occupancy::OccupancyConfig;
 use crate::slam::{LidarOdometry, LioConfig, ScanReport};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -26,6 +27,9 @@ pub struct LocaliseConfig {
     /// Correct the odometry with the LiDAR at each revolution.
     pub lidar_odometry: bool,
     pub lio: LioConfig,
+    /// Build a 2D occupancy grid from the registered scans (not yet used for planning).
+    pub build_grid: bool,
+    pub occupancy: OccupancyConfig,
 }
 
 impl Default for LocaliseConfig {
@@ -35,6 +39,8 @@ impl Default for LocaliseConfig {
             gyro_bias_window: 2000.0,
             lidar_odometry: true,
             lio: LioConfig::default(),
+            build_grid: false,
+            occupancy: OccupancyConfig::default(),
         }
     }
 }
@@ -56,7 +62,9 @@ impl Localiser {
             map_from_odom,
             history: PoseHistory::new(cfg.history_s),
             odom_history: PoseHistory::new(cfg.history_s),
-            lio: cfg.lidar_odometry.then(|| LidarOdometry::new(cfg.lio)),
+            lio: cfg
+                .lidar_odometry
+                .then(|| LidarOdometry::new(cfg.lio, cfg.build_grid.then_some(cfg.occupancy))),
             last_scan: None,
         }
     }
@@ -80,6 +88,11 @@ impl Localiser {
         }
         self.last_scan = Some(report);
         self.last_scan.as_ref()
+    }
+
+    /// The occupancy grid built from the scans so far, when one is built.
+    pub fn built_grid(&self, stamp: f64) -> Option<conav_protocol::OccupancyGrid> {
+        self.lio.as_ref()?.occupancy()?.to_grid(stamp)
     }
 
     /// The last revolution's registration, when the LiDAR odometry runs.

@@ -1,0 +1,244 @@
+//! The 2D occupancy grid the planner can use, projected from the registered 3D scans the
+//! way RTAB-Map does it: returns in the chair's height band (from just above the floor to
+//! the chair's height and a margin) are obstacles, the cells a ray crosses on its way to
+//! them and the floor's returns are free, the rest unknown. Log-odds per 5 cm cell, in
+//! 64 × 64 chunks so the map grows where the chair goes.
+
+use std::collections::HashMap;
+
+use conav_protocol::grid::{OccupancyGrid, FREE, OCCUPIED, UNKNOWN};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyConfig {
+    /// Cell edge (m): the planner's.
+    pub resolution_m: f64,
+    /// Returns from this high above the floor (m) …
+    pub min_height_m: f64,
+    /// … to this high are obstacles (m): the chair with its rider and a margin.
+    pub max_height_m: f64,
+    /// Rays are traced this far at most (m): beyond, free space is not claimed.
+    pub max_ray_m: f64,
+    /// Log-odds added for a hit and for a miss, and the clamp.
+    pub hit: f64,
+    pub miss: f64,
+    pub clamp: f64,
+    /// A cell is occupied above this probability, free below `free`.
+    pub occupied: f64,
+    pub free: f64,
+}
+
+impl Default for OccupancyConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.05,
+            min_height_m: 0.04,
+            max_height_m: 1.5,
+            max_ray_m: 12.0,
+            hit: 0.85,
+            miss: -0.4,
+            clamp: 3.5,
+            occupied: 0.65,
+            free: 0.25,
+        }
+    }
+}
+
+const CHUNK: i64 = 64;
+
+#[derive(Debug, Clone)]
+pub struct OccupancyMap {
+    cfg: OccupancyConfig,
+    chunks: HashMap<(i64, i64), Vec<f32>>,
+}
+
+impl OccupancyMap {
+    pub fn new(cfg: OccupancyConfig) -> Self {
+        Self {
+            cfg,
+            chunks: HashMap::new(),
+        }
+    }
+
+    pub fn resolution_m(&self) -> f64 {
+        self.cfg.resolution_m
+    }
+
+    fn cell(&self, x: f64, y: f64) -> (i64, i64) {
+        let r = self.cfg.resolution_m;
+        ((x / r).floor() as i64, (y / r).floor() as i64)
+    }
+
+    fn add(&mut self, c: (i64, i64), delta: f64) {
+        let (delta, clamp) = (delta as f32, self.cfg.clamp as f32);
+        let key = (c.0.div_euclid(CHUNK), c.1.div_euclid(CHUNK));
+        let chunk = self
+            .chunks
+            .entry(key)
+            .or_insert_with(|| vec![0.0; (CHUNK * CHUNK) as usize]);
+        let i = (c.1.rem_euclid(CHUNK) * CHUNK + c.0.rem_euclid(CHUNK)) as usize;
+        if let Some(v) = chunk.get_mut(i) {
+            *v = (*v + delta).clamp(-clamp, clamp);
+        }
+    }
+
+    fn log_odds(&self, c: (i64, i64)) -> Option<f32> {
+        let chunk = self
+            .chunks
+            .get(&(c.0.div_euclid(CHUNK), c.1.div_euclid(CHUNK)))?;
+        chunk
+            .get((c.1.rem_euclid(CHUNK) * CHUNK + c.0.rem_euclid(CHUNK)) as usize)
+            .copied()
+    }
+
+    /// Folds in one registered scan: the sensor's position and the points, both in `map`
+    /// (z above the floor).
+    pub fn integrate(&mut self, sensor_in_map: Vector3<f64>, points_in_map: &[Vector3<f64>]) {
+        let cfg = self.cfg;
+        let from = self.cell(sensor_in_map.x, sensor_in_map.y);
+        let mut hits = Vec::new();
+        let mut misses = Vec::new();
+        for p in points_in_map {
+            let (dx, dy) = (p.x - sensor_in_map.x, p.y - sensor_in_map.y);
+            let planar = dx.hypot(dy);
+            if !planar.is_finite() {
+                continue;
+            }
+            let obstacle = (cfg.min_height_m..=cfg.max_height_m).contains(&p.z);
+            let floor = p.z < cfg.min_height_m;
+            if !obstacle && !floor {
+                continue; // above the chair: says nothing of the floor below
+            }
+            let to = self.cell(p.x, p.y);
+            // Free space along the ray (not past `max_ray_m`), then the end.
+            let reach = (cfg.max_ray_m / planar.max(1e-9)).min(1.0);
+            let end = (
+                from.0 + ((to.0 - from.0) as f64 * reach).round() as i64,
+                from.1 + ((to.1 - from.1) as f64 * reach).round() as i64,
+            );
+            trace(from, end, |c| {
+                if c != to {
+                    misses.push(c);
+                }
+            });
+            if obstacle && reach >= 1.0 {
+                hits.push(to);
+            } else if floor && reach >= 1.0 {
+                misses.push(to);
+            }
+        }
+        // Each cell counts once per scan, a hit over a miss.
+        hits.sort_unstable();
+        hits.dedup();
+        misses.sort_unstable();
+        misses.dedup();
+        for c in &misses {
+            if hits.binary_search(c).is_err() {
+                self.add(*c, cfg.miss);
+            }
+        }
+        for c in hits {
+            self.add(c, cfg.hit);
+        }
+    }
+
+    /// The grid of every cell seen so far (free, occupied, or the probability in percent in
+    /// between; unknown where nothing was seen), with `margin_m` of unknown around it.
+    pub fn to_grid(&self, stamp: f64) -> Option<OccupancyGrid> {
+        let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+        for (cx, cy) in self.chunks.keys() {
+            lo = (lo.0.min(cx * CHUNK), lo.1.min(cy * CHUNK));
+            hi = (hi.0.max((cx + 1) * CHUNK), hi.1.max((cy + 1) * CHUNK));
+        }
+        if lo.0 > hi.0 {
+            return None;
+        }
+        let (w, h) = ((hi.0 - lo.0) as u32, (hi.1 - lo.1) as u32);
+        let r = self.cfg.resolution_m;
+        let origin = [(lo.0 as f64 * r) as f32, (lo.1 as f64 * r) as f32, 0.0];
+        let mut grid = OccupancyGrid::new(r as f32, w, h, origin);
+        grid.stamp = stamp;
+        for (i, v) in grid.cells.iter_mut().enumerate() {
+            let c = (
+                lo.0 + (i as i64 % i64::from(w)),
+                lo.1 + (i as i64 / i64::from(w)),
+            );
+            *v = match self.log_odds(c) {
+                None => UNKNOWN,
+                Some(l) if l == 0.0 => UNKNOWN,
+                Some(l) => {
+                    let p = 1.0 - 1.0 / (1.0 + f64::from(l).exp());
+                    if p >= self.cfg.occupied {
+                        OCCUPIED
+                    } else if p <= self.cfg.free {
+                        FREE
+                    } else {
+                        (p * 100.0).round().clamp(1.0, 99.0) as u8
+                    }
+                }
+            };
+        }
+        Some(grid)
+    }
+}
+
+/// Every cell on the line from `a` to `b` (Bresenham), `a` and `b` included.
+fn trace(a: (i64, i64), b: (i64, i64), mut visit: impl FnMut((i64, i64))) {
+    let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+    let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
+    let (mut x, mut y, mut err) = (a.0, a.1, dx + dy);
+    loop {
+        visit((x, y));
+        if (x, y) == b {
+            return;
+        }
+        let e2 = 2 * err;
+        if e2 >= dy {
+            err += dy;
+            x += sx;
+        }
+        if e2 <= dx {
+            err += dx;
+            y += sy;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wall_seen_a_few_times_is_occupied_the_way_to_it_free_and_behind_it_unknown() {
+        let mut map = OccupancyMap::new(OccupancyConfig::default());
+        let wall: Vec<Vector3<f64>> = (0..40)
+            .map(|i| Vector3::new(2.0, -1.0 + 0.05 * f64::from(i), 0.5))
+            .collect();
+        let sensor = Vector3::new(0.0, 0.0, 0.9);
+        for _ in 0..4 {
+            map.integrate(sensor, &wall);
+        }
+        let g = map.to_grid(1.0).unwrap();
+        let at = |x: f64, y: f64| {
+            g.cell_of(x, y)
+                .and_then(|(cx, cy)| g.get(cx, cy))
+                .unwrap_or(UNKNOWN)
+        };
+        assert_eq!(at(2.01, 0.0), OCCUPIED);
+        assert_eq!(at(1.0, 0.0), FREE);
+        assert_eq!(at(2.5, 0.0), UNKNOWN, "behind the wall");
+        // Points above the chair say nothing; floor returns clear the floor.
+        let mut map = OccupancyMap::new(OccupancyConfig::default());
+        for _ in 0..4 {
+            map.integrate(
+                sensor,
+                &[Vector3::new(1.0, 1.0, 2.5), Vector3::new(-1.0, 0.0, 0.0)],
+            );
+        }
+        let g = map.to_grid(1.0).unwrap();
+        let at = |x: f64, y: f64| g.cell_of(x, y).and_then(|(cx, cy)| g.get(cx, cy));
+        assert_eq!(at(1.01, 1.01), Some(UNKNOWN));
+        assert_eq!(at(-0.99, 0.01), Some(FREE));
+    }
+}
