@@ -166,7 +166,7 @@ impl OccupancyMap {
             );
             *v = match self.log_odds(c) {
                 None => UNKNOWN,
-                Some(l) if l == 0.0 => UNKNOWN,
+                Some(0.0) => UNKNOWN,
                 Some(l) => {
                     let p = 1.0 - 1.0 / (1.0 + f64::from(l).exp());
                     if p >= self.cfg.occupied {
