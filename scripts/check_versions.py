@@ -30,7 +30,7 @@ def problems(root):
         return ["Cargo.toml: [workspace.package] declares no rust-version"]
     declared = version(declared_text)
     meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--locked", "--offline",
+        ["cargo", "metadata", "--format-version", "1", "--locked",
          "--manifest-path", str(root / "Cargo.toml")],
         check=True, capture_output=True, text=True,
     )

@@ -52,7 +52,7 @@ docker-compose config -q
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
-# clippy, so that cargo has the registry's index at hand).
+# clippy, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
 cargo test --release --workspace
 CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/

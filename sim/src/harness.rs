@@ -46,11 +46,6 @@ impl Harness {
         sim: SimConfig,
         node: NodeConfig,
     ) -> Self {
-        let substeps = (node.period_s / sim.step_s).round().max(1.0) as u32;
-        let node_cfg = NodeConfig {
-            period_s: f64::from(substeps) * sim.step_s,
-            ..node
-        };
         let map = MapData {
             grid: rasterize(
                 &scenario.world,
@@ -60,6 +55,25 @@ impl Harness {
                 0.5,
             ),
             destinations: scenario.destinations.clone(),
+        };
+        Self::with_map(scenario, chair, seed, sim, node, map)
+    }
+
+    /// The same, with the node given `map` (one it built, loaded from a map file) instead
+    /// of the scenario rasterised: then the robot knows the scenario only through its
+    /// sensors, and the scenario is the simulator's ground truth alone.
+    pub fn with_map(
+        scenario: &Scenario,
+        chair: ChairId,
+        seed: u64,
+        sim: SimConfig,
+        node: NodeConfig,
+        map: MapData,
+    ) -> Self {
+        let substeps = (node.period_s / sim.step_s).round().max(1.0) as u32;
+        let node_cfg = NodeConfig {
+            period_s: f64::from(substeps) * sim.step_s,
+            ..node
         };
         let header = Header {
             chair: chair.to_string(),

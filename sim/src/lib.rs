@@ -10,6 +10,7 @@ pub mod contacts;
 pub mod geometry;
 pub mod harness;
 pub mod lidar;
+pub mod mapping;
 pub mod pid;
 pub mod raster;
 pub mod rng;
