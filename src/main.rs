@@ -29,6 +29,8 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Measure the pose estimate against the simulator's truth on autonomous runs.
     Accuracy(cli::accuracy::AccuracyArgs),
+    /// Build a map by a mapping drive, or describe a map file.
+    Map(cli::map::MapArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -58,6 +60,7 @@ fn main() -> std::process::ExitCode {
             Command::Ui(args) => cli::ui::run(args).await,
             Command::Replay(args) => cli::replay::run(&args),
             Command::Accuracy(args) => cli::accuracy::run_all(&args),
+            Command::Map(args) => cli::map::run(&args),
         }
     });
     match result {

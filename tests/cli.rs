@@ -226,3 +226,103 @@ fn a_recorded_run_replays_and_a_damaged_recording_is_refused() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A 12 m × 6 m hall with a pillar, small enough to map in seconds.
+const HALL: &str = r#"
+name = "hall"
+[chair]
+start = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "start"
+pose = { x = 1.0, y = 3.0 }
+[[destination]]
+name = "end"
+pose = { x = 10.0, y = 3.0 }
+[[obstacle]]
+kind = "polygon"
+name = "walls"
+points = [[0.0, 0.0], [12.0, 0.0], [12.0, 6.0], [0.0, 6.0], [0.0, 5.9], [11.9, 5.9], [11.9, 0.1], [0.1, 0.1], [0.1, 5.9], [0.0, 5.9]]
+z = [0.0, 3.0]
+[[obstacle]]
+kind = "cylinder"
+name = "pillar"
+center = [6.0, 4.5]
+radius = 0.3
+z = [0.0, 3.0]
+"#;
+
+#[test]
+fn a_map_is_built_described_and_driven_on_and_a_bad_one_is_refused() {
+    let dir = std::env::temp_dir().join(format!("conav-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("hall.toml");
+    std::fs::write(&scenario, HALL).unwrap();
+    let map = dir.join("hall.db");
+    let (s, m) = (scenario.to_str().unwrap(), map.to_str().unwrap());
+    let out = conav(&["map", "build", "--scenario", s, "--out", m]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        said.contains("1 of 1 destinations reached") && said.contains("0 collision(s)"),
+        "{said}"
+    );
+    let out = conav(&["map", "info", m]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && said.contains("destination end"),
+        "{said}"
+    );
+    let occupied: usize = said
+        .split(" occupied")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(occupied > 200, "the walls and the pillar are in it: {said}");
+    let out = conav(&[
+        "sim",
+        "--headless",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--scenario",
+        s,
+        "--map",
+        m,
+        "--speed",
+        "50",
+        "--duration",
+        "2",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Not a map, and a destination the scenario lacks: clear errors.
+    let out = conav(&[
+        "sim",
+        "--headless",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--map",
+        s,
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("hall.toml: not a CoNav map"),
+        "{}",
+        stderr(&out)
+    );
+    let out = conav(&[
+        "map",
+        "build",
+        "--scenario",
+        s,
+        "--via",
+        "kitchen",
+        "--out",
+        m,
+    ]);
+    assert!(
+        stderr(&out).contains("--via kitchen: no such destination"),
+        "{}",
+        stderr(&out)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

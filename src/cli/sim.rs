@@ -44,6 +44,9 @@ pub struct SimArgs {
     headless: bool,
     #[command(flatten)]
     http: HttpArgs,
+    /// Drive on a map file the robot built (`conav map build`) instead of the scenario's.
+    #[arg(long, value_name = "FILE.db")]
+    map: Option<std::path::PathBuf>,
     /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav replay`.
     #[arg(long, value_name = "FILE")]
     record: Option<std::path::PathBuf>,
@@ -90,7 +93,25 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .await
         .map_err(|e| anyhow::anyhow!("cannot declare {truth_key}: {}", zenoh_error(&e)))?;
     let mut bus = Bus::open(session, chair.clone()).await?;
-    let mut harness = Harness::new(&scenario, chair.clone(), args.seed);
+    let mut harness = match &args.map {
+        Some(path) => {
+            let stored = conav_mapstore::load(path)?;
+            info!(map = %path.display(), source = %stored.source, "driving on a built map");
+            let map = conav_robot::MapData {
+                grid: stored.grid,
+                destinations: stored.destinations,
+            };
+            Harness::with_map(
+                &scenario,
+                chair.clone(),
+                args.seed,
+                conav_sim::SimConfig::default(),
+                conav_robot::NodeConfig::default(),
+                map,
+            )
+        }
+        None => Harness::new(&scenario, chair.clone(), args.seed),
+    };
     let mut recorder = match &args.record {
         Some(path) => {
             harness = harness.recording();

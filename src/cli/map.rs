@@ -1,0 +1,155 @@
+//! `conav map build | info`: build a map file by a mapping drive in the simulator, and say
+//! what a map file holds.
+
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use conav_mapstore::{load, save, StoredMap};
+use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
+use conav_sim::mapping::build_map;
+use conav_sim::resolve;
+
+#[derive(Args)]
+pub struct MapArgs {
+    #[command(subcommand)]
+    command: MapCommand,
+}
+
+#[derive(Subcommand)]
+enum MapCommand {
+    /// Drive the simulated chair through the scenario's destinations, flat out, while the
+    /// robot builds its occupancy grid from its own scans; save it with the destinations.
+    Build(BuildArgs),
+    /// Describe a map file.
+    Info {
+        #[arg(value_name = "FILE")]
+        file: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct BuildArgs {
+    /// Built-in scenario name or path of a scenario file.
+    #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
+    scenario: String,
+    /// The destinations to drive to, in order (repeatable; default: the scenario's, but
+    /// `start`, in file order).
+    #[arg(long = "via", value_name = "DESTINATION")]
+    route: Vec<String>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Give up a leg after this many simulated seconds.
+    #[arg(long, default_value_t = 180.0, value_name = "SECS")]
+    leg_limit: f64,
+    /// Where to write the map (SQLite).
+    #[arg(long, value_name = "FILE.db")]
+    out: PathBuf,
+}
+
+pub fn run(args: &MapArgs) -> Result<()> {
+    match &args.command {
+        MapCommand::Build(b) => build(b),
+        MapCommand::Info { file } => info(file),
+    }
+}
+
+fn build(args: &BuildArgs) -> Result<()> {
+    if !(args.leg_limit.is_finite() && args.leg_limit > 0.0) {
+        bail!(
+            "--leg-limit must be a positive number of seconds, got {}",
+            args.leg_limit
+        );
+    }
+    let scenario = resolve(&args.scenario)?;
+    for name in &args.route {
+        if scenario.destination(name).is_none() {
+            let known: Vec<&str> = scenario
+                .destinations
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .collect();
+            bail!(
+                "--via {name}: no such destination in {} (known: {})",
+                scenario.name,
+                known.join(", ")
+            );
+        }
+    }
+    let started = std::time::Instant::now();
+    // A progress line that rewrites itself on a terminal, a line every 30 s elsewhere.
+    let terminal = std::io::stderr().is_terminal();
+    let built = build_map(&scenario, args.seed, &args.route, args.leg_limit, |p| {
+        let line = format!(
+            "conav map build: leg {}/{}, {:.0} s simulated, {:.1} m driven",
+            p.leg + 1,
+            p.legs,
+            p.time_s,
+            p.distance_m
+        );
+        if terminal {
+            eprint!("\r{line}   ");
+            let _ = std::io::stderr().flush();
+        } else if (p.time_s % 30.0) < 5.0 {
+            eprintln!("{line}");
+        }
+    })
+    .context("the mapping drive built no grid")?;
+    if terminal {
+        eprintln!();
+    }
+    let stored = StoredMap {
+        grid: built.grid,
+        destinations: built.destinations,
+        source: format!(
+            "conav map build on {} ({}), seed {}",
+            scenario.name, scenario.source, args.seed
+        ),
+    };
+    save(&args.out, &stored)?;
+    let (occupied, free, _) = counts(&stored);
+    println!(
+        "conav map build: {} written: {:.1} m driven in {:.0} s simulated ({:.1} s here), {} of {} destinations reached, {} collision(s); {} × {} cells at {} m, {occupied} occupied, {free} free",
+        args.out.display(),
+        built.distance_m,
+        built.time_s,
+        started.elapsed().as_secs_f64(),
+        built.reached,
+        if args.route.is_empty() { stored.destinations.len().saturating_sub(1) } else { args.route.len() },
+        built.collisions,
+        stored.grid.width,
+        stored.grid.height,
+        stored.grid.resolution_m
+    );
+    Ok(())
+}
+
+fn counts(map: &StoredMap) -> (usize, usize, usize) {
+    let c = |v: u8| map.grid.cells.iter().filter(|x| **x == v).count();
+    (c(OCCUPIED), c(FREE), c(UNKNOWN))
+}
+
+fn info(file: &std::path::Path) -> Result<()> {
+    let map = load(file)?;
+    let (occupied, free, unknown) = counts(&map);
+    let g = &map.grid;
+    println!("{}: {}", file.display(), map.source);
+    println!(
+        "  grid {} × {} cells at {} m ({:.1} m × {:.1} m from ({:.2}, {:.2})): {occupied} occupied, {free} free, {unknown} unknown",
+        g.width,
+        g.height,
+        g.resolution_m,
+        g.width as f32 * g.resolution_m,
+        g.height as f32 * g.resolution_m,
+        g.origin[0],
+        g.origin[1]
+    );
+    for (name, p) in &map.destinations {
+        println!(
+            "  destination {name}: ({:.2}, {:.2}, {:.2} rad)",
+            p.x, p.y, p.theta
+        );
+    }
+    Ok(())
+}
