@@ -16,6 +16,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use axum::extract::ws::{Message, WebSocket};
+use conav_protocol::json::duplicate_key;
 use conav_protocol::{
     bounded, decode_command, encode, encoding_for, keys, ChairId, Command, Topic, MAX_ECHO_BYTES,
 };
@@ -103,6 +104,11 @@ async fn handle_text(
     let role = peer.role;
     let v: Value =
         serde_json::from_str(text).map_err(|e| error_frame(400, &format!("not JSON: {e}")))?;
+    // The parsed value keeps only the last of a key given twice: refuse such a frame whole,
+    // so `{"engaged": true, "engaged": false}` can never pass as a release.
+    if let Some(field) = duplicate_key(text.as_bytes()) {
+        return Err(error_frame(400, &format!("field `{field}` given twice")));
+    }
     match v.get("type").and_then(Value::as_str) {
         Some("ping") => {
             return Ok(Some(Message::Text(
@@ -141,17 +147,18 @@ async fn handle_text(
         warn!(%role, %key, "refused: the role may not send this");
         return Err(error_frame(403, &format!("a {role} may not send {suffix}")));
     }
-    let payload = v.get("payload").cloned().unwrap_or(Value::Null).to_string();
-    let command = decode_command(&topic, payload.as_bytes())
-        .map_err(|e| error_frame(400, &format!("{suffix}: {e}")))?;
-    // Stopping the chair is never rate-limited.
-    let engages_estop = matches!(&command, Command::Estop(e) if e.engaged);
+    // Stopping the chair is never rate-limited (the decoder below still checks the frame).
+    let engages_estop = topic == Topic::Estop
+        && v.get("payload").and_then(|p| p.get("engaged")) == Some(&Value::Bool(true));
     if !engages_estop && !limit.allow() {
         return Err(error_frame(
             429,
             &format!("more than {COMMANDS_PER_S} commands a second"),
         ));
     }
+    let payload = v.get("payload").cloned().unwrap_or(Value::Null).to_string();
+    let command = decode_command(&topic, payload.as_bytes())
+        .map_err(|e| error_frame(400, &format!("{suffix}: {e}")))?;
     let payload = match command {
         Command::Joy(mut joy) => {
             joy.source = Some(peer.source.clone());

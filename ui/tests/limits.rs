@@ -167,6 +167,26 @@ async fn an_error_frame_echoes_at_most_a_little_of_what_it_refuses() {
             }
         }
     }
+    // A key given twice is refused whole, however the payload would read.
+    let twice = r#"{"type": "cmd", "chair": "c1", "topic": "cmd/estop", "payload": {"engaged": true, "engaged": false}}"#;
+    ws.send(Message::Text(twice.into())).await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        let msg = tokio::time::timeout_at(deadline.into(), ws.next())
+            .await
+            .expect("an answer")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = msg {
+            if t.contains("\"error\"") {
+                assert!(
+                    t.contains("payload.engaged") && t.contains("given twice"),
+                    "{t}"
+                );
+                break;
+            }
+        }
+    }
     // A frame larger than any command closes nothing but is not taken either.
     let huge = format!(r#"{{"type": "ping", "pad": "{}"}}"#, "y".repeat(200_000));
     let _ = ws.send(Message::Text(huge.into())).await;
