@@ -102,6 +102,8 @@ pub enum PoseSource {
     Odometry,
     /// A LiDAR revolution registered against the local map, fused with the odometry.
     LidarOdometry,
+    /// That, and matched against the chair's map: bounded to it (localisation).
+    Map,
     /// The LiDAR matched too little; the odometry carried the pose this revolution.
     OdometryFallback,
 }

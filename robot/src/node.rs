@@ -92,13 +92,19 @@ impl Node {
     }
 
     fn build(chair: ChairId, cfg: NodeConfig, map: Option<MapData>, map_from_odom: Pose2) -> Self {
+        let mut localiser = Localiser::new(cfg.geometry, map_from_odom, cfg.localise);
+        if let Some(m) = &map {
+            // The grid holds what stands in the chair's height band.
+            let o = &cfg.perception.obstacles;
+            localiser.localise_in(&m.grid, [o.floor_clearance_m, o.max_height_m]);
+        }
         Self {
             chair,
             cycles: 0,
             map_pending: map.is_some(),
             owner: JoystickOwner::new(cfg.owner),
             health: Health::new(cfg.health),
-            localiser: Localiser::new(cfg.geometry, map_from_odom, cfg.localise),
+            localiser,
             perception: Perception::new(
                 cfg.perception,
                 cfg.geometry,
@@ -183,6 +189,7 @@ impl Node {
                 pose: map_from_base,
                 source: match &report {
                     None => PoseSource::Odometry,
+                    Some(r) if r.map_matched => PoseSource::Map,
                     Some(r) if r.trusted => PoseSource::LidarOdometry,
                     Some(_) => PoseSource::OdometryFallback,
                 },

@@ -57,6 +57,9 @@ pub fn build_map(
     let mut cfg = NodeConfig::default();
     cfg.localise.lidar_odometry = true;
     cfg.localise.build_grid = true;
+    // The drive is navigated on the scenario, but the robot must not localise in it: the
+    // grid is placed by the robot's own odometry alone.
+    cfg.localise.map_matching = false;
     let chair = ChairId::new("mapper").ok()?;
     let mut h = Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg);
     let (mut distance_m, mut last) = (0.0, h.truth().pose);

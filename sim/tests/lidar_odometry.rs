@@ -74,3 +74,25 @@ fn along_a_bare_corridor_the_estimate_does_not_slide() {
         "along the axis: {err:.3} m off after {truth_x:.2} m (wheels alone {wheels_err:.3} m)"
     );
 }
+
+#[test]
+fn matched_against_an_accurate_map_the_pose_stays_within_a_few_centimetres() {
+    use conav_protocol::Mode;
+    use support::{goto, mode, run};
+    let corridor = conav_sim::resolve("corridor").unwrap();
+    let mut cfg = NodeConfig::default();
+    cfg.localise.map_matching = true;
+    let mut h = Harness::with_config(&corridor, chair("loc"), 61, SimConfig::default(), cfg);
+    let script = Script::new()
+        .at(2.0, mode(Mode::Autonomous))
+        .at(2.0, goto("end"));
+    let mut worst: f64 = 0.0;
+    while h.sim.time_s() < 40.0 {
+        let until = h.sim.time_s() + 0.02;
+        run(&mut h, &script, until, |_| false);
+        let (est, truth) = (h.node.pose(), h.truth().pose);
+        worst = worst.max((est.x - truth.x).hypot(est.y - truth.y));
+    }
+    assert!(h.truth().pose.x > 10.0, "under way: {:?}", h.truth().pose);
+    assert!(worst < 0.06, "the error stays bounded: worst {worst:.3} m");
+}

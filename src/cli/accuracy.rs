@@ -24,6 +24,9 @@ pub struct AccuracyArgs {
     /// Print each run's warnings and critical events.
     #[arg(long)]
     verbose: bool,
+    /// Drive on this map file (`conav map build`) instead of the scenario's raster.
+    #[arg(long, value_name = "FILE.db")]
+    map: Option<std::path::PathBuf>,
 }
 
 /// One run's figures.
@@ -83,15 +86,20 @@ fn map_quality(built: &OccupancyGrid, truth: &OccupancyGrid) -> (f64, f64) {
 fn run(
     scenario: &conav_sim::Scenario,
     seed: u64,
-    lidar: bool,
+    (lidar, matching): (bool, bool),
     limit_s: f64,
     verbose: bool,
+    map: Option<&conav_robot::MapData>,
 ) -> Result<Figures> {
     let mut cfg = NodeConfig::default();
     cfg.localise.lidar_odometry = lidar;
+    cfg.localise.map_matching = matching;
     cfg.localise.build_grid = lidar;
     let chair = ChairId::new("eval")?;
-    let mut h = Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg);
+    let mut h = match map {
+        Some(m) => Harness::with_map(scenario, chair, seed, SimConfig::default(), cfg, m.clone()),
+        None => Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg),
+    };
     let goal = Command::Goal(GoalCommand {
         destination: Some("end".into()),
         ..GoalCommand::default()
@@ -169,10 +177,31 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         bail!("--limit must be more than 2 s, got {}", args.limit);
     }
     let scenario = resolve(&args.scenario)?;
+    let map = match &args.map {
+        Some(path) => {
+            let stored = conav_mapstore::load(path)?;
+            Some(conav_robot::MapData {
+                grid: stored.grid,
+                destinations: stored.destinations,
+            })
+        }
+        None => None,
+    };
     println!("seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions  map precision / recall");
     for &seed in &args.seeds {
-        for (lidar, name) in [(false, "wheels + gyro"), (true, "LiDAR-inertial")] {
-            let f = run(&scenario, seed, lidar, args.limit, args.verbose)?;
+        for (mode, name) in [
+            ((false, false), "wheels + gyro"),
+            ((true, false), "LiDAR-inertial"),
+            ((true, true), "LIO + map matching"),
+        ] {
+            let f = run(
+                &scenario,
+                seed,
+                mode,
+                args.limit,
+                args.verbose,
+                map.as_ref(),
+            )?;
             println!(
                 "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {:<10}  {}",
                 if f.reached { "yes" } else { "no" },

@@ -5,10 +5,11 @@
 //! map is built from the registered scans. Where a scan cannot be trusted (too few
 //! matches), the prediction stands and the map is not fed.
 
-use conav_protocol::{PointCloud, Pose2};
+use conav_protocol::{OccupancyGrid, PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::config::LioConfig;
+use super::map_match::{match_scan, DistanceField, MatchConfig};
 use super::occupancy::{OccupancyConfig, OccupancyMap};
 use super::preprocess::{lift, preprocess};
 use super::registration::register;
@@ -27,6 +28,9 @@ pub struct ScanReport {
     pub points: usize,
     pub matches: usize,
     pub iterations: usize,
+    /// The revolution was matched against the given map (localisation), not only the local
+    /// map (odometry).
+    pub map_matched: bool,
     /// Directions the scan saw poorly, left mostly to the wheels (a bare corridor's axis),
     /// and the information of the weakest (in aligned points).
     pub degenerate: usize,
@@ -40,6 +44,8 @@ pub struct ScanReport {
 #[derive(Debug, Clone)]
 pub struct LidarOdometry {
     cfg: LioConfig,
+    /// The map to localise in, when the chair has one, and how to match against it.
+    field: Option<(DistanceField, MatchConfig, [f64; 2])>,
     /// The 2D occupancy grid built from the registered scans, when asked for.
     occupancy: Option<OccupancyMap>,
     map: VoxelMap,
@@ -58,6 +64,7 @@ impl LidarOdometry {
     pub fn new(cfg: LioConfig, occupancy: Option<OccupancyConfig>) -> Self {
         Self {
             cfg,
+            field: None,
             occupancy: occupancy.map(OccupancyMap::new),
             map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
             threshold: AdaptiveThreshold::new(
@@ -76,6 +83,12 @@ impl LidarOdometry {
         let sigma_yaw = c.odom_sigma_rad + c.odom_sigma_per_motion * turned_rad;
         let (floor, t, yaw) = (c.floor_sigma.powi(-2), sigma_t.powi(-2), sigma_yaw.powi(-2));
         nalgebra::Vector6::new(floor, floor, yaw, t, t, floor)
+    }
+
+    /// Localises in `grid` from now on: each revolution is also matched against it. `band`:
+    /// the heights (m above the floor) whose returns the grid holds.
+    pub fn localise_in(&mut self, grid: &OccupancyGrid, cfg: MatchConfig, band: [f64; 2]) {
+        self.field = Some((DistanceField::new(grid, cfg.reach_m), cfg, band));
     }
 
     /// The occupancy grid built so far, when one is being built.
@@ -97,7 +110,11 @@ impl LidarOdometry {
         self_body: [f64; 4],
         map_from_odom: Pose2,
     ) -> Option<ScanReport> {
-        let grid_m = self.occupancy.as_ref().map(OccupancyMap::resolution_m);
+        let grid_m = self
+            .occupancy
+            .as_ref()
+            .map(OccupancyMap::resolution_m)
+            .or_else(|| self.field.as_ref().map(|_| 0.05));
         let scan = preprocess(cloud, &odom_at, self_body, &self.cfg, grid_m);
         let odom_end = odom_at(scan.end_s)?;
         let predicted = match self.last {
@@ -120,6 +137,7 @@ impl LidarOdometry {
             points: scan.points.len(),
             matches: 0,
             iterations: 0,
+            map_matched: false,
             degenerate: 0,
             weakest: 0.0,
             trusted: true,
@@ -144,6 +162,18 @@ impl LidarOdometry {
                 report.map_from_base = planar(&reg.pose);
                 let correction = lift(predicted).inverse() * lift(report.map_from_base);
                 self.threshold.update(&correction, moved_m);
+            }
+        }
+        if let Some((field, cfg, band)) = &self.field {
+            let points: Vec<[f64; 2]> = scan
+                .plan_points
+                .iter()
+                .filter(|p| (band[0]..=band[1]).contains(&p.z))
+                .map(|p| [p.x, p.y])
+                .collect();
+            if let Some(m) = match_scan(field, &points, report.map_from_base, cfg) {
+                report.map_from_base = m.map_from_base;
+                report.map_matched = true;
             }
         }
         if report.trusted {

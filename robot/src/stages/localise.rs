@@ -15,6 +15,7 @@ use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+use crate::slam::map_match::MatchConfig;
 use crate::slam::occupancy::OccupancyConfig;
 use crate::slam::{LidarOdometry, LioConfig, ScanReport};
 
@@ -27,6 +28,12 @@ pub struct LocaliseConfig {
     /// Correct the odometry with the LiDAR at each revolution.
     pub lidar_odometry: bool,
     pub lio: LioConfig,
+    /// Match each revolution against the chair's map, when it has one (localisation). Off:
+    /// on an accurate map it bounds the error to about 2 cm, but on a map built with drift
+    /// it can run away (see docs/architecture.md) until loop closure and a divergence check
+    /// are in.
+    pub map_matching: bool,
+    pub matching: MatchConfig,
     /// Build a 2D occupancy grid from the registered scans (not yet used for planning).
     pub build_grid: bool,
     pub occupancy: OccupancyConfig,
@@ -39,6 +46,8 @@ impl Default for LocaliseConfig {
             gyro_bias_window: 2000.0,
             lidar_odometry: true,
             lio: LioConfig::default(),
+            map_matching: false,
+            matching: MatchConfig::default(),
             build_grid: false,
             occupancy: OccupancyConfig::default(),
         }
@@ -53,6 +62,7 @@ pub struct Localiser {
     odom_history: PoseHistory,
     lio: Option<LidarOdometry>,
     last_scan: Option<ScanReport>,
+    cfg: LocaliseConfig,
 }
 
 impl Localiser {
@@ -66,6 +76,16 @@ impl Localiser {
                 .lidar_odometry
                 .then(|| LidarOdometry::new(cfg.lio, cfg.build_grid.then_some(cfg.occupancy))),
             last_scan: None,
+            cfg,
+        }
+    }
+
+    /// Localises in `grid` (the chair's map): the LiDAR odometry matches each revolution's
+    /// returns in `band` (m above the floor) against it, when both are switched on.
+    pub fn localise_in(&mut self, grid: &conav_protocol::OccupancyGrid, band: [f64; 2]) {
+        let cfg = self.cfg;
+        if let (true, Some(lio)) = (cfg.map_matching, self.lio.as_mut()) {
+            lio.localise_in(grid, cfg.matching, band);
         }
     }
 
