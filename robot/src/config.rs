@@ -128,6 +128,73 @@ impl Default for NodeConfig {
     }
 }
 
+impl NodeConfig {
+    /// Checks what the node's structure depends on (periods, horizons, cell and voxel
+    /// sizes): settings read from a file (a recording's header) must not be able to crash
+    /// it. The path of the first bad setting and why.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64, max: f64| {
+            if v.is_finite() && v > 0.0 && v <= max {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in (0, {max}], got {v}"))
+            }
+        };
+        positive("period_s", self.period_s, 1.0)?;
+        positive("localise.history_s", self.localise.history_s, 10.0)?;
+        positive(
+            "localise.lio.scan_voxel_m",
+            self.localise.lio.scan_voxel_m,
+            10.0,
+        )?;
+        positive(
+            "localise.lio.map_voxel_m",
+            self.localise.lio.map_voxel_m,
+            10.0,
+        )?;
+        positive(
+            "localise.occupancy.resolution_m",
+            self.localise.occupancy.resolution_m,
+            10.0,
+        )?;
+        positive(
+            "localise.matching.reach_m",
+            self.localise.matching.reach_m,
+            10.0,
+        )?;
+        positive(
+            "perception.memory_cell_m",
+            self.perception.memory_cell_m,
+            10.0,
+        )?;
+        positive(
+            "perception.local_window_m",
+            self.perception.local_window_m,
+            100.0,
+        )?;
+        positive(
+            "perception.obstacles.voxel_m",
+            self.perception.obstacles.voxel_m,
+            10.0,
+        )?;
+        positive("goal.check_step_m", self.goal.check_step_m, 10.0)?;
+        positive("control.mpc.dt_s", self.control.mpc.dt_s, 10.0)?;
+        let mpc = &self.control.mpc;
+        if !(1..=200).contains(&mpc.horizon) {
+            return Err(format!(
+                "control.mpc.horizon must be 1 to 200, got {}",
+                mpc.horizon
+            ));
+        }
+        if mpc.max_obstacles > 200 || self.scan.beams == 0 || self.scan.beams > 36_000 {
+            return Err(
+                "control.mpc.max_obstacles (≤ 200) or scan.beams (1–36000) out of range".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,6 +235,17 @@ mod tests {
             "docs/configuration.md lacks:\n{}",
             missing.join("\n")
         );
+    }
+
+    #[test]
+    fn the_defaults_are_valid_and_a_broken_setting_is_named() {
+        assert_eq!(NodeConfig::default().validate(), Ok(()));
+        let mut cfg = NodeConfig::default();
+        cfg.control.mpc.horizon = 0;
+        assert!(cfg.validate().unwrap_err().contains("control.mpc.horizon"));
+        let mut cfg = NodeConfig::default();
+        cfg.period_s = f64::NAN;
+        assert!(cfg.validate().unwrap_err().contains("period_s"));
     }
 
     #[test]

@@ -77,6 +77,8 @@ pub enum RecordError {
     },
     #[error("the recording names chair {0:?}, which is not a valid chair id")]
     Chair(String),
+    #[error("the recording's settings cannot run a node: {0}")]
+    Config(String),
 }
 
 impl Recording {
@@ -117,6 +119,7 @@ impl Recording {
     pub fn node(&self) -> Result<Node, RecordError> {
         let chair = ChairId::new(&self.header.chair)
             .map_err(|_| RecordError::Chair(self.header.chair.clone()))?;
+        self.header.config.validate().map_err(RecordError::Config)?;
         Ok(match (&self.map, self.header.initial_pose) {
             (Some(grid), Some(pose)) => Node::with_map(
                 chair,
