@@ -243,8 +243,10 @@ mod tests {
         let mut cfg = NodeConfig::default();
         cfg.control.mpc.horizon = 0;
         assert!(cfg.validate().unwrap_err().contains("control.mpc.horizon"));
-        let mut cfg = NodeConfig::default();
-        cfg.period_s = f64::NAN;
+        let cfg = NodeConfig {
+            period_s: f64::NAN,
+            ..NodeConfig::default()
+        };
         assert!(cfg.validate().unwrap_err().contains("period_s"));
     }
 
