@@ -142,6 +142,11 @@ impl DistanceField {
         }
     }
 
+    /// The grid's cell edge (m).
+    pub fn resolution_m(&self) -> f64 {
+        self.resolution_m
+    }
+
     /// The distance from `p` to the nearest occupied cell's centre (the likelihood field's
     /// distance), and its gradient; None outside the grid or beyond the reach. A grid built
     /// from scans has its walls' faces in the cells their returns fell in, so returns align

@@ -114,7 +114,7 @@ impl LidarOdometry {
             .occupancy
             .as_ref()
             .map(OccupancyMap::resolution_m)
-            .or_else(|| self.field.as_ref().map(|_| 0.05));
+            .or_else(|| self.field.as_ref().map(|(f, _, _)| f.resolution_m()));
         let scan = preprocess(cloud, &odom_at, self_body, &self.cfg, grid_m);
         let odom_end = odom_at(scan.end_s)?;
         let predicted = match self.last {
