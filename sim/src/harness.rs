@@ -38,7 +38,8 @@ impl Harness {
     /// The node period is rounded to a whole number of physics steps. The node gets the
     /// scenario as its map (rasterised at 5 cm, with the named destinations) and the
     /// chair's start as its initial pose, as an operator would set it; from then on it
-    /// knows only what its sensors tell it.
+    /// knows only what its sensors tell it. [`Harness::with_map`] gives it a map it built
+    /// instead.
     pub fn with_config(
         scenario: &Scenario,
         chair: ChairId,
