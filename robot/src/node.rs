@@ -76,8 +76,6 @@ pub struct Node {
     guard: Guard,
     /// The command in force: what the drive was last told.
     command: RateLimiter,
-    /// This cycle's `state/pose`, at each revolution.
-    pose_estimate: Option<PoseEstimate>,
 }
 
 impl Node {
@@ -119,7 +117,6 @@ impl Node {
             controller: Controller::new(cfg.control),
             guard: Guard::default(),
             command: RateLimiter::default(),
-            pose_estimate: None,
             cfg,
         }
     }
@@ -135,7 +132,7 @@ impl Node {
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        let pose = self.localise(now, &inputs);
+        let (pose, pose_estimate) = self.localise(now, &inputs);
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
         self.perception
@@ -171,22 +168,22 @@ impl Node {
         if safety != SafetyState::Clear {
             self.command.set(command);
         }
-        self.report(inputs, command, safety, solved.local_plan, events)
+        let mut out = self.report(inputs, command, safety, solved.local_plan, events);
+        out.pose = pose_estimate;
+        out
     }
 
     /// The localise stage: odometry every cycle; at each revolution, the LiDAR odometry and
     /// the `state/pose` it gives.
-    fn localise(&mut self, now: f64, inputs: &Inputs) -> Pose2 {
+    fn localise(&mut self, now: f64, inputs: &Inputs) -> (Pose2, Option<PoseEstimate>) {
         self.localiser.update(now, inputs.encoders, &inputs.imu);
-        self.pose_estimate = None;
-        if let Some(cloud) = &inputs.cloud {
+        let estimate = inputs.cloud.as_ref().map(|cloud| {
             let body = self.cfg.perception.obstacles.self_body;
             let report = self.localiser.register(cloud, body).cloned();
-            let map_from_base = self.localiser.map_from_base();
-            self.pose_estimate = Some(PoseEstimate {
+            PoseEstimate {
                 stamp: now,
                 frame: "map".into(),
-                pose: map_from_base,
+                pose: self.localiser.map_from_base(),
                 source: match &report {
                     None => PoseSource::Odometry,
                     Some(r) if r.map_matched => PoseSource::Map,
@@ -195,9 +192,9 @@ impl Node {
                 },
                 matches: report.as_ref().map_or(0, |r| r.matches as u32),
                 degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
-            });
-        }
-        self.localiser.map_from_base()
+            }
+        });
+        (self.localiser.map_from_base(), estimate)
     }
 
     /// Routes one command to the stage that owns it.
@@ -298,7 +295,7 @@ impl Node {
                 .map(|p| p.destinations().iter().map(|(n, _)| n.clone()).collect())
                 .unwrap_or_default(),
         };
-        let mut out = report::outputs(
+        report::outputs(
             &self.cfg,
             inputs,
             command,
@@ -309,9 +306,7 @@ impl Node {
             map,
             self.planner.as_mut().and_then(Planner::take_plan),
             local_plan,
-        );
-        out.pose = self.pose_estimate.take();
-        out
+        )
     }
 
     pub fn config(&self) -> &NodeConfig {

@@ -141,6 +141,26 @@ async fn a_roles_sockets_are_capped_and_a_foreign_origin_is_refused() {
     assert!(again.is_some(), "the slot was given back");
 }
 
+/// The next error frame on `ws`, within 3 s.
+async fn next_error<S>(ws: &mut S) -> String
+where
+    S: StreamExt<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        let msg = tokio::time::timeout_at(deadline.into(), ws.next())
+            .await
+            .expect("an answer")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = msg {
+            if t.contains("\"error\"") {
+                return t.to_string();
+            }
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn an_error_frame_echoes_at_most_a_little_of_what_it_refuses() {
     let (ui, _session) = server(Limits::default()).await;
@@ -152,41 +172,17 @@ async fn an_error_frame_echoes_at_most_a_little_of_what_it_refuses() {
         r#"{{"type": "cmd", "chair": "c1", "topic": "cmd/estop", "payload": {{"engaged": true, "{field}": 1}}}}"#
     );
     ws.send(Message::Text(frame.into())).await.unwrap();
-    let deadline = Instant::now() + Duration::from_secs(3);
-    loop {
-        let msg = tokio::time::timeout_at(deadline.into(), ws.next())
-            .await
-            .expect("an answer")
-            .unwrap()
-            .unwrap();
-        if let Message::Text(t) = msg {
-            if t.contains("\"error\"") {
-                assert!(t.len() < 500, "{} bytes echoed", t.len());
-                assert!(t.contains("cut"), "{t}");
-                break;
-            }
-        }
-    }
+    let t = next_error(&mut ws).await;
+    assert!(t.len() < 500, "{} bytes echoed", t.len());
+    assert!(t.contains("cut"), "{t}");
     // A key given twice is refused whole, however the payload would read.
     let twice = r#"{"type": "cmd", "chair": "c1", "topic": "cmd/estop", "payload": {"engaged": true, "engaged": false}}"#;
     ws.send(Message::Text(twice.into())).await.unwrap();
-    let deadline = Instant::now() + Duration::from_secs(3);
-    loop {
-        let msg = tokio::time::timeout_at(deadline.into(), ws.next())
-            .await
-            .expect("an answer")
-            .unwrap()
-            .unwrap();
-        if let Message::Text(t) = msg {
-            if t.contains("\"error\"") {
-                assert!(
-                    t.contains("payload.engaged") && t.contains("given twice"),
-                    "{t}"
-                );
-                break;
-            }
-        }
-    }
+    let t = next_error(&mut ws).await;
+    assert!(
+        t.contains("payload.engaged") && t.contains("given twice"),
+        "{t}"
+    );
     // A frame larger than any command closes nothing but is not taken either.
     let huge = format!(r#"{{"type": "ping", "pad": "{}"}}"#, "y".repeat(200_000));
     let _ = ws.send(Message::Text(huge.into())).await;
