@@ -47,7 +47,10 @@ pub fn save(path: &Path, map: &StoredMap) -> Result<(), MapStoreError> {
         path: path.to_owned(),
         problem,
     };
-    let tmp = path.with_extension("db.partial");
+    // A partial file of this process alone: two writers of one path never share one. A
+    // partial file an earlier crash left is removed.
+    let _ = std::fs::remove_file(path.with_extension("db.partial"));
+    let tmp = path.with_extension(format!("db.partial-{}", std::process::id()));
     let _ = std::fs::remove_file(&tmp);
     {
         let db = Connection::open(&tmp).map_err(|e| write(e.to_string()))?;

@@ -152,6 +152,7 @@ impl NodeConfig {
             self.localise.lio.map_voxel_m,
             10.0,
         )?;
+        positive("localise.adopt_grid_s", self.localise.adopt_grid_s, 600.0)?;
         positive(
             "localise.occupancy.resolution_m",
             self.localise.occupancy.resolution_m,

@@ -66,6 +66,8 @@ pub struct Node {
     cycles: u64,
     map: Option<MapData>,
     map_pending: bool,
+    /// While mapping: the operator's marks, and when the built grid is next adopted.
+    mapping: Option<(Vec<(String, Pose2)>, f64)>,
     owner: JoystickOwner,
     health: Health,
     localiser: Localiser,
@@ -89,6 +91,23 @@ impl Node {
         Self::build(chair, cfg, Some(map), initial_pose)
     }
 
+    /// A node that builds its map as it drives (mapping mode): it knows only its initial
+    /// pose and `marks` (named destinations an operator set); the grid its own scans build
+    /// becomes its map, adopted again every `localise.adopt_grid_s`, so goals can be planned
+    /// through the part of the building it has seen.
+    pub fn mapping(
+        chair: ChairId,
+        mut cfg: NodeConfig,
+        marks: Vec<(String, Pose2)>,
+        initial_pose: Pose2,
+    ) -> Self {
+        cfg.localise.lidar_odometry = true;
+        cfg.localise.build_grid = true;
+        let mut node = Self::build(chair, cfg, None, initial_pose);
+        node.mapping = Some((marks, f64::NEG_INFINITY));
+        node
+    }
+
     fn build(chair: ChairId, cfg: NodeConfig, map: Option<MapData>, map_from_odom: Pose2) -> Self {
         let mut localiser = Localiser::new(cfg.geometry, map_from_odom, cfg.localise);
         if let Some(m) = &map {
@@ -100,6 +119,7 @@ impl Node {
             chair,
             cycles: 0,
             map_pending: map.is_some(),
+            mapping: None,
             owner: JoystickOwner::new(cfg.owner),
             health: Health::new(cfg.health),
             localiser,
@@ -237,6 +257,7 @@ impl Node {
 
     /// The plan stage: the goal lifecycle on this cycle's pose and local grid.
     fn plan(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
+        self.adopt_built_map(now);
         let Some(planner) = &mut self.planner else {
             return;
         };
@@ -246,6 +267,32 @@ impl Node {
         if planner.take_controller_reset() {
             self.controller.reset();
         }
+    }
+
+    /// While mapping, makes the grid built so far the node's map, every
+    /// `localise.adopt_grid_s`.
+    fn adopt_built_map(&mut self, now: f64) {
+        let Some((marks, next)) = &mut self.mapping else {
+            return;
+        };
+        if now < *next {
+            return;
+        }
+        let Some(grid) = self.localiser.built_grid(now) else {
+            return;
+        };
+        *next = now + self.cfg.localise.adopt_grid_s;
+        let map = MapData {
+            grid,
+            destinations: marks.clone(),
+        };
+        match &mut self.planner {
+            Some(p) => p.replace_map(self.cfg.geometry, &map),
+            None => self.planner = Some(Planner::new(self.cfg.goal, self.cfg.geometry, &map)),
+        }
+        self.perception.set_map(map.grid.clone());
+        self.map = Some(map);
+        self.map_pending = true;
     }
 
     fn report(

@@ -39,7 +39,8 @@ const MAX_FRAME_BYTES: u32 = 64 << 20;
 pub struct Header {
     pub chair: String,
     pub config: NodeConfig,
-    /// Where the chair started in the map (None: no map).
+    /// Where the chair started in the map (None: no map; with no map recorded, a
+    /// node that builds its map as it goes).
     pub initial_pose: Option<Pose2>,
     pub destinations: Vec<(String, Pose2)>,
     /// Where the run came from, for people: scenario, seed, command line.
@@ -128,6 +129,12 @@ impl Recording {
                     grid: grid.clone(),
                     destinations: self.header.destinations.clone(),
                 },
+                pose,
+            ),
+            (None, Some(pose)) => Node::mapping(
+                chair,
+                self.header.config,
+                self.header.destinations.clone(),
                 pose,
             ),
             _ => Node::new(chair, self.header.config),

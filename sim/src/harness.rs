@@ -6,7 +6,6 @@ use conav_robot::hal::Drive;
 use conav_robot::record::{fingerprint, Header, Recording};
 use conav_robot::{read_inputs, Inputs, MapData, Node, NodeConfig, Outputs};
 
-use crate::raster::rasterize;
 use crate::scenario::Scenario;
 use crate::sim::{Sim, SimConfig};
 
@@ -20,11 +19,23 @@ pub struct Harness {
     /// Every cycle's inputs, and the fingerprint of the node's outputs, while recording.
     recording: Option<Recording>,
     header: Header,
-    map: MapData,
+    /// The map the node started with (None: it builds its own as it drives).
+    map: Option<MapData>,
+}
+
+/// How the node learns its building: never from the scenario itself.
+#[derive(Debug, Clone)]
+pub enum MapSource {
+    /// The map a mapping drive of this scenario built (made once per process and kept).
+    Surveyed,
+    /// A map the robot built earlier (from `conav map build` or a map file).
+    Given(MapData),
+    /// None: the node builds its map as it drives, knowing only the named destinations.
+    Mapping,
 }
 
 impl Harness {
-    /// The corridor chair with default settings.
+    /// The corridor chair with default settings, on the map a mapping drive built.
     pub fn new(scenario: &Scenario, chair: ChairId, seed: u64) -> Self {
         Self::with_config(
             scenario,
@@ -35,11 +46,9 @@ impl Harness {
         )
     }
 
-    /// The node period is rounded to a whole number of physics steps. The node gets the
-    /// scenario as its map (rasterised at 5 cm, with the named destinations) and the
-    /// chair's start as its initial pose, as an operator would set it; from then on it
-    /// knows only what its sensors tell it. [`Harness::with_map`] gives it a map it built
-    /// instead.
+    /// The same with settings, on the map a mapping drive of the scenario built (see
+    /// [`crate::mapping::surveyed`]); the chair's start is its initial pose, as an operator
+    /// would set it.
     pub fn with_config(
         scenario: &Scenario,
         chair: ChairId,
@@ -47,22 +56,10 @@ impl Harness {
         sim: SimConfig,
         node: NodeConfig,
     ) -> Self {
-        let map = MapData {
-            grid: rasterize(
-                &scenario.world,
-                MAP_RESOLUTION_M,
-                sim.chair.clearance_m,
-                sim.chair.height_m,
-                0.5,
-            ),
-            destinations: scenario.destinations.clone(),
-        };
-        Self::with_map(scenario, chair, seed, sim, node, map)
+        Self::build(scenario, chair, seed, sim, node, MapSource::Surveyed)
     }
 
-    /// The same, with the node given `map` (one it built, loaded from a map file) instead
-    /// of the scenario rasterised: then the robot knows the scenario only through its
-    /// sensors, and the scenario is the simulator's ground truth alone.
+    /// The same, with the node given `map` (one it built, loaded from a map file).
     pub fn with_map(
         scenario: &Scenario,
         chair: ChairId,
@@ -71,16 +68,47 @@ impl Harness {
         node: NodeConfig,
         map: MapData,
     ) -> Self {
+        Self::build(scenario, chair, seed, sim, node, MapSource::Given(map))
+    }
+
+    /// The node period is rounded to a whole number of physics steps. Whatever the source,
+    /// the robot knows the scenario only through its sensors (and the map its sensors
+    /// built): the scenario is the simulator's ground truth alone.
+    pub fn build(
+        scenario: &Scenario,
+        chair: ChairId,
+        seed: u64,
+        sim: SimConfig,
+        node: NodeConfig,
+        source: MapSource,
+    ) -> Self {
         let substeps = (node.period_s / sim.step_s).round().max(1.0) as u32;
         let node_cfg = NodeConfig {
             period_s: f64::from(substeps) * sim.step_s,
             ..node
         };
+        let map = match source {
+            MapSource::Surveyed => Some(crate::mapping::surveyed(scenario)),
+            MapSource::Given(map) => Some(map),
+            MapSource::Mapping => None,
+        };
+        let robot = match &map {
+            Some(m) => Node::with_map(chair.clone(), node_cfg, m.clone(), scenario.start),
+            None => Node::mapping(
+                chair.clone(),
+                node_cfg,
+                scenario.destinations.clone(),
+                scenario.start,
+            ),
+        };
         let header = Header {
             chair: chair.to_string(),
-            config: node_cfg,
+            config: *robot.config(),
             initial_pose: Some(scenario.start),
-            destinations: map.destinations.clone(),
+            destinations: map
+                .as_ref()
+                .map_or(&scenario.destinations, |m| &m.destinations)
+                .clone(),
             source: format!(
                 "scenario {} ({}), seed {seed}",
                 scenario.name, scenario.source
@@ -88,7 +116,7 @@ impl Harness {
         };
         Self {
             sim: Sim::new(scenario, sim, seed),
-            node: Node::with_map(chair, node_cfg, map.clone(), scenario.start),
+            node: robot,
             substeps,
             recording: None,
             header,
@@ -101,7 +129,7 @@ impl Harness {
     pub fn recording(mut self) -> Self {
         self.recording = Some(Recording::new(
             self.header.clone(),
-            Some(self.map.grid.clone()),
+            self.map.as_ref().map(|m| m.grid.clone()),
         ));
         self
     }
@@ -126,8 +154,8 @@ impl Harness {
     }
 
     /// What rebuilds this harness's node: for a recording written as the run goes.
-    pub fn header(&self) -> (&Header, &MapData) {
-        (&self.header, &self.map)
+    pub fn header(&self) -> (&Header, Option<&MapData>) {
+        (&self.header, self.map.as_ref())
     }
 
     /// The node's cycle period (s).

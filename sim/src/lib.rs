@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod harness;
 pub mod lidar;
 pub mod mapping;
+pub mod operator;
 pub mod pid;
 pub mod raster;
 pub mod rng;

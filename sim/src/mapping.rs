@@ -1,15 +1,21 @@
-//! A mapping drive: the chair is driven through the scenario's destinations while the robot
-//! builds its occupancy grid from its own scans (the LiDAR odometry and its projection).
+//! A mapping drive: an operator drives the chair through the scenario's destinations by
+//! joystick while the robot, in mapping mode, builds its occupancy grid from its own scans.
 //!
-//! The drive stands in for the operator who takes the chair round a building once to map
-//! it: it is navigated on the scenario's geometry (as a person steering by sight would be);
-//! what it produces is only what the robot's sensors built, placed by the robot's own pose
-//! estimate. The scenario's named destinations go with the map as the operator's marks.
+//! The operator ([`crate::operator`]) steers by sight, that is on the scenario's geometry;
+//! the robot gets only the joystick (manual mode) and its sensors, and what the drive
+//! produces is only what those sensors built, placed by the robot's own pose estimate. The
+//! scenario's named destinations go with the map as the operator's marks.
 
-use conav_protocol::{ChairId, Command, GoalCommand, GoalState, Mode, OccupancyGrid};
-use conav_robot::NodeConfig;
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
 
-use crate::harness::Harness;
+use conav_protocol::{ChairId, Command, JoyCommand, Mode, OccupancyGrid, Pose2};
+use conav_robot::{MapData, NodeConfig};
+
+use crate::harness::{Harness, MapSource};
+use crate::operator::{Operator, OperatorConfig};
 use crate::scenario::Scenario;
 use crate::sim::SimConfig;
 
@@ -27,7 +33,7 @@ pub struct Progress {
 #[derive(Debug, Clone)]
 pub struct BuiltMap {
     pub grid: OccupancyGrid,
-    pub destinations: Vec<(String, conav_protocol::Pose2)>,
+    pub destinations: Vec<(String, Pose2)>,
     pub distance_m: f64,
     pub time_s: f64,
     /// Destinations of the route reached (the rest were given up).
@@ -35,8 +41,24 @@ pub struct BuiltMap {
     pub collisions: usize,
 }
 
+impl BuiltMap {
+    pub fn map_data(&self) -> MapData {
+        MapData {
+            grid: self.grid.clone(),
+            destinations: self.destinations.clone(),
+        }
+    }
+}
+
+/// The seed of the survey drive [`surveyed`] makes.
+pub const SURVEY_SEED: u64 = 0x5eed;
+
+/// The operator's joystick period (s): 20 Hz, as the UI streams it.
+const STICK_PERIOD_S: f64 = 0.05;
+
 /// Drives `route` (destination names; the scenario's, but `start`, in file order when
-/// empty), at most `limit_s` of simulated time per leg, and returns the grid built.
+/// empty), at most `limit_s` of simulated time per leg, and returns the grid built. None
+/// when the robot registered no scan at all.
 pub fn build_map(
     scenario: &Scenario,
     seed: u64,
@@ -44,41 +66,57 @@ pub fn build_map(
     limit_s: f64,
     mut progress: impl FnMut(Progress),
 ) -> Option<BuiltMap> {
-    let route: Vec<String> = if route.is_empty() {
+    let route: Vec<(String, Pose2)> = if route.is_empty() {
         scenario
             .destinations
             .iter()
-            .map(|(n, _)| n.clone())
-            .filter(|n| n != "start")
+            .filter(|(n, _)| n != "start")
+            .cloned()
             .collect()
     } else {
-        route.to_vec()
+        route
+            .iter()
+            .filter_map(|n| scenario.destinations.iter().find(|(d, _)| d == n).cloned())
+            .collect()
     };
-    let mut cfg = NodeConfig::default();
-    cfg.localise.lidar_odometry = true;
-    cfg.localise.build_grid = true;
-    // The drive is navigated on the scenario, but the robot must not localise in it: the
-    // grid is placed by the robot's own odometry alone.
-    cfg.localise.map_matching = false;
     let chair = ChairId::new("mapper").ok()?;
-    let mut h = Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg);
+    let cfg = NodeConfig::default();
+    let (geometry, limits) = (cfg.geometry, cfg.drive);
+    let mut h = Harness::build(
+        scenario,
+        chair,
+        seed,
+        SimConfig::default(),
+        cfg,
+        MapSource::Mapping,
+    );
+    let mut operator = Operator::new(scenario, geometry, limits, OperatorConfig::default());
     let (mut distance_m, mut last) = (0.0, h.truth().pose);
     let (mut reached, mut collisions) = (0, 0);
+    let mut commands = vec![Command::Mode(Mode::Manual)];
     // Two seconds at rest: the gyro learns its bias.
     while h.sim.time_s() < 2.0 {
-        h.step(Vec::new());
+        h.step(std::mem::take(&mut commands));
     }
-    let mut next_report = 0.0;
-    for (leg, name) in route.iter().enumerate() {
-        let mut commands = vec![
-            Command::Mode(Mode::Autonomous),
-            Command::Goal(GoalCommand {
-                destination: Some(name.clone()),
-                ..GoalCommand::default()
-            }),
-        ];
+    let (mut next_report, mut next_stick) = (0.0, 0.0);
+    for (leg, (_, to)) in route.iter().enumerate() {
+        if operator.head_for(h.truth().pose, *to).is_err() {
+            continue;
+        }
         let leg_end = h.sim.time_s() + limit_s;
         while h.sim.time_s() < leg_end {
+            let now = h.sim.time_s();
+            let stick = operator.stick(h.truth().pose);
+            if now >= next_stick - 1e-9 {
+                next_stick = now + STICK_PERIOD_S;
+                let s = stick.unwrap_or_default();
+                commands.push(Command::Joy(JoyCommand {
+                    forward: s.forward,
+                    turn: s.turn,
+                    source: Some("operator".into()),
+                    release: false,
+                }));
+            }
             let out = h.step(std::mem::take(&mut commands));
             collisions += out
                 .events
@@ -97,15 +135,16 @@ pub fn build_map(
                     legs: route.len(),
                 });
             }
-            match out.status.goal.as_ref().map(|g| g.state) {
-                Some(GoalState::Reached) => {
-                    reached += 1;
-                    break;
-                }
-                Some(GoalState::Failed) => break,
-                _ => {}
+            if stick.is_none() {
+                reached += 1;
+                break;
             }
         }
+    }
+    // Let go, and come to rest before the map is taken.
+    let rest_end = h.sim.time_s() + 1.0;
+    while h.sim.time_s() < rest_end {
+        h.step(Vec::new());
     }
     let grid = h.node.localiser().built_grid(h.sim.time_s())?;
     Some(BuiltMap {
@@ -116,4 +155,122 @@ pub fn build_map(
         reached,
         collisions,
     })
+}
+
+/// The map a survey drive of `scenario` builds (every destination, [`SURVEY_SEED`]): what
+/// a node starts with when it is given no map. Kept in memory for the process and on disk
+/// in [`cache_dir`] (keyed by the scenario's content), so it is driven once per machine.
+pub fn surveyed(scenario: &Scenario) -> MapData {
+    surveyed_with(scenario, |_| {}).0
+}
+
+/// The same, reporting a survey drive's progress when one is needed; also says where the
+/// map is kept and whether it had to be surveyed now. A cache that cannot be read or
+/// written is surveyed again or skipped, with a warning.
+pub fn surveyed_with(
+    scenario: &Scenario,
+    progress: impl FnMut(Progress),
+) -> (MapData, PathBuf, bool) {
+    static MAPS: OnceLock<Mutex<HashMap<u64, MapData>>> = OnceLock::new();
+    let key = scenario_key(scenario);
+    let path = survey_path(scenario, key);
+    // Held through a survey, so that parallel tests survey a scenario once.
+    let mut maps = MAPS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(m) = maps.get(&key) {
+        return (m.clone(), path, false);
+    }
+    let cached = path.exists().then(|| conav_mapstore::load(&path));
+    let (map, fresh) = match cached {
+        Some(Ok(stored)) => (
+            MapData {
+                grid: stored.grid,
+                destinations: stored.destinations,
+            },
+            false,
+        ),
+        other => {
+            if let Some(Err(e)) = other {
+                tracing::warn!("{e}: surveying {} again", scenario.name);
+            }
+            (survey(scenario, &path, progress), true)
+        }
+    };
+    maps.insert(key, map.clone());
+    (map, path, fresh)
+}
+
+fn survey(scenario: &Scenario, path: &Path, progress: impl FnMut(Progress)) -> MapData {
+    let Some(built) = build_map(scenario, SURVEY_SEED, &[], 300.0, progress) else {
+        tracing::warn!("the survey of {} registered no scan", scenario.name);
+        // Nothing known: goals cannot be planned, manual driving works.
+        return MapData {
+            grid: unknown_grid(scenario.start),
+            destinations: scenario.destinations.clone(),
+        };
+    };
+    let stored = conav_mapstore::StoredMap {
+        grid: built.grid.clone(),
+        destinations: built.destinations.clone(),
+        source: format!(
+            "survey of {} ({}), seed {SURVEY_SEED}",
+            scenario.name, scenario.source
+        ),
+    };
+    let saved = path
+        .parent()
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .map_err(|e| e.to_string())
+        .and_then(|()| conav_mapstore::save(path, &stored).map_err(|e| e.to_string()));
+    if let Err(e) = saved {
+        tracing::warn!("cannot keep the surveyed map at {}: {e}", path.display());
+    }
+    built.map_data()
+}
+
+/// Where surveyed maps are kept: `$CONAV_CACHE_DIR`, else `$XDG_CACHE_HOME/conav`, else
+/// `~/.cache/conav`, else the system's temporary folder.
+pub fn cache_dir() -> PathBuf {
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    env("CONAV_CACHE_DIR")
+        .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("conav")))
+        .or_else(|| env("HOME").map(|d| d.join(".cache").join("conav")))
+        .unwrap_or_else(|| std::env::temp_dir().join("conav-cache"))
+}
+
+/// The file a survey of `scenario` is kept in: its name, content key and this version.
+fn survey_path(scenario: &Scenario, key: u64) -> PathBuf {
+    let safe: String = scenario
+        .name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    cache_dir().join("maps").join(format!(
+        "{safe}-{key:016x}-v{}.db",
+        env!("CARGO_PKG_VERSION")
+    ))
+}
+
+/// A fingerprint of the scenario's geometry and destinations: maps built of it are kept
+/// under it.
+pub fn scenario_key(scenario: &Scenario) -> u64 {
+    let mut hasher = std::collections::hash_map::DefaultHasher::new();
+    format!(
+        "{:?}{:?}{:?}",
+        scenario.world, scenario.destinations, scenario.start
+    )
+    .hash(&mut hasher);
+    hasher.finish()
+}
+
+fn unknown_grid(at: Pose2) -> OccupancyGrid {
+    let mut grid = OccupancyGrid::new(0.05, 200, 200, [at.x as f32 - 5.0, at.y as f32 - 5.0, 0.0]);
+    grid.cells.fill(conav_protocol::grid::UNKNOWN);
+    grid
 }

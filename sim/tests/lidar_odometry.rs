@@ -82,7 +82,21 @@ fn matched_against_an_accurate_map_the_pose_stays_within_a_few_centimetres() {
     let corridor = conav_sim::resolve("corridor").unwrap();
     let mut cfg = NodeConfig::default();
     cfg.localise.map_matching = true;
-    let mut h = Harness::with_config(&corridor, chair("loc"), 61, SimConfig::default(), cfg);
+    // An exact floor plan (as from a building's drawings), drawn by this test from the
+    // scenario: the matcher's precision on a map without error.
+    let model = SimConfig::default().chair;
+    let plan = conav_sim::raster::rasterize(
+        &corridor.world,
+        0.05,
+        model.clearance_m,
+        model.height_m,
+        0.5,
+    );
+    let map = conav_robot::MapData {
+        grid: plan,
+        destinations: corridor.destinations.clone(),
+    };
+    let mut h = Harness::with_map(&corridor, chair("loc"), 61, SimConfig::default(), cfg, map);
     let script = Script::new()
         .at(2.0, mode(Mode::Autonomous))
         .at(2.0, goto("end"));

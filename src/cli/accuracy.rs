@@ -24,7 +24,7 @@ pub struct AccuracyArgs {
     /// Print each run's warnings and critical events.
     #[arg(long)]
     verbose: bool,
-    /// Drive on this map file (`conav map build`) instead of the scenario's raster.
+    /// Drive on this map file (`conav map build`) instead of the scenario's survey.
     #[arg(long, value_name = "FILE.db")]
     map: Option<std::path::PathBuf>,
 }

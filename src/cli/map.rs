@@ -8,8 +8,9 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use conav_mapstore::{load, save, StoredMap};
 use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
-use conav_sim::mapping::build_map;
-use conav_sim::resolve;
+use conav_robot::MapData;
+use conav_sim::mapping::{build_map, cache_dir, surveyed_with, BuiltMap, Progress};
+use conav_sim::{resolve, Scenario};
 
 #[derive(Args)]
 pub struct MapArgs {
@@ -78,27 +79,13 @@ fn build(args: &BuildArgs) -> Result<()> {
         }
     }
     let started = std::time::Instant::now();
-    // A progress line that rewrites itself on a terminal, a line every 30 s elsewhere.
-    let terminal = std::io::stderr().is_terminal();
-    let built = build_map(&scenario, args.seed, &args.route, args.leg_limit, |p| {
-        let line = format!(
-            "conav map build: leg {}/{}, {:.0} s simulated, {:.1} m driven",
-            p.leg + 1,
-            p.legs,
-            p.time_s,
-            p.distance_m
-        );
-        if terminal {
-            eprint!("\r{line}   ");
-            let _ = std::io::stderr().flush();
-        } else if (p.time_s % 30.0) < 5.0 {
-            eprintln!("{line}");
-        }
-    })
-    .context("the mapping drive built no grid")?;
-    if terminal {
-        eprintln!();
-    }
+    let built = drive_with_progress(
+        "conav map build",
+        &scenario,
+        args.seed,
+        &args.route,
+        args.leg_limit,
+    )?;
     let stored = StoredMap {
         grid: built.grid,
         destinations: built.destinations,
@@ -123,6 +110,64 @@ fn build(args: &BuildArgs) -> Result<()> {
         stored.grid.resolution_m
     );
     Ok(())
+}
+
+/// A mapping drive with a progress line on stderr: one that rewrites itself on a terminal,
+/// a line every 30 s of simulated time elsewhere.
+fn drive_with_progress(
+    label: &str,
+    scenario: &Scenario,
+    seed: u64,
+    route: &[String],
+    leg_limit: f64,
+) -> Result<BuiltMap> {
+    let terminal = std::io::stderr().is_terminal();
+    let built = build_map(scenario, seed, route, leg_limit, |p| {
+        progress_line(label, terminal, p);
+    })
+    .context("the mapping drive built no grid")?;
+    if terminal {
+        eprintln!();
+    }
+    Ok(built)
+}
+
+fn progress_line(label: &str, terminal: bool, p: Progress) {
+    let line = format!(
+        "{label}: leg {}/{}, {:.0} s simulated, {:.1} m driven",
+        p.leg + 1,
+        p.legs,
+        p.time_s,
+        p.distance_m
+    );
+    if terminal {
+        eprint!("\r{line}   ");
+        let _ = std::io::stderr().flush();
+    } else if (p.time_s % 30.0) < 5.0 {
+        eprintln!("{line}");
+    }
+}
+
+/// The map the robot surveyed of `scenario`, surveyed now (with a progress line) when it
+/// has none kept.
+pub fn surveyed(scenario: &Scenario) -> (MapData, PathBuf) {
+    let terminal = std::io::stderr().is_terminal();
+    let mut announced = false;
+    let (map, path, _) = surveyed_with(scenario, |p| {
+        if !announced {
+            announced = true;
+            eprintln!(
+                "conav sim: the robot has no map of {} yet; surveying it once (kept in {})",
+                scenario.name,
+                cache_dir().display()
+            );
+        }
+        progress_line("conav sim: survey", terminal, p);
+    });
+    if announced && terminal {
+        eprintln!();
+    }
+    (map, path)
 }
 
 fn counts(map: &StoredMap) -> (usize, usize, usize) {

@@ -6,6 +6,7 @@ use conav_bus::runner::Runner;
 use conav_bus::{open_session, zenoh_error, Bus, SessionOptions};
 use conav_protocol::{encode, key, ChairId, JsonMessage, Odometry, Topic};
 use conav_robot::record::RecordWriter;
+use conav_sim::harness::MapSource;
 use conav_sim::{resolve, Harness};
 use tokio::time::sleep_until;
 use tracing::info;
@@ -44,9 +45,15 @@ pub struct SimArgs {
     headless: bool,
     #[command(flatten)]
     http: HttpArgs,
-    /// Drive on a map file the robot built (`conav map build`) instead of the scenario's.
-    #[arg(long, value_name = "FILE.db")]
+    /// Drive on a map file the robot built (`conav map build`). Without it (and without
+    /// --mapping) the robot drives on the map its survey of the scenario built, surveyed
+    /// on first use and kept (see `conav map build`).
+    #[arg(long, value_name = "FILE.db", conflicts_with = "mapping")]
     map: Option<std::path::PathBuf>,
+    /// Start with no map: the robot builds it as the chair drives, and goals plan through
+    /// what it has seen so far.
+    #[arg(long)]
+    mapping: bool,
     /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav replay`.
     #[arg(long, value_name = "FILE")]
     record: Option<std::path::PathBuf>,
@@ -93,32 +100,41 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .await
         .map_err(|e| anyhow::anyhow!("cannot declare {truth_key}: {}", zenoh_error(&e)))?;
     let mut bus = Bus::open(session, chair.clone()).await?;
-    let mut harness = match &args.map {
+    let source = match &args.map {
         Some(path) => {
             let stored = conav_mapstore::load(path)?;
             info!(map = %path.display(), source = %stored.source, "driving on a built map");
-            let map = conav_robot::MapData {
+            MapSource::Given(conav_robot::MapData {
                 grid: stored.grid,
                 destinations: stored.destinations,
-            };
-            Harness::with_map(
-                &scenario,
-                chair.clone(),
-                args.seed,
-                conav_sim::SimConfig::default(),
-                conav_robot::NodeConfig::default(),
-                map,
-            )
+            })
         }
-        None => Harness::new(&scenario, chair.clone(), args.seed),
+        None if args.mapping => {
+            info!("mapping: the robot starts with no map");
+            MapSource::Mapping
+        }
+        None => {
+            let (map, path) = super::map::surveyed(&scenario);
+            info!(map = %path.display(), "driving on the surveyed map");
+            MapSource::Given(map)
+        }
     };
+    let mut harness = Harness::build(
+        &scenario,
+        chair.clone(),
+        args.seed,
+        conav_sim::SimConfig::default(),
+        conav_robot::NodeConfig::default(),
+        source,
+    );
     let mut recorder = match &args.record {
         Some(path) => {
             harness = harness.recording();
             let file = std::fs::File::create(path)
                 .with_context(|| format!("--record {}: cannot create the file", path.display()))?;
             let (header, map) = harness.header();
-            let writer = RecordWriter::new(std::io::BufWriter::new(file), header, Some(&map.grid))
+            let grid = map.map(|m| &m.grid);
+            let writer = RecordWriter::new(std::io::BufWriter::new(file), header, grid)
                 .with_context(|| format!("--record {}", path.display()))?;
             Some((path.clone(), writer))
         }

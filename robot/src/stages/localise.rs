@@ -37,6 +37,9 @@ pub struct LocaliseConfig {
     /// Build a 2D occupancy grid from the registered scans (not yet used for planning).
     pub build_grid: bool,
     pub occupancy: OccupancyConfig,
+    /// While mapping, the built grid becomes the planner's map this often (s): each
+    /// adoption rebuilds the costmap and replans an active goal.
+    pub adopt_grid_s: f64,
 }
 
 impl Default for LocaliseConfig {
@@ -50,6 +53,7 @@ impl Default for LocaliseConfig {
             matching: MatchConfig::default(),
             build_grid: false,
             occupancy: OccupancyConfig::default(),
+            adopt_grid_s: 2.0,
         }
     }
 }

@@ -90,6 +90,11 @@ impl Perception {
         }
     }
 
+    /// Takes a new static map (one the chair built further).
+    pub fn set_map(&mut self, grid: OccupancyGrid) {
+        self.map = Some(grid);
+    }
+
     /// Folds in a revolution (if one completed) seen from `map_from_base`; builds the local
     /// grid when `local_grid_wanted` (a goal is under way).
     pub fn update(

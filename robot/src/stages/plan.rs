@@ -161,6 +161,20 @@ impl Planner {
         &self.destinations
     }
 
+    /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
+    /// preferences, and an active goal is planned again on it.
+    pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData) {
+        let prefs = self.costmap.preferences().clone();
+        self.costmap = Costmap::new(
+            &map.grid,
+            geometry.length_m,
+            geometry.width_m,
+            self.cfg.plan_margin_m,
+        );
+        self.destinations = map.destinations.clone();
+        self.set_preferences(prefs);
+    }
+
     pub fn has_active_goal(&self) -> bool {
         self.goal.as_ref().is_some_and(|g| g.phase.active())
     }
