@@ -54,5 +54,9 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # clippy, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
+# The robot's map of the corridor, surveyed once into a cache of this checkout (the tests'
+# chairs drive on it, as `conav sim` does).
+export CONAV_CACHE_DIR="${CARGO_TARGET_DIR:-$PWD/target}/conav-cache"
+cargo run --release --quiet -- map survey --scenario corridor
 cargo test --release --workspace
 CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/

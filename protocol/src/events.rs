@@ -39,11 +39,16 @@ pub enum EventKind {
     SafetyStop,
     /// The chair touched something (simulator: ground truth).
     Collision,
+    /// The scans no longer fit the map: the chair does not know where it is, and shared
+    /// and autonomous driving stop.
+    LocalisationLost,
+    /// The localisation found the chair again on the map, or a person set its pose.
+    Relocalised,
 }
 
 impl EventKind {
     /// Every kind, in documentation order.
-    pub const ALL: [EventKind; 12] = [
+    pub const ALL: [EventKind; 14] = [
         EventKind::Estop,
         EventKind::JoystickTimeout,
         EventKind::SensorTimeout,
@@ -56,6 +61,8 @@ impl EventKind {
         EventKind::SolverFallback,
         EventKind::SafetyStop,
         EventKind::Collision,
+        EventKind::LocalisationLost,
+        EventKind::Relocalised,
     ];
 
     /// The wire name: the key's last chunk and the `kind` field.
@@ -73,6 +80,8 @@ impl EventKind {
             EventKind::SolverFallback => "solver_fallback",
             EventKind::SafetyStop => "safety_stop",
             EventKind::Collision => "collision",
+            EventKind::LocalisationLost => "localisation_lost",
+            EventKind::Relocalised => "relocalised",
         }
     }
 
@@ -88,13 +97,15 @@ impl EventKind {
             EventKind::Estop
             | EventKind::SensorTimeout
             | EventKind::SolverFallback
-            | EventKind::Collision => Severity::Critical,
+            | EventKind::Collision
+            | EventKind::LocalisationLost => Severity::Critical,
             EventKind::JoystickTimeout
             | EventKind::CommandRejected
             | EventKind::ModeRefused
             | EventKind::GoalFailed
             | EventKind::NoProgress
-            | EventKind::SafetyStop => Severity::Warning,
+            | EventKind::SafetyStop
+            | EventKind::Relocalised => Severity::Warning,
         }
     }
 
@@ -113,6 +124,8 @@ impl EventKind {
             EventKind::SolverFallback => "the controller failed: braking",
             EventKind::SafetyStop => "stopped: something is very close",
             EventKind::Collision => "the chair touched something",
+            EventKind::LocalisationLost => "position lost: stopped",
+            EventKind::Relocalised => "position found on the map",
         }
     }
 

@@ -85,6 +85,8 @@ pub enum Topic {
     Estop,
     /// `cmd/preferences`: the rider's path preferences.
     Preferences,
+    /// `cmd/initial_pose`: where the chair is in `map`, set by a person.
+    InitialPose,
     /// `event/<kind>`: something happened (a collision, a watchdog stop, …).
     Event(EventKind),
     /// `alive`: the liveliness token of a running chair.
@@ -95,7 +97,7 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 15] = [
+    pub const FIXED: [Topic; 16] = [
         Topic::Odom,
         Topic::Pose,
         Topic::Status,
@@ -109,6 +111,7 @@ impl Topic {
         Topic::Mode,
         Topic::Estop,
         Topic::Preferences,
+        Topic::InitialPose,
         Topic::Alive,
         Topic::Truth,
     ];
@@ -137,6 +140,7 @@ impl Topic {
             Topic::Mode => "cmd/mode".into(),
             Topic::Estop => "cmd/estop".into(),
             Topic::Preferences => "cmd/preferences".into(),
+            Topic::InitialPose => "cmd/initial_pose".into(),
             Topic::Event(kind) => format!("event/{}", kind.as_str()),
             Topic::Alive => "alive".into(),
             Topic::Truth => "sim/truth".into(),
@@ -146,9 +150,12 @@ impl Topic {
     /// Who writes the key and who reads it.
     pub fn direction(&self) -> Direction {
         match self {
-            Topic::Goal | Topic::Joy | Topic::Mode | Topic::Estop | Topic::Preferences => {
-                Direction::Command
-            }
+            Topic::Goal
+            | Topic::Joy
+            | Topic::Mode
+            | Topic::Estop
+            | Topic::Preferences
+            | Topic::InitialPose => Direction::Command,
             Topic::Odom
             | Topic::Pose
             | Topic::Status

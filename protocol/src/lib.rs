@@ -20,9 +20,9 @@ pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
-    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, JoyCommand, Joystick, LocalPlan,
-    Mode, ModeCommand, Odometry, Pose2, PoseEstimate, PoseSource, Preferences, SafetyState, Scan,
-    Severity, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
+    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose, JoyCommand,
+    Joystick, LocalPlan, Mode, ModeCommand, Odometry, Pose2, PoseEstimate, PoseSource, Preferences,
+    SafetyState, Scan, Severity, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.
@@ -81,6 +81,7 @@ pub enum Command {
     Mode(Mode),
     Goal(GoalCommand),
     Preferences(Preferences),
+    InitialPose(InitialPose),
 }
 
 /// Decodes the payload of a command key (at most [`MAX_COMMAND_BYTES`]).
@@ -97,6 +98,7 @@ pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeEr
         Topic::Mode => decode::<ModeCommand>(payload).map(|m| Command::Mode(m.mode)),
         Topic::Goal => decode::<GoalCommand>(payload).map(Command::Goal),
         Topic::Preferences => decode::<Preferences>(payload).map(Command::Preferences),
+        Topic::InitialPose => decode::<InitialPose>(payload).map(Command::InitialPose),
         other => Err(DecodeError::Unsupported(other.suffix())),
     }
 }
@@ -115,6 +117,7 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Mode => ModeCommand::encoding(),
         Topic::Goal => GoalCommand::encoding(),
         Topic::Preferences => Preferences::encoding(),
+        Topic::InitialPose => InitialPose::encoding(),
         Topic::PlanGlobal => GlobalPlan::encoding(),
         Topic::PlanLocal => LocalPlan::encoding(),
         Topic::Grid => grid::GRID_ENCODING.into(),
@@ -147,6 +150,7 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Mode => show::<ModeCommand>(payload),
         Topic::Goal => show::<GoalCommand>(payload),
         Topic::Preferences => show::<Preferences>(payload),
+        Topic::InitialPose => show::<InitialPose>(payload),
         Topic::PlanGlobal => show::<GlobalPlan>(payload),
         Topic::PlanLocal => show::<LocalPlan>(payload),
         Topic::Grid => {

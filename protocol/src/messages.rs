@@ -122,6 +122,14 @@ pub struct PoseEstimate {
     /// Directions the scan saw poorly and the wheels carried (a bare corridor's axis: 1).
     #[serde(default)]
     pub degenerate: u32,
+    /// On a given map: the share of this revolution's returns that lie on the map's walls
+    /// (0–1), the localisation's quality figure. Absent without a map to check against.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_fit: Option<f64>,
+    /// The localisation does not know where the chair is: shared and autonomous driving
+    /// stop until it recovers or a person sets the pose (`cmd/initial_pose`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub lost: bool,
 }
 
 impl JsonMessage for PoseEstimate {
@@ -459,6 +467,22 @@ pub struct GoalCommand {
     /// the rider says so).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub resume: bool,
+}
+
+/// `cmd/initial_pose`: where the chair is in `map`, as a rider or caregiver sets it (on a
+/// map, or from a known spot): the localisation starts again from there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialPose {
+    pub pose: Pose2,
+}
+
+impl JsonMessage for InitialPose {
+    const SCHEMA: &'static str = "conav.initial_pose";
+    const VERSION_REQUIRED: bool = false;
+    fn validate(&self) -> Result<(), DecodeError> {
+        self.pose.validate("pose")
+    }
 }
 
 impl JsonMessage for GoalCommand {

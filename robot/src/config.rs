@@ -153,6 +153,16 @@ impl NodeConfig {
             10.0,
         )?;
         positive("localise.adopt_grid_s", self.localise.adopt_grid_s, 600.0)?;
+        let check = &self.localise.check;
+        positive("localise.check.tolerance_m", check.tolerance_m, 2.0)?;
+        positive("localise.check.min_fit", check.min_fit, 1.0)?;
+        positive("localise.check.accept_fit", check.accept_fit, 1.0)?;
+        positive("localise.check.search_m", check.search_m, 5.0)?;
+        positive(
+            "localise.check.search_rad",
+            check.search_rad,
+            std::f64::consts::PI,
+        )?;
         positive(
             "localise.occupancy.resolution_m",
             self.localise.occupancy.resolution_m,

@@ -151,8 +151,15 @@ impl Node {
         }
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
-        let health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        let (pose, pose_estimate) = self.localise(now, &inputs);
+        let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
+        let (pose, pose_estimate) = self.localise(now, &inputs, &mut events);
+        health.localised = !self.localiser.lost();
+        if self.localiser.take_jump() {
+            self.perception.forget();
+            if let Some(p) = self.planner.as_mut() {
+                p.forget_sensed();
+            }
+        }
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
         self.perception
@@ -195,11 +202,16 @@ impl Node {
 
     /// The localise stage: odometry every cycle; at each revolution, the LiDAR odometry and
     /// the `state/pose` it gives.
-    fn localise(&mut self, now: f64, inputs: &Inputs) -> (Pose2, Option<PoseEstimate>) {
+    fn localise(
+        &mut self,
+        now: f64,
+        inputs: &Inputs,
+        events: &mut Vec<Event>,
+    ) -> (Pose2, Option<PoseEstimate>) {
         self.localiser.update(now, inputs.encoders, &inputs.imu);
         let estimate = inputs.cloud.as_ref().map(|cloud| {
             let body = self.cfg.perception.obstacles.self_body;
-            let report = self.localiser.register(cloud, body).cloned();
+            let report = self.localiser.register(now, cloud, body, events).cloned();
             PoseEstimate {
                 stamp: now,
                 frame: "map".into(),
@@ -212,6 +224,8 @@ impl Node {
                 },
                 matches: report.as_ref().map_or(0, |r| r.matches as u32),
                 degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
+                map_fit: report.as_ref().and_then(|r| r.map_fit),
+                lost: self.localiser.lost(),
             }
         });
         (self.localiser.map_from_base(), estimate)
@@ -248,6 +262,7 @@ impl Node {
                 }
                 None => events.push(EventKind::ModeRefused.at(now, "goals need a map")),
             },
+            Command::InitialPose(p) => self.localiser.set_pose(now, p.pose, events),
             Command::Preferences(prefs) => match &mut self.planner {
                 Some(p) => p.set_preferences(prefs),
                 None => events.push(EventKind::ModeRefused.at(now, "preferences need a map")),

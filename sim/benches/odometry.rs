@@ -53,7 +53,9 @@ fn bench(c: &mut Criterion) {
                 before_mid = Some((loc.clone(), cloud.clone()));
             }
             let t0 = Instant::now();
-            let report = loc.register(cloud, body).cloned();
+            let report = loc
+                .register(inputs.now, cloud, body, &mut Vec::new())
+                .cloned();
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             points += report.map_or(0, |r| r.points);
         }
@@ -73,7 +75,7 @@ fn bench(c: &mut Criterion) {
         b.iter_batched(
             || state.clone(),
             |mut loc| {
-                loc.register(&cloud, body);
+                loc.register(0.0, &cloud, body, &mut Vec::new());
                 loc
             },
             BatchSize::LargeInput,

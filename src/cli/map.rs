@@ -23,6 +23,13 @@ enum MapCommand {
     /// Drive the simulated chair through the scenario's destinations, flat out, while the
     /// robot builds its occupancy grid from its own scans; save it with the destinations.
     Build(BuildArgs),
+    /// Survey a scenario into the cache that `conav sim` drives on (it does so on first use
+    /// otherwise), and say where the map is kept.
+    Survey {
+        /// Built-in scenario name or path of a scenario file.
+        #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
+        scenario: String,
+    },
     /// Describe a map file.
     Info {
         #[arg(value_name = "FILE")]
@@ -53,6 +60,16 @@ pub fn run(args: &MapArgs) -> Result<()> {
     match &args.command {
         MapCommand::Build(b) => build(b),
         MapCommand::Info { file } => info(file),
+        MapCommand::Survey { scenario } => {
+            let scenario = resolve(scenario)?;
+            let (_, path) = surveyed(&scenario);
+            println!(
+                "conav map survey: {} kept at {}",
+                scenario.name,
+                path.display()
+            );
+            Ok(())
+        }
     }
 }
 
@@ -157,12 +174,12 @@ pub fn surveyed(scenario: &Scenario) -> (MapData, PathBuf) {
         if !announced {
             announced = true;
             eprintln!(
-                "conav sim: the robot has no map of {} yet; surveying it once (kept in {})",
+                "conav: the robot has no map of {} yet; surveying it once (kept in {})",
                 scenario.name,
                 cache_dir().display()
             );
         }
-        progress_line("conav sim: survey", terminal, p);
+        progress_line("conav: survey", terminal, p);
     });
     if announced && terminal {
         eprintln!();

@@ -37,7 +37,8 @@ impl Role {
     pub fn may_send(self, topic: &Topic) -> bool {
         match self {
             Role::Rider => topic.is_command(),
-            Role::Caregiver => *topic == Topic::Estop,
+            // A caregiver may stop the chair and say where it is, never drive it.
+            Role::Caregiver => matches!(topic, Topic::Estop | Topic::InitialPose),
             Role::Viewer => false,
         }
     }

@@ -9,6 +9,7 @@ use conav_protocol::{OccupancyGrid, PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::config::LioConfig;
+use super::map_check::{fit, search, CheckConfig};
 use super::map_match::{match_scan, DistanceField, MatchConfig};
 use super::occupancy::{OccupancyConfig, OccupancyMap};
 use super::preprocess::{lift, preprocess};
@@ -37,6 +38,8 @@ pub struct ScanReport {
     pub weakest: f64,
     /// False when the scan matched too little and the prediction stood.
     pub trusted: bool,
+    /// On a given map: the share of the band's returns on the map's walls at the pose.
+    pub map_fit: Option<f64>,
     /// The correspondence threshold used (m).
     pub threshold_m: f64,
 }
@@ -44,8 +47,12 @@ pub struct ScanReport {
 #[derive(Debug, Clone)]
 pub struct LidarOdometry {
     cfg: LioConfig,
-    /// The map to localise in, when the chair has one, and how to match against it.
-    field: Option<(DistanceField, MatchConfig, [f64; 2])>,
+    /// The map to localise in, when the chair has one, how to match against it (None: it
+    /// is only checked against), and the heights its walls hold.
+    field: Option<(DistanceField, Option<MatchConfig>, [f64; 2])>,
+    check: CheckConfig,
+    /// The last revolution's returns in that band (`base_link`), for a pose search.
+    last_band: Vec<[f64; 2]>,
     /// The 2D occupancy grid built from the registered scans, when asked for.
     occupancy: Option<OccupancyMap>,
     map: VoxelMap,
@@ -65,6 +72,8 @@ impl LidarOdometry {
         Self {
             cfg,
             field: None,
+            check: CheckConfig::default(),
+            last_band: Vec::new(),
             occupancy: occupancy.map(OccupancyMap::new),
             map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
             threshold: AdaptiveThreshold::new(
@@ -85,10 +94,35 @@ impl LidarOdometry {
         nalgebra::Vector6::new(floor, floor, yaw, t, t, floor)
     }
 
-    /// Localises in `grid` from now on: each revolution is also matched against it. `band`:
-    /// the heights (m above the floor) whose returns the grid holds.
-    pub fn localise_in(&mut self, grid: &OccupancyGrid, cfg: MatchConfig, band: [f64; 2]) {
-        self.field = Some((DistanceField::new(grid, cfg.reach_m), cfg, band));
+    /// Localises in `grid` from now on: each revolution is checked against it, and matched
+    /// against it too when `matching` is given. `band`: the heights (m above the floor)
+    /// whose returns the grid holds.
+    pub fn localise_in(
+        &mut self,
+        grid: &OccupancyGrid,
+        matching: Option<MatchConfig>,
+        check: CheckConfig,
+        band: [f64; 2],
+    ) {
+        let reach = matching.map_or(0.0, |m| m.reach_m).max(check.tolerance_m);
+        self.field = Some((DistanceField::new(grid, reach), matching, band));
+        self.check = check;
+    }
+
+    /// Where the last revolution fits the given map best, near `around`, and how well.
+    pub fn search(&self, around: Pose2) -> Option<(Pose2, f64)> {
+        let (field, _, _) = self.field.as_ref()?;
+        search(field, &self.last_band, around, &self.check)
+    }
+
+    /// Forgets the local map and the motion so far: the next revolution starts afresh from
+    /// the placement it is given (after the pose was searched for or set).
+    pub fn restart(&mut self) {
+        let cfg = self.cfg;
+        self.map = VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity);
+        self.threshold =
+            AdaptiveThreshold::new(cfg.initial_threshold_m, cfg.min_motion_m, cfg.max_range_m);
+        self.last = None;
     }
 
     /// The occupancy grid built so far, when one is being built.
@@ -141,6 +175,7 @@ impl LidarOdometry {
             degenerate: 0,
             weakest: 0.0,
             trusted: true,
+            map_fit: None,
             threshold_m,
         };
         if !self.map.is_empty() {
@@ -164,17 +199,21 @@ impl LidarOdometry {
                 self.threshold.update(&correction, moved_m);
             }
         }
-        if let Some((field, cfg, band)) = &self.field {
-            let points: Vec<[f64; 2]> = scan
+        if let Some((field, matching, band)) = &self.field {
+            self.last_band = scan
                 .plan_points
                 .iter()
                 .filter(|p| (band[0]..=band[1]).contains(&p.z))
                 .map(|p| [p.x, p.y])
                 .collect();
-            if let Some(m) = match_scan(field, &points, report.map_from_base, cfg) {
+            let matched = matching
+                .as_ref()
+                .and_then(|cfg| match_scan(field, &self.last_band, report.map_from_base, cfg));
+            if let Some(m) = matched {
                 report.map_from_base = m.map_from_base;
                 report.map_matched = true;
             }
+            report.map_fit = fit(field, &self.last_band, report.map_from_base, &self.check);
         }
         if report.trusted {
             let pose = lift(report.map_from_base);

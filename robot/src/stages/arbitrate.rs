@@ -97,7 +97,7 @@ impl Arbiter {
         match (self.mode, rider) {
             (Mode::Manual, Some(j)) => Intent::Manual(joystick_to_twist(j, &self.drive)),
             (Mode::Manual | Mode::Shared, None) => Intent::Stop,
-            _ if !health.lidar_ok || latch.awaiting_resume() => Intent::Stop,
+            _ if !health.lidar_ok || !health.localised || latch.awaiting_resume() => Intent::Stop,
             (Mode::Shared, Some(j)) => Intent::Track {
                 user: Some(joystick_to_twist(j, &self.drive)),
                 eta: self.blend.eta(now),

@@ -36,6 +36,8 @@ pub struct Verdict {
     pub lidar_ok: bool,
     /// The rider's latest joystick, while it is fresh.
     pub joystick: Option<Joystick>,
+    /// The localisation knows where the chair is on its map (set by the localise stage).
+    pub localised: bool,
 }
 
 /// One watched source: when it was last heard, and whether its silence was reported.
@@ -152,6 +154,7 @@ impl Health {
             encoders_ok,
             lidar_ok,
             joystick: joystick_fresh.then_some(self.last_joystick),
+            localised: true,
         }
     }
 }

@@ -7,7 +7,7 @@
 //! Everything downstream works in `map`. Short histories of both poses let the odometry
 //! de-skew a revolution and perception place each point where the chair was when it fired.
 
-use conav_protocol::{PointCloud, Pose2, Twist2};
+use conav_protocol::{Event, EventKind, PointCloud, Pose2, Twist2};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ChairGeometry;
@@ -15,6 +15,7 @@ use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+use crate::slam::map_check::CheckConfig;
 use crate::slam::map_match::MatchConfig;
 use crate::slam::occupancy::OccupancyConfig;
 use crate::slam::{LidarOdometry, LioConfig, ScanReport};
@@ -34,6 +35,8 @@ pub struct LocaliseConfig {
     /// are in.
     pub map_matching: bool,
     pub matching: MatchConfig,
+    /// On a given map: the check that the scans still fit it, and the search when not.
+    pub check: CheckConfig,
     /// Build a 2D occupancy grid from the registered scans (not yet used for planning).
     pub build_grid: bool,
     pub occupancy: OccupancyConfig,
@@ -51,6 +54,7 @@ impl Default for LocaliseConfig {
             lio: LioConfig::default(),
             map_matching: false,
             matching: MatchConfig::default(),
+            check: CheckConfig::default(),
             build_grid: false,
             occupancy: OccupancyConfig::default(),
             adopt_grid_s: 2.0,
@@ -66,6 +70,12 @@ pub struct Localiser {
     odom_history: PoseHistory,
     lio: Option<LidarOdometry>,
     last_scan: Option<ScanReport>,
+    /// Doubtful revolutions in a row (the scan did not fit the map), and whether the
+    /// chair is lost.
+    doubtful: u32,
+    lost: bool,
+    /// The placement jumped (found again, or set by a person) since last asked.
+    jumped: bool,
     cfg: LocaliseConfig,
 }
 
@@ -80,38 +90,153 @@ impl Localiser {
                 .lidar_odometry
                 .then(|| LidarOdometry::new(cfg.lio, cfg.build_grid.then_some(cfg.occupancy))),
             last_scan: None,
+            doubtful: 0,
+            lost: false,
+            jumped: false,
             cfg,
         }
     }
 
-    /// Localises in `grid` (the chair's map): the LiDAR odometry matches each revolution's
-    /// returns in `band` (m above the floor) against it, when both are switched on.
+    /// Localises in `grid` (the chair's map): with the LiDAR odometry on, each revolution's
+    /// returns in `band` (m above the floor) are checked against it, and matched against it
+    /// when map matching is switched on.
     pub fn localise_in(&mut self, grid: &conav_protocol::OccupancyGrid, band: [f64; 2]) {
         let cfg = self.cfg;
-        if let (true, Some(lio)) = (cfg.map_matching, self.lio.as_mut()) {
-            lio.localise_in(grid, cfg.matching, band);
+        if let Some(lio) = self.lio.as_mut() {
+            let matching = cfg.map_matching.then_some(cfg.matching);
+            lio.localise_in(grid, matching, cfg.check, band);
         }
     }
 
     /// Registers a revolution (when the LiDAR odometry is on) and places the odometry in the
-    /// map by it. `self_body`: the chair's own box in `base_link`, dropped from the cloud.
-    pub fn register(&mut self, cloud: &PointCloud, self_body: [f64; 4]) -> Option<&ScanReport> {
+    /// map by it; on a given map, checks the scan still fits it, searches for the pose when
+    /// it has not for a while, and says when the chair is lost or found (`events`).
+    /// `self_body`: the chair's own box in `base_link`, dropped from the cloud.
+    pub fn register(
+        &mut self,
+        now: f64,
+        cloud: &PointCloud,
+        self_body: [f64; 4],
+        events: &mut Vec<Event>,
+    ) -> Option<&ScanReport> {
         let lio = self.lio.as_mut()?;
         let history = &self.odom_history;
         let report = lio.process(cloud, |t| history.at(t), self_body, self.map_from_odom)?;
         if report.trusted {
-            if let Some(odom_end) = self.odom_history.at(report.end_s) {
-                let p = compose(report.map_from_base, inverse(odom_end));
-                let corrected = Pose2::new(p.x, p.y, wrap_angle(p.theta));
-                // The recent poses in `map` move with it, so this revolution's obstacle
-                // points are placed where the corrected chair was.
-                self.history
-                    .correct(compose(corrected, inverse(self.map_from_odom)));
-                self.map_from_odom = corrected;
-            }
+            self.place_at(report.end_s, report.map_from_base);
+        }
+        if let Some(fit) = report.map_fit {
+            self.check(now, fit, &report, events);
         }
         self.last_scan = Some(report);
         self.last_scan.as_ref()
+    }
+
+    /// Places the odometry so that the chair was at `map_from_base` at `t`.
+    fn place_at(&mut self, t: f64, map_from_base: Pose2) {
+        if let Some(odom_then) = self.odom_history.at(t) {
+            let p = compose(map_from_base, inverse(odom_then));
+            let corrected = Pose2::new(p.x, p.y, wrap_angle(p.theta));
+            // The recent poses in `map` move with it, so this revolution's obstacle points
+            // are placed where the corrected chair was.
+            self.history
+                .correct(compose(corrected, inverse(self.map_from_odom)));
+            self.map_from_odom = corrected;
+        }
+    }
+
+    /// The map check's verdict on one revolution that fit the map by `fit`.
+    fn check(&mut self, now: f64, fit: f64, report: &ScanReport, events: &mut Vec<Event>) {
+        let cfg = self.cfg.check;
+        if fit >= cfg.min_fit {
+            self.doubtful = 0;
+            if std::mem::take(&mut self.lost) {
+                events.push(EventKind::Relocalised.at(
+                    now,
+                    format!("the scans fit the map again ({:.0} %)", 100.0 * fit),
+                ));
+            }
+            return;
+        }
+        self.doubtful += 1;
+        let due = self.doubtful == cfg.doubtful_revolutions
+            || (self.lost && self.doubtful.is_multiple_of(cfg.retry_revolutions.max(1)));
+        if !due {
+            return;
+        }
+        let at = report.map_from_base;
+        let found = self.lio.as_ref().and_then(|lio| lio.search(at));
+        match found {
+            Some((pose, f)) if f >= cfg.accept_fit => {
+                self.place_at(report.end_s, pose);
+                if let Some(lio) = self.lio.as_mut() {
+                    lio.restart();
+                }
+                self.doubtful = 0;
+                self.lost = false;
+                self.jumped = true;
+                let moved = (pose.x - at.x).hypot(pose.y - at.y);
+                let turned = wrap_angle(pose.theta - at.theta).to_degrees();
+                events.push(EventKind::Relocalised.at(
+                    now,
+                    format!(
+                        "the scans fit the map {:.0} % there: position corrected by {moved:.2} m and {turned:.0}°",
+                        100.0 * f
+                    ),
+                ));
+            }
+            _ if !self.lost => {
+                self.lost = true;
+                let best = found.map_or(0.0, |(_, f)| f);
+                events.push(EventKind::LocalisationLost.at(
+                    now,
+                    format!(
+                        "only {:.0} % of the scan fits the map here, and {:.0} % at best within {:.1} m: \
+                         set the chair's position on the map",
+                        100.0 * fit,
+                        100.0 * best,
+                        cfg.search_m
+                    ),
+                ));
+            }
+            _ => {}
+        }
+    }
+
+    /// A person says where the chair is (`cmd/initial_pose`): the localisation starts again
+    /// from there, and checks it against the map as ever.
+    pub fn set_pose(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
+        let p = compose(pose, inverse(self.odometry.pose()));
+        let placed = Pose2::new(p.x, p.y, wrap_angle(p.theta));
+        self.history
+            .correct(compose(placed, inverse(self.map_from_odom)));
+        self.map_from_odom = placed;
+        if let Some(lio) = self.lio.as_mut() {
+            lio.restart();
+        }
+        self.doubtful = 0;
+        self.lost = false;
+        self.jumped = true;
+        events.push(EventKind::Relocalised.at(
+            now,
+            format!(
+                "position set to ({:.2}, {:.2}) facing {:.0}°",
+                pose.x,
+                pose.y,
+                pose.theta.to_degrees()
+            ),
+        ));
+    }
+
+    /// True once after the placement jumped: what was placed in `map` by the old pose is
+    /// to be forgotten.
+    pub fn take_jump(&mut self) -> bool {
+        std::mem::take(&mut self.jumped)
+    }
+
+    /// The localisation does not know where the chair is on its map.
+    pub fn lost(&self) -> bool {
+        self.lost
     }
 
     /// The occupancy grid built from the scans so far, when one is built.

@@ -90,6 +90,16 @@ impl Perception {
         }
     }
 
+    /// Forgets the remembered obstacles: they were placed in `map` by a pose that was wrong
+    /// (the localisation has just found the chair again). What the guard watches, in
+    /// `base_link`, stays until the next revolution replaces it.
+    pub fn forget(&mut self) {
+        self.memory.clear();
+        self.remembered.clear();
+        self.news.clear();
+        self.local = None;
+    }
+
     /// Takes a new static map (one the chair built further).
     pub fn set_map(&mut self, grid: OccupancyGrid) {
         self.map = Some(grid);

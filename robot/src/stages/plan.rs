@@ -161,6 +161,14 @@ impl Planner {
         &self.destinations
     }
 
+    /// Drops what the scans added to the costmap (placed by a pose now known wrong), and
+    /// plans an active goal again.
+    pub fn forget_sensed(&mut self) {
+        self.costmap.set_sensed(&[]);
+        let prefs = self.costmap.preferences().clone();
+        self.set_preferences(prefs);
+    }
+
     /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
     /// preferences, and an active goal is planned again on it.
     pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData) {
