@@ -2,15 +2,16 @@
 // URL), keeps only the controls the role may use, opens the socket and routes what arrives to
 // the page state, the status panel, the map and the alerts. The status panel also says who
 // holds the joystick (the hello frame names this socket's source: `state.source`) and what
-// the chair waits for after an e-stop release. The pieces are plain ES modules, no build
-// step: socket.js, codec.js, state.js, mapview.js, controls.js, alerts.js, and vocabulary.js,
-// which the server generates.
+// the chair waits for after an e-stop release, and how well the chair knows where it is on
+// its map (`state/pose`), with a plain warning when it does not. The pieces are plain ES
+// modules, no build step: socket.js, codec.js, state.js, mapview.js, controls.js, alerts.js,
+// and vocabulary.js, which the server generates.
 
 import { state, recordStatus } from "./state.js";
 import { open } from "./socket.js";
 import { decodeFrame, decodeGrid } from "./codec.js";
 import { gridImage, startDrawing } from "./mapview.js";
-import { setupControls, showChairs, showControls } from "./controls.js";
+import { setupControls, showChairs, showControls, showPlacing, positionFound } from "./controls.js";
 import { addAlert, localAlert } from "./alerts.js";
 
 const role = document.body.dataset.role;
@@ -20,7 +21,10 @@ const $ = (id) => document.getElementById(id);
 // Controls exist only where the role may use them.
 if (role !== "rider") document.querySelectorAll(".rider-only").forEach((e) => e.remove());
 if (role !== "caregiver") document.querySelectorAll(".caregiver-only").forEach((e) => e.remove());
-if (role === "viewer") { $("estop").remove(); $("release").remove(); }
+if (role === "viewer") {
+  $("estop").remove(); $("release").remove();
+  document.querySelectorAll(".not-viewer").forEach((e) => e.remove());
+}
 
 function onLink(up) {
   $("conn").textContent = up ? "connected" : "disconnected";
@@ -45,10 +49,14 @@ function onText(f) {
 
 function onSample(topic, p) {
   if (topic === "state/status") onStatus(p);
+  else if (topic === "state/pose") onPose(p);
   else if (topic === "sensor/scan") state.scan = p;
   else if (topic === "plan/global") state.global = p;
   else if (topic === "plan/local") state.local = p;
-  else if (topic.startsWith("event/")) addAlert(p);
+  else if (topic.startsWith("event/")) {
+    addAlert(p);
+    if (p.kind === "relocalised") positionFound();
+  }
 }
 
 // The map is the one binary sample: "<chair>/map/grid" (codec.js).
@@ -88,6 +96,24 @@ function onStatus(s) {
     $("time").textContent = `${Math.round(s.stamp - state.started)} s`;
     $("control").textContent = `${Math.round(100 * (s.rider_share ?? 0))} %`;
   }
+}
+
+// How well the chair is placed on its map: the share of the scan on the map's walls, or, when
+// the localisation has lost it (shared and autonomous driving stop), a warning that says so
+// and what to do, with Set position made to stand out.
+function onPose(p) {
+  state.pose = p;
+  const text = positionText(p);
+  if ($("position").textContent !== text) $("position").textContent = text;
+  const lost = Boolean(p.lost);
+  if ($("lost").hidden === lost) $("lost").hidden = !lost;
+  showPlacing(lost);
+}
+
+function positionText(p) {
+  if (p.lost) return "lost";
+  if (typeof p.map_fit === "number") return `on the map (${Math.round(100 * p.map_fit)} %)`;
+  return "not checked against a map";
 }
 
 // What the chair waits for after an e-stop release: a Resume (shared and autonomous, with a

@@ -2,20 +2,31 @@
 // (after an e-stop release), tap the map for a goal (drag for its heading), the on-screen
 // joystick (pointer or arrow keys, 20 Hz while held) and a physical gamepad. The E-STOP, for
 // the rider and the caregiver: it only ever engages; releasing is a separate two-step
-// control (Release E-STOP…, then a confirm shown for 5 s). The chair selector, for everyone.
+// control (Release E-STOP…, then a confirm shown for 5 s). Set position, for the rider and
+// the caregiver: the next tap or drag on the map says where the chair is (cmd/initial_pose)
+// instead of giving a goal; Escape cancels it. The chair selector, for everyone.
 // Buttons show what the robot's status says, not what was pressed.
 
 import { state, switchChair } from "./state.js";
 import { send, reconnect } from "./socket.js";
-import { canvas, toWorld } from "./mapview.js";
+import { canvas, onMapPose } from "./mapview.js";
 
 const $ = (id) => document.getElementById(id);
 const CONFIRM_MS = 5000;
 let confirmTimer = 0;
+// Set position: armed for the next tap, and whether the last one sent still waits for the
+// robot's `relocalised` (for 5 s), so that an event replayed to a new page, or the robot
+// finding the chair by itself, confirms nothing.
+const PLACE_ANSWER_MS = 5000;
+let placing = false;
+let awaiting = false;
+let answerTimer = 0;
+let noteTimer = 0;
 
 /** Wires the controls the page still has (app.js removed the others for the role). */
 export function setupControls(role) {
   if (role === "rider") setupRider();
+  if (role !== "viewer") setupMap(role);
   // The E-STOP never releases, whatever the last status said.
   const estop = $("estop");
   if (estop) estop.onclick = () => { hideConfirm(); send("cmd/estop", { engaged: true }); };
@@ -71,23 +82,68 @@ export function showControls(s) {
   }
 }
 
+// One gesture on the map, two uses: while Set position is on, where the chair is (then it
+// turns itself off); otherwise the rider's goal. The caregiver's map does only the first.
+function setupMap(role) {
+  onMapPose((pose) => {
+    if (placing) place(pose);
+    else if (role === "rider") send("cmd/goal", { pose });
+  });
+  $("setpos").onclick = () => arm(!placing);
+  // Escape cancels from anywhere on the page, so a keyboard user is never stuck armed.
+  document.addEventListener("keydown", (e) => {
+    if (e.key === "Escape" && placing) { arm(false); note("Set position cancelled", CONFIRM_MS); }
+  });
+}
+
+function arm(on) {
+  placing = on;
+  if (on) forgetPlacement(); // a new placement: the last one's answer no longer matters
+  $("setpos").setAttribute("aria-pressed", String(on));
+  canvas.classList.toggle("placing", on);
+  note(on ? "Tap the map where the chair is; drag the way it faces. Escape cancels." : "");
+}
+
+function place(pose) {
+  arm(false);
+  if (!send("cmd/initial_pose", { pose })) { note("not connected: position not set", CONFIRM_MS); return; }
+  awaiting = true;
+  note("setting position…");
+  answerTimer = setTimeout(() => {
+    forgetPlacement();
+    note("the chair did not confirm the position", CONFIRM_MS);
+  }, PLACE_ANSWER_MS);
+}
+
+function forgetPlacement() {
+  awaiting = false;
+  clearTimeout(answerTimer);
+}
+
+/** The robot's `relocalised` event: "position set", when it answers this page's Set position. */
+export function positionFound() {
+  if (!awaiting) return;
+  forgetPlacement();
+  note("position set", CONFIRM_MS);
+}
+
+// The line beside Set position, cleared `ms` later (0: kept until the next).
+function note(text, ms = 0) {
+  clearTimeout(noteTimer);
+  $("setpos-note").textContent = text;
+  if (ms) noteTimer = setTimeout(() => note(""), ms);
+}
+
+/** Set position stands out while the chair is lost, which is when it is needed. */
+export function showPlacing(lost) {
+  const button = $("setpos");
+  if (button) button.classList.toggle("urgent", lost);
+}
+
 function setupRider() {
   document.querySelectorAll("[data-mode]").forEach((b) => { b.onclick = () => send("cmd/mode", { mode: b.dataset.mode }); });
   $("cancel").onclick = () => send("cmd/goal", { cancel: true });
   $("resume").onclick = () => send("cmd/goal", { resume: true });
-
-  // Tap the map for a goal; drag from it to give the heading.
-  let press = null;
-  canvas.addEventListener("pointerdown", (e) => { press = { x: e.offsetX * devicePixelRatio, y: e.offsetY * devicePixelRatio }; });
-  canvas.addEventListener("pointerup", (e) => {
-    if (!press) return;
-    const [x, y] = toWorld(press.x, press.y);
-    const [x2, y2] = toWorld(e.offsetX * devicePixelRatio, e.offsetY * devicePixelRatio);
-    const dragged = Math.hypot(x2 - x, y2 - y) > 0.3;
-    const theta = dragged ? Math.atan2(y2 - y, x2 - x) : (state.status ? state.status.pose.theta : 0);
-    send("cmd/goal", { pose: { x, y, theta } });
-    press = null;
-  });
 
   // The on-screen joystick: 20 Hz while held, zero on release, springs back.
   const pad = $("joy"), knob = pad.querySelector(".knob");

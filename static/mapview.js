@@ -1,7 +1,8 @@
 // The map canvas: fitting the view to the map (at least 12 m across, following the chair),
 // turning a decoded grid into an image, and drawing every animation frame the map, the trail,
 // the global and local paths, the scan and the chair. `toPx` and `toWorld` convert between
-// map metres and canvas pixels for the current view (the rider's tap-to-goal uses `toWorld`).
+// map metres and canvas pixels for the current view; `onMapPose` turns a tap or drag on the
+// map into a pose there (the rider's goal, and Set position, both use it).
 
 import { state } from "./state.js";
 
@@ -27,6 +28,31 @@ function fit() {
 export const toPx = (x, y) => [(x - view.x0) * view.scale, (view.y0 - y) * view.scale];
 /** Canvas pixels to map metres. */
 export const toWorld = (px, py) => [px / view.scale + view.x0, view.y0 - py / view.scale];
+
+/**
+ * Calls `fn({ x, y, theta })` (map metres, radians) for each tap or drag on the map: the
+ * press gives the point, a drag of more than 30 cm from it the heading; a plain tap keeps the
+ * chair's current heading. Both ends are read in the view at the release, so a view that
+ * follows the chair cannot put them in two different frames.
+ */
+export function onMapPose(fn) {
+  let press = null;
+  canvas.addEventListener("pointerdown", (e) => {
+    // Captured, so a drag that ends off the map (or over a button on it) still ends here.
+    canvas.setPointerCapture(e.pointerId);
+    press = { x: e.offsetX, y: e.offsetY };
+  });
+  canvas.addEventListener("pointercancel", () => { press = null; });
+  canvas.addEventListener("pointerup", (e) => {
+    if (!press) return;
+    const [x, y] = toWorld(press.x * devicePixelRatio, press.y * devicePixelRatio);
+    const [x2, y2] = toWorld(e.offsetX * devicePixelRatio, e.offsetY * devicePixelRatio);
+    press = null;
+    const dragged = Math.hypot(x2 - x, y2 - y) > 0.3;
+    const theta = dragged ? Math.atan2(y2 - y, x2 - x) : (state.status ? state.status.pose.theta : 0);
+    fn({ x, y, theta });
+  });
+}
 
 /** A decoded grid (codec.js) as an offscreen canvas, one pixel a cell, north up. */
 export function gridImage({ w, h, cells }) {

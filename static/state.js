@@ -1,12 +1,13 @@
 // What the page knows: one plain object, shared by every module and exposed as
 // `window.conav` for the browser tests and for developers poking at it in the console
-// (`source` is the name the bridge gives this socket's joystick, from its hello). It
+// (`source` is the name the bridge gives this socket's joystick, from its hello; `pose` the
+// last `state/pose`, how well the chair is placed on its map). It
 // also keeps the session's own bookkeeping from the status stream (the trail behind the
 // chair, the distance along it, the first stamp seen). No DOM here.
 
 export const state = {
   connected: false, lastFrame: 0, source: null, chairs: [], chair: null,
-  grid: null, gridImage: null, status: null, scan: null, global: null, local: null,
+  grid: null, gridImage: null, status: null, pose: null, scan: null, global: null, local: null,
   trail: [], events: [], sentJoy: 0, drawn: { chair: false, paths: 0 },
   started: null, distance: 0,
 };
@@ -27,7 +28,7 @@ export function recordStatus(s) {
 /** Another chair: forget what was known about the last one. */
 export function switchChair(chair) {
   Object.assign(state, {
-    chair, grid: null, gridImage: null, status: null, scan: null, global: null, local: null,
+    chair, grid: null, gridImage: null, status: null, pose: null, scan: null, global: null, local: null,
     trail: [], distance: 0,
   });
 }

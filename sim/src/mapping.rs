@@ -39,6 +39,11 @@ pub struct BuiltMap {
     /// Destinations of the route reached (the rest were given up).
     pub reached: usize,
     pub collisions: usize,
+    pub keyframes: usize,
+    pub loop_closures: usize,
+    /// How far the robot's pose estimate was from the truth at the end (m), as scored by
+    /// the simulator.
+    pub end_error_m: f64,
 }
 
 impl BuiltMap {
@@ -64,6 +69,25 @@ pub fn build_map(
     seed: u64,
     route: &[String],
     limit_s: f64,
+    progress: impl FnMut(Progress),
+) -> Option<BuiltMap> {
+    build_map_with(
+        scenario,
+        seed,
+        route,
+        limit_s,
+        NodeConfig::default(),
+        progress,
+    )
+}
+
+/// The same with the robot's settings given (e.g. loop closure off, to compare).
+pub fn build_map_with(
+    scenario: &Scenario,
+    seed: u64,
+    route: &[String],
+    limit_s: f64,
+    cfg: NodeConfig,
     mut progress: impl FnMut(Progress),
 ) -> Option<BuiltMap> {
     let route: Vec<(String, Pose2)> = if route.is_empty() {
@@ -80,7 +104,6 @@ pub fn build_map(
             .collect()
     };
     let chair = ChairId::new("mapper").ok()?;
-    let cfg = NodeConfig::default();
     let (geometry, limits) = (cfg.geometry, cfg.drive);
     let mut h = Harness::build(
         scenario,
@@ -147,6 +170,8 @@ pub fn build_map(
         h.step(Vec::new());
     }
     let grid = h.node.localiser().built_grid(h.sim.time_s())?;
+    let (est, truth) = (h.node.pose(), h.truth().pose);
+    let keyframes = h.node.localiser().keyframes();
     Some(BuiltMap {
         grid,
         destinations: scenario.destinations.clone(),
@@ -154,6 +179,9 @@ pub fn build_map(
         time_s: h.sim.time_s(),
         reached,
         collisions,
+        keyframes: keyframes.map_or(0, |k| k.len()),
+        loop_closures: keyframes.map_or(0, |k| k.loops()),
+        end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
     })
 }
 

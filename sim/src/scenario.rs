@@ -14,7 +14,10 @@ use toml::Spanned;
 use crate::geometry::{self_crossing, Outline, Solid, World, P2};
 
 /// Scenarios shipped with the simulator, by name.
-pub const BUILTIN: &[(&str, &str)] = &[("corridor", include_str!("../scenarios/corridor.toml"))];
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("corridor", include_str!("../scenarios/corridor.toml")),
+    ("ring", include_str!("../scenarios/ring.toml")),
+];
 
 /// Whiteboard on legs: board 1.2 m × 0.9 m from 0.85 m to 1.75 m (bottom tray at
 /// 0.8 m), two 4 cm square legs at its ends, and two 0.6 m feet on castors across it.

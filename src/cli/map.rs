@@ -9,7 +9,8 @@ use clap::{Args, Subcommand};
 use conav_mapstore::{load, save, StoredMap};
 use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
 use conav_robot::MapData;
-use conav_sim::mapping::{build_map, cache_dir, surveyed_with, BuiltMap, Progress};
+use conav_robot::NodeConfig;
+use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress};
 use conav_sim::{resolve, Scenario};
 
 #[derive(Args)]
@@ -54,6 +55,10 @@ struct BuildArgs {
     /// Where to write the map (SQLite).
     #[arg(long, value_name = "FILE.db")]
     out: PathBuf,
+    /// Build without loop closure (keyframes and the grid on the odometry alone), to
+    /// compare.
+    #[arg(long)]
+    no_loop_closure: bool,
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -96,10 +101,12 @@ fn build(args: &BuildArgs) -> Result<()> {
         }
     }
     let started = std::time::Instant::now();
+    let mut cfg = NodeConfig::default();
+    cfg.localise.keyframes.close_loops = !args.no_loop_closure;
     let built = drive_with_progress(
         "conav map build",
         &scenario,
-        args.seed,
+        (args.seed, cfg),
         &args.route,
         args.leg_limit,
     )?;
@@ -114,7 +121,7 @@ fn build(args: &BuildArgs) -> Result<()> {
     save(&args.out, &stored)?;
     let (occupied, free, _) = counts(&stored);
     println!(
-        "conav map build: {} written: {:.1} m driven in {:.0} s simulated ({:.1} s here), {} of {} destinations reached, {} collision(s); {} × {} cells at {} m, {occupied} occupied, {free} free",
+        "conav map build: {} written: {:.1} m driven in {:.0} s simulated ({:.1} s here), {} of {} destinations reached, {} collision(s); {} keyframes, {} loop closure(s), the pose {:.3} m from the truth at the end; {} × {} cells at {} m, {occupied} occupied, {free} free",
         args.out.display(),
         built.distance_m,
         built.time_s,
@@ -122,6 +129,9 @@ fn build(args: &BuildArgs) -> Result<()> {
         built.reached,
         if args.route.is_empty() { stored.destinations.len().saturating_sub(1) } else { args.route.len() },
         built.collisions,
+        built.keyframes,
+        built.loop_closures,
+        built.end_error_m,
         stored.grid.width,
         stored.grid.height,
         stored.grid.resolution_m
@@ -134,12 +144,12 @@ fn build(args: &BuildArgs) -> Result<()> {
 fn drive_with_progress(
     label: &str,
     scenario: &Scenario,
-    seed: u64,
+    (seed, cfg): (u64, NodeConfig),
     route: &[String],
     leg_limit: f64,
 ) -> Result<BuiltMap> {
     let terminal = std::io::stderr().is_terminal();
-    let built = build_map(scenario, seed, route, leg_limit, |p| {
+    let built = build_map_with(scenario, seed, route, leg_limit, cfg, |p| {
         progress_line(label, terminal, p);
     })
     .context("the mapping drive built no grid")?;

@@ -5,8 +5,12 @@
 // never releases: only Release E-STOP… and its confirm do; after a release in autonomous the
 // chair stays stopped until Resume. Caregiver: the trajectories are drawn, the rider's share
 // is the robot's, there are no drive controls (only the E-STOP and its release), and an
-// E-STOP shows in the alert list under its label. The tests share one `conav sim`, so each
-// starts from a state it sets. Screenshots of both views go to target/browser-artifacts/.
+// E-STOP shows in the alert list under its label. Set position: a chair the robot reports
+// lost is warned of in plain words, and the rider sets it back on the map (press where it
+// is, drag the way it faces); the caregiver may too, by keyboard and a tap, and Escape
+// cancels; a viewer may not. The position line gives the map fit. The tests share one
+// `conav sim`, so each starts from a state it sets (and leaves the chair placed where it
+// is). Screenshots of the views go to target/browser-artifacts/.
 
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
@@ -58,9 +62,23 @@ async function release(page) {
   await until(page, () => window.conav.status.estop === false);
 }
 
+// Every command the page sends, kept in `window.sent`: an init script (`addInitScript`) that
+// wraps the page's WebSocket before any of the app's modules run.
+function recordCommands() {
+  window.sent = [];
+  const send = WebSocket.prototype.send;
+  WebSocket.prototype.send = function (data) {
+    const f = typeof data === "string" ? JSON.parse(data) : null;
+    if (f?.type === "cmd") window.sent.push(f);
+    return send.call(this, data);
+  };
+}
+
 // A rider page on a chair in a known state: E-STOP released, no goal under way, manual.
-async function freshRider() {
+// `init`, if given, is run in the page before its own scripts (recordCommands).
+async function freshRider(init) {
   const rider = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  if (init) await rider.addInitScript(init);
   await rider.goto(urls.rider);
   await until(rider, () => window.conav.status != null && window.conav.connected);
   if (await rider.evaluate(() => window.conav.status.estop)) await release(rider);
@@ -94,7 +112,7 @@ test("the app's modules are served as JavaScript, the event vocabulary from the 
   const page = await browser.newPage();
   await page.goto(urls.viewer);
   const kinds = await page.evaluate(() => import("/static/vocabulary.js").then((m) => Object.keys(m.EVENT_KINDS)));
-  for (const k of ["no_progress", "goal_failed", "command_rejected", "mode_refused"]) {
+  for (const k of ["no_progress", "goal_failed", "command_rejected", "mode_refused", "localisation_lost", "relocalised"]) {
     assert.ok(kinds.includes(k), `vocabulary.js lacks ${k}: ${kinds}`);
   }
   await page.close();
@@ -246,6 +264,122 @@ test("after a release in autonomous the chair stays stopped until Resume", async
   await rider.click('[data-mode="manual"]');
   await until(rider, () => window.conav.status.mode === "manual");
   await rider.close();
+});
+
+// Where a point of the map (metres) is on the screen, in the page's view of the moment.
+async function onScreen(page, x, y) {
+  const box = await page.locator("#map").boundingBox();
+  const [px, py] = await page.evaluate(([x, y]) => import("/static/mapview.js")
+    .then((m) => m.toPx(x, y).map((v) => v / devicePixelRatio)), [x, y]);
+  return [box.x + px, box.y + py];
+}
+
+const angleBetween = (a, b) => Math.abs(Math.atan2(Math.sin(a - b), Math.cos(a - b)));
+
+test("a lost chair is set back on its map by the rider: press where it is, drag the way it faces", async () => {
+  const rider = await freshRider(recordCommands);
+  await until(rider, () => window.conav.gridImage && window.conav.pose && !window.conav.pose.lost
+    && Math.abs(window.conav.status.command.v) < 0.01);
+  const truth = await rider.evaluate(() => window.conav.pose.pose);
+  // Told it faces a quarter turn off, the scan no longer fits the map: the robot says the
+  // chair is lost, and the page says so in plain words, Set position standing out.
+  await rider.evaluate((p) => import("/static/socket.js").then((m) => m.send("cmd/initial_pose", { pose: p })),
+    { ...truth, theta: truth.theta + Math.PI / 2 });
+  await until(rider, () => window.conav.pose.lost === true && !document.getElementById("lost").hidden);
+  assert.equal(await rider.textContent("#lost"), "Position lost — the chair has stopped. Set its position on the map.");
+  assert.equal(await rider.textContent("#position"), "lost");
+  assert.ok(await rider.locator("#setpos").evaluate((b) => b.classList.contains("urgent")), "Set position not highlighted");
+  await rider.screenshot({ path: join(artifacts, "rider-lost.png") });
+
+  // Armed, a press where the chair really is and a drag the way it really faces: one
+  // cmd/initial_pose there (and no goal), and the toggle is off again.
+  const seen = await rider.evaluate(() => window.conav.events.length);
+  await rider.click("#setpos");
+  assert.equal(await rider.getAttribute("#setpos", "aria-pressed"), "true");
+  await rider.evaluate(() => { window.sent = []; });
+  const [sx, sy] = await onScreen(rider, truth.x, truth.y);
+  await rider.mouse.move(sx, sy);
+  await rider.mouse.down();
+  await rider.mouse.move(sx + 80 * Math.cos(truth.theta), sy - 80 * Math.sin(truth.theta), { steps: 5 });
+  await rider.mouse.up();
+  await until(rider, () => window.sent.length > 0);
+  const sent = await rider.evaluate(() => window.sent);
+  assert.deepEqual(sent.map((f) => f.topic), ["cmd/initial_pose"]);
+  const { x, y, theta } = sent[0].payload.pose;
+  assert.ok([x, y, theta].every(Number.isFinite), `not finite: ${JSON.stringify(sent[0])}`);
+  assert.ok(Math.hypot(x - truth.x, y - truth.y) < 0.1, `set at (${x}, ${y}), pressed at (${truth.x}, ${truth.y})`);
+  assert.ok(angleBetween(theta, truth.theta) < 0.1, `set facing ${theta}, dragged along ${truth.theta}`);
+  assert.equal(sent[0].chair, await rider.evaluate(() => window.conav.chair));
+  assert.equal(await rider.getAttribute("#setpos", "aria-pressed"), "false");
+
+  // The robot answers with `relocalised`: "position set" beside the button, the event in the
+  // alert line under its label, and the chair on the map again where it was set.
+  const label = await rider.evaluate(() => import("/static/vocabulary.js").then((m) => m.EVENT_KINDS.relocalised.label));
+  await until(rider, () => document.getElementById("setpos-note").textContent === "position set", undefined, 5000);
+  await until(rider, ([n, label]) => window.conav.events.slice(n).some((e) => e.kind === "relocalised")
+    && document.getElementById("alert").textContent.startsWith(`${label}: position set to`), [seen, label]);
+  await until(rider, ([x, y, theta]) => {
+    const p = window.conav.pose;
+    const turn = Math.abs(Math.atan2(Math.sin(p.pose.theta - theta), Math.cos(p.pose.theta - theta)));
+    return !p.lost && Math.hypot(p.pose.x - x, p.pose.y - y) < 0.2 && turn < 0.15;
+  }, [x, y, theta]);
+  await until(rider, () => document.getElementById("lost").hidden
+    && !document.getElementById("setpos").classList.contains("urgent"));
+  assert.match(await rider.textContent("#position"), /^on the map \(\d+ %\)$/);
+  await rider.close();
+});
+
+test("the caregiver may set the position too, by keyboard and a tap, and Escape cancels; a viewer may not", async () => {
+  const viewer = await browser.newPage();
+  await viewer.goto(urls.viewer);
+  await until(viewer, () => window.conav.pose != null);
+  assert.equal(await viewer.locator("#setpos, #setpos-note").count(), 0, "a viewer may set the position");
+  await viewer.close();
+
+  const care = await browser.newPage({ viewport: { width: 1024, height: 768 } });
+  await care.addInitScript(recordCommands);
+  await care.goto(urls.caregiver);
+  await until(care, () => window.conav.gridImage && window.conav.status && window.conav.pose && window.conav.connected);
+  // Set position is reached with Tab alone, armed with Enter, and Escape disarms it.
+  for (let i = 0; i < 30 && await care.evaluate(() => document.activeElement?.id) !== "setpos"; i++) {
+    await care.keyboard.press("Tab");
+  }
+  assert.equal(await care.evaluate(() => document.activeElement?.id), "setpos", "Set position not reached with Tab");
+  await care.keyboard.press("Enter");
+  assert.equal(await care.getAttribute("#setpos", "aria-pressed"), "true");
+  assert.match(await care.textContent("#setpos-note"), /Escape cancels/);
+  await care.keyboard.press("Escape");
+  assert.equal(await care.getAttribute("#setpos", "aria-pressed"), "false");
+  // Disarmed, a tap on the caregiver's map sends nothing: no position, and no goal either.
+  const { x, y, theta } = await care.evaluate(() => window.conav.status.pose);
+  const [sx, sy] = await onScreen(care, x, y);
+  await care.mouse.click(sx, sy);
+  await care.waitForTimeout(300);
+  assert.deepEqual(await care.evaluate(() => window.sent), []);
+
+  // Armed, a plain tap where the chair is sets it there, keeping the heading it has.
+  await care.click("#setpos");
+  await care.mouse.click(sx, sy);
+  await until(care, () => window.sent.length > 0);
+  const sent = await care.evaluate(() => window.sent);
+  assert.deepEqual(sent.map((f) => f.topic), ["cmd/initial_pose"]);
+  const p = sent[0].payload.pose;
+  assert.ok(Math.hypot(p.x - x, p.y - y) < 0.1 && angleBetween(p.theta, theta) < 0.05, `set at ${JSON.stringify(p)}`);
+  await until(care, () => document.getElementById("setpos-note").textContent === "position set", undefined, 5000);
+  assert.equal(await care.getAttribute("#setpos", "aria-pressed"), "false");
+  await care.close();
+});
+
+test("the position line gives the share of the scan on the map", async () => {
+  for (const role of ["rider", "caregiver"]) {
+    const page = await browser.newPage();
+    await page.goto(urls[role]);
+    await until(page, () => typeof window.conav.pose?.map_fit === "number" && !window.conav.pose.lost
+      && document.getElementById("position").textContent === `on the map (${Math.round(100 * window.conav.pose.map_fit)} %)`);
+    assert.match(await page.textContent("#position"), /^on the map \(\d+ %\)$/, role);
+    assert.equal(await page.isVisible("#lost"), false, `${role}: lost shown while on the map`);
+    await page.close();
+  }
 });
 
 test("the page notices a lost link within a second", async () => {

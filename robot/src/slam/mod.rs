@@ -10,10 +10,12 @@
 //! runs in the node, in tests and on recorded data alike.
 
 pub mod config;
+pub mod keyframes;
 pub mod map_check;
 pub mod map_match;
 pub mod occupancy;
 pub mod odometry;
+pub mod pose_graph;
 pub mod preprocess;
 pub mod registration;
 pub mod threshold;

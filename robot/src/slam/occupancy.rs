@@ -65,6 +65,16 @@ impl OccupancyMap {
         self.cfg.resolution_m
     }
 
+    /// The heights (m above the floor) whose returns are obstacles.
+    pub fn band(&self) -> [f64; 2] {
+        [self.cfg.min_height_m, self.cfg.max_height_m]
+    }
+
+    /// Forgets every cell (before the grid is projected again).
+    pub fn clear(&mut self) {
+        self.chunks.clear();
+    }
+
     fn cell(&self, x: f64, y: f64) -> (i64, i64) {
         let r = self.cfg.resolution_m;
         ((x / r).floor() as i64, (y / r).floor() as i64)

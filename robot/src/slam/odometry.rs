@@ -9,6 +9,7 @@ use conav_protocol::{OccupancyGrid, PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::config::LioConfig;
+use super::keyframes::{integrate, KeyframeConfig, KeyframeMap, LoopClosure};
 use super::map_check::{fit, search, CheckConfig};
 use super::map_match::{match_scan, DistanceField, MatchConfig};
 use super::occupancy::{OccupancyConfig, OccupancyMap};
@@ -40,6 +41,8 @@ pub struct ScanReport {
     pub trusted: bool,
     /// On a given map: the share of the band's returns on the map's walls at the pose.
     pub map_fit: Option<f64>,
+    /// While mapping: the loop this revolution's keyframe closed.
+    pub loop_closure: Option<LoopClosure>,
     /// The correspondence threshold used (m).
     pub threshold_m: f64,
 }
@@ -53,8 +56,9 @@ pub struct LidarOdometry {
     check: CheckConfig,
     /// The last revolution's returns in that band (`base_link`), for a pose search.
     last_band: Vec<[f64; 2]>,
-    /// The 2D occupancy grid built from the registered scans, when asked for.
-    occupancy: Option<OccupancyMap>,
+    /// The 2D occupancy grid built from the keyframes, and the keyframes' pose graph,
+    /// when mapping.
+    occupancy: Option<(OccupancyMap, KeyframeMap)>,
     map: VoxelMap,
     threshold: AdaptiveThreshold,
     /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
@@ -68,13 +72,17 @@ fn planar(t: &Isometry3<f64>) -> Pose2 {
 }
 
 impl LidarOdometry {
-    pub fn new(cfg: LioConfig, occupancy: Option<OccupancyConfig>) -> Self {
+    pub fn new(cfg: LioConfig, mapping: Option<(OccupancyConfig, KeyframeConfig)>) -> Self {
         Self {
             cfg,
             field: None,
             check: CheckConfig::default(),
             last_band: Vec::new(),
-            occupancy: occupancy.map(OccupancyMap::new),
+            occupancy: mapping.map(|(o, k)| {
+                let grid = OccupancyMap::new(o);
+                let band = grid.band();
+                (grid, KeyframeMap::new(k, band))
+            }),
             map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
             threshold: AdaptiveThreshold::new(
                 cfg.initial_threshold_m,
@@ -127,7 +135,12 @@ impl LidarOdometry {
 
     /// The occupancy grid built so far, when one is being built.
     pub fn occupancy(&self) -> Option<&OccupancyMap> {
-        self.occupancy.as_ref()
+        self.occupancy.as_ref().map(|(o, _)| o)
+    }
+
+    /// The keyframes and their pose graph, when mapping.
+    pub fn keyframes(&self) -> Option<&KeyframeMap> {
+        self.occupancy.as_ref().map(|(_, k)| k)
     }
 
     /// Voxels in the local map.
@@ -147,7 +160,7 @@ impl LidarOdometry {
         let grid_m = self
             .occupancy
             .as_ref()
-            .map(OccupancyMap::resolution_m)
+            .map(|(o, _)| o.resolution_m())
             .or_else(|| self.field.as_ref().map(|(f, _, _)| f.resolution_m()));
         let scan = preprocess(cloud, &odom_at, self_body, &self.cfg, grid_m);
         let odom_end = odom_at(scan.end_s)?;
@@ -176,6 +189,7 @@ impl LidarOdometry {
             weakest: 0.0,
             trusted: true,
             map_fit: None,
+            loop_closure: None,
             threshold_m,
         };
         if !self.map.is_empty() {
@@ -223,18 +237,41 @@ impl LidarOdometry {
                 .map(|p| (pose * Point3::from(*p)).coords)
                 .collect();
             self.map.add(&in_map);
-            if let Some(occupancy) = &mut self.occupancy {
-                let plan: Vec<Vector3<f64>> = scan
-                    .plan_points
-                    .iter()
-                    .map(|p| (pose * Point3::from(*p)).coords)
-                    .collect();
-                let m = &cloud.base_from_lidar;
-                let sensor = pose * Point3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
-                occupancy.integrate(sensor.coords, &plan);
-            }
             self.map
                 .remove_far(&pose.translation.vector, self.cfg.map_radius_m);
+            if let Some((occupancy, keyframes)) = &mut self.occupancy {
+                if keyframes.wants(report.map_from_base) {
+                    let m = &cloud.base_from_lidar;
+                    let sensor = Vector3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
+                    let closed = keyframes.add(report.map_from_base, &scan.plan_points, sensor);
+                    match closed {
+                        Some(c) => {
+                            // The graph moved: the grid is projected again from every
+                            // keyframe, and the estimate (with the local map, rebuilt from
+                            // the next revolution) moves with the newest keyframe.
+                            keyframes.reproject(occupancy);
+                            report.map_from_base = compose(c.correction, report.map_from_base);
+                            report.loop_closure = Some(c);
+                            self.map = VoxelMap::new(
+                                self.cfg.map_voxel_m,
+                                self.cfg.max_points_per_voxel,
+                                self.cfg.planarity,
+                            );
+                            let moved = lift(report.map_from_base);
+                            let again: Vec<Vector3<f64>> = scan
+                                .map_points
+                                .iter()
+                                .map(|p| (moved * Point3::from(*p)).coords)
+                                .collect();
+                            self.map.add(&again);
+                        }
+                        None => {
+                            let last = keyframes.len() - 1;
+                            integrate(occupancy, &keyframes.frames()[last], report.map_from_base);
+                        }
+                    }
+                }
+            }
         }
         self.last = Some((scan.end_s, report.map_from_base, odom_end));
         Some(report)

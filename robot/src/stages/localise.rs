@@ -15,6 +15,7 @@ use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::odometry::Odometry;
+use crate::slam::keyframes::KeyframeConfig;
 use crate::slam::map_check::CheckConfig;
 use crate::slam::map_match::MatchConfig;
 use crate::slam::occupancy::OccupancyConfig;
@@ -40,6 +41,8 @@ pub struct LocaliseConfig {
     /// Build a 2D occupancy grid from the registered scans (not yet used for planning).
     pub build_grid: bool,
     pub occupancy: OccupancyConfig,
+    /// While building the grid: keyframes, loop closure and the pose graph.
+    pub keyframes: KeyframeConfig,
     /// While mapping, the built grid becomes the planner's map this often (s): each
     /// adoption rebuilds the costmap and replans an active goal.
     pub adopt_grid_s: f64,
@@ -57,6 +60,7 @@ impl Default for LocaliseConfig {
             check: CheckConfig::default(),
             build_grid: false,
             occupancy: OccupancyConfig::default(),
+            keyframes: KeyframeConfig::default(),
             adopt_grid_s: 2.0,
         }
     }
@@ -86,9 +90,10 @@ impl Localiser {
             map_from_odom,
             history: PoseHistory::new(cfg.history_s),
             odom_history: PoseHistory::new(cfg.history_s),
-            lio: cfg
-                .lidar_odometry
-                .then(|| LidarOdometry::new(cfg.lio, cfg.build_grid.then_some(cfg.occupancy))),
+            lio: cfg.lidar_odometry.then(|| {
+                let mapping = cfg.build_grid.then_some((cfg.occupancy, cfg.keyframes));
+                LidarOdometry::new(cfg.lio, mapping)
+            }),
             last_scan: None,
             doubtful: 0,
             lost: false,
@@ -124,6 +129,10 @@ impl Localiser {
         let report = lio.process(cloud, |t| history.at(t), self_body, self.map_from_odom)?;
         if report.trusted {
             self.place_at(report.end_s, report.map_from_base);
+        }
+        if report.loop_closure.is_some() {
+            // What was placed in `map` by the poses before the graph moved is off now.
+            self.jumped = true;
         }
         if let Some(fit) = report.map_fit {
             self.check(now, fit, &report, events);
@@ -237,6 +246,11 @@ impl Localiser {
     /// The localisation does not know where the chair is on its map.
     pub fn lost(&self) -> bool {
         self.lost
+    }
+
+    /// The keyframes and their pose graph, while mapping.
+    pub fn keyframes(&self) -> Option<&crate::slam::keyframes::KeyframeMap> {
+        self.lio.as_ref()?.keyframes()
     }
 
     /// The occupancy grid built from the scans so far, when one is built.
