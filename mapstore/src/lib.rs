@@ -1,8 +1,9 @@
 //! conav-mapstore: a map the robot built, in one SQLite file.
 //!
 //! A map file holds its metadata (format, version, where it came from, when), the
-//! occupancy grid (`conav.grid.v1` bytes) and the named destinations an operator marked on
-//! it. [`save`] is atomic: it writes a new file beside the old and renames it over, so a
+//! occupancy grid (`conav.grid.v1` bytes), the named destinations an operator marked on
+//! it, and (from version 2) the keyframes it was built from: each one's optimised pose and
+//! its scan, compressed to millimetres in 16 bits, with the pose graph's edges. [`save`] is atomic: it writes a new file beside the old and renames it over, so a
 //! crash midway leaves the previous map as it was. [`load`] refuses, naming the file, what
 //! is not a CoNav map, a map from a newer version, and a damaged or truncated file.
 
@@ -14,8 +15,55 @@ use thiserror::Error;
 
 /// What the `format` metadata says of a CoNav map.
 pub const FORMAT: &str = "conav-map";
-/// The version this build writes and the newest it reads.
-pub const VERSION: i64 = 1;
+/// The version this build writes and the newest it reads (1: no keyframes).
+pub const VERSION: i64 = 2;
+
+/// A keyframe of the map: its pose in `map` and its scan in `base_link` (x, y, z above the
+/// floor), with the sensor's position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredKeyframe {
+    pub pose: Pose2,
+    pub travelled_m: f64,
+    pub sensor: [f32; 3],
+    pub cloud: Vec<[f32; 3]>,
+}
+
+/// An edge of the keyframes' pose graph.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StoredEdge {
+    pub from: usize,
+    pub to: usize,
+    pub measured: Pose2,
+    pub info: [f64; 3],
+    pub is_loop: bool,
+}
+
+/// The scan's points as 16-bit millimetres (x, y, z): 6 bytes a point instead of 12. A
+/// point beyond ±32.7 m is left out (the LiDAR's returns are kept to 30 m).
+fn pack_cloud(cloud: &[[f32; 3]]) -> Vec<u8> {
+    let mm = |v: f32| {
+        let q = (v * 1000.0).round();
+        (q.abs() <= f32::from(i16::MAX)).then_some(q as i16)
+    };
+    cloud
+        .iter()
+        .filter_map(|p| Some([mm(p[0])?, mm(p[1])?, mm(p[2])?]))
+        .flat_map(|q| q.into_iter().flat_map(i16::to_le_bytes))
+        .collect()
+}
+
+fn unpack_cloud(bytes: &[u8]) -> Option<Vec<[f32; 3]>> {
+    if bytes.len() % 6 != 0 {
+        return None;
+    }
+    let v = |b: &[u8]| f32::from(i16::from_le_bytes([b[0], b[1]])) / 1000.0;
+    Some(
+        bytes
+            .chunks_exact(6)
+            .map(|c| [v(&c[0..2]), v(&c[2..4]), v(&c[4..6])])
+            .collect(),
+    )
+}
 
 /// A map as the robot uses it.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,6 +72,10 @@ pub struct StoredMap {
     pub destinations: Vec<(String, Pose2)>,
     /// How it was made, for people (e.g. "built by conav map build on corridor, seed 1").
     pub source: String,
+    /// The keyframes the grid was projected from, and their pose graph (empty in maps of
+    /// version 1).
+    pub keyframes: Vec<StoredKeyframe>,
+    pub edges: Vec<StoredEdge>,
 }
 
 #[derive(Debug, Error)]
@@ -60,7 +112,15 @@ pub fn save(path: &Path, map: &StoredMap) -> Result<(), MapStoreError> {
              CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
              CREATE TABLE grid (id INTEGER PRIMARY KEY CHECK (id = 1), bytes BLOB NOT NULL);
              CREATE TABLE destination (name TEXT PRIMARY KEY, x REAL NOT NULL, y REAL NOT NULL,
-                                       theta REAL NOT NULL);",
+                                       theta REAL NOT NULL);
+             CREATE TABLE keyframe (id INTEGER PRIMARY KEY, x REAL NOT NULL, y REAL NOT NULL,
+                                    theta REAL NOT NULL, travelled_m REAL NOT NULL,
+                                    sensor_x REAL NOT NULL, sensor_y REAL NOT NULL,
+                                    sensor_z REAL NOT NULL, cloud BLOB NOT NULL);
+             CREATE TABLE edge (id INTEGER PRIMARY KEY, from_id INTEGER NOT NULL,
+                                to_id INTEGER NOT NULL, x REAL NOT NULL, y REAL NOT NULL,
+                                theta REAL NOT NULL, info_x REAL NOT NULL, info_y REAL NOT NULL,
+                                info_theta REAL NOT NULL, is_loop INTEGER NOT NULL);",
         )
         .map_err(sql)?;
         let tx = db.unchecked_transaction().map_err(sql)?;
@@ -84,6 +144,41 @@ pub fn save(path: &Path, map: &StoredMap) -> Result<(), MapStoreError> {
             tx.execute(
                 "INSERT INTO destination (name, x, y, theta) VALUES (?1, ?2, ?3, ?4)",
                 params![name, p.x, p.y, p.theta],
+            )
+            .map_err(sql)?;
+        }
+        for (id, k) in map.keyframes.iter().enumerate() {
+            tx.execute(
+                "INSERT INTO keyframe VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                params![
+                    id as i64,
+                    k.pose.x,
+                    k.pose.y,
+                    k.pose.theta,
+                    k.travelled_m,
+                    f64::from(k.sensor[0]),
+                    f64::from(k.sensor[1]),
+                    f64::from(k.sensor[2]),
+                    pack_cloud(&k.cloud)
+                ],
+            )
+            .map_err(sql)?;
+        }
+        for (id, e) in map.edges.iter().enumerate() {
+            tx.execute(
+                "INSERT INTO edge VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                params![
+                    id as i64,
+                    e.from as i64,
+                    e.to as i64,
+                    e.measured.x,
+                    e.measured.y,
+                    e.measured.theta,
+                    e.info[0],
+                    e.info[1],
+                    e.info[2],
+                    e.is_loop
+                ],
             )
             .map_err(sql)?;
         }
@@ -149,11 +244,92 @@ pub fn load(path: &Path) -> Result<StoredMap, MapStoreError> {
         })
         .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
         .map_err(|e| refused(path, format!("its destinations are damaged: {e}")))?;
+    let (keyframes, edges) = if version >= 2 {
+        graph(&db, path)?
+    } else {
+        (Vec::new(), Vec::new())
+    };
     Ok(StoredMap {
         grid,
         destinations,
         source,
+        keyframes,
+        edges,
     })
+}
+
+/// The keyframes and the pose graph of a map of version 2 or later.
+fn graph(
+    db: &Connection,
+    path: &Path,
+) -> Result<(Vec<StoredKeyframe>, Vec<StoredEdge>), MapStoreError> {
+    let damaged = |what: &str, e: String| refused(path, format!("its {what} are damaged: {e}"));
+    let mut stmt = db
+        .prepare("SELECT x, y, theta, travelled_m, sensor_x, sensor_y, sensor_z, cloud FROM keyframe ORDER BY id")
+        .map_err(|e| damaged("keyframes", e.to_string()))?;
+    let rows = stmt
+        .query_map([], |r| {
+            Ok((
+                Pose2::new(r.get(0)?, r.get(1)?, r.get(2)?),
+                r.get::<_, f64>(3)?,
+                [
+                    r.get::<_, f64>(4)?,
+                    r.get::<_, f64>(5)?,
+                    r.get::<_, f64>(6)?,
+                ],
+                r.get::<_, Vec<u8>>(7)?,
+            ))
+        })
+        .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
+        .map_err(|e| damaged("keyframes", e.to_string()))?;
+    let mut keyframes = Vec::with_capacity(rows.len());
+    for (i, (pose, travelled_m, s, blob)) in rows.into_iter().enumerate() {
+        let cloud = unpack_cloud(&blob).ok_or_else(|| {
+            damaged(
+                "keyframes",
+                format!(
+                    "keyframe {i}'s cloud is {} bytes, not whole points",
+                    blob.len()
+                ),
+            )
+        })?;
+        keyframes.push(StoredKeyframe {
+            pose,
+            travelled_m,
+            sensor: s.map(|v| v as f32),
+            cloud,
+        });
+    }
+    let mut stmt = db
+        .prepare("SELECT from_id, to_id, x, y, theta, info_x, info_y, info_theta, is_loop FROM edge ORDER BY id")
+        .map_err(|e| damaged("pose graph's edges", e.to_string()))?;
+    let edges = stmt
+        .query_map([], |r| {
+            Ok(StoredEdge {
+                from: r.get::<_, i64>(0)? as usize,
+                to: r.get::<_, i64>(1)? as usize,
+                measured: Pose2::new(r.get(2)?, r.get(3)?, r.get(4)?),
+                info: [r.get(5)?, r.get(6)?, r.get(7)?],
+                is_loop: r.get(8)?,
+            })
+        })
+        .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
+        .map_err(|e| damaged("pose graph's edges", e.to_string()))?;
+    if let Some(e) = edges
+        .iter()
+        .find(|e| e.from >= keyframes.len() || e.to >= keyframes.len())
+    {
+        return Err(damaged(
+            "pose graph's edges",
+            format!(
+                "an edge joins keyframes {} and {} of {}",
+                e.from,
+                e.to,
+                keyframes.len()
+            ),
+        ));
+    }
+    Ok((keyframes, edges))
 }
 
 #[cfg(test)]
@@ -172,6 +348,27 @@ mod tests {
                 ("start".into(), Pose2::new(0.0, 0.0, 0.0)),
             ],
             source: "test".into(),
+            keyframes: vec![
+                StoredKeyframe {
+                    pose: Pose2::new(0.0, 0.0, 0.0),
+                    travelled_m: 0.0,
+                    sensor: [0.2, 0.0, 1.1],
+                    cloud: vec![[1.25, -0.5, 0.3], [-3.0, 2.001, 1.0]],
+                },
+                StoredKeyframe {
+                    pose: Pose2::new(0.5, 0.01, 0.02),
+                    travelled_m: 0.5,
+                    sensor: [0.2, 0.0, 1.1],
+                    cloud: vec![[30.0, 0.0, 0.05]],
+                },
+            ],
+            edges: vec![StoredEdge {
+                from: 0,
+                to: 1,
+                measured: Pose2::new(0.5, 0.01, 0.02),
+                info: [1e4, 1e4, 1e5],
+                is_loop: false,
+            }],
         }
     }
 
@@ -195,6 +392,35 @@ mod tests {
         other.destinations.pop();
         save(&path, &other).unwrap();
         assert_eq!(load(&path).unwrap(), other);
+    }
+
+    #[test]
+    fn a_version_1_map_reads_without_keyframes_and_a_damaged_cloud_is_refused() {
+        let d = dir();
+        let old = d.join("old.db");
+        save(&old, &sample()).unwrap();
+        let db = Connection::open(&old).unwrap();
+        db.execute_batch(
+            "DROP TABLE keyframe; DROP TABLE edge;
+             UPDATE meta SET value = '1' WHERE key = 'version';",
+        )
+        .unwrap();
+        drop(db);
+        let map = load(&old).unwrap();
+        assert!(map.keyframes.is_empty() && map.edges.is_empty());
+        assert_eq!(map.grid, sample().grid);
+
+        let bad = d.join("bad.db");
+        save(&bad, &sample()).unwrap();
+        Connection::open(&bad)
+            .unwrap()
+            .execute("UPDATE keyframe SET cloud = x'0102030405' WHERE id = 1", [])
+            .unwrap();
+        let err = load(&bad).unwrap_err().to_string();
+        assert!(
+            err.contains("bad.db") && err.contains("keyframe 1's cloud is 5 bytes"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -11,7 +11,9 @@ use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
+use conav_mapstore::{StoredEdge, StoredKeyframe, StoredMap};
 use conav_protocol::{ChairId, Command, JoyCommand, Mode, OccupancyGrid, Pose2};
+use conav_robot::slam::keyframes::KeyframeMap;
 use conav_robot::{MapData, NodeConfig};
 
 use crate::harness::{Harness, MapSource};
@@ -39,7 +41,9 @@ pub struct BuiltMap {
     /// Destinations of the route reached (the rest were given up).
     pub reached: usize,
     pub collisions: usize,
-    pub keyframes: usize,
+    /// The keyframes at their optimised poses, and the pose graph, as a map file keeps them.
+    pub keyframes: Vec<StoredKeyframe>,
+    pub edges: Vec<StoredEdge>,
     pub loop_closures: usize,
     /// How far the robot's pose estimate was from the truth at the end (m), as scored by
     /// the simulator.
@@ -53,6 +57,45 @@ impl BuiltMap {
             destinations: self.destinations.clone(),
         }
     }
+
+    /// The map file's contents, with `source` for people.
+    pub fn stored(&self, source: String) -> StoredMap {
+        StoredMap {
+            grid: self.grid.clone(),
+            destinations: self.destinations.clone(),
+            source,
+            keyframes: self.keyframes.clone(),
+            edges: self.edges.clone(),
+        }
+    }
+}
+
+/// The robot's keyframes and pose graph as a map file keeps them.
+fn stored_graph(map: &KeyframeMap) -> (Vec<StoredKeyframe>, Vec<StoredEdge>) {
+    let g = map.graph();
+    let keyframes = map
+        .frames()
+        .iter()
+        .zip(&g.nodes)
+        .map(|(f, pose)| StoredKeyframe {
+            pose: *pose,
+            travelled_m: f.travelled_m,
+            sensor: f.sensor,
+            cloud: f.cloud.clone(),
+        })
+        .collect();
+    let edges = g
+        .edges
+        .iter()
+        .map(|e| StoredEdge {
+            from: e.from,
+            to: e.to,
+            measured: e.measured,
+            info: e.info,
+            is_loop: e.is_loop,
+        })
+        .collect();
+    (keyframes, edges)
 }
 
 /// The seed of the survey drive [`surveyed`] makes.
@@ -171,7 +214,9 @@ pub fn build_map_with(
     }
     let grid = h.node.localiser().built_grid(h.sim.time_s())?;
     let (est, truth) = (h.node.pose(), h.truth().pose);
-    let keyframes = h.node.localiser().keyframes();
+    let graph = h.node.localiser().keyframes();
+    let loop_closures = graph.map_or(0, KeyframeMap::loops);
+    let (keyframes, edges) = graph.map(stored_graph).unwrap_or_default();
     Some(BuiltMap {
         grid,
         destinations: scenario.destinations.clone(),
@@ -179,8 +224,9 @@ pub fn build_map_with(
         time_s: h.sim.time_s(),
         reached,
         collisions,
-        keyframes: keyframes.map_or(0, |k| k.len()),
-        loop_closures: keyframes.map_or(0, |k| k.loops()),
+        keyframes,
+        edges,
+        loop_closures,
         end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
     })
 }
@@ -239,14 +285,10 @@ fn survey(scenario: &Scenario, path: &Path, progress: impl FnMut(Progress)) -> M
             destinations: scenario.destinations.clone(),
         };
     };
-    let stored = conav_mapstore::StoredMap {
-        grid: built.grid.clone(),
-        destinations: built.destinations.clone(),
-        source: format!(
-            "survey of {} ({}), seed {SURVEY_SEED}",
-            scenario.name, scenario.source
-        ),
-    };
+    let stored = built.stored(format!(
+        "survey of {} ({}), seed {SURVEY_SEED}",
+        scenario.name, scenario.source
+    ));
     let saved = path
         .parent()
         .map_or(Ok(()), std::fs::create_dir_all)

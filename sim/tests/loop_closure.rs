@@ -25,7 +25,7 @@ fn the_loop_is_closed_and_the_drift_taken_out() {
     });
     eprintln!(
         "ring, once round and on ({:.1} m): end error {:.3} m without loop closure, {:.3} m with {} closure(s), {} keyframes",
-        with.distance_m, without.end_error_m, with.end_error_m, with.loop_closures, with.keyframes
+        with.distance_m, without.end_error_m, with.end_error_m, with.loop_closures, with.keyframes.len()
     );
     assert_eq!(with.reached, 5);
     assert_eq!(without.loop_closures, 0);

@@ -110,14 +110,17 @@ fn build(args: &BuildArgs) -> Result<()> {
         &args.route,
         args.leg_limit,
     )?;
-    let stored = StoredMap {
-        grid: built.grid,
-        destinations: built.destinations,
-        source: format!(
-            "conav map build on {} ({}), seed {}",
-            scenario.name, scenario.source, args.seed
-        ),
-    };
+    let stored = built.stored(format!(
+        "conav map build on {} ({}), seed {}{}",
+        scenario.name,
+        scenario.source,
+        args.seed,
+        if args.no_loop_closure {
+            ", no loop closure"
+        } else {
+            ""
+        }
+    ));
     save(&args.out, &stored)?;
     let (occupied, free, _) = counts(&stored);
     println!(
@@ -129,7 +132,7 @@ fn build(args: &BuildArgs) -> Result<()> {
         built.reached,
         if args.route.is_empty() { stored.destinations.len().saturating_sub(1) } else { args.route.len() },
         built.collisions,
-        built.keyframes,
+        built.keyframes.len(),
         built.loop_closures,
         built.end_error_m,
         stored.grid.width,
@@ -216,6 +219,14 @@ fn info(file: &std::path::Path) -> Result<()> {
         g.height as f32 * g.resolution_m,
         g.origin[0],
         g.origin[1]
+    );
+    let loops = map.edges.iter().filter(|e| e.is_loop).count();
+    let points: usize = map.keyframes.iter().map(|k| k.cloud.len()).sum();
+    println!(
+        "  {} keyframes ({points} points, {:.1} m of path), pose graph of {} edges with {loops} loop closure(s)",
+        map.keyframes.len(),
+        map.keyframes.last().map_or(0.0, |k| k.travelled_m),
+        map.edges.len()
     );
     for (name, p) in &map.destinations {
         println!(

@@ -1,16 +1,20 @@
 //! The keyframes' pose graph and its optimiser: planar poses (x, y, yaw) joined by the
-//! odometry between consecutive keyframes and by verified loop closures, optimised by
-//! Gauss–Newton on SE(2) with the first keyframe held, a Cauchy kernel on loop edges.
+//! odometry between consecutive keyframes and by verified loop closures, optimised on SE(2)
+//! with the first keyframe held and a Cauchy kernel on loop edges.
 //!
-//! Hand-written on nalgebra rather than taken from a factor-graph crate: the robot's cycle
-//! must give the same bits on every run (record and replay), and the crates we tried
-//! (tiny-solver 0.18) assemble their problem from hash maps and threads, so their column
-//! order and their sums change from run to run; they also bring faer and a second nalgebra.
-//! A pose graph of a few hundred planar keyframes is small: the normal equations are solved
-//! dense, by Cholesky, in a few milliseconds. See docs/architecture.md for the comparison.
+//! The solver is tiny-solver's Gauss–Newton (sparse Cholesky on faer, derivatives by dual
+//! numbers). We compared it with a dense hand-written Gauss–Newton on a 240-keyframe ring
+//! walked twice (docs/architecture.md): the same poses to within 5 µm, 7 ms against 92 ms,
+//! and the same bits from run to run (it orders its residual blocks and columns, and sums
+//! in sequence), which record and replay need. Here it only sees edges; the consistency
+//! check that drops false loops is ours.
 
 use conav_protocol::Pose2;
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2, Vector3};
+use tiny_solver::factors::Factor;
+use tiny_solver::loss_functions::CauchyLoss;
+use tiny_solver::na;
+use tiny_solver::optimizer::{GaussNewtonOptimizer, Optimizer, OptimizerOptions};
+use tiny_solver::problem::Problem;
 
 use crate::geometry::{relative, wrap_angle};
 
@@ -29,6 +33,7 @@ pub struct Edge {
 /// What one optimisation did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Optimised {
+    /// The most steps it was allowed (the solver stops earlier once the error stops falling).
     pub iterations: usize,
     /// The weighted squared error before and after.
     pub initial_chi2: f64,
@@ -45,124 +50,121 @@ pub struct PoseGraph {
 /// a wrong one far off loses it.
 const LOOP_KERNEL: f64 = 3.0;
 
+/// An edge's error, weighted by the square root of its information, for the solver: the
+/// measured pose of `j` in `i` against the estimated one, e = t2v(Z⁻¹ · Xi⁻¹ · Xj).
+struct Between {
+    z: [f64; 3],
+    sqrt_info: [f64; 3],
+}
+
+impl<T: na::RealField> Factor<T> for Between {
+    fn residual_func(&self, params: &[na::DVector<T>]) -> na::DVector<T> {
+        let c = |v: f64| T::from_f64(v).unwrap_or_else(T::zero);
+        let (pi, pj) = (&params[0], &params[1]);
+        let (si, ci) = pi[2].clone().sin_cos();
+        let (sz, cz) = self.z[2].sin_cos();
+        let dx = pj[0].clone() - pi[0].clone();
+        let dy = pj[1].clone() - pi[1].clone();
+        let a = ci.clone() * dx.clone() + si.clone() * dy.clone() - c(self.z[0]);
+        let b = -si * dx + ci * dy - c(self.z[1]);
+        let ex = c(cz) * a.clone() + c(sz) * b.clone();
+        let ey = -c(sz) * a + c(cz) * b;
+        let dth = pj[2].clone() - pi[2].clone() - c(self.z[2]);
+        // Wrapped by atan2, whose derivative is 1 away from ±π.
+        let eth = dth.clone().sin().atan2(dth.cos());
+        na::DVector::from_vec(vec![
+            c(self.sqrt_info[0]) * ex,
+            c(self.sqrt_info[1]) * ey,
+            c(self.sqrt_info[2]) * eth,
+        ])
+    }
+}
+
+fn name(i: usize) -> String {
+    format!("x{i}")
+}
+
 impl PoseGraph {
-    /// The error of `edge` at the current nodes, and its Jacobians in both nodes.
-    fn linearise(&self, edge: &Edge) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+    /// The error of `edge` at the current nodes (x, y, yaw in the measured pose's frame).
+    fn error(&self, edge: &Edge) -> [f64; 3] {
         let (xi, xj, z) = (self.nodes[edge.from], self.nodes[edge.to], edge.measured);
         let (si, ci) = xi.theta.sin_cos();
         let (sz, cz) = z.theta.sin_cos();
-        let ri_t = Matrix2::new(ci, si, -si, ci);
-        let rz_t = Matrix2::new(cz, sz, -sz, cz);
-        let dri_t = Matrix2::new(-si, ci, -ci, -si);
-        let dt = Vector2::new(xj.x - xi.x, xj.y - xi.y);
-        let et = rz_t * (ri_t * dt - Vector2::new(z.x, z.y));
-        let e = Vector3::new(et.x, et.y, wrap_angle(xj.theta - xi.theta - z.theta));
-        let rot = rz_t * ri_t;
-        let dtheta = rz_t * dri_t * dt;
-        let a = Matrix3::new(
-            -rot[(0, 0)],
-            -rot[(0, 1)],
-            dtheta.x,
-            -rot[(1, 0)],
-            -rot[(1, 1)],
-            dtheta.y,
-            0.0,
-            0.0,
-            -1.0,
-        );
-        let b = Matrix3::new(
-            rot[(0, 0)],
-            rot[(0, 1)],
-            0.0,
-            rot[(1, 0)],
-            rot[(1, 1)],
-            0.0,
-            0.0,
-            0.0,
-            1.0,
-        );
-        (e, a, b)
+        let (dx, dy) = (xj.x - xi.x, xj.y - xi.y);
+        let (a, b) = (ci * dx + si * dy - z.x, -si * dx + ci * dy - z.y);
+        [
+            cz * a + sz * b,
+            -sz * a + cz * b,
+            wrap_angle(xj.theta - xi.theta - z.theta),
+        ]
     }
 
-    /// Each edge's weighted squared error and its robust weight.
-    fn weighed(&self, edge: &Edge) -> (f64, f64) {
-        let (e, _, _) = self.linearise(edge);
-        let chi2: f64 = (0..3).map(|k| edge.info[k] * e[k] * e[k]).sum();
-        let w = if edge.is_loop {
-            1.0 / (1.0 + chi2 / LOOP_KERNEL.powi(2))
-        } else {
-            1.0
-        };
-        (chi2, w)
+    /// An edge's weighted squared error.
+    fn chi2_of(&self, edge: &Edge) -> f64 {
+        let e = self.error(edge);
+        (0..3).map(|k| edge.info[k] * e[k] * e[k]).sum()
     }
 
+    /// The weighted squared error of every edge (no kernel).
     pub fn chi2(&self) -> f64 {
-        self.edges.iter().map(|e| self.weighed(e).0).sum()
+        self.edges.iter().map(|e| self.chi2_of(e)).sum()
     }
 
-    /// Gauss–Newton (re-weighted for the loop edges) with node 0 held, until a step moves
-    /// no node by more than 0.1 mm or 0.01 mrad, or `max_iterations`.
+    /// Gauss–Newton with node 0 held, at most `max_iterations` steps. Nodes no edge
+    /// reaches keep their pose.
     pub fn optimise(&mut self, max_iterations: usize) -> Optimised {
         let initial_chi2 = self.chi2();
-        let n = self.nodes.len();
-        let mut iterations = 0;
-        while n > 1 && iterations < max_iterations {
-            iterations += 1;
-            let dim = 3 * (n - 1);
-            let mut h = DMatrix::<f64>::zeros(dim, dim);
-            let mut g = DVector::<f64>::zeros(dim);
-            for edge in &self.edges {
-                let (e, a, b) = self.linearise(edge);
-                let (_, w) = self.weighed(edge);
-                let omega = Matrix3::from_diagonal(&Vector3::from(edge.info)) * w;
-                let blocks = [(edge.from, a), (edge.to, b)];
-                for (i, ji) in blocks {
-                    if i == 0 {
-                        continue;
-                    }
-                    let oi = 3 * (i - 1);
-                    let gi = ji.transpose() * omega * e;
-                    for r in 0..3 {
-                        g[oi + r] += gi[r];
-                    }
-                    for (j, jj) in blocks {
-                        if j == 0 {
-                            continue;
-                        }
-                        let oj = 3 * (j - 1);
-                        let hij = ji.transpose() * omega * jj;
-                        for r in 0..3 {
-                            for c in 0..3 {
-                                h[(oi + r, oj + c)] += hij[(r, c)];
-                            }
-                        }
+        if self.nodes.len() < 2 || self.edges.is_empty() {
+            return Optimised {
+                iterations: 0,
+                initial_chi2,
+                final_chi2: initial_chi2,
+            };
+        }
+        let mut problem = Problem::new();
+        let mut used = vec![false; self.nodes.len()];
+        for e in &self.edges {
+            let factor = Between {
+                z: [e.measured.x, e.measured.y, e.measured.theta],
+                sqrt_info: e.info.map(f64::sqrt),
+            };
+            let loss: Option<Box<dyn tiny_solver::loss_functions::Loss + Send>> = if e.is_loop {
+                Some(Box::new(CauchyLoss::new(LOOP_KERNEL)))
+            } else {
+                None
+            };
+            let (a, b) = (name(e.from), name(e.to));
+            problem.add_residual_block(3, &[a.as_str(), b.as_str()], Box::new(factor), loss);
+            used[e.from] = true;
+            used[e.to] = true;
+        }
+        for k in 0..3 {
+            problem.fix_variable("x0", k);
+        }
+        let initial: std::collections::HashMap<String, na::DVector<f64>> = self
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| used[*i])
+            .map(|(i, p)| (name(i), na::DVector::from_vec(vec![p.x, p.y, p.theta])))
+            .collect();
+        let options = OptimizerOptions {
+            max_iteration: max_iterations,
+            ..OptimizerOptions::default()
+        };
+        if let Some(result) =
+            GaussNewtonOptimizer::new().optimize(&problem, &initial, Some(options))
+        {
+            for (i, node) in self.nodes.iter_mut().enumerate() {
+                if let Some(v) = result.get(&name(i)).filter(|v| v.len() == 3) {
+                    if v.iter().all(|x| x.is_finite()) {
+                        *node = Pose2::new(v[0], v[1], wrap_angle(v[2]));
                     }
                 }
             }
-            let Some(chol) = h.cholesky() else {
-                break;
-            };
-            let step = chol.solve(&(-g));
-            let mut largest: f64 = 0.0;
-            for i in 1..n {
-                let o = 3 * (i - 1);
-                let p = &mut self.nodes[i];
-                *p = Pose2::new(
-                    p.x + step[o],
-                    p.y + step[o + 1],
-                    wrap_angle(p.theta + step[o + 2]),
-                );
-                largest = largest
-                    .max(step[o].abs())
-                    .max(step[o + 1].abs())
-                    .max(10.0 * step[o + 2].abs());
-            }
-            if largest < 1e-4 {
-                break;
-            }
         }
         Optimised {
-            iterations,
+            iterations: max_iterations,
             initial_chi2,
             final_chi2: self.chi2(),
         }
@@ -182,7 +184,7 @@ impl PoseGraph {
         let (keep, dropped): (Vec<Edge>, Vec<Edge>) = self
             .edges
             .iter()
-            .partition(|e| !e.is_loop || self.weighed(e).0 <= gate_chi2);
+            .partition(|e| !e.is_loop || self.chi2_of(e) <= gate_chi2);
         if dropped.is_empty() {
             return (report, dropped);
         }
