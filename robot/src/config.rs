@@ -153,6 +153,19 @@ impl NodeConfig {
             10.0,
         )?;
         positive("localise.adopt_grid_s", self.localise.adopt_grid_s, 600.0)?;
+        let kf = &self.localise.keyframes;
+        positive("localise.keyframes.every_m", kf.every_m, 10.0)?;
+        positive("localise.keyframes.every_rad", kf.every_rad, 3.2)?;
+        positive("localise.keyframes.verify_fit", kf.verify_fit, 1.0)?;
+        positive(
+            "localise.keyframes.verify_tolerance_m",
+            kf.verify_tolerance_m,
+            1.0,
+        )?;
+        positive("localise.keyframes.loop_sigma_m", kf.loop_sigma_m, 10.0)?;
+        positive("localise.keyframes.loop_sigma_rad", kf.loop_sigma_rad, 3.2)?;
+        positive("localise.keyframes.odom_sigma_m", kf.odom_sigma_m, 10.0)?;
+        positive("localise.keyframes.odom_sigma_rad", kf.odom_sigma_rad, 3.2)?;
         let check = &self.localise.check;
         positive("localise.check.tolerance_m", check.tolerance_m, 2.0)?;
         positive("localise.check.min_fit", check.min_fit, 1.0)?;

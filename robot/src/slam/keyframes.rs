@@ -65,7 +65,7 @@ impl Default for KeyframeConfig {
         Self {
             close_loops: true,
             every_m: 0.5,
-            every_rad: 10f64.to_radians(),
+            every_rad: 0.175,
             loop_min_travel_m: 12.0,
             loop_radius_m: 1.0,
             loop_growth: 0.02,
