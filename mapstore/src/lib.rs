@@ -53,7 +53,7 @@ fn pack_cloud(cloud: &[[f32; 3]]) -> Vec<u8> {
 }
 
 fn unpack_cloud(bytes: &[u8]) -> Option<Vec<[f32; 3]>> {
-    if bytes.len() % 6 != 0 {
+    if !bytes.len().is_multiple_of(6) {
         return None;
     }
     let v = |b: &[u8]| f32::from(i16::from_le_bytes([b[0], b[1]])) / 1000.0;
