@@ -130,6 +130,23 @@ pub struct PoseEstimate {
     /// stop until it recovers or a person sets the pose (`cmd/initial_pose`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub lost: bool,
+    /// What the SLAM stage is doing: building the map as it goes, localising on a given
+    /// one, or (without a map) odometry alone.
+    #[serde(default)]
+    pub slam: SlamMode,
+}
+
+/// The SLAM stage's mode, on `state/pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SlamMode {
+    /// Building the map while localising in it.
+    Mapping,
+    /// On a fixed map (a survey or a map file), checked against it every revolution.
+    Localisation,
+    /// No map: odometry placed by the initial pose.
+    #[default]
+    Odometry,
 }
 
 impl JsonMessage for PoseEstimate {

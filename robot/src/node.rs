@@ -11,8 +11,8 @@
 
 use conav_protocol::{
     ChairId, Command, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
-    Odometry as OdomMsg, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, Status,
-    Twist2,
+    Odometry as OdomMsg, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, SlamMode,
+    Status, Twist2,
 };
 use serde::{Deserialize, Serialize};
 
@@ -226,6 +226,11 @@ impl Node {
                 degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
                 map_fit: report.as_ref().and_then(|r| r.map_fit),
                 lost: self.localiser.lost(),
+                slam: match (&self.mapping, &self.map) {
+                    (Some(_), _) => SlamMode::Mapping,
+                    (None, Some(_)) => SlamMode::Localisation,
+                    (None, None) => SlamMode::Odometry,
+                },
             }
         });
         (self.localiser.map_from_base(), estimate)

@@ -291,23 +291,37 @@ impl KeyframeMap {
         (fit >= cfg.verify_fit).then_some((pose, fit))
     }
 
-    /// The grid projected again from every keyframe at its optimised pose.
-    pub fn reproject(&self, occupancy: &mut OccupancyMap) {
+    /// The grid projected again from every keyframe at its optimised pose; `body`: the
+    /// chair's box in `base_link`, free where the chair stood.
+    pub fn reproject(&self, occupancy: &mut OccupancyMap, body: [f64; 4]) {
         occupancy.clear();
         for (frame, &pose) in self.frames.iter().zip(&self.graph.nodes) {
-            integrate(occupancy, frame, pose);
+            occupancy.clear_body(pose, body);
+            let wide = |p: [f32; 3]| p.map(f64::from);
+            integrate(
+                occupancy,
+                pose,
+                frame.cloud.iter().map(|p| wide(*p)),
+                wide(frame.sensor),
+            );
         }
     }
 }
 
-/// Folds one keyframe's scan into `occupancy` at `pose`.
-pub fn integrate(occupancy: &mut OccupancyMap, frame: &Keyframe, pose: Pose2) {
-    let lift = |p: [f32; 3]| {
-        let q = transform_point(pose, [f64::from(p[0]), f64::from(p[1])]);
-        Vector3::new(q[0], q[1], f64::from(p[2]))
+/// Folds a scan (`base_link`: returns and the sensor's position) into `occupancy`, the
+/// chair at `pose`.
+pub fn integrate(
+    occupancy: &mut OccupancyMap,
+    pose: Pose2,
+    points: impl Iterator<Item = [f64; 3]>,
+    sensor: [f64; 3],
+) {
+    let lift = |p: [f64; 3]| {
+        let q = transform_point(pose, [p[0], p[1]]);
+        Vector3::new(q[0], q[1], p[2])
     };
-    let points: Vec<Vector3<f64>> = frame.cloud.iter().map(|p| lift(*p)).collect();
-    occupancy.integrate(lift(frame.sensor), &points);
+    let points: Vec<Vector3<f64>> = points.map(lift).collect();
+    occupancy.integrate(lift(sensor), &points);
 }
 
 /// Marks `points` (in `map`) within `reach_m` of `centre` on a grid of `res_m`.

@@ -70,6 +70,30 @@ impl OccupancyMap {
         [self.cfg.min_height_m, self.cfg.max_height_m]
     }
 
+    /// Marks the cells under the chair's own box (`base_link`: x from, x to, y from, y to)
+    /// at `pose` free: the chair stands there, and its seat hides the floor beneath from
+    /// the LiDAR, so the planner would otherwise find the chair boxed in by unknown cells.
+    pub fn clear_body(&mut self, pose: conav_protocol::Pose2, body: [f64; 4]) {
+        let r = self.cfg.resolution_m;
+        let (s, c) = pose.theta.sin_cos();
+        let steps = |a: f64, b: f64| ((b - a) / (0.5 * r)).ceil().max(1.0) as usize;
+        let (nx, ny) = (steps(body[0], body[1]), steps(body[2], body[3]));
+        let mut cells = Vec::with_capacity((nx + 1) * (ny + 1));
+        for i in 0..=nx {
+            for j in 0..=ny {
+                let bx = body[0] + (body[1] - body[0]) * i as f64 / nx as f64;
+                let by = body[2] + (body[3] - body[2]) * j as f64 / ny as f64;
+                cells.push(self.cell(pose.x + c * bx - s * by, pose.y + s * bx + c * by));
+            }
+        }
+        cells.sort_unstable();
+        cells.dedup();
+        let clamp = self.cfg.clamp;
+        for cell in cells {
+            self.add(cell, -2.0 * clamp);
+        }
+    }
+
     /// Forgets every cell (before the grid is projected again).
     pub fn clear(&mut self) {
         self.chunks.clear();

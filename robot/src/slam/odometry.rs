@@ -240,35 +240,44 @@ impl LidarOdometry {
             self.map
                 .remove_far(&pose.translation.vector, self.cfg.map_radius_m);
             if let Some((occupancy, keyframes)) = &mut self.occupancy {
-                if keyframes.wants(report.map_from_base) {
-                    let m = &cloud.base_from_lidar;
-                    let sensor = Vector3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
-                    let closed = keyframes.add(report.map_from_base, &scan.plan_points, sensor);
-                    match closed {
-                        Some(c) => {
-                            // The graph moved: the grid is projected again from every
-                            // keyframe, and the estimate (with the local map, rebuilt from
-                            // the next revolution) moves with the newest keyframe.
-                            keyframes.reproject(occupancy);
-                            report.map_from_base = compose(c.correction, report.map_from_base);
-                            report.loop_closure = Some(c);
-                            self.map = VoxelMap::new(
-                                self.cfg.map_voxel_m,
-                                self.cfg.max_points_per_voxel,
-                                self.cfg.planarity,
-                            );
-                            let moved = lift(report.map_from_base);
-                            let again: Vec<Vector3<f64>> = scan
-                                .map_points
-                                .iter()
-                                .map(|p| (moved * Point3::from(*p)).coords)
-                                .collect();
-                            self.map.add(&again);
-                        }
-                        None => {
-                            let last = keyframes.len() - 1;
-                            integrate(occupancy, &keyframes.frames()[last], report.map_from_base);
-                        }
+                let m = &cloud.base_from_lidar;
+                let sensor = Vector3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
+                let closed = if keyframes.wants(report.map_from_base) {
+                    keyframes.add(report.map_from_base, &scan.plan_points, sensor)
+                } else {
+                    None
+                };
+                match closed {
+                    Some(c) => {
+                        // The graph moved: the grid is projected again from every
+                        // keyframe, and the estimate (with the local map, rebuilt from
+                        // the next revolution) moves with the newest keyframe.
+                        keyframes.reproject(occupancy, self_body);
+                        report.map_from_base = compose(c.correction, report.map_from_base);
+                        report.loop_closure = Some(c);
+                        self.map = VoxelMap::new(
+                            self.cfg.map_voxel_m,
+                            self.cfg.max_points_per_voxel,
+                            self.cfg.planarity,
+                        );
+                        let moved = lift(report.map_from_base);
+                        let again: Vec<Vector3<f64>> = scan
+                            .map_points
+                            .iter()
+                            .map(|p| (moved * Point3::from(*p)).coords)
+                            .collect();
+                        self.map.add(&again);
+                    }
+                    // Every revolution joins the grid; a projection again (after a loop
+                    // closure) has the keyframes' alone, which cover the same ground.
+                    None => {
+                        integrate(
+                            occupancy,
+                            report.map_from_base,
+                            scan.plan_points.iter().map(|p| [p.x, p.y, p.z]),
+                            [sensor.x, sensor.y, sensor.z],
+                        );
+                        occupancy.clear_body(report.map_from_base, self_body);
                     }
                 }
             }
