@@ -101,6 +101,10 @@ fn stored_graph(map: &KeyframeMap) -> (Vec<StoredKeyframe>, Vec<StoredEdge>) {
 /// The seed of the survey drive [`surveyed`] makes.
 pub const SURVEY_SEED: u64 = 0x5eed;
 
+/// Raised whenever the survey drive or the robot's mapping changes what a survey builds, so
+/// that maps kept from before are surveyed again.
+pub const SURVEY_REVISION: u32 = 3;
+
 /// The operator's joystick period (s): 20 Hz, as the UI streams it.
 const STICK_PERIOD_S: f64 = 0.05;
 
@@ -332,7 +336,7 @@ fn survey_path(scenario: &Scenario, key: u64) -> PathBuf {
 pub fn scenario_key(scenario: &Scenario) -> u64 {
     let mut hasher = std::collections::hash_map::DefaultHasher::new();
     format!(
-        "{:?}{:?}{:?}",
+        "{SURVEY_REVISION}{:?}{:?}{:?}",
         scenario.world, scenario.destinations, scenario.start
     )
     .hash(&mut hasher);
