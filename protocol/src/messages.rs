@@ -287,6 +287,10 @@ pub struct Status {
     /// Named destinations of the map, for goal pickers.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub destinations: Vec<String>,
+    /// Why the chair is held still when it would otherwise move, in plain words (e.g.
+    /// "waiting for the rider's joystick"); absent while nothing holds it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waiting: Option<String>,
 }
 
 impl JsonMessage for Status {

@@ -20,11 +20,11 @@ use crate::config::NodeConfig;
 use crate::hal::{EncoderReading, Hal, ImuSample};
 use crate::stages::arbitrate::{Arbiter, Intent};
 use crate::stages::guard::Guard;
-use crate::stages::health::Health;
+use crate::stages::health::{Health, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::owner::JoystickOwner;
 use crate::stages::perceive::Perception;
-use crate::stages::plan::{MapData, Planner};
+use crate::stages::plan::{MapData, Phase, Planner};
 use crate::stages::report;
 use crate::stages::solve::Controller;
 use crate::teleop::RateLimiter;
@@ -152,6 +152,15 @@ impl Node {
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
+        if health.joystick_lost && self.arbiter.mode() == Mode::Autonomous {
+            // The rider's device stopped streaming: the rider may no longer reach its
+            // E-STOP, so the chair stops and waits for the goal to be resumed.
+            self.guard.latch.hold();
+            events.push(EventKind::JoystickTimeout.at(
+                now,
+                "the rider's input link was lost in autonomous mode: stopped; resume the goal to go on",
+            ));
+        }
         let (pose, pose_estimate) = self.localise(now, &inputs, &mut events);
         health.localised = !self.localiser.lost();
         if self.localiser.take_jump() {
@@ -164,7 +173,8 @@ impl Node {
         let cloud = inputs.cloud.as_ref();
         self.perception
             .update(cloud, &self.localiser, pose, now, goal_active);
-        self.plan(now, pose, &mut events);
+        let held = self.held(&health);
+        self.plan(now, pose, held.is_some(), &mut events);
         let intent = self.arbiter.decide(now, &health, &self.guard.latch);
         let solved = self.controller.run(
             now,
@@ -195,7 +205,8 @@ impl Node {
         if safety != SafetyState::Clear {
             self.command.set(command);
         }
-        let mut out = self.report(inputs, command, safety, solved.local_plan, events);
+        let waiting = held.or_else(|| self.blocked(safety)).map(str::to_owned);
+        let mut out = self.report(inputs, command, safety, solved.local_plan, events, waiting);
         out.pose = pose_estimate;
         out
     }
@@ -276,16 +287,61 @@ impl Node {
     }
 
     /// The plan stage: the goal lifecycle on this cycle's pose and local grid.
-    fn plan(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
+    /// `held`: something outside the planner holds the chair, so a goal's lack of
+    /// progress is no news.
+    fn plan(&mut self, now: f64, pose: Pose2, held: bool, events: &mut Vec<Event>) {
         self.adopt_built_map(now);
         let Some(planner) = &mut self.planner else {
             return;
         };
         let local = self.perception.local_grid_costmap();
         let news = self.perception.news();
-        planner.update(now, pose, self.command.current().v, local, news, events);
+        let speed = self.command.current().v;
+        planner.update(now, pose, speed, held, local, news, events);
         if planner.take_controller_reset() {
             self.controller.reset();
+        }
+    }
+
+    /// Why the chair is held still this cycle by something outside the planner, in the
+    /// words a rider reads: the first of the holds that applies, or None.
+    fn held(&self, health: &Verdict) -> Option<&'static str> {
+        let mode = self.arbiter.mode();
+        let latch = &self.guard.latch;
+        let reason = if latch.engaged() {
+            "e-stop engaged"
+        } else if !health.encoders_ok {
+            "the wheel encoders are silent"
+        } else if latch.awaiting_neutral() {
+            "awaiting neutral after the e-stop: let go of the joystick"
+        } else if mode != Mode::Autonomous && health.joystick.is_none() {
+            "waiting for the rider's joystick"
+        } else if mode == Mode::Manual {
+            return None;
+        } else if !health.lidar_ok {
+            "the LiDAR is silent"
+        } else if !health.localised {
+            "position lost: set the chair's position on the map"
+        } else if latch.awaiting_resume() {
+            "stopped: press Resume to go on"
+        } else {
+            return None;
+        };
+        Some(reason)
+    }
+
+    /// Why plan-driven motion is stopped by what lies ahead, when nothing else holds it.
+    fn blocked(&self, safety: SafetyState) -> Option<&'static str> {
+        if safety == SafetyState::Stop {
+            return Some("stopped: something is very close");
+        }
+        if self.arbiter.mode() == Mode::Manual {
+            return None;
+        }
+        match self.planner.as_ref().and_then(Planner::phase) {
+            Some(Phase::Blocked { .. }) => Some("blocked by an obstacle: looking for a way round"),
+            Some(Phase::Failed(_)) => Some("no path to the goal"),
+            _ => None,
         }
     }
 
@@ -322,6 +378,7 @@ impl Node {
         safety: SafetyState,
         local_plan: Option<LocalPlan>,
         events: Vec<Event>,
+        waiting: Option<String>,
     ) -> Outputs {
         self.cycles += 1;
         let eta = if self.arbiter.mode() == Mode::Shared {
@@ -361,6 +418,7 @@ impl Node {
                 .as_ref()
                 .map(|p| p.destinations().iter().map(|(n, _)| n.clone()).collect())
                 .unwrap_or_default(),
+            waiting,
         };
         report::outputs(
             &self.cfg,

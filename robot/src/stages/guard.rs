@@ -57,6 +57,12 @@ impl EstopLatch {
         self.awaiting_resume
     }
 
+    /// Holds plan-driven motion until a resume, as after an e-stop release (the rider's
+    /// input link was lost in autonomous mode).
+    pub fn hold(&mut self) {
+        self.awaiting_resume = true;
+    }
+
     /// A renewed goal or a resume: plan-driven motion may start again (not while engaged).
     pub fn resume(&mut self) {
         if !self.engaged {

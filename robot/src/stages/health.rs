@@ -38,6 +38,8 @@ pub struct Verdict {
     pub joystick: Option<Joystick>,
     /// The localisation knows where the chair is on its map (set by the localise stage).
     pub localised: bool,
+    /// The joystick's stream fell silent this cycle (whatever the mode).
+    pub joystick_lost: bool,
 }
 
 /// One watched source: when it was last heard, and whether its silence was reported.
@@ -155,6 +157,7 @@ impl Health {
             lidar_ok,
             joystick: joystick_fresh.then_some(self.last_joystick),
             localised: true,
+            joystick_lost,
         }
     }
 }

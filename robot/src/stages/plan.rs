@@ -255,6 +255,7 @@ impl Planner {
         now: f64,
         pose: Pose2,
         speed_mps: f64,
+        held: bool,
         local: Option<&Costmap>,
         news: &[[f64; 2]],
         events: &mut Vec<Event>,
@@ -269,7 +270,7 @@ impl Planner {
             events.push(EventKind::GoalReached.at(now, format!("reached {}", goal.describe())));
             return;
         }
-        self.check_progress(now, pose, events);
+        self.check_progress(now, pose, held, events);
         let blocked = self.path_blocked(pose, local);
         let Some(goal) = self.goal.as_mut() else {
             return;
@@ -334,12 +335,17 @@ impl Planner {
         }
     }
 
-    /// Raises `no_progress` once when an active goal has come no closer for a while.
-    fn check_progress(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
+    /// Raises `no_progress` once when an active goal has come no closer for a while in
+    /// which nothing else held the chair (`held`: the wait restarts from now).
+    fn check_progress(&mut self, now: f64, pose: Pose2, held: bool, events: &mut Vec<Event>) {
         let cfg = self.cfg;
         let Some(goal) = self.goal.as_mut() else {
             return;
         };
+        if held {
+            goal.progress.1 = now;
+            return;
+        }
         let remaining = goal.remaining_m(pose);
         let (best, since, told) = goal.progress;
         if remaining < best - cfg.progress_m || !best.is_finite() {
