@@ -3,41 +3,9 @@
 
 mod support;
 
-use conav_protocol::{Command, Estop, EventKind, GoalCommand, Mode};
+use conav_protocol::{EventKind, Mode};
 use conav_sim::{resolve, Harness};
-use support::{chair, goto, mode, run, Script};
-
-fn estop(engaged: bool) -> Command {
-    Command::Estop(Estop { engaged })
-}
-
-fn resume() -> Command {
-    Command::Goal(GoalCommand {
-        resume: true,
-        ..GoalCommand::default()
-    })
-}
-
-/// The largest true speed between `from` and `to`.
-fn top_speed(speeds: &[(f64, f64)], from: f64, to: f64) -> f64 {
-    speeds
-        .iter()
-        .filter(|(t, _)| (from..to).contains(t))
-        .map(|(_, v)| v.abs())
-        .fold(0.0, f64::max)
-}
-
-/// Runs `script` to `until_s`, recording the true speed each cycle.
-fn speeds(h: &mut Harness, script: &Script, until_s: f64) -> (support::Run, Vec<(f64, f64)>) {
-    let mut all = support::Run::default();
-    let mut v = Vec::new();
-    while h.sim.time_s() < until_s - 1e-9 {
-        let r = run(h, script, h.sim.time_s() + 0.02, |_| false);
-        v.push((h.sim.time_s(), h.truth().twist.v));
-        all.events.extend(r.events);
-    }
-    (all, v)
-}
+use support::{chair, estop, goto, mode, resume, speeds, top_speed, Script};
 
 fn released_then_resumed(m: Mode, script: Script) {
     let mut h = Harness::new(&resolve("corridor").unwrap(), chair("safe"), 31);

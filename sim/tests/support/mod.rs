@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use conav_protocol::{
-    ChairId, Command, Event, EventKind, GoalCommand, GoalState, JoyCommand, Joystick, Mode, Pose2,
+    ChairId, Command, Estop, Event, EventKind, GoalCommand, GoalState, JoyCommand, Joystick, Mode,
+    Pose2,
 };
 use conav_robot::Outputs;
 use conav_sim::Harness;
@@ -72,6 +73,18 @@ impl Script {
 pub fn goto(destination: &str) -> Command {
     Command::Goal(GoalCommand {
         destination: Some(destination.into()),
+        ..GoalCommand::default()
+    })
+}
+
+pub fn estop(engaged: bool) -> Command {
+    Command::Estop(Estop { engaged })
+}
+
+/// Resume the goal (after an e-stop release or a hold).
+pub fn resume() -> Command {
+    Command::Goal(GoalCommand {
+        resume: true,
         ..GoalCommand::default()
     })
 }
@@ -171,4 +184,25 @@ pub fn offset_from(path: &[[f64; 2]], p: Pose2) -> f64 {
         }
     }
     best.1
+}
+
+/// The largest true speed between `from` and `to`.
+pub fn top_speed(speeds: &[(f64, f64)], from: f64, to: f64) -> f64 {
+    speeds
+        .iter()
+        .filter(|(t, _)| (from..to).contains(t))
+        .map(|(_, v)| v.abs())
+        .fold(0.0, f64::max)
+}
+
+/// Runs `script` to `until_s`, recording the true speed each cycle.
+pub fn speeds(h: &mut Harness, script: &Script, until_s: f64) -> (Run, Vec<(f64, f64)>) {
+    let mut all = Run::default();
+    let mut v = Vec::new();
+    while h.sim.time_s() < until_s - 1e-9 {
+        let r = run(h, script, h.sim.time_s() + 0.02, |_| false);
+        v.push((h.sim.time_s(), h.truth().twist.v));
+        all.events.extend(r.events);
+    }
+    (all, v)
 }
