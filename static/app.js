@@ -1,11 +1,12 @@
 // CoNav browser app, the entry point: reads the role (from the page) and the token (from the
 // URL), keeps only the controls the role may use, opens the socket and routes what arrives to
 // the page state, the status panel, the map and the alerts. The status panel also says who
-// holds the joystick (the hello frame names this socket's source: `state.source`) and what
-// the chair waits for after an e-stop release, and how well the chair knows where it is on
-// its map (`state/pose`), with a plain warning when it does not. The pieces are plain ES
-// modules, no build step: socket.js, codec.js, state.js, mapview.js, controls.js, alerts.js,
-// and vocabulary.js, which the server generates.
+// holds the joystick (the hello frame names this socket's source: `state.source`), what the
+// chair waits for (the robot's `waiting`, in its words, at the top of the panel), and how
+// well the chair knows where it is on its map (`state/pose`), with a plain warning when it
+// does not. The rider's page also has switch access and voice (access.js, grammar.js). The
+// pieces are plain ES modules, no build step: socket.js, codec.js, state.js, mapview.js,
+// controls.js, alerts.js, access.js, grammar.js, and vocabulary.js, which the server generates.
 
 import { state, recordStatus } from "./state.js";
 import { open } from "./socket.js";
@@ -13,6 +14,10 @@ import { decodeFrame, decodeGrid } from "./codec.js";
 import { gridImage, startDrawing } from "./mapview.js";
 import { setupControls, showChairs, showControls, showPlacing, positionFound } from "./controls.js";
 import { addAlert, localAlert } from "./alerts.js";
+import { setupAccess } from "./access.js";
+// Caregiver-only panels (plots.js, trips.js): each does nothing where its section was removed.
+import { plotStatus } from "./plots.js";
+import { tripsStatus } from "./trips.js";
 
 const role = document.body.dataset.role;
 const token = new URLSearchParams(location.search).get("token") || "";
@@ -74,17 +79,12 @@ function onBinary(buf) {
 
 function onStatus(s) {
   recordStatus(s);
+  plotStatus(s); tripsStatus(s); // the caregiver's live plots and session log
   $("mode").textContent = s.mode;
   $("speed").textContent = `${Math.abs(s.command.v).toFixed(2)} m/s`;
   $("eta").value = s.eta;
   $("safety").textContent = s.safety;
-  const g = s.goal;
-  if (g) {
-    const speed = Math.max(Math.abs(s.command.v), 0.1);
-    $("goal").textContent = g.state === "active"
-      ? `${g.destination || "point"}: ${g.remaining_m.toFixed(1)} m, about ${Math.round(g.remaining_m / speed)} s`
-      : `${g.destination || "point"}: ${g.state}${g.reason ? " (" + g.reason + ")" : ""}`;
-  } else $("goal").textContent = "none";
+  $("goal").textContent = goalText(s);
   showControls(s);
   const owner = s.joystick_owner;
   if ($("holder")) $("holder").textContent = owner == null ? "nobody" : owner === state.source ? "you" : `another device (${owner})`;
@@ -116,9 +116,30 @@ function positionText(p) {
   return "not checked against a map";
 }
 
-// What the chair waits for after an e-stop release: a Resume (shared and autonomous, with a
+// The goal line: where to, how far, and the time left at the speed of the moment, which is
+// "—" while the chair is stopped (or held: `waiting`), never a made-up hour.
+function goalText(s) {
+  const g = s.goal;
+  if (!g) return "none";
+  const name = g.destination || "point";
+  if (g.state !== "active") return `${name}: ${g.state}${g.reason ? " (" + g.reason + ")" : ""}`;
+  const v = Math.abs(s.command.v);
+  const eta = v < 0.05 || s.waiting ? "—" : `about ${Math.round(g.remaining_m / Math.max(v, 0.1))} s`;
+  return `${name}: ${g.remaining_m.toFixed(1)} m, ETA ${eta}`;
+}
+
+// Why the chair waits, in the robot's own words (`waiting`); the caregiver reads those that
+// ask the rider to act as what the chair waits for. A robot that does not say falls back on
+// what the page can tell: after an e-stop release, a Resume (shared and autonomous, with a
 // goal under way), or the stick at neutral (manual and shared).
+const FOR_CAREGIVER = {
+  "stopped: press Resume to go on": "stopped: waiting for the rider to press Resume",
+  "awaiting neutral after the e-stop: let go of the joystick": "after the e-stop: waiting for the rider to let go of the joystick",
+};
 function hintFor(s) {
+  if (typeof s.waiting === "string" && s.waiting) {
+    return role === "rider" ? s.waiting : FOR_CAREGIVER[s.waiting] ?? s.waiting;
+  }
   if (s.estop) return "";
   const rider = role === "rider";
   if (s.awaiting_resume && s.goal?.state === "active" && s.mode !== "manual") {
@@ -131,5 +152,6 @@ function hintFor(s) {
 }
 
 setupControls(role);
+if (role === "rider") setupAccess();
 startDrawing();
 open(token, { onText, onBinary, onLink });

@@ -1,6 +1,8 @@
 // What a person can press. The rider's: the mode buttons, the destinations, cancel, Resume
-// (after an e-stop release), tap the map for a goal (drag for its heading), the on-screen
-// joystick (pointer or arrow keys, 20 Hz while held) and a physical gamepad. The E-STOP, for
+// (after an e-stop release), tap the map for a goal (hold, then drag for its heading), the
+// destinations' markers on the map, the on-screen joystick (pointer or arrow keys) and a
+// physical gamepad, streamed as the rider's input link (20 Hz, the resting stick included,
+// while the page is visible and connected: see setupRider). The E-STOP, for
 // the rider and the caregiver: it only ever engages; releasing is a separate two-step
 // control (Release E-STOP…, then a confirm shown for 5 s). Set position, for the rider and
 // the caregiver: the next tap or drag on the map says where the chair is (cmd/initial_pose)
@@ -8,8 +10,8 @@
 // Buttons show what the robot's status says, not what was pressed.
 
 import { state, switchChair } from "./state.js";
-import { send, reconnect } from "./socket.js";
-import { canvas, onMapPose } from "./mapview.js";
+import { send, reconnect, linkUp } from "./socket.js";
+import { canvas, onMapPose, onPlacePick, setDragAims } from "./mapview.js";
 
 const $ = (id) => document.getElementById(id);
 const CONFIRM_MS = 5000;
@@ -98,6 +100,7 @@ function setupMap(role) {
 
 function arm(on) {
   placing = on;
+  setDragAims(on); // a drag from the press gives the chair's heading, not a pan
   if (on) forgetPlacement(); // a new placement: the last one's answer no longer matters
   $("setpos").setAttribute("aria-pressed", String(on));
   canvas.classList.toggle("placing", on);
@@ -144,43 +147,89 @@ function setupRider() {
   document.querySelectorAll("[data-mode]").forEach((b) => { b.onclick = () => send("cmd/mode", { mode: b.dataset.mode }); });
   $("cancel").onclick = () => send("cmd/goal", { cancel: true });
   $("resume").onclick = () => send("cmd/goal", { resume: true });
+  onPlacePick((name) => send("cmd/goal", { destination: name }));
 
-  // The on-screen joystick: 20 Hz while held, zero on release, springs back.
+  // The on-screen joystick: deflected while held (pointer, or the arrow keys while focused),
+  // springs back to the centre on release, on losing the focus and when the page hides.
   const pad = $("joy"), knob = pad.querySelector(".knob");
   let stick = null;
   const setStick = (fwd, turn) => {
-    stick = { forward: Math.max(-1, Math.min(1, fwd)), turn: Math.max(-1, Math.min(1, turn)) };
+    stick = { forward: clamp(fwd), turn: clamp(turn) };
     const r = pad.clientWidth / 2 - knob.clientWidth / 2;
     knob.style.transform = `translate(${-stick.turn * r}px, ${-stick.forward * r}px)`;
     pad.setAttribute("aria-valuetext", `forward ${stick.forward.toFixed(1)}, turn ${stick.turn.toFixed(1)}`);
   };
+  const centre = () => { stick = null; knob.style.transform = ""; pad.setAttribute("aria-valuetext", "centred"); };
   const release = () => {
-    stick = null; knob.style.transform = ""; pad.setAttribute("aria-valuetext", "centred");
-    send("cmd/joy", { forward: 0, turn: 0 });
+    const held = stick != null;
+    centre();
+    if (held && live()) send("cmd/joy", { forward: 0, turn: 0 }); // at once, not at the next tick
   };
   const fromPointer = (e) => {
     const r = pad.getBoundingClientRect(), half = r.width / 2;
     setStick(-(e.clientY - r.top - half) / half, -(e.clientX - r.left - half) / half);
   };
-  pad.addEventListener("pointerdown", (e) => { pad.setPointerCapture(e.pointerId); fromPointer(e); });
+  pad.addEventListener("pointerdown", (e) => { padGone = false; pad.setPointerCapture(e.pointerId); fromPointer(e); });
   pad.addEventListener("pointermove", (e) => { if (stick) fromPointer(e); });
   pad.addEventListener("pointerup", release);
   pad.addEventListener("pointercancel", release);
+  pad.addEventListener("lostpointercapture", release);
+  pad.addEventListener("blur", release);
   pad.addEventListener("keydown", (e) => {
     const k = { ArrowUp: [0.5, 0], ArrowDown: [-0.5, 0], ArrowLeft: [0, 0.5], ArrowRight: [0, -0.5] }[e.key];
-    if (k) { setStick(k[0], k[1]); e.preventDefault(); }
+    if (k) { padGone = false; setStick(k[0], k[1]); e.preventDefault(); }
   });
   pad.addEventListener("keyup", (e) => { if (e.key.startsWith("Arrow")) release(); });
 
-  // A physical gamepad (the study's Xbox controller): left stick.
-  let padActive = false;
-  setInterval(() => {
-    if (stick) { if (send("cmd/joy", stick)) state.sentJoy++; return; }
-    const gp = [...(navigator.getGamepads ? navigator.getGamepads() : [])].find((g) => g);
-    if (!gp) return;
-    const turn = -(gp.axes[0] || 0), fwd = -(gp.axes[1] || 0);
-    const moved = Math.abs(turn) > 0.1 || Math.abs(fwd) > 0.1;
-    if (moved || padActive) { send("cmd/joy", moved ? { forward: fwd, turn } : { forward: 0, turn: 0 }); state.sentJoy++; }
-    padActive = moved;
-  }, 50);
+  // The input link: the page is the rider's input device, so while it is open, visible and
+  // connected it streams the stick at 20 Hz, at rest included, in every mode. The robot
+  // reads the stream's silence as a lost rider (the chair stops: a dead-man), so the stream
+  // stops at once when the page hides, freezes or goes away, or the link goes quiet.
+  // A gamepad, while one is connected, is streamed instead of the on-screen stick (unless
+  // that is held); a gamepad that disconnects stops the stream, until the rider touches the
+  // on-screen stick (or a pad connects again): the chair never carries on from a device
+  // that is gone.
+  let padGone = false, hadPad = false, frozen = false;
+  document.addEventListener("freeze", () => { frozen = true; centre(); });
+  document.addEventListener("resume", () => { frozen = false; });
+  window.addEventListener("pagehide", () => { frozen = true; centre(); });
+  window.addEventListener("pageshow", () => { frozen = false; });
+  document.addEventListener("visibilitychange", () => { if (document.visibilityState !== "visible") centre(); tick(); });
+  const live = () => !frozen && document.visibilityState === "visible" && linkUp();
+  const tick = () => {
+    const gp = gamepad();
+    if (gp) { hadPad = true; padGone = false; } else if (hadPad) { hadPad = false; padGone = true; }
+    if (!live()) return streaming(null, frozen || document.visibilityState !== "visible" ? "the page is hidden" : "no link to the chair");
+    let sample, source;
+    if (stick) [sample, source] = [stick, "screen"];
+    else if (gp) [sample, source] = [padSample(gp), "gamepad"];
+    else if (padGone) return streaming(null, "the gamepad was disconnected: touch the on-screen joystick to drive from the screen");
+    else [sample, source] = [{ forward: 0, turn: 0 }, "screen"];
+    if (send("cmd/joy", sample)) { state.sentJoy++; streaming(source); } else streaming(null, "no link to the chair");
+  };
+  setInterval(tick, JOY_MS);
+}
+
+const JOY_MS = 50; // 20 Hz: the robot stops the chair after 0.5 s without a sample
+const clamp = (v) => (Number.isFinite(v) ? Math.max(-1, Math.min(1, v)) : 0);
+
+// The first connected gamepad (the study's Xbox controller), or null.
+function gamepad() {
+  const pads = navigator.getGamepads ? [...navigator.getGamepads()] : [];
+  return pads.find((g) => g && g.connected !== false && g.axes && g.axes.length >= 2) || null;
+}
+
+// Its left stick as a joystick sample: up is forward, left turns left; under 0.1 is rest.
+function padSample(gp) {
+  const dead = (v) => (Math.abs(v) < 0.1 ? 0 : clamp(v));
+  return { forward: dead(-(gp.axes[1] || 0)), turn: dead(-(gp.axes[0] || 0)) };
+}
+
+// What the stream does, in `state.stream` and in plain words on the page.
+function streaming(source, why = "") {
+  const s = state.stream;
+  if (s.on === Boolean(source) && s.source === source && s.why === why) return;
+  Object.assign(s, { on: Boolean(source), source, why });
+  const text = source ? `sent to the chair (${source === "gamepad" ? "gamepad" : "on-screen joystick"})` : `not sent: ${why}`;
+  if ($("stream") && $("stream").textContent !== text) $("stream").textContent = text;
 }

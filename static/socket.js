@@ -2,7 +2,9 @@
 // and the page pings it as often; a second without any frame means the link is gone, so the
 // socket is closed and opened afresh. Frames in go to the handlers given to `open` (the first,
 // `hello`, names the role and the source this socket's joystick goes under); commands out go
-// through `send(topic, payload)`, addressed to the chair the page is showing.
+// through `send(topic, payload)`, addressed to the chair the page is showing. `linkUp()` says
+// whether the link is live (open, and heard within the last second): the rider's stick is
+// streamed only then, so a link gone quiet stops the stream at once (controls.js).
 
 import { state } from "./state.js";
 
@@ -49,6 +51,11 @@ function heartbeat() {
   } else if (ws && ws.readyState === 1) {
     ws.send(JSON.stringify({ type: "ping" }));
   }
+}
+
+/** True while the socket is open and the bridge was heard within the last second. */
+export function linkUp() {
+  return Boolean(ws && ws.readyState === 1 && state.connected && performance.now() - state.lastFrame <= 1000);
 }
 
 /** Sends a command to the shown chair; false when there is no link or no chair. */

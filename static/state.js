@@ -3,13 +3,15 @@
 // (`source` is the name the bridge gives this socket's joystick, from its hello; `pose` the
 // last `state/pose`, how well the chair is placed on its map). It
 // also keeps the session's own bookkeeping from the status stream (the trail behind the
-// chair, the distance along it, the first stamp seen). No DOM here.
+// chair, the distance along it, the first stamp seen). `stream` is the rider's input link:
+// whether the page streams its stick to the chair now (`on`), from which `source` ("screen"
+// or "gamepad"), or `why` not. No DOM here.
 
 export const state = {
   connected: false, lastFrame: 0, source: null, chairs: [], chair: null,
   grid: null, gridImage: null, status: null, pose: null, scan: null, global: null, local: null,
   trail: [], events: [], sentJoy: 0, drawn: { chair: false, paths: 0 },
-  started: null, distance: 0,
+  started: null, distance: 0, stream: { on: false, source: null, why: "" },
 };
 window.conav = state;
 

@@ -179,6 +179,20 @@ fn echo_prints_json_lines_and_pub_drives_the_chair() {
     let truth: Value = serde_json::from_slice(&out.stdout).expect("one JSON line");
     let x = truth["payload"]["pose"]["x"].as_f64().unwrap();
     assert!(x > 0.3, "the chair drove forward: x = {x}");
+
+    // A reader that goes away ends echo quietly, with status 0, as for any Unix tool.
+    let piped = Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "set -o pipefail; '{}' echo 'conav/cli/state/odom' --connect '{}' --duration 10 | head -1",
+            env!("CARGO_BIN_EXE_conav"),
+            sim.endpoint
+        ))
+        .output()
+        .expect("bash runs");
+    assert!(piped.status.success(), "exit {:?}: {}", piped.status, stderr(&piped));
+    assert!(!stderr(&piped).contains("panicked"), "{}", stderr(&piped));
+    assert_eq!(String::from_utf8_lossy(&piped.stdout).lines().count(), 1);
 }
 
 #[test]

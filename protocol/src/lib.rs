@@ -22,7 +22,7 @@ pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose, JoyCommand,
     Joystick, LocalPlan, Mode, ModeCommand, Odometry, Pose2, PoseEstimate, PoseSource, Preferences,
-    SafetyState, Scan, Severity, SlamMode, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
+    Place, SafetyState, Scan, Severity, SlamMode, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.

@@ -246,7 +246,7 @@ pub enum Mode {
 }
 
 /// `state/status`: the node's state at a glance, 5 Hz.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Status {
     pub stamp: f64,
     pub chair: String,
@@ -291,6 +291,23 @@ pub struct Status {
     /// "waiting for the rider's joystick"); absent while nothing holds it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub waiting: Option<String>,
+    /// The destinations where they are on the map, for drawing them (same names).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub places: Vec<Place>,
+    /// The chair's footprint, length and width (m), centred on `pose`, for drawing it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint_m: Option<[f64; 2]>,
+    /// The distance from the footprint to the nearest obstacle the chair perceives (m);
+    /// absent when it perceives none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance_m: Option<f64>,
+}
+
+/// A named destination and its pose in `map`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Place {
+    pub name: String,
+    pub pose: Pose2,
 }
 
 impl JsonMessage for Status {

@@ -11,7 +11,7 @@
 
 use conav_protocol::{
     ChairId, Command, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
-    Odometry as OdomMsg, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, SlamMode,
+    Odometry as OdomMsg, Place, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, SlamMode,
     Status, Twist2,
 };
 use serde::{Deserialize, Serialize};
@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::NodeConfig;
 use crate::hal::{EncoderReading, Hal, ImuSample};
 use crate::stages::arbitrate::{Arbiter, Intent};
-use crate::stages::guard::Guard;
+use crate::stages::guard::{clearance, Guard};
 use crate::stages::health::{Health, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::owner::JoystickOwner;
@@ -419,6 +419,21 @@ impl Node {
                 .map(|p| p.destinations().iter().map(|(n, _)| n.clone()).collect())
                 .unwrap_or_default(),
             waiting,
+            places: self
+                .planner
+                .as_ref()
+                .map(|p| {
+                    p.destinations()
+                        .iter()
+                        .map(|(name, pose)| Place {
+                            name: name.clone(),
+                            pose: *pose,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            footprint_m: Some([self.cfg.geometry.length_m, self.cfg.geometry.width_m]),
+            clearance_m: clearance(self.perception.points_in_base(), &self.cfg.geometry),
         };
         report::outputs(
             &self.cfg,

@@ -46,6 +46,18 @@ pub fn sample_line(sample: &Sample) -> Value {
     })
 }
 
+/// Writes one line to stdout; false when the reader has gone (`conav echo … | head -1`):
+/// the end of the output, as for any Unix tool, not an error.
+fn print_line(line: &Value) -> Result<bool> {
+    use std::io::Write;
+    let mut out = std::io::stdout();
+    match writeln!(out, "{line}").and_then(|()| out.flush()) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(false),
+        Err(e) => Err(anyhow::anyhow!("cannot write to stdout: {e}")),
+    }
+}
+
 pub async fn run(args: EchoArgs) -> Result<()> {
     let keyexpr = key_expr(&args.keyexpr)?;
     let until = deadline(args.duration)?;
@@ -69,7 +81,9 @@ pub async fn run(args: EchoArgs) -> Result<()> {
         tokio::select! {
             sample = subscriber.recv_async() => {
                 let sample = sample.map_err(|e| anyhow::anyhow!("the Zenoh session closed: {}", zenoh_error(&e)))?;
-                println!("{}", sample_line(&sample));
+                if !print_line(&sample_line(&sample))? {
+                    break;
+                }
                 seen += 1;
             }
             _ = timeout => break,

@@ -9,13 +9,14 @@
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
 
-use conav_protocol::{describe, keys, parse_key, ChairId, Topic};
+use conav_protocol::{decode, describe, keys, parse_key, ChairId, Event, Status, Topic};
 use tracing::warn;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 use zenoh::Session;
 
 use crate::hub::{Frame, Hub};
+use crate::trips::TripLog;
 
 /// The binary frame of one sample.
 pub fn binary_frame(chair: &ChairId, topic: &Topic, payload: &[u8]) -> Frame {
@@ -57,13 +58,39 @@ pub struct Bridge {
     _alive: Subscriber<()>,
 }
 
-/// Subscribes to every chair's keys and keeps `hub` current.
-pub async fn start(session: &Session, hub: Arc<Hub>) -> zenoh::Result<Bridge> {
+/// Keeps `trips` current with one sample (statuses and events; the rest is ignored).
+pub fn log_trip(trips: &Mutex<TripLog>, key: &str, payload: &[u8]) {
+    let Ok((chair, topic)) = parse_key(key) else {
+        return;
+    };
+    let Ok(mut log) = trips.lock() else { return };
+    match topic {
+        Topic::Status => {
+            if let Ok(s) = decode::<Status>(payload) {
+                log.status(chair.as_str(), &s);
+            }
+        }
+        Topic::Event(_) => {
+            if let Ok(e) = decode::<Event>(payload) {
+                log.event(chair.as_str(), e.kind);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Subscribes to every chair's keys and keeps `hub` and `trips` current.
+pub async fn start(
+    session: &Session,
+    hub: Arc<Hub>,
+    trips: Arc<Mutex<TripLog>>,
+) -> zenoh::Result<Bridge> {
     let sink = hub.clone();
     let samples = session
         .declare_subscriber("conav/**")
         .callback(move |s| {
             let bytes = s.payload().to_bytes();
+            log_trip(&trips, s.key_expr().as_str(), &bytes);
             if let Some((slot, frame, is_event)) = frame_of(s.key_expr().as_str(), &bytes) {
                 if is_event {
                     sink.event(frame);

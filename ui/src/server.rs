@@ -7,14 +7,14 @@
 
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use axum::extract::{Path, Query, State, WebSocketUpgrade};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::Router;
-use conav_protocol::EventKind;
+use conav_protocol::{bounded, ChairId, EventKind, MAX_ECHO_BYTES};
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
 use serde::Deserialize;
@@ -24,10 +24,12 @@ use zenoh::Session;
 use crate::auth::{Role, Tokens};
 use crate::bridge::{self, Bridge};
 use crate::hub::Hub;
+use crate::trips::TripLog;
 use crate::limits::{origin_allowed, Counters, Limits};
 use crate::ws;
 
 const INDEX_HTML: &str = include_str!("../../static/index.html");
+const OVERVIEW_HTML: &str = include_str!("../../static/overview.html");
 
 const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
@@ -42,8 +44,29 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("mapview.js", include_str!("../../static/mapview.js"), JS),
     ("controls.js", include_str!("../../static/controls.js"), JS),
     ("alerts.js", include_str!("../../static/alerts.js"), JS),
+    ("grammar.js", include_str!("../../static/grammar.js"), JS),
+    ("access.js", include_str!("../../static/access.js"), JS),
+    ("plots.js", include_str!("../../static/plots.js"), JS),
+    ("trips.js", include_str!("../../static/trips.js"), JS),
+    ("overview.js", include_str!("../../static/overview.js"), JS),
     ("style.css", include_str!("../../static/style.css"), CSS),
 ];
+
+/// Where the page's files are read from at each request instead of the built-in copies,
+/// when set: a developer edits `static/` and reloads, with no rebuild. Only the names in
+/// [`ASSETS`] and the two pages are served from it.
+pub const STATIC_DIR_ENV: &str = "CONAV_STATIC_DIR";
+
+/// `name`'s contents: from [`STATIC_DIR_ENV`] when set (a missing file there is a 404, not
+/// the built-in copy, so a typo shows), else `builtin`.
+fn static_file(name: &str, builtin: &'static str) -> Option<std::borrow::Cow<'static, str>> {
+    match std::env::var_os(STATIC_DIR_ENV) {
+        Some(dir) => std::fs::read_to_string(std::path::Path::new(&dir).join(name))
+            .ok()
+            .map(std::borrow::Cow::Owned),
+        None => Some(std::borrow::Cow::Borrowed(builtin)),
+    }
+}
 
 /// `/static/vocabulary.js`: the event kinds' severities and labels as an ES module, generated
 /// once from [`EventKind`] so the page reads the robot's own vocabulary.
@@ -64,6 +87,7 @@ pub enum UiError {
 struct AppState {
     tokens: Arc<Tokens>,
     hub: Arc<Hub>,
+    trips: Arc<Mutex<TripLog>>,
     session: Session,
     limits: Arc<Limits>,
     counters: Arc<Counters>,
@@ -101,8 +125,88 @@ async fn page(
             .into_response();
     };
     match q.token.as_deref().and_then(|t| st.tokens.role_of(t)) {
-        Some(r) if r == role => Html(INDEX_HTML.replace("{{ROLE}}", role.name())).into_response(),
+        Some(r) if r == role => html_page("index.html", INDEX_HTML, role),
         _ => unauthorized(),
+    }
+}
+
+/// `/overview`: every chair on the network at a glance, for a caregiver (with an E-STOP
+/// per chair) or a viewer.
+async fn overview(Query(q): Query<TokenQuery>, State(st): State<AppState>) -> Response {
+    match q.token.as_deref().and_then(|t| st.tokens.role_of(t)) {
+        Some(role @ (Role::Caregiver | Role::Viewer)) => {
+            html_page("overview.html", OVERVIEW_HTML, role)
+        }
+        Some(Role::Rider) => (
+            StatusCode::FORBIDDEN,
+            "403: the overview is for caregivers and viewers\n",
+        )
+            .into_response(),
+        None => unauthorized(),
+    }
+}
+
+#[derive(Deserialize)]
+struct TripsQuery {
+    token: Option<String>,
+    chair: Option<String>,
+}
+
+/// The chair a `/trips` request names, once its token is a caregiver's or a viewer's.
+fn trips_chair(q: &TripsQuery, st: &AppState) -> Result<ChairId, Response> {
+    match q.token.as_deref().and_then(|t| st.tokens.role_of(t)) {
+        Some(Role::Caregiver | Role::Viewer) => {}
+        Some(Role::Rider) => {
+            return Err((
+                StatusCode::FORBIDDEN,
+                "403: the session log is for caregivers and viewers\n",
+            )
+                .into_response())
+        }
+        None => return Err(unauthorized()),
+    }
+    let name = q.chair.as_deref().unwrap_or("");
+    ChairId::new(name).map_err(|e| {
+        (
+            StatusCode::BAD_REQUEST,
+            format!("400: chair {:?}: {e}\n", bounded(name, MAX_ECHO_BYTES)),
+        )
+            .into_response()
+    })
+}
+
+/// `/trips?chair=ID&token=T`: the chair's session log as JSON.
+async fn trips_json(Query(q): Query<TripsQuery>, State(st): State<AppState>) -> Response {
+    let chair = match trips_chair(&q, &st) {
+        Ok(c) => c,
+        Err(r) => return r,
+    };
+    let trips = st.trips.lock().map(|l| l.trips(chair.as_str())).unwrap_or_default();
+    axum::Json(serde_json::json!({"chair": chair.as_str(), "trips": trips})).into_response()
+}
+
+/// `/trips.csv?chair=ID&token=T`: the same as a CSV download.
+async fn trips_csv(Query(q): Query<TripsQuery>, State(st): State<AppState>) -> Response {
+    let chair = match trips_chair(&q, &st) {
+        Ok(c) => c,
+        Err(r) => return r,
+    };
+    let csv = st.trips.lock().map(|l| l.csv(chair.as_str())).unwrap_or_default();
+    let disposition = format!("attachment; filename=\"conav-{chair}-trips.csv\"");
+    (
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        csv,
+    )
+        .into_response()
+}
+
+fn html_page(name: &str, builtin: &'static str, role: Role) -> Response {
+    match static_file(name, builtin) {
+        Some(html) => Html(html.replace("{{ROLE}}", role.name())).into_response(),
+        None => (StatusCode::NOT_FOUND, "404\n").into_response(),
     }
 }
 
@@ -112,9 +216,10 @@ async fn asset(Path(name): Path<String>) -> Response {
         return ([(header::CONTENT_TYPE, JS)], vocabulary_js()).into_response();
     }
     match ASSETS.iter().find(|(n, _, _)| *n == name) {
-        Some(&(_, body, content_type)) => {
-            ([(header::CONTENT_TYPE, content_type)], body).into_response()
-        }
+        Some(&(name, body, content_type)) => match static_file(name, body) {
+            Some(body) => ([(header::CONTENT_TYPE, content_type)], body.into_owned()).into_response(),
+            None => (StatusCode::NOT_FOUND, "404\n").into_response(),
+        },
         None => (StatusCode::NOT_FOUND, "404\n").into_response(),
     }
 }
@@ -208,7 +313,8 @@ pub async fn start_with(
     limits: Limits,
 ) -> Result<UiServer, UiError> {
     let hub = Arc::new(Hub::default());
-    let bridge = bridge::start(&session, hub.clone())
+    let trips = Arc::new(Mutex::new(TripLog::default()));
+    let bridge = bridge::start(&session, hub.clone(), trips.clone())
         .await
         .map_err(|e| UiError::Zenoh(e.to_string()))?;
     let listener = tokio::net::TcpListener::bind(addr)
@@ -226,6 +332,7 @@ pub async fn start_with(
     let state = AppState {
         tokens: Arc::new(tokens.clone()),
         hub,
+        trips,
         session,
         limits: limits.clone(),
         counters: counters.clone(),
@@ -235,6 +342,9 @@ pub async fn start_with(
         .route("/", get(landing))
         .route("/ws", get(websocket))
         .route("/static/{name}", get(asset))
+        .route("/overview", get(overview))
+        .route("/trips", get(trips_json))
+        .route("/trips.csv", get(trips_csv))
         .route("/{role}", get(page))
         .with_state(state);
     let task = tokio::spawn(accept_loop(listener, app, limits, counters));

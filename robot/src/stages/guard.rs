@@ -130,6 +130,20 @@ pub fn zones(
     (out, state)
 }
 
+/// The distance from the footprint (a rectangle centred on `base_link`) to the nearest of
+/// `points_in_base` (0 for a point inside it); None without points.
+pub fn clearance(points_in_base: &[[f64; 2]], geometry: &ChairGeometry) -> Option<f64> {
+    let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
+    points_in_base
+        .iter()
+        .map(|p| {
+            let dx = (p[0].abs() - hl).max(0.0);
+            let dy = (p[1].abs() - hw).max(0.0);
+            dx.hypot(dy)
+        })
+        .reduce(f64::min)
+}
+
 /// The guard's state: the latch, and whether the stop zone was occupied last cycle.
 #[derive(Debug, Clone, Default)]
 pub struct Guard {

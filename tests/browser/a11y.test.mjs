@@ -1,0 +1,126 @@
+// An accessibility scan of every page of the web UI in real headless Chromium, with axe-core
+// (tests/browser/node_modules/axe-core, pinned in package.json): /rider, /caregiver, /viewer
+// and /overview, each at tablet landscape (1280 × 800) and phone portrait (390 × 844), once
+// the page is connected and has drawn, against WCAG 2.0, 2.1 and 2.2 A and AA. Then once more
+// with the E-STOP engaged (the overview's alarm, the pressed buttons, the chair view's
+// release). Any violation fails the test and is printed: the rule, its impact, the elements.
+// One `conav sim` for all.
+
+import { test, before, after } from "node:test";
+import assert from "node:assert/strict";
+import { spawn } from "node:child_process";
+import { mkdirSync } from "node:fs";
+import { createRequire } from "node:module";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import { chromium } from "playwright-core";
+
+const here = dirname(fileURLToPath(import.meta.url));
+const root = join(here, "..", "..");
+const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
+const artifacts = join(root, "target", "browser-artifacts");
+const AXE = createRequire(import.meta.url).resolve("axe-core/axe.min.js");
+mkdirSync(artifacts, { recursive: true });
+
+const TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa", "wcag22aa"];
+const VIEWPORTS = {
+  tablet: { viewport: { width: 1280, height: 800 } },
+  phone: { viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, isMobile: true, hasTouch: true },
+};
+
+let sim, browser;
+const urls = {};
+
+before(async () => {
+  sim = spawn(bin, ["sim", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "a11y"], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
+  await new Promise((resolve, reject) => {
+    let out = "";
+    const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 30000);
+    sim.stdout.on("data", (d) => {
+      out += d;
+      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      if (urls.rider && urls.caregiver && urls.viewer) {
+        urls.overview = urls.caregiver.replace("/caregiver?", "/overview?");
+        clearTimeout(timer);
+        resolve();
+      }
+    });
+    sim.on("exit", (code) => reject(new Error(`conav sim exited with ${code}`)));
+    sim.on("error", (e) => reject(new Error(`cannot start ${bin}: ${e.message} (build it with cargo build --release, or set CONAV_BIN)`)));
+  });
+  browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+      "--disable-component-update", "--disable-sync"],
+  });
+});
+
+after(async () => {
+  if (browser) await browser.close();
+  if (sim) sim.kill();
+});
+
+const until = (page, fn, arg, timeout = 15000) => page.waitForFunction(fn, arg, { timeout, polling: 100 });
+
+// Connected and drawn: the chair view's map, chair and (caregiver) plots and session log;
+// the overview's cards with their maps.
+async function ready(page, name) {
+  if (name === "overview") {
+    await until(page, () => window.conavOverview.connected && window.conavOverview.cards.size > 0
+      && [...window.conavOverview.cards.values()].every((c) => c.status && c.drawn));
+  } else {
+    await until(page, () => window.conav.connected && window.conav.gridImage && window.conav.drawn.chair
+      && document.getElementById("mode").textContent !== "—");
+    if (name === "caregiver") {
+      await until(page, () => window.conavPlots.drawn > 0 && (window.conavTrips.fetched > 0 || window.conavTrips.error));
+    }
+  }
+  await page.waitForTimeout(300); // a few more frames: text and styles settle
+}
+
+function describe(violations) {
+  return violations.map((v) => `${v.id} (${v.impact}): ${v.help}\n  ${v.helpUrl}\n`
+    + v.nodes.map((n) => `  - ${n.target.join(" ")}\n      ${(n.failureSummary ?? "").replace(/\n/g, "\n      ")}`).join("\n")).join("\n");
+}
+
+async function scan(page) {
+  await page.addScriptTag({ path: AXE });
+  return page.evaluate((tags) => window.axe.run(document, { runOnly: { type: "tag", values: tags } })
+    .then((r) => r.violations.map(({ id, impact, help, helpUrl, nodes }) => ({
+      id, impact, help, helpUrl, nodes: nodes.map((n) => ({ target: n.target, failureSummary: n.failureSummary, html: n.html })),
+    }))), TAGS);
+}
+
+async function check(name, viewport, prepare) {
+  const page = await browser.newPage(VIEWPORTS[viewport]);
+  try {
+    await page.goto(urls[name]);
+    await ready(page, name);
+    if (prepare) await prepare(page);
+    const violations = await scan(page);
+    if (violations.length) await page.screenshot({ path: join(artifacts, `a11y-${name}-${viewport}.png`), fullPage: true });
+    assert.equal(violations.length, 0, `axe: ${violations.length} violation(s) on /${name} (${viewport}):\n${describe(violations)}`);
+  } finally {
+    await page.close();
+  }
+}
+
+for (const viewport of Object.keys(VIEWPORTS)) {
+  for (const name of ["rider", "caregiver", "viewer", "overview"]) {
+    test(`/${name} at ${viewport} size has no WCAG 2.2 A/AA violations`, { timeout: 60000 }, () => check(name, viewport));
+  }
+}
+
+test("with the E-STOP engaged, the overview and the chair views have no violations", { timeout: 120000 }, async () => {
+  // Engaged from the overview's card, so its alarm (banner, highlight, Acknowledge) is shown.
+  await check("overview", "tablet", async (page) => {
+    await page.click(".estop-card");
+    await until(page, () => document.querySelector("li.card.alarm") && document.getElementById("banner").textContent !== "");
+  });
+  for (const name of ["rider", "caregiver"]) {
+    await check(name, "tablet", async (page) => {
+      await until(page, () => window.conav.status?.estop === true && !document.getElementById("estop-release").hidden);
+      await page.click("#estop-release"); // the confirm shows too
+    });
+  }
+});

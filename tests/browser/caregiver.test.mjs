@@ -1,0 +1,325 @@
+// The caregiver's side in real headless Chromium (Debian's chromium package), against
+// `conav sim`. The overview: two simulated chairs on one Zenoh network (the second a
+// headless `conav sim` connected to the first's endpoint, which serves the UI) each get a
+// card; both driving autonomously to `end`, the E-STOP on chair b's card stops b alone
+// (only one command goes, to b), b's card comes first with the alarm, and a drives on; a
+// viewer's overview has no E-STOP, and a rider may not open it. The session log: a chair
+// driven to `training` has its trip in the table, and the CSV the page links to gives the
+// distance and the time the page itself saw (the pose path and the status stamps from the
+// goal under way to reached) within 5 %. The live plots have data after a few seconds.
+// Every sim is started by the test that needs it and stopped after; screenshots go to
+// target/browser-artifacts/.
+
+import { test, after } from "node:test";
+import assert from "node:assert/strict";
+import { spawn } from "node:child_process";
+import { mkdirSync } from "node:fs";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import { chromium } from "playwright-core";
+
+const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
+const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
+const artifacts = join(root, "target", "browser-artifacts");
+mkdirSync(artifacts, { recursive: true });
+
+const sims = new Set();
+let browserPromise = null;
+
+// Starts `conav sim` with `args`; resolves with its Zenoh endpoint and, unless headless, the
+// UI's URLs by role, read from the lines it prints on stdout.
+function startSim(args) {
+  const headless = args.includes("--headless");
+  const proc = spawn(bin, ["sim", ...args], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
+  sims.add(proc);
+  proc.on("exit", () => sims.delete(proc));
+  return new Promise((resolve, reject) => {
+    let out = "";
+    const urls = {};
+    let endpoint = null;
+    const timer = setTimeout(() => reject(new Error(`conav sim ${args.join(" ")} printed no endpoint/URLs: ${out}`)), 30000);
+    proc.stdout.on("data", (d) => {
+      out += d;
+      endpoint ??= /conav sim: chair \S+ in .* listening on (\S+)/.exec(out)?.[1] ?? null;
+      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      if (endpoint && (headless || (urls.rider && urls.caregiver && urls.viewer))) {
+        clearTimeout(timer);
+        resolve({ proc, endpoint, urls });
+      }
+    });
+    proc.on("exit", (code) => reject(new Error(`conav sim exited with ${code}: ${out}`)));
+    proc.on("error", (e) => reject(new Error(`cannot start ${bin}: ${e.message} (build it with cargo build --release, or set CONAV_BIN)`)));
+  });
+}
+
+function stopSim(sim) {
+  if (!sim || sim.proc.exitCode !== null) return Promise.resolve();
+  return new Promise((resolve) => { sim.proc.once("exit", resolve); sim.proc.kill(); });
+}
+
+const browser = () => (browserPromise ??= chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--autoplay-policy=no-user-gesture-required"],
+}));
+
+after(async () => {
+  if (browserPromise) await (await browserPromise).close();
+  for (const p of sims) p.kill();
+});
+
+const until = (page, fn, arg, timeout = 10000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
+const overviewUrl = (url) => url.replace(/\/(caregiver|viewer|rider)\?/, "/overview?");
+
+// Every command the page sends, kept in `window.sent` (an init script, before the page's own).
+function recordCommands() {
+  window.sent = [];
+  const send = WebSocket.prototype.send;
+  WebSocket.prototype.send = function (data) {
+    const f = typeof data === "string" ? JSON.parse(data) : null;
+    if (f?.type === "cmd") window.sent.push(f);
+    return send.call(this, data);
+  };
+}
+
+// Sends rider commands to any chair from `page` (of the UI's origin) on a socket of its own
+// with the rider's token, as a rider device would: `cmds` is [[chair, topic, payload], ...].
+async function riderSend(page, riderUrl, cmds) {
+  const token = new URL(riderUrl).searchParams.get("token");
+  await page.evaluate(([token, cmds]) => new Promise((resolve, reject) => {
+    const ws = new WebSocket(`ws://${location.host}/ws?token=${token}`);
+    const errors = [];
+    ws.onmessage = (m) => { const f = JSON.parse(m.data); if (f.type === "error") errors.push(f.message); };
+    ws.onerror = () => reject(new Error("rider socket failed"));
+    ws.onopen = () => {
+      for (const [chair, topic, payload] of cmds) ws.send(JSON.stringify({ type: "cmd", chair, topic, payload }));
+      // Give the bridge a moment to answer with errors, if any.
+      setTimeout(() => { ws.close(); errors.length ? reject(new Error(errors.join("; "))) : resolve(); }, 500);
+    };
+  }), [token, cmds]);
+}
+
+test("the overview shows every chair, and a card's E-STOP stops that chair alone", { timeout: 180000 }, async () => {
+  const env = ["--listen", "tcp/127.0.0.1:0"];
+  const a = await startSim(["--chair", "a", ...env, "--http", "127.0.0.1:0"]);
+  const b = await startSim(["--chair", "b", "--headless", ...env, "--connect", a.endpoint]);
+  const br = await browser();
+  const page = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    // A rider may not open the overview.
+    assert.equal((await fetch(overviewUrl(a.urls.rider))).status, 403);
+
+    await page.addInitScript(recordCommands);
+    await page.goto(overviewUrl(a.urls.caregiver));
+    await until(page, () => ["a", "b"].every((id) => window.conavOverview.cards.get(id)?.status
+      && window.conavOverview.cards.get(id).drawn), undefined, 30000);
+    assert.deepEqual(await page.$$eval("#cards > li.card", (els) => els.map((e) => e.dataset.chair).sort()), ["a", "b"]);
+    for (const id of ["a", "b"]) {
+      const card = page.locator(`li.card[data-chair="${id}"]`);
+      assert.equal(await card.locator("h2 .title").textContent(), `Chair ${id}`);
+      assert.equal(await card.locator(".estop-card").count(), 1, `card ${id} has no E-STOP`);
+      assert.equal(await card.locator(".estop-card").getAttribute("aria-pressed"), "false");
+      assert.match(await card.locator(".open").getAttribute("href"), /^\/caregiver\?token=\w+/);
+    }
+    assert.equal(await page.getAttribute("#mute", "aria-pressed"), "false");
+
+    // Both autonomous to `end`, once each robot has learnt its gyro's bias at rest (2 s).
+    await until(page, () => ["a", "b"].every((id) => window.conavOverview.cards.get(id).status.stamp > 2.5), undefined, 20000);
+    await riderSend(page, a.urls.rider, ["a", "b"].flatMap((id) => [
+      [id, "cmd/mode", { mode: "autonomous" }], [id, "cmd/goal", { destination: "end" }],
+    ]));
+    await until(page, () => ["a", "b"].every((id) => {
+      const s = window.conavOverview.cards.get(id).status;
+      return s.mode === "autonomous" && s.goal?.state === "active" && s.command.v > 0.2;
+    }), undefined, 30000);
+    for (const id of ["a", "b"]) {
+      const card = page.locator(`li.card[data-chair="${id}"]`);
+      assert.equal(await card.locator(".mode").textContent(), "autonomous");
+      assert.match(await card.locator(".goal").textContent(), /^end: active, \d+\.\d m to go$/);
+      assert.match(await card.locator(".share").textContent(), /^rider 0 %, chair 100 %$/);
+    }
+    const beeps = await page.evaluate(() => window.conavOverview.beeps);
+
+    // The E-STOP on b's card: one command, to b.
+    await page.evaluate(() => { window.sent = []; });
+    await page.click('li.card[data-chair="b"] .estop-card');
+    await until(page, () => {
+      const s = window.conavOverview.cards.get("b").status;
+      return s.estop === true && Math.abs(s.command.v) < 0.01;
+    }, undefined, 5000);
+    assert.deepEqual(await page.evaluate(() => window.sent), [{ type: "cmd", chair: "b", topic: "cmd/estop", payload: { engaged: true } }]);
+    const x0 = await page.evaluate(() => window.conavOverview.cards.get("a").status.pose.x);
+    // b stays stopped; a is not stopped and keeps driving on.
+    await until(page, (x0) => {
+      const s = window.conavOverview.cards.get("a").status;
+      return s.command.v > 0.2 && s.pose.x > x0 + 0.5;
+    }, x0, 10000);
+    const [sa, sb] = await page.evaluate(() => ["a", "b"].map((id) => window.conavOverview.cards.get(id).status));
+    assert.equal(sa.estop, false, "chair a was stopped too");
+    assert.equal(sa.goal.state, "active");
+    assert.equal(sb.estop, true);
+    assert.ok(Math.abs(sb.command.v) < 0.01, `chair b moves at ${sb.command.v} m/s`);
+
+    // b's card: pressed, first, highlighted, its alert said, a beep; a's unchanged.
+    const bCard = page.locator('li.card[data-chair="b"]');
+    await until(page, () => document.querySelector("#cards > li.card").dataset.chair === "b"
+      && document.querySelector('li.card[data-chair="b"]').classList.contains("alarm"), undefined, 5000);
+    assert.equal(await bCard.locator(".estop-card").getAttribute("aria-pressed"), "true");
+    assert.equal(await bCard.locator(".badge").textContent(), "E-STOP ON");
+    assert.match(await bCard.locator(".last").textContent(), /^emergency stop: /);
+    assert.match(await page.textContent("#banner"), /^Chair b — emergency stop: /);
+    assert.equal(await bCard.locator(".ack").isVisible(), true);
+    assert.ok(await page.evaluate(() => window.conavOverview.beeps) > beeps, "no beep for the E-STOP");
+    const aCard = page.locator('li.card[data-chair="a"]');
+    assert.equal(await aCard.locator(".estop-card").getAttribute("aria-pressed"), "false");
+    assert.equal(await aCard.evaluate((e) => e.classList.contains("alarm")), false);
+    await page.screenshot({ path: join(artifacts, "overview-estop.png") });
+
+    // Acknowledged, the highlight goes; muted (the toggle says so), alarms stay silent.
+    await bCard.locator(".ack").click();
+    assert.equal(await bCard.evaluate((e) => e.classList.contains("alarm")), false);
+    await page.click("#mute");
+    assert.equal(await page.getAttribute("#mute", "aria-pressed"), "true");
+
+    // A viewer sees both chairs and has no E-STOP.
+    const viewer = await br.newPage({ viewport: { width: 1280, height: 800 } });
+    await viewer.goto(overviewUrl(a.urls.viewer));
+    await until(viewer, () => window.conavOverview.cards.size === 2
+      && [...window.conavOverview.cards.values()].every((c) => c.status), undefined, 10000);
+    assert.equal(await viewer.locator("li.card").count(), 2);
+    assert.equal(await viewer.locator(".estop-card").count(), 0, "a viewer has an E-STOP");
+    assert.match(await viewer.locator(".open").first().getAttribute("href"), /^\/viewer\?token=/);
+    await viewer.close();
+
+    // Chair b leaves the network: its card goes, and the page says its link is lost.
+    await stopSim(b);
+    await until(page, () => !document.querySelector('li.card[data-chair="b"]') && window.conavOverview.cards.size === 1, undefined, 15000);
+    assert.match(await page.textContent("#banner"), /^Chair b — link lost: the chair left the network/);
+    assert.equal(await page.textContent("#count"), "1 chair");
+  } finally {
+    await page.close();
+    await stopSim(b);
+    await stopSim(a);
+  }
+});
+
+// One sim for the session log and the plots.
+let single = null;
+const singleSim = () => (single ??= startSim(["--chair", "c", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0"]));
+after(async () => { if (single) await stopSim(await single); });
+
+// Records every state/status the page's sockets receive into `window.statuses` (init script).
+function recordStatuses() {
+  window.statuses = [];
+  const Base = window.WebSocket;
+  window.WebSocket = class extends Base {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener("message", (m) => {
+        if (typeof m.data !== "string") return;
+        const f = JSON.parse(m.data);
+        if (f.type === "sample" && f.topic === "state/status") window.statuses.push(f.payload);
+      });
+    }
+  };
+}
+
+function parseCsv(text) {
+  const [head, ...rows] = text.trim().split(/\r?\n/);
+  const cols = head.split(",");
+  return { cols, rows: rows.map((r) => Object.fromEntries(r.split(",").map((v, i) => [cols[i], v]))) };
+}
+
+test("the session log's CSV gives a trip's distance and time as the page saw them", { timeout: 180000 }, async () => {
+  const sim = await singleSim();
+  const br = await browser();
+  const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  const rider = await br.newPage({ viewport: { width: 1024, height: 768 } });
+  try {
+    await care.addInitScript(recordStatuses);
+    await care.goto(sim.urls.caregiver);
+    await rider.goto(sim.urls.rider);
+    await until(rider, () => window.conav.status?.stamp > 2.5 && window.conav.connected, undefined, 20000);
+    await until(care, () => window.conav.status != null && window.conav.connected);
+    assert.equal(await care.getAttribute("#trips-csv", "href"), `/trips.csv?chair=c&token=${new URL(sim.urls.caregiver).searchParams.get("token")}`);
+
+    await rider.click('[data-mode="autonomous"]');
+    await until(rider, () => window.conav.status.mode === "autonomous");
+    await rider.click('[data-destination="training"]');
+    await until(care, () => window.conav.status.goal?.destination === "training" && window.conav.status.goal.state === "reached",
+      undefined, 120000);
+
+    // What the page saw: the path of the pose and the stamps, from under way to reached.
+    const seen = await care.evaluate(() => {
+      const ss = window.statuses;
+      const i0 = ss.findIndex((s) => s.goal?.destination === "training" && s.goal.state === "active");
+      const i1 = ss.findIndex((s, i) => i > i0 && s.goal?.destination === "training" && s.goal.state === "reached");
+      let d = 0;
+      for (let i = i0 + 1; i <= i1; i++) d += Math.hypot(ss[i].pose.x - ss[i - 1].pose.x, ss[i].pose.y - ss[i - 1].pose.y);
+      return { i0, i1, n: ss.length, distance: d, time: ss[i1].stamp - ss[i0].stamp };
+    });
+    assert.ok(seen.i0 >= 0 && seen.i1 > seen.i0 + 10, `statuses: ${JSON.stringify(seen)}`);
+    assert.ok(seen.distance > 2.5, `drove only ${seen.distance} m`);
+
+    // The table has the trip (fetched again on the goal's change), under its outcome.
+    await until(care, () => window.conavTrips.trips.some((t) => t.destination === "training" && t.outcome === "reached"), undefined, 10000);
+    assert.ok(await care.locator("#trips-body tr.reached").count() >= 1);
+    assert.match(await care.textContent("#trips-body tr.reached th"), /^training$/);
+    await care.screenshot({ path: join(artifacts, "caregiver-trips.png") });
+
+    // The CSV behind the page's link: a download, the contract's header, the trip as seen.
+    const csv = await care.evaluate(async () => {
+      const res = await fetch(document.getElementById("trips-csv").href);
+      return { status: res.status, type: res.headers.get("content-type"), disposition: res.headers.get("content-disposition"), text: await res.text() };
+    });
+    assert.equal(csv.status, 200, csv.text);
+    assert.match(csv.disposition ?? "", /^attachment\b/);
+    const { cols, rows } = parseCsv(csv.text);
+    assert.deepEqual(cols, ["chair", "destination", "started_s", "ended_s", "outcome", "distance_m", "time_s",
+      "rider_control_pct", "collisions", "min_clearance_m"]);
+    const trip = rows.find((r) => r.destination === "training" && r.outcome === "reached");
+    assert.ok(trip, `no reached trip to training in:\n${csv.text}`);
+    assert.equal(trip.chair, "c");
+    const distance = Number(trip.distance_m), time = Number(trip.time_s);
+    assert.ok(Math.abs(distance - seen.distance) <= 0.05 * seen.distance,
+      `CSV distance ${distance} m, the page saw ${seen.distance.toFixed(3)} m`);
+    assert.ok(Math.abs(time - seen.time) <= 0.05 * seen.time, `CSV time ${time} s, the page saw ${seen.time.toFixed(2)} s`);
+    assert.equal(Number(trip.collisions), 0);
+  } finally {
+    await rider.close();
+    await care.close();
+  }
+});
+
+test("the caregiver's live plots have data after a few seconds", { timeout: 60000 }, async () => {
+  const sim = await singleSim();
+  const br = await browser();
+  const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    await care.goto(sim.urls.caregiver);
+    await until(care, () => {
+      const s = window.conavPlots.series;
+      return s.length >= 10 && s[s.length - 1].t - s[0].t >= 4 && window.conavPlots.drawn > 0;
+    }, undefined, 20000);
+    const series = await care.evaluate(() => window.conavPlots.series);
+    assert.ok(series.every((p, i) => Number.isFinite(p.eta) && Number.isFinite(p.v) && (i === 0 || p.t > series[i - 1].t)),
+      "series not finite or not in time order");
+    assert.ok(series[series.length - 1].t - series[0].t <= 60, "more than 60 s kept");
+    // The η line is on the canvas (its colour, #38bdf8) toward the right, where the last
+    // seconds are (its label is at the left), and the summary gives the values.
+    const lit = await care.evaluate(() => {
+      const c = document.getElementById("plots");
+      const x0 = Math.floor(c.width * 0.75);
+      const d = c.getContext("2d").getImageData(x0, 0, c.width - x0, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) if (d[i] === 0x38 && d[i + 1] === 0xbd && d[i + 2] === 0xf8) n++;
+      return n;
+    });
+    assert.ok(lit > 10, `η line drawn with ${lit} pixels`);
+    await until(care, () => /^Now: η \d\.\d\d, speed \d\.\d\d m\/s\. Last \d+ s: /.test(document.getElementById("plots-summary").textContent));
+    assert.equal(await care.getAttribute("#plots", "role"), "img");
+    assert.ok((await care.getAttribute("#plots", "aria-label")).length > 10);
+  } finally {
+    await care.close();
+  }
+});
