@@ -56,7 +56,7 @@ function setupScanning() {
   window.addEventListener("keyup", onKeyUp, true);
   document.addEventListener("visibilitychange", restart);
   setInterval(pollPad, 50);
-  setOn(Boolean(saved.on));
+  setOn(Boolean(saved.on), false);
 }
 
 const clampDwell = (v) => (Number.isFinite(v) ? Math.round(Math.max(0.5, Math.min(10, v)) * 10) / 10 : 1.5);
@@ -69,14 +69,13 @@ function save() {
   try { localStorage.setItem(PREFS, JSON.stringify({ on: scan.on, switches: scan.switches, dwell: scan.dwell })); } catch { /* private mode */ }
 }
 
-function setOn(on) {
+function setOn(on, announce = true) {
   scan.on = on;
-  $("scan-toggle").setAttribute("aria-pressed", String(on));
-  $("scan-toggle").textContent = on ? "Switch access: on" : "Switch access: off";
+  $("scan-toggle").setAttribute("aria-pressed", String(on)); // its name stays; pressed is on
   document.body.classList.toggle("scanning", on);
   save();
   if (!on) highlight(null);
-  say(on ? (scan.switches === 1 ? "Switch access on: press the switch when the item you want is highlighted." : "Switch access on: Space moves, Enter chooses.") : "Switch access off.");
+  if (announce || on) say(on ? (scan.switches === 1 ? "Switch access on: press the switch when the item you want is highlighted." : "Switch access on: Space moves, Enter chooses.") : "Switch access off.");
   restart();
 }
 
@@ -190,8 +189,8 @@ function setupVoice() {
   mic.hidden = false;
   let rec = null, stopped = new Set();
   const listening = (on) => {
-    mic.setAttribute("aria-pressed", String(on));
-    mic.textContent = on ? "Listening… (press to stop)" : "Speak";
+    mic.setAttribute("aria-pressed", String(on)); // its name stays; pressed is listening
+    answer(on ? "Listening… say a command (press Speak again to stop listening)." : "Not listening.");
   };
   mic.onclick = () => {
     if (rec) { rec.stop(); return; }

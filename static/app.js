@@ -21,6 +21,10 @@ import { tripsStatus } from "./trips.js";
 
 const role = document.body.dataset.role;
 const token = new URLSearchParams(location.search).get("token") || "";
+// `&chair=ID` (as the overview's links give) picks the chair shown first, once it is on the
+// network; otherwise the first chair listed.
+const wanted = new URLSearchParams(location.search).get("chair");
+if (wanted) state.chair = wanted;
 const $ = (id) => document.getElementById(id);
 
 // Controls exist only where the role may use them.

@@ -227,9 +227,11 @@ function padSample(gp) {
 
 // What the stream does, in `state.stream` and in plain words on the page.
 function streaming(source, why = "") {
-  const s = state.stream;
-  if (s.on === Boolean(source) && s.source === source && s.why === why) return;
-  Object.assign(s, { on: Boolean(source), source, why });
-  const text = source ? `sent to the chair (${source === "gamepad" ? "gamepad" : "on-screen joystick"})` : `not sent: ${why}`;
+  Object.assign(state.stream, { on: Boolean(source), source, why });
+  const owner = state.status?.joystick_owner;
+  const other = source && owner && state.source && owner !== state.source;
+  const text = !source ? `not sent: ${why}`
+    : other ? `refused: another device (${owner}) holds the joystick`
+    : `sent (${source === "gamepad" ? "gamepad" : "on-screen joystick"})`;
   if ($("stream") && $("stream").textContent !== text) $("stream").textContent = text;
 }

@@ -271,13 +271,15 @@ function arrow(x, y, theta, len, color, width = 3) {
 }
 
 // The named destinations: a pin at each; on the rider's map a button above it (a tap sends
-// it as the goal), elsewhere a label drawn beside it.
+// it as the goal; below it when that would cover the one beside it, and kept on the map),
+// elsewhere a label drawn above it.
 function drawPlaces(places, d) {
   const layer = placeLayer();
   let drawn = 0;
-  for (const p of places) {
-    if (!p || typeof p.name !== "string" || !p.pose) continue;
-    const [px, py] = toPx(p.pose.x, p.pose.y);
+  const above = []; // the labels placed above their pins so far: [left, right] in CSS px
+  const shown = places.filter((p) => p && typeof p.name === "string" && p.pose)
+    .map((p) => ({ p, at: toPx(p.pose.x, p.pose.y) })).sort((a, b) => a.at[0] - b.at[0]);
+  for (const { p, at: [px, py] } of shown) {
     const inside = px >= 0 && py >= 0 && px <= canvas.width && py <= canvas.height;
     ctx.fillStyle = "#7c3aed"; ctx.strokeStyle = "#fff"; ctx.lineWidth = 2 * d;
     ctx.beginPath(); ctx.arc(px, py, 6 * d, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
@@ -285,7 +287,12 @@ function drawPlaces(places, d) {
     if (layer) {
       const b = placeButton(layer, p.name);
       b.hidden = !inside;
-      b.style.transform = `translate(${px / d}px, ${py / d}px) translate(-50%, calc(-100% - 8px))`;
+      if (!inside) continue;
+      const w = b.offsetWidth, W = canvas.width / d;
+      const left = Math.max(2, Math.min(W - w - 2, px / d - w / 2));
+      const clash = above.some(([l, r]) => left < r + 4 && left + w > l - 4);
+      if (!clash) above.push([left, left + w]);
+      b.style.transform = `translate(${left}px, ${py / d}px) translateY(${clash ? "10px" : "calc(-100% - 10px)"})`;
     } else if (inside) {
       ctx.font = `bold ${14 * d}px system-ui, sans-serif`;
       const w = ctx.measureText(p.name).width;
@@ -344,17 +351,28 @@ function drawChair(s, d) {
   arrow(x, y, theta, Math.max(L * 0.9, 22 * d), "#0f172a", 2 * d);
 }
 
-// Every animation frame; a frame that fails (a malformed sample) does not stop the next.
-function draw() {
-  try { drawFrame(); } catch (err) { console.error(err); }
+// Each animation frame, but drawn only when something drawn changed, and at most every
+// FRAME_MS: the page's main thread also streams the rider's stick, which must not wait on a
+// busy canvas. A frame that fails (a malformed sample) does not stop the next.
+const FRAME_MS = 40;
+let lastKey = null, lastAt = -Infinity;
+function draw(now) {
   requestAnimationFrame(draw);
+  try {
+    resize();
+    if (state.gridImage && fittedTo !== state.gridImage && !moved) fitMap();
+    if (follow) centreOnChair();
+    if (now - lastAt < FRAME_MS) return;
+    const g = gesture;
+    const key = [state.status, state.scan, state.global, state.local, state.gridImage, state.trail.length,
+      view.scale, view.x0, view.y0, size[0], size[1], g ? `${g.mode}${g.held}${g.ex},${g.ey}` : ""];
+    if (lastKey && key.every((k, i) => k === lastKey[i])) return;
+    lastKey = key; lastAt = now;
+    drawFrame();
+  } catch (err) { console.error(err); }
 }
 
 function drawFrame() {
-  resize();
-  if (state.gridImage && fittedTo !== state.gridImage && !moved) fitMap();
-  if (state.gridImage && !fittedTo) fittedTo = state.gridImage;
-  if (follow) centreOnChair();
   const d = devicePixelRatio;
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   const g = state.grid, s = state.status;

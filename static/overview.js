@@ -19,7 +19,7 @@ import { EVENT_KINDS } from "./vocabulary.js";
 const role = document.body.dataset.role;
 const token = new URLSearchParams(location.search).get("token") || "";
 const $ = (id) => document.getElementById(id);
-const STALE_MS = 3000;     // a chair in the list with no status this long: its link is lost
+const STALE_MS = 4000;     // a chair in the list with no status this long: its link is lost
 const REPLAY_S = 2;        // an event this much older than the chair's status is history
 const MUTE_KEY = "conav.overview.muted";
 
@@ -289,9 +289,13 @@ function acknowledge(c) {
 }
 
 let audio = null;
+let soundedAt = -Infinity;
 function sound() {
   if (overview.muted) return;
   overview.beeps++;
+  // Several alarms at once (events replayed after a reconnect, say) sound once.
+  if (performance.now() - soundedAt < 1000) return;
+  soundedAt = performance.now();
   try {
     audio ??= new AudioContext();
     if (audio.state === "suspended") audio.resume();

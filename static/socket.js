@@ -53,9 +53,13 @@ function heartbeat() {
   }
 }
 
-/** True while the socket is open and the bridge was heard within the last second. */
+/**
+ * True while the socket is open, the bridge was heard within the last second and nothing is
+ * queued unsent (a backed-up socket would deliver the stick late, all at once).
+ */
 export function linkUp() {
-  return Boolean(ws && ws.readyState === 1 && state.connected && performance.now() - state.lastFrame <= 1000);
+  return Boolean(ws && ws.readyState === 1 && state.connected && performance.now() - state.lastFrame <= 1000
+    && ws.bufferedAmount < 1024);
 }
 
 /** Sends a command to the shown chair; false when there is no link or no chair. */

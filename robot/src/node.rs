@@ -152,7 +152,7 @@ impl Node {
         let needs = self.arbiter.needs();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        if health.joystick_lost && self.arbiter.mode() == Mode::Autonomous {
+        if health.rider_link_lost && self.arbiter.mode() == Mode::Autonomous {
             // The rider's device stopped streaming: the rider may no longer reach its
             // E-STOP, so the chair stops and waits for the goal to be resumed.
             self.guard.latch.hold();

@@ -81,17 +81,30 @@ fn autonomous_a_lost_rider_link_holds_the_chair_until_resumed() {
         .iter()
         .find(|e| e.kind == EventKind::JoystickTimeout && e.message.contains("autonomous"))
         .unwrap_or_else(|| panic!("the loss is said: {:?}", r.events));
-    assert!(lost.stamp < 8.5, "{lost:?}");
+    assert!((9.4..9.7).contains(&lost.stamp), "after 1.5 s of silence: {lost:?}");
     assert!(
-        top_speed(&v, 9.5, 14.0) < 0.02,
+        top_speed(&v, 11.0, 14.0) < 0.02,
         "held until resumed: {:.2} m/s",
-        top_speed(&v, 9.5, 14.0)
+        top_speed(&v, 11.0, 14.0)
     );
     assert!(
         top_speed(&v, 15.0, 18.0) > 0.3,
         "driving again after the resume"
     );
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+}
+
+#[test]
+fn autonomous_a_stall_shorter_than_the_link_timeout_costs_no_resume() {
+    let mut h = corridor(45);
+    let script = Script::new()
+        .joy(0.0, 6.0, 0.0, 0.0)
+        .joy(7.0, 20.0, 0.0, 0.0)
+        .at(2.0, mode(Mode::Autonomous))
+        .at(2.0, goto("end"));
+    let (r, v) = speeds(&mut h, &script, 12.0);
+    assert_eq!(r.count(EventKind::JoystickTimeout), 0, "{:?}", r.events);
+    assert!(top_speed(&v, 9.0, 12.0) > 0.3, "still driving after a 1 s stall");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 // An accessibility scan of every page of the web UI in real headless Chromium, with axe-core
 // (tests/browser/node_modules/axe-core, pinned in package.json): /rider, /caregiver, /viewer
-// and /overview, each at tablet landscape (1280 × 800) and phone portrait (390 × 844), once
+// and /overview (a caregiver's and a viewer's), each at tablet landscape (1280 × 800) and phone portrait (390 × 844), once
 // the page is connected and has drawn, against WCAG 2.0, 2.1 and 2.2 A and AA. Then once more
 // with the E-STOP engaged (the overview's alarm, the pressed buttons, the chair view's
 // release). Any violation fails the test and is printed: the rule, its impact, the elements.
@@ -41,6 +41,7 @@ before(async () => {
       for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
       if (urls.rider && urls.caregiver && urls.viewer) {
         urls.overview = urls.caregiver.replace("/caregiver?", "/overview?");
+        urls["overview-viewer"] = urls.viewer.replace("/viewer?", "/overview?");
         clearTimeout(timer);
         resolve();
       }
@@ -65,7 +66,7 @@ const until = (page, fn, arg, timeout = 15000) => page.waitForFunction(fn, arg, 
 // Connected and drawn: the chair view's map, chair and (caregiver) plots and session log;
 // the overview's cards with their maps.
 async function ready(page, name) {
-  if (name === "overview") {
+  if (name.startsWith("overview")) {
     await until(page, () => window.conavOverview.connected && window.conavOverview.cards.size > 0
       && [...window.conavOverview.cards.values()].every((c) => c.status && c.drawn));
   } else {
@@ -99,15 +100,15 @@ async function check(name, viewport, prepare) {
     if (prepare) await prepare(page);
     const violations = await scan(page);
     if (violations.length) await page.screenshot({ path: join(artifacts, `a11y-${name}-${viewport}.png`), fullPage: true });
-    assert.equal(violations.length, 0, `axe: ${violations.length} violation(s) on /${name} (${viewport}):\n${describe(violations)}`);
+    assert.equal(violations.length, 0, `axe: ${violations.length} violation(s) on ${urls[name].replace(/\?.*/, "")} as ${name} (${viewport}):\n${describe(violations)}`);
   } finally {
     await page.close();
   }
 }
 
 for (const viewport of Object.keys(VIEWPORTS)) {
-  for (const name of ["rider", "caregiver", "viewer", "overview"]) {
-    test(`/${name} at ${viewport} size has no WCAG 2.2 A/AA violations`, { timeout: 60000 }, () => check(name, viewport));
+  for (const name of ["rider", "caregiver", "viewer", "overview", "overview-viewer"]) {
+    test(`/${name.replace("-viewer", " (viewer)")} at ${viewport} size has no WCAG 2.2 A/AA violations`, { timeout: 60000 }, () => check(name, viewport));
   }
 }
 

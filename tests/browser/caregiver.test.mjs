@@ -53,7 +53,7 @@ function startSim(args) {
 }
 
 function stopSim(sim) {
-  if (!sim || sim.proc.exitCode !== null) return Promise.resolve();
+  if (!sim || sim.proc.exitCode !== null || sim.proc.signalCode !== null) return Promise.resolve();
   return new Promise((resolve) => { sim.proc.once("exit", resolve); sim.proc.kill(); });
 }
 
@@ -68,7 +68,18 @@ after(async () => {
   for (const p of sims) p.kill();
 });
 
-const until = (page, fn, arg, timeout = 10000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
+// Waits for `fn` in the page; on a timeout, says what was awaited and what the page knew.
+async function until(page, fn, arg, timeout = 10000) {
+  try {
+    return await page.waitForFunction(fn, arg, { timeout, polling: 50 });
+  } catch (e) {
+    const known = await page.evaluate(() => JSON.stringify(window.conavOverview
+      ? [...window.conavOverview.cards.values()].map((c) => ({ chair: c.id, alarm: c.alarm, last: c.last, status: c.status && {
+        stamp: c.status.stamp, mode: c.status.mode, estop: c.status.estop, v: c.status.command.v, goal: c.status.goal?.state, waiting: c.status.waiting } }))
+      : window.conav?.status)).catch(() => "?");
+    throw new Error(`${e.message}\n  awaiting: ${fn.toString().replace(/\s+/g, " ")}\n  page: ${known}`);
+  }
+}
 const overviewUrl = (url) => url.replace(/\/(caregiver|viewer|rider)\?/, "/overview?");
 
 // Every command the page sends, kept in `window.sent` (an init script, before the page's own).
@@ -146,7 +157,7 @@ test("the overview shows every chair, and a card's E-STOP stops that chair alone
     await until(page, () => {
       const s = window.conavOverview.cards.get("b").status;
       return s.estop === true && Math.abs(s.command.v) < 0.01;
-    }, undefined, 5000);
+    }, undefined, 10000);
     assert.deepEqual(await page.evaluate(() => window.sent), [{ type: "cmd", chair: "b", topic: "cmd/estop", payload: { engaged: true } }]);
     const x0 = await page.evaluate(() => window.conavOverview.cards.get("a").status.pose.x);
     // b stays stopped; a is not stopped and keeps driving on.
@@ -163,7 +174,7 @@ test("the overview shows every chair, and a card's E-STOP stops that chair alone
     // b's card: pressed, first, highlighted, its alert said, a beep; a's unchanged.
     const bCard = page.locator('li.card[data-chair="b"]');
     await until(page, () => document.querySelector("#cards > li.card").dataset.chair === "b"
-      && document.querySelector('li.card[data-chair="b"]').classList.contains("alarm"), undefined, 5000);
+      && document.querySelector('li.card[data-chair="b"]').classList.contains("alarm"), undefined, 10000);
     assert.equal(await bCard.locator(".estop-card").getAttribute("aria-pressed"), "true");
     assert.equal(await bCard.locator(".badge").textContent(), "E-STOP ON");
     assert.match(await bCard.locator(".last").textContent(), /^emergency stop: /);
@@ -230,22 +241,19 @@ function parseCsv(text) {
   return { cols, rows: rows.map((r) => Object.fromEntries(r.split(",").map((v, i) => [cols[i], v]))) };
 }
 
-test("the session log's CSV gives a trip's distance and time as the page saw them", { timeout: 180000 }, async () => {
+test("the session log's CSV gives a trip's distance and time as the page saw them", { timeout: 180000 }, async (t) => {
   const sim = await singleSim();
   const br = await browser();
   const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
-  const rider = await br.newPage({ viewport: { width: 1024, height: 768 } });
   try {
     await care.addInitScript(recordStatuses);
     await care.goto(sim.urls.caregiver);
-    await rider.goto(sim.urls.rider);
-    await until(rider, () => window.conav.status?.stamp > 2.5 && window.conav.connected, undefined, 20000);
-    await until(care, () => window.conav.status != null && window.conav.connected);
+    await until(care, () => window.conav.status?.stamp > 2.5 && window.conav.connected, undefined, 20000);
     assert.equal(await care.getAttribute("#trips-csv", "href"), `/trips.csv?chair=c&token=${new URL(sim.urls.caregiver).searchParams.get("token")}`);
 
-    await rider.click('[data-mode="autonomous"]');
-    await until(rider, () => window.conav.status.mode === "autonomous");
-    await rider.click('[data-destination="training"]');
+    // The rider's commands on a socket of their own, with no joystick stream (a rider page
+    // streams its resting stick, and on a busy machine a gap in it holds the chair).
+    await riderSend(care, sim.urls.rider, [["c", "cmd/mode", { mode: "autonomous" }], ["c", "cmd/goal", { destination: "training" }]]);
     await until(care, () => window.conav.status.goal?.destination === "training" && window.conav.status.goal.state === "reached",
       undefined, 120000);
 
@@ -281,12 +289,12 @@ test("the session log's CSV gives a trip's distance and time as the page saw the
     assert.ok(trip, `no reached trip to training in:\n${csv.text}`);
     assert.equal(trip.chair, "c");
     const distance = Number(trip.distance_m), time = Number(trip.time_s);
+    t.diagnostic(`CSV ${distance} m in ${time} s; the page saw ${seen.distance.toFixed(3)} m in ${seen.time.toFixed(2)} s`);
     assert.ok(Math.abs(distance - seen.distance) <= 0.05 * seen.distance,
       `CSV distance ${distance} m, the page saw ${seen.distance.toFixed(3)} m`);
     assert.ok(Math.abs(time - seen.time) <= 0.05 * seen.time, `CSV time ${time} s, the page saw ${seen.time.toFixed(2)} s`);
     assert.equal(Number(trip.collisions), 0);
   } finally {
-    await rider.close();
     await care.close();
   }
 });

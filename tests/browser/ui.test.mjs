@@ -63,13 +63,14 @@ async function release(page) {
 }
 
 // Every command the page sends, kept in `window.sent`: an init script (`addInitScript`) that
-// wraps the page's WebSocket before any of the app's modules run.
+// wraps the page's WebSocket before any of the app's modules run. The rider's stick, which
+// the page streams at 20 Hz all the while (cmd/joy), is left out.
 function recordCommands() {
   window.sent = [];
   const send = WebSocket.prototype.send;
   WebSocket.prototype.send = function (data) {
     const f = typeof data === "string" ? JSON.parse(data) : null;
-    if (f?.type === "cmd") window.sent.push(f);
+    if (f?.type === "cmd" && f.topic !== "cmd/joy") window.sent.push(f);
     return send.call(this, data);
   };
 }
@@ -248,7 +249,8 @@ test("after a release in autonomous the chair stays stopped until Resume", async
   await until(rider, () => window.conav.status.estop === true);
   await release(rider);
   await until(rider, () => window.conav.status.estop === false && window.conav.status.awaiting_resume === true);
-  assert.equal(await rider.textContent("#hint"), "stopped after the e-stop: press Resume to go on");
+  // The robot's own words for why it waits (state/status `waiting`).
+  await until(rider, () => document.getElementById("hint").textContent === "stopped: press Resume to go on");
   // Held stopped: no plan-driven motion without a Resume.
   const vs = await rider.evaluate(() => new Promise((resolve) => {
     const vs = [];

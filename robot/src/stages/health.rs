@@ -17,6 +17,10 @@ pub struct HealthConfig {
     pub lidar_timeout_s: f64,
     /// No joystick message this long → stop manual and shared driving (s).
     pub joystick_timeout_s: f64,
+    /// A rider's stream that was live and is silent this long in autonomous mode is a lost
+    /// rider link: the chair stops until resumed (s). Longer than the joystick's timeout, so
+    /// a busy tablet's brief stall does not cost the rider a Resume.
+    pub rider_link_timeout_s: f64,
 }
 
 impl Default for HealthConfig {
@@ -25,6 +29,7 @@ impl Default for HealthConfig {
             encoder_timeout_s: 0.2,
             lidar_timeout_s: 0.5,
             joystick_timeout_s: 0.5,
+            rider_link_timeout_s: 1.5,
         }
     }
 }
@@ -38,8 +43,9 @@ pub struct Verdict {
     pub joystick: Option<Joystick>,
     /// The localisation knows where the chair is on its map (set by the localise stage).
     pub localised: bool,
-    /// The joystick's stream fell silent this cycle (whatever the mode).
-    pub joystick_lost: bool,
+    /// The rider's stream has been silent `rider_link_timeout_s` as of this cycle
+    /// (whatever the mode).
+    pub rider_link_lost: bool,
 }
 
 /// One watched source: when it was last heard, and whether its silence was reported.
@@ -73,6 +79,8 @@ pub struct Health {
     encoders: Watch,
     lidar: Watch,
     joystick: Watch,
+    /// The same stream, watched with the rider link's longer timeout.
+    rider_link: Watch,
     last_joystick: Joystick,
 }
 
@@ -84,6 +92,7 @@ impl Health {
             lidar: Watch::new(false),
             // The chair starts braked with no joystick heard: that is no news.
             joystick: Watch::new(true),
+            rider_link: Watch::new(true),
             last_joystick: Joystick::default(),
         }
     }
@@ -91,6 +100,7 @@ impl Health {
     /// A joystick sample arrived at `now`.
     pub fn joystick_heard(&mut self, joy: Joystick, now: f64) {
         self.joystick.last_s = Some(now);
+        self.rider_link.last_s = Some(now);
         self.last_joystick = joy;
     }
 
@@ -143,6 +153,7 @@ impl Health {
                 .is_some_and(|t| now - t <= cfg.lidar_timeout_s)
         };
         let (joystick_fresh, joystick_lost) = self.joystick.check(now, cfg.joystick_timeout_s);
+        let (_, rider_link_lost) = self.rider_link.check(now, cfg.rider_link_timeout_s);
         if joystick_lost && needs.joystick {
             events.push(EventKind::JoystickTimeout.at(
                 now,
@@ -157,7 +168,7 @@ impl Health {
             lidar_ok,
             joystick: joystick_fresh.then_some(self.last_joystick),
             localised: true,
-            joystick_lost,
+            rider_link_lost,
         }
     }
 }
