@@ -190,7 +190,12 @@ fn echo_prints_json_lines_and_pub_drives_the_chair() {
         ))
         .output()
         .expect("bash runs");
-    assert!(piped.status.success(), "exit {:?}: {}", piped.status, stderr(&piped));
+    assert!(
+        piped.status.success(),
+        "exit {:?}: {}",
+        piped.status,
+        stderr(&piped)
+    );
     assert!(!stderr(&piped).contains("panicked"), "{}", stderr(&piped));
     assert_eq!(String::from_utf8_lossy(&piped.stdout).lines().count(), 1);
 }

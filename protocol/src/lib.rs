@@ -21,8 +21,9 @@ pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose, JoyCommand,
-    Joystick, LocalPlan, Mode, ModeCommand, Odometry, Pose2, PoseEstimate, PoseSource, Preferences,
-    Place, SafetyState, Scan, Severity, SlamMode, SolverReport, Status, Twist2, Zone, UNNAMED_SOURCE,
+    Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2, PoseEstimate, PoseSource,
+    Preferences, SafetyState, Scan, Severity, SlamMode, SolverReport, Status, Twist2, Zone,
+    UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.

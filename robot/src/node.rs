@@ -11,8 +11,8 @@
 
 use conav_protocol::{
     ChairId, Command, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
-    Odometry as OdomMsg, Place, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan, SlamMode,
-    Status, Twist2,
+    Odometry as OdomMsg, Place, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan,
+    SlamMode, Status, Twist2,
 };
 use serde::{Deserialize, Serialize};
 
@@ -24,7 +24,7 @@ use crate::stages::health::{Health, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::owner::JoystickOwner;
 use crate::stages::perceive::Perception;
-use crate::stages::plan::{MapData, Phase, Planner};
+use crate::stages::plan::{MapData, Motion, Phase, Planner};
 use crate::stages::report;
 use crate::stages::solve::Controller;
 use crate::teleop::RateLimiter;
@@ -296,8 +296,11 @@ impl Node {
         };
         let local = self.perception.local_grid_costmap();
         let news = self.perception.news();
-        let speed = self.command.current().v;
-        planner.update(now, pose, speed, held, local, news, events);
+        let motion = Motion {
+            speed_mps: self.command.current().v,
+            held,
+        };
+        planner.update(now, pose, motion, local, news, events);
         if planner.take_controller_reset() {
             self.controller.reset();
         }

@@ -81,7 +81,10 @@ fn autonomous_a_lost_rider_link_holds_the_chair_until_resumed() {
         .iter()
         .find(|e| e.kind == EventKind::JoystickTimeout && e.message.contains("autonomous"))
         .unwrap_or_else(|| panic!("the loss is said: {:?}", r.events));
-    assert!((9.4..9.7).contains(&lost.stamp), "after 1.5 s of silence: {lost:?}");
+    assert!(
+        (9.4..9.7).contains(&lost.stamp),
+        "after 1.5 s of silence: {lost:?}"
+    );
     assert!(
         top_speed(&v, 11.0, 14.0) < 0.02,
         "held until resumed: {:.2} m/s",
@@ -104,7 +107,10 @@ fn autonomous_a_stall_shorter_than_the_link_timeout_costs_no_resume() {
         .at(2.0, goto("end"));
     let (r, v) = speeds(&mut h, &script, 12.0);
     assert_eq!(r.count(EventKind::JoystickTimeout), 0, "{:?}", r.events);
-    assert!(top_speed(&v, 9.0, 12.0) > 0.3, "still driving after a 1 s stall");
+    assert!(
+        top_speed(&v, 9.0, 12.0) > 0.3,
+        "still driving after a 1 s stall"
+    );
 }
 
 #[test]

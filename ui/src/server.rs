@@ -24,8 +24,8 @@ use zenoh::Session;
 use crate::auth::{Role, Tokens};
 use crate::bridge::{self, Bridge};
 use crate::hub::Hub;
-use crate::trips::TripLog;
 use crate::limits::{origin_allowed, Counters, Limits};
+use crate::trips::TripLog;
 use crate::ws;
 
 const INDEX_HTML: &str = include_str!("../../static/index.html");
@@ -181,7 +181,11 @@ async fn trips_json(Query(q): Query<TripsQuery>, State(st): State<AppState>) -> 
         Ok(c) => c,
         Err(r) => return r,
     };
-    let trips = st.trips.lock().map(|l| l.trips(chair.as_str())).unwrap_or_default();
+    let trips = st
+        .trips
+        .lock()
+        .map(|l| l.trips(chair.as_str()))
+        .unwrap_or_default();
     axum::Json(serde_json::json!({"chair": chair.as_str(), "trips": trips})).into_response()
 }
 
@@ -191,7 +195,11 @@ async fn trips_csv(Query(q): Query<TripsQuery>, State(st): State<AppState>) -> R
         Ok(c) => c,
         Err(r) => return r,
     };
-    let csv = st.trips.lock().map(|l| l.csv(chair.as_str())).unwrap_or_default();
+    let csv = st
+        .trips
+        .lock()
+        .map(|l| l.csv(chair.as_str()))
+        .unwrap_or_default();
     let disposition = format!("attachment; filename=\"conav-{chair}-trips.csv\"");
     (
         [
@@ -217,7 +225,9 @@ async fn asset(Path(name): Path<String>) -> Response {
     }
     match ASSETS.iter().find(|(n, _, _)| *n == name) {
         Some(&(name, body, content_type)) => match static_file(name, body) {
-            Some(body) => ([(header::CONTENT_TYPE, content_type)], body.into_owned()).into_response(),
+            Some(body) => {
+                ([(header::CONTENT_TYPE, content_type)], body.into_owned()).into_response()
+            }
             None => (StatusCode::NOT_FOUND, "404\n").into_response(),
         },
         None => (StatusCode::NOT_FOUND, "404\n").into_response(),

@@ -186,7 +186,8 @@ impl TripLog {
                 t.time_s,
                 t.rider_control_pct,
                 t.collisions,
-                t.min_clearance_m.map_or(String::new(), |c| format!("{c:.3}")),
+                t.min_clearance_m
+                    .map_or(String::new(), |c| format!("{c:.3}")),
             );
         }
         out
@@ -241,21 +242,38 @@ mod tests {
         // Ten seconds at 0.5 m/s, η 0.2, one contact on the way.
         for k in 0..=100 {
             let t = 1.0 + 0.1 * f64::from(k);
-            log.status("a", &status(t, 0.05 * f64::from(k), Some(("end", GoalState::Active)), 0.2));
+            log.status(
+                "a",
+                &status(
+                    t,
+                    0.05 * f64::from(k),
+                    Some(("end", GoalState::Active)),
+                    0.2,
+                ),
+            );
             if k == 50 {
                 log.event("a", EventKind::Collision);
                 log.event("a", EventKind::SafetyStop);
             }
         }
-        log.status("a", &status(11.1, 5.0, Some(("end", GoalState::Reached)), 0.0));
-        log.status("a", &status(12.0, 5.0, Some(("end", GoalState::Reached)), 0.0));
+        log.status(
+            "a",
+            &status(11.1, 5.0, Some(("end", GoalState::Reached)), 0.0),
+        );
+        log.status(
+            "a",
+            &status(12.0, 5.0, Some(("end", GoalState::Reached)), 0.0),
+        );
         let trips = log.trips("a");
         assert_eq!(trips.len(), 1, "{trips:?}");
         let t = &trips[0];
         assert_eq!(t.outcome, Outcome::Reached);
         assert!((t.distance_m - 5.0).abs() < 1e-9, "{t:?}");
         assert!((t.time_s - 10.1).abs() < 1e-9, "{t:?}");
-        assert!((t.rider_control_pct - 100.0 * 0.2 * 10.0 / 10.1).abs() < 0.01, "{t:?}");
+        assert!(
+            (t.rider_control_pct - 100.0 * 0.2 * 10.0 / 10.1).abs() < 0.01,
+            "{t:?}"
+        );
         assert_eq!(t.collisions, 1);
         assert!((t.min_clearance_m.unwrap() - 0.95).abs() < 1e-9);
         assert!(log.trips("b").is_empty());
@@ -264,24 +282,40 @@ mod tests {
     #[test]
     fn a_new_goal_ends_the_last_as_replaced_and_a_cleared_one_as_cancelled() {
         let mut log = TripLog::default();
-        log.status("a", &status(0.0, 0.0, Some(("end", GoalState::Active)), 0.0));
+        log.status(
+            "a",
+            &status(0.0, 0.0, Some(("end", GoalState::Active)), 0.0),
+        );
         log.status("a", &status(1.0, 0.5, Some(("b", GoalState::Active)), 0.0));
         log.status("a", &status(2.0, 1.0, None, 0.0));
         let outcomes: Vec<Outcome> = log.trips("a").iter().map(|t| t.outcome).collect();
         assert_eq!(outcomes, [Outcome::Replaced, Outcome::Cancelled]);
-        log.status("a", &status(3.0, 1.0, Some(("end", GoalState::Active)), 0.0));
+        log.status(
+            "a",
+            &status(3.0, 1.0, Some(("end", GoalState::Active)), 0.0),
+        );
         assert_eq!(log.trips("a").last().unwrap().outcome, Outcome::Active);
     }
 
     #[test]
     fn the_csv_has_a_header_a_row_per_trip_and_quotes_what_needs_it() {
         let mut log = TripLog::default();
-        log.status("a", &status(0.0, 0.0, Some(("=cmd,1", GoalState::Active)), 0.0));
-        log.status("a", &status(4.0, 2.0, Some(("=cmd,1", GoalState::Failed)), 0.0));
+        log.status(
+            "a",
+            &status(0.0, 0.0, Some(("=cmd,1", GoalState::Active)), 0.0),
+        );
+        log.status(
+            "a",
+            &status(4.0, 2.0, Some(("=cmd,1", GoalState::Failed)), 0.0),
+        );
         let csv = log.csv("a");
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines[0], CSV_HEADER);
         assert_eq!(lines.len(), 2);
-        assert!(lines[1].starts_with("a,\"'=cmd,1\",0.00,4.00,failed,2.00,4.00,0.0,0,"), "{}", lines[1]);
+        assert!(
+            lines[1].starts_with("a,\"'=cmd,1\",0.00,4.00,failed,2.00,4.00,0.0,0,"),
+            "{}",
+            lines[1]
+        );
     }
 }

@@ -73,6 +73,15 @@ pub struct MapData {
     pub destinations: Vec<(String, Pose2)>,
 }
 
+/// The chair's motion as the planner's lifecycle needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// The speed of the command in force (m/s).
+    pub speed_mps: f64,
+    /// Something outside the planner holds the chair (e-stop, watchdogs, a Resume awaited).
+    pub held: bool,
+}
+
 /// Where a goal is in its lifecycle.
 #[derive(Debug, Clone)]
 pub enum Phase {
@@ -248,14 +257,13 @@ impl Planner {
         }
     }
 
-    /// One cycle of the lifecycle at `pose`, the command in force moving at `speed_mps`,
-    /// with the local grid (while a goal is under way) and the news that blocked it.
+    /// One cycle of the lifecycle at `pose`, the chair as `motion` says, with the local
+    /// grid (while a goal is under way) and the news that blocked it.
     pub fn update(
         &mut self,
         now: f64,
         pose: Pose2,
-        speed_mps: f64,
-        held: bool,
+        motion: Motion,
         local: Option<&Costmap>,
         news: &[[f64; 2]],
         events: &mut Vec<Event>,
@@ -265,12 +273,12 @@ impl Planner {
             return;
         };
         let distance = (goal.target.x - pose.x).hypot(goal.target.y - pose.y);
-        if distance <= cfg.goal_tolerance_m && speed_mps.abs() < cfg.reached_speed_mps {
+        if distance <= cfg.goal_tolerance_m && motion.speed_mps.abs() < cfg.reached_speed_mps {
             goal.phase = Phase::Reached;
             events.push(EventKind::GoalReached.at(now, format!("reached {}", goal.describe())));
             return;
         }
-        self.check_progress(now, pose, held, events);
+        self.check_progress(now, pose, motion.held, events);
         let blocked = self.path_blocked(pose, local);
         let Some(goal) = self.goal.as_mut() else {
             return;
