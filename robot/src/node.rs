@@ -149,7 +149,11 @@ impl Node {
         for command in inputs.commands.iter().cloned() {
             self.take(command, now, &mut events);
         }
-        let needs = self.arbiter.needs();
+        let mut needs = self.arbiter.needs();
+        // A silent stick is news when its silence stops something: the chair moving or a
+        // goal under way. A resting rider's stalled tablet at a standstill raises nothing.
+        let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
+        needs.joystick &= goal_active || self.command.current() != Twist2::default();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
         let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
         if health.rider_link_lost && self.arbiter.mode() == Mode::Autonomous {
@@ -169,7 +173,6 @@ impl Node {
                 p.forget_sensed();
             }
         }
-        let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         let cloud = inputs.cloud.as_ref();
         self.perception
             .update(cloud, &self.localiser, pose, now, goal_active);
@@ -265,6 +268,9 @@ impl Node {
                     .set_mode(m, self.planner.is_some(), now, events)
                 {
                     self.controller.drop_held();
+                    if m == Mode::Autonomous {
+                        self.health.autonomous_from(now);
+                    }
                 }
             }
             Command::Goal(g) => match &mut self.planner {

@@ -104,6 +104,18 @@ impl Health {
         self.last_joystick = joy;
     }
 
+    /// Autonomous mode begins at `now`: a rider stream that is not live now was not the
+    /// rider's link in this mode, so its silence is no loss (only one heard from here on is).
+    pub fn autonomous_from(&mut self, now: f64) {
+        let live = self
+            .joystick
+            .last_s
+            .is_some_and(|t| now - t <= self.cfg.joystick_timeout_s);
+        if !live {
+            self.rider_link = Watch::new(true);
+        }
+    }
+
     /// True while the joystick watchdog holds the chair.
     pub fn joystick_timed_out(&self) -> bool {
         self.joystick.silent
@@ -212,6 +224,30 @@ mod tests {
             h.check(0.8, true, true, ALL, &mut events).joystick,
             Some(FWD)
         );
+    }
+
+    #[test]
+    fn the_rider_link_is_lost_after_its_own_timeout_and_only_if_live_into_autonomous() {
+        let mut h = Health::new(HealthConfig::default());
+        let mut ev = Vec::new();
+        let lost_at = |h: &mut Health, ev: &mut Vec<Event>, from: f64| {
+            (0..100)
+                .map(|k| from + 0.02 * f64::from(k))
+                .find(|t| h.check(*t, true, true, ALL, ev).rider_link_lost)
+        };
+        // Live when autonomous mode begins, then silent: lost 1.5 s after the last sample.
+        h.joystick_heard(Joystick::default(), 1.0);
+        h.autonomous_from(1.2);
+        let t = lost_at(&mut h, &mut ev, 1.2).expect("lost");
+        assert!((2.5..2.56).contains(&t), "{t}");
+        // Silent before autonomous mode began: no rider link to lose.
+        let mut h = Health::new(HealthConfig::default());
+        h.joystick_heard(Joystick::default(), 1.0);
+        h.autonomous_from(2.0);
+        assert_eq!(lost_at(&mut h, &mut ev, 2.0), None);
+        // Heard again in autonomous mode: that stream's silence counts.
+        h.joystick_heard(Joystick::default(), 4.0);
+        assert!(lost_at(&mut h, &mut ev, 4.0).is_some());
     }
 
     #[test]
