@@ -31,6 +31,9 @@ enum Command {
     Accuracy(cli::accuracy::AccuracyArgs),
     /// Build a map by a mapping drive, or describe a map file.
     Map(cli::map::MapArgs),
+    /// Run a Zenoh router for several chairs (authentication and access control from
+    /// its configuration file).
+    Router(cli::router::RouterArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -61,6 +64,7 @@ fn main() -> std::process::ExitCode {
             Command::Replay(args) => cli::replay::run(&args),
             Command::Accuracy(args) => cli::accuracy::run_all(&args),
             Command::Map(args) => cli::map::run(&args),
+            Command::Router(args) => cli::router::run(args).await,
         }
     });
     match result {

@@ -40,6 +40,10 @@ pub enum BusError {
         value: String,
         detail: String,
     },
+    #[error("cannot read the Zenoh configuration {path}: {detail}")]
+    ConfigFile { path: String, detail: String },
+    #[error("Zenoh credentials: {0}")]
+    Credentials(String),
     #[error("could not open the Zenoh session ({what}): {detail}")]
     Open { what: String, detail: String },
     #[error("could not declare {what} on {key}: {detail}")]
@@ -55,7 +59,8 @@ pub enum BusError {
 /// How a process joins the Zenoh network.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SessionOptions {
-    /// `peer` or `client`.
+    /// `peer`, `client` or `router`; with a config file that sets a mode, the file's
+    /// (except for a router, which is always one).
     pub mode: &'static str,
     /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
     pub listen: Vec<String>,
@@ -63,6 +68,56 @@ pub struct SessionOptions {
     pub connect: Vec<String>,
     /// Multicast scouting (off by default: only what is named is reached).
     pub scout: bool,
+    /// A standard Zenoh JSON5 configuration to start from (`--zenoh-config`): every
+    /// Zenoh feature without a flag of ours. The options above apply on top where given.
+    pub config_file: Option<std::path::PathBuf>,
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        Self {
+            mode: "peer",
+            listen: Vec::new(),
+            connect: Vec::new(),
+            scout: false,
+            config_file: None,
+        }
+    }
+}
+
+/// The user name Zenoh's user/password authentication presents, from the environment.
+pub const USER_ENV: &str = "CONAV_ZENOH_USER";
+/// Its password, from the environment …
+pub const PASSWORD_ENV: &str = "CONAV_ZENOH_PASSWORD";
+/// … or from the file this names (a secret mounted by the deployment).
+pub const PASSWORD_FILE_ENV: &str = "CONAV_ZENOH_PASSWORD_FILE";
+
+/// The user and password to authenticate with, from the environment (never from the
+/// command line, where other users of the machine see it).
+fn credentials() -> Result<Option<(String, String)>, BusError> {
+    let Ok(user) = std::env::var(USER_ENV) else {
+        return Ok(None);
+    };
+    let password = match (
+        std::env::var(PASSWORD_ENV),
+        std::env::var_os(PASSWORD_FILE_ENV),
+    ) {
+        (Ok(p), _) => p,
+        (Err(_), Some(path)) => std::fs::read_to_string(&path)
+            .map(|s| s.trim_end_matches(['\n', '\r']).to_owned())
+            .map_err(|e| {
+                BusError::Credentials(format!(
+                    "cannot read {PASSWORD_FILE_ENV}={}: {e}",
+                    std::path::Path::new(&path).display()
+                ))
+            })?,
+        (Err(_), None) => {
+            return Err(BusError::Credentials(format!(
+                "{USER_ENV} is set but neither {PASSWORD_ENV} nor {PASSWORD_FILE_ENV}"
+            )))
+        }
+    };
+    Ok(Some((user, password)))
 }
 
 /// Zenoh's error text without the source locations it appends (` at /…/file.rs:123.`),
@@ -92,7 +147,38 @@ fn json_list(items: &[String]) -> String {
 
 /// Opens a Zenoh session with `opts`.
 pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
-    let mut config = Config::default();
+    let mut config = match &opts.config_file {
+        Some(path) => Config::from_file(path).map_err(|e| BusError::ConfigFile {
+            path: path.display().to_string(),
+            detail: zenoh_error(&e),
+        })?,
+        None => Config::default(),
+    };
+    let from_file = opts.config_file.is_some();
+    let file_mode = config
+        .get_json("mode")
+        .ok()
+        .filter(|m| m != "null" && !m.is_empty());
+    if let Some((user, password)) = credentials()? {
+        // Inserted as JSON strings; an error names the key, never the password.
+        let text = |s: &str| serde_json::to_string(s).unwrap_or_default();
+        for (key, value, shown) in [
+            ("transport/auth/usrpwd/user", text(&user), text(&user)),
+            (
+                "transport/auth/usrpwd/password",
+                text(&password),
+                "(hidden)".to_owned(),
+            ),
+        ] {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| BusError::Config {
+                    key,
+                    value: shown,
+                    detail: zenoh_error(&e),
+                })?;
+        }
+    }
     let mut set = |key: &'static str, value: String| {
         config
             .insert_json5(key, &value)
@@ -102,11 +188,17 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
                 detail: zenoh_error(&e),
             })
     };
-    set("mode", format!("\"{}\"", opts.mode))?;
-    set("scouting/multicast/enabled", opts.scout.to_string())?;
+    if file_mode.is_none() || opts.mode == "router" {
+        set("mode", format!("\"{}\"", opts.mode))?;
+    }
+    if !from_file || opts.scout {
+        set("scouting/multicast/enabled", opts.scout.to_string())?;
+    }
     // Stamp samples at the source, so `conav echo` and recorders see when they were made.
     set("timestamping/enabled", "true".into())?;
-    set("listen/endpoints", json_list(&opts.listen))?;
+    if !from_file || !opts.listen.is_empty() {
+        set("listen/endpoints", json_list(&opts.listen))?;
+    }
     set("listen/exit_on_failure", "true".into())?;
     if !opts.connect.is_empty() {
         set("connect/endpoints", json_list(&opts.connect))?;
@@ -121,6 +213,9 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
 
 fn describe(opts: &SessionOptions) -> String {
     let mut parts = Vec::new();
+    if let Some(file) = &opts.config_file {
+        parts.push(format!("as {}", file.display()));
+    }
     if !opts.listen.is_empty() {
         parts.push(format!("listening on {}", opts.listen.join(", ")));
     }

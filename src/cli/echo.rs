@@ -8,18 +8,14 @@ use serde_json::{json, Value};
 use tokio::time::sleep_until;
 use zenoh::sample::Sample;
 
-use super::{client_options, deadline, key_expr};
+use super::{client_options, deadline, key_expr, ClientArgs};
 
 #[derive(Args)]
 pub struct EchoArgs {
     /// Key expression, e.g. conav/chair1/state/odom or conav/chair1/**.
     keyexpr: String,
-    /// Zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// Enable multicast scouting.
-    #[arg(long)]
-    scout: bool,
+    #[command(flatten)]
+    zenoh: ClientArgs,
     /// Exit after this many samples.
     #[arg(long, value_name = "N")]
     count: Option<u64>,
@@ -61,7 +57,7 @@ fn print_line(line: &Value) -> Result<bool> {
 pub async fn run(args: EchoArgs) -> Result<()> {
     let keyexpr = key_expr(&args.keyexpr)?;
     let until = deadline(args.duration)?;
-    let session = open_session(&client_options(&args.connect, args.scout)).await?;
+    let session = open_session(&client_options(&args.zenoh)).await?;
     let subscriber = session.declare_subscriber(keyexpr).await.map_err(|e| {
         anyhow::anyhow!("cannot subscribe to {}: {}", args.keyexpr, zenoh_error(&e))
     })?;

@@ -5,6 +5,7 @@ pub mod echo;
 pub mod map;
 pub mod publish;
 pub mod replay;
+pub mod router;
 pub mod sim;
 pub mod ui;
 
@@ -69,17 +70,35 @@ pub fn print_urls(ui: &conav_ui::UiServer) {
 }
 
 /// `--connect` for the client tools: a peer that listens nowhere and reaches what it is told.
-pub fn client_options(connect: &[String], scout: bool) -> SessionOptions {
-    let connect = if connect.is_empty() {
+/// How a tool joins the Zenoh network: the flags every client command shares.
+#[derive(clap::Args)]
+pub struct ClientArgs {
+    /// Zenoh endpoint of a chair or a router to connect to (repeatable; default
+    /// tcp/127.0.0.1:7447, unless --zenoh-config says where).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Enable multicast scouting.
+    #[arg(long)]
+    scout: bool,
+    /// A standard Zenoh JSON5 configuration file (every Zenoh feature: a router's
+    /// endpoints, TLS, …). Credentials come from CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD
+    /// (or CONAV_ZENOH_PASSWORD_FILE), never from the command line.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<std::path::PathBuf>,
+}
+
+pub fn client_options(args: &ClientArgs) -> SessionOptions {
+    let connect = if args.connect.is_empty() && args.zenoh_config.is_none() {
         vec![DEFAULT_ENDPOINT.to_owned()]
     } else {
-        connect.to_vec()
+        args.connect.clone()
     };
     SessionOptions {
         mode: "peer",
         listen: Vec::new(),
         connect,
-        scout,
+        scout: args.scout,
+        config_file: args.zenoh_config.clone(),
     }
 }
 

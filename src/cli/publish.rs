@@ -10,7 +10,7 @@ use tokio::time::{sleep, Instant};
 use tracing::warn;
 use zenoh::bytes::Encoding;
 
-use super::{client_options, deadline, key_expr, positive};
+use super::{client_options, deadline, key_expr, positive, ClientArgs};
 
 #[derive(Args)]
 pub struct PubArgs {
@@ -27,12 +27,8 @@ pub struct PubArgs {
     /// With --rate: stop after this many seconds.
     #[arg(long, value_name = "SECS")]
     duration: Option<f64>,
-    /// Zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// Enable multicast scouting.
-    #[arg(long)]
-    scout: bool,
+    #[command(flatten)]
+    zenoh: ClientArgs,
 }
 
 /// How long to wait for a subscriber before publishing a one-off message anyway.
@@ -61,7 +57,7 @@ pub async fn run(args: PubArgs) -> Result<()> {
     };
     let rate = args.rate.map(|r| positive("--rate", r)).transpose()?;
     let until = deadline(args.duration)?;
-    let session = open_session(&client_options(&args.connect, args.scout)).await?;
+    let session = open_session(&client_options(&args.zenoh)).await?;
     let publisher = session
         .declare_publisher(keyexpr)
         .encoding(Encoding::from(encoding))

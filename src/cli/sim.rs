@@ -31,6 +31,11 @@ pub struct SimArgs {
     /// Enable multicast scouting (off: only named endpoints are reached).
     #[arg(long)]
     scout: bool,
+    /// A standard Zenoh JSON5 configuration file to start from (a router to join as a
+    /// client, TLS, …); --listen and --connect apply on top. Credentials come from
+    /// CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD (or CONAV_ZENOH_PASSWORD_FILE).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<std::path::PathBuf>,
     /// Seed of every random draw in the simulation.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -67,7 +72,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
     let scenario = resolve(&args.scenario)?;
-    let listen = if args.listen.is_empty() {
+    let listen = if args.listen.is_empty() && args.zenoh_config.is_none() {
         vec![DEFAULT_ENDPOINT.to_owned()]
     } else {
         args.listen
@@ -77,6 +82,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         listen,
         connect: args.connect,
         scout: args.scout,
+        config_file: args.zenoh_config,
     };
     let session = open_session(&opts).await?;
     let locators: Vec<String> = session

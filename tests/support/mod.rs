@@ -107,6 +107,7 @@ pub async fn connect(endpoint: &str) -> zenoh::Session {
         listen: Vec::new(),
         connect: vec![endpoint.to_owned()],
         scout: false,
+        ..SessionOptions::default()
     })
     .await
     .expect("client session")

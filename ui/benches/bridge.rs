@@ -31,6 +31,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         listen: vec!["tcp/127.0.0.1:0".into()],
         connect: vec![],
         scout: false,
+        ..SessionOptions::default()
     })
     .await?;
     let locator = robot
@@ -45,6 +46,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         listen: vec![],
         connect: vec![locator],
         scout: false,
+        ..SessionOptions::default()
     })
     .await?;
     let tokens = conav_ui::Tokens::generate()?;

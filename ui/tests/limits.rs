@@ -18,6 +18,7 @@ async fn server(limits: Limits) -> (UiServer, zenoh::Session) {
         listen: vec!["tcp/127.0.0.1:0".into()],
         connect: Vec::new(),
         scout: false,
+        ..SessionOptions::default()
     })
     .await
     .expect("a loopback Zenoh session");
