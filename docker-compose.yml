@@ -1,25 +1,36 @@
-# A Zenoh router, the simulated chair and the web UI, all connected through the router.
-# Clients (conav echo/pub, Python) connect to tcp/<host>:7447; the UI is published on the
-# host's loopback only (put a TLS proxy in front to reach it from elsewhere, see README).
+# A site: the Zenoh router (the official image, with the repository's deploy/router.json5:
+# user/password authentication, an access list that denies by default), the simulated chair
+# and the web UI, both clients of the router. Credentials are files outside the repository,
+# made by scripts/make-credentials.sh (default ~/.config/conav/secrets; set CONAV_SECRETS to
+# use another folder). Clients (conav echo/pub with --zenoh-config, Python) connect to
+# tcp/<host>:7447 with a user of the dictionary; the UI is published on the host's loopback
+# only (put a TLS proxy in front to reach it from elsewhere, see README).
 services:
   zenohd:
     image: eclipse/zenoh:1.10.2
-    command: ["--no-multicast-scouting", "--listen", "tcp/0.0.0.0:7447"]
+    command:
+      - -c
+      - /etc/conav/router.json5
+      - --cfg
+      - transport/auth/usrpwd/dictionary_file:"/run/secrets/conav-users"
+    volumes:
+      - ./deploy/router.json5:/etc/conav/router.json5:ro
+    secrets:
+      - conav-users
     ports:
       - "7447:7447"
     restart: unless-stopped
 
   robot:
     build: .
-    command:
-      - sim
-      - --chair
-      - chair1
-      - --listen
-      - tcp/0.0.0.0:7448
-      - --connect
-      - tcp/zenohd:7447
-      - --headless
+    command: ["sim", "--chair", "chair1", "--zenoh-config", "/etc/conav/client.json5", "--headless"]
+    environment:
+      CONAV_ZENOH_USER: robot-chair1
+      CONAV_ZENOH_PASSWORD_FILE: /run/secrets/robot-chair1
+    volumes:
+      - ./deploy/client.json5:/etc/conav/client.json5:ro
+    secrets:
+      - robot-chair1
     depends_on:
       - zenohd
     # The chair refuses to start without its router; try again until it is up.
@@ -28,14 +39,28 @@ services:
   ui:
     build: .
     # Inside its container it must listen on all interfaces; the host sees it on loopback.
-    command: ["ui", "--connect", "tcp/zenohd:7447", "--http", "0.0.0.0:8080", "--insecure-public"]
+    command: ["ui", "--zenoh-config", "/etc/conav/client.json5", "--http", "0.0.0.0:8080", "--insecure-public"]
     environment:
+      CONAV_ZENOH_USER: bridge
+      CONAV_ZENOH_PASSWORD_FILE: /run/secrets/bridge
       # Set these to keep the tokens across restarts; otherwise the log prints fresh ones.
-      - CONAV_RIDER_TOKEN
-      - CONAV_CAREGIVER_TOKEN
-      - CONAV_VIEWER_TOKEN
+      CONAV_RIDER_TOKEN:
+      CONAV_CAREGIVER_TOKEN:
+      CONAV_VIEWER_TOKEN:
+    volumes:
+      - ./deploy/client.json5:/etc/conav/client.json5:ro
+    secrets:
+      - bridge
     ports:
       - "127.0.0.1:8080:8080"
     depends_on:
       - zenohd
     restart: on-failure
+
+secrets:
+  conav-users:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/users.txt
+  robot-chair1:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/robot-chair1.password
+  bridge:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/bridge.password
