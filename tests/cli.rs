@@ -345,3 +345,49 @@ fn a_map_is_built_described_and_driven_on_and_a_bad_one_is_refused() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_second_chair_with_an_id_already_alive_refuses_to_start() {
+    let first = SimProcess::start(&["--chair", "twin"]);
+    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args([
+            "sim",
+            "--headless",
+            "--chair",
+            "twin",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ])
+        .args(["--connect", &first.endpoint, "--duration", "5"])
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("conav runs");
+    assert!(!out.status.success(), "a duplicate id must not start");
+    let err = stderr(&out);
+    assert!(
+        err.contains("twin") && err.contains("already alive"),
+        "{err}"
+    );
+    // Another id beside it starts.
+    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args([
+            "sim",
+            "--headless",
+            "--chair",
+            "other",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ])
+        .args([
+            "--connect",
+            &first.endpoint,
+            "--duration",
+            "1",
+            "--speed",
+            "4",
+        ])
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("conav runs");
+    assert!(out.status.success(), "{}", stderr(&out));
+}

@@ -42,6 +42,8 @@ pub enum BusError {
     },
     #[error("cannot read the Zenoh configuration {path}: {detail}")]
     ConfigFile { path: String, detail: String },
+    #[error("a chair with the id {0} is already alive on this Zenoh network: give this one another --chair")]
+    DuplicateChair(String),
     #[error("Zenoh credentials: {0}")]
     Credentials(String),
     #[error("could not open the Zenoh session ({what}): {detail}")]
@@ -310,8 +312,16 @@ async fn latest_value_queryable(
 }
 
 impl Bus {
-    /// Declares the chair's publishers, its command subscriber and its liveliness token.
+    /// Declares the chair's publishers, its command subscriber and its liveliness token;
+    /// refuses when a chair of the same id is already alive on the network (two robots
+    /// under one id would each obey the other's commands).
     pub async fn open(session: Session, chair: ChairId) -> Result<Self, BusError> {
+        let alive_key = key(&chair, &Topic::Alive);
+        if let Ok(replies) = session.liveliness().get(alive_key.clone()).await {
+            if replies.recv_async().await.is_ok_and(|r| r.result().is_ok()) {
+                return Err(BusError::DuplicateChair(chair.to_string()));
+            }
+        }
         let publisher = |topic: Topic, encoding: String, congestion: CongestionControl| {
             let session = session.clone();
             let k = key(&chair, &topic);
@@ -387,7 +397,6 @@ impl Bus {
                 key: cmd_key,
                 detail: zenoh_error(&e),
             })?;
-        let alive_key = key(&chair, &Topic::Alive);
         let alive = session
             .liveliness()
             .declare_token(alive_key.clone())
