@@ -17,6 +17,9 @@ use serde::Serialize;
 
 /// Trips kept per chair; older ones are dropped first.
 pub const MAX_TRIPS: usize = 500;
+/// Chairs logged at most: a network that names more (a misconfigured or hostile publisher)
+/// cannot grow the log without bound; the later ones are not logged.
+pub const MAX_CHAIRS: usize = 256;
 
 /// How a trip ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -90,6 +93,9 @@ pub struct TripLog {
 impl TripLog {
     /// One status of `chair`: starts, extends or ends its trip.
     pub fn status(&mut self, chair: &str, s: &Status) {
+        if self.chairs.len() >= MAX_CHAIRS && !self.chairs.contains_key(chair) {
+            return;
+        }
         let log = self.chairs.entry(chair.to_owned()).or_default();
         if let Some(run) = log.active.as_mut() {
             let dt = (s.stamp - run.trip.ended_s).max(0.0);
