@@ -147,6 +147,17 @@ fn json_list(items: &[String]) -> String {
     serde_json::to_string(items).unwrap_or_else(|_| "[]".into())
 }
 
+/// The endpoints `session` listens on, as text (what `conav sim` and `conav router` print).
+pub async fn locators(session: &Session) -> Vec<String> {
+    session
+        .info()
+        .locators()
+        .await
+        .iter()
+        .map(ToString::to_string)
+        .collect()
+}
+
 /// Opens a Zenoh session with `opts`.
 pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
     let mut config = match &opts.config_file {

@@ -43,13 +43,7 @@ pub async fn run(args: RouterArgs) -> Result<()> {
         // The merged copy held the dictionary's path only; the router has read it.
         let _ = std::fs::remove_file(tmp);
     }
-    let locators: Vec<String> = session
-        .info()
-        .locators()
-        .await
-        .iter()
-        .map(ToString::to_string)
-        .collect();
+    let locators = conav_bus::locators(&session).await;
     // One line on stdout that scripts (and the tests) read to find the router.
     println!("conav router: listening on {}", locators.join(" "));
     wait_for_shutdown().await;

@@ -85,13 +85,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         config_file: args.zenoh_config,
     };
     let session = open_session(&opts).await?;
-    let locators: Vec<String> = session
-        .info()
-        .locators()
-        .await
-        .iter()
-        .map(ToString::to_string)
-        .collect();
+    let locators = conav_bus::locators(&session).await;
     let ui = if args.headless {
         None
     } else {
