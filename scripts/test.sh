@@ -29,16 +29,19 @@ if command -v rustup >/dev/null 2>&1; then
     rustup component add rustfmt clippy >/dev/null 2>&1 || true
 fi
 
-# Python with the stock eclipse-zenoh package, in a private virtual environment.
+# Python with the stock eclipse-zenoh and mcap packages, in a private virtual environment.
 command -v python3 >/dev/null 2>&1 || apt_install python3
 python3 -m venv --help >/dev/null 2>&1 || apt_install python3-venv
 venv=target/python
-if ! "$venv/bin/python" -c "import zenoh" >/dev/null 2>&1; then
+if ! "$venv/bin/python" -c "import zenoh, mcap" >/dev/null 2>&1; then
     rm -rf "$venv"
     python3 -m venv "$venv" || { apt_install python3-venv && python3 -m venv "$venv"; }
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.2"
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.2" "mcap==1.6.0"
 fi
 export CONAV_PYTHON="$PWD/$venv/bin/python"
+
+# OpenSSL makes the test certificates for Zenoh's TLS.
+command -v openssl >/dev/null 2>&1 || apt_install openssl
 
 # Chromium (Debian's package) and Node.js with playwright-core for the browser tests.
 command -v chromium >/dev/null 2>&1 || apt_install chromium

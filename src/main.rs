@@ -1,6 +1,7 @@
 //! `conav`: run the simulated chair, watch its keys, send it commands.
 
 mod cli;
+mod mcap_log;
 
 use clap::{Parser, Subcommand};
 
@@ -25,7 +26,10 @@ enum Command {
     Pub(cli::publish::PubArgs),
     /// Serve the web UI alone, bridging a remote chair or a router.
     Ui(cli::ui::UiArgs),
-    /// Replay a recorded run (`conav sim --record`) and check every output is reproduced.
+    /// Record Zenoh samples to an MCAP file (Foxglove Studio opens it).
+    Record(cli::record::RecordArgs),
+    /// Publish a recording on Zenoh again, or (`--verify`) re-run the node on a recorded
+    /// run and check every output is reproduced.
     Replay(cli::replay::ReplayArgs),
     /// Measure the pose estimate against the simulator's truth on autonomous runs.
     Accuracy(cli::accuracy::AccuracyArgs),
@@ -61,7 +65,8 @@ fn main() -> std::process::ExitCode {
             Command::Echo(args) => cli::echo::run(args).await,
             Command::Pub(args) => cli::publish::run(args).await,
             Command::Ui(args) => cli::ui::run(args).await,
-            Command::Replay(args) => cli::replay::run(&args),
+            Command::Record(args) => cli::record::run(args).await,
+            Command::Replay(args) => cli::replay::run(args).await,
             Command::Accuracy(args) => cli::accuracy::run_all(&args),
             Command::Map(args) => cli::map::run(&args),
             Command::Router(args) => cli::router::run(args).await,

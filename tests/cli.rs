@@ -237,6 +237,28 @@ fn a_recorded_run_replays_and_a_damaged_recording_is_refused() {
         "{}",
         stderr(&out)
     );
+    // The same run in MCAP: the cycles beside the chair's samples, verified alike.
+    let mcap = dir.join("run.mcap");
+    let out = conav(&[
+        "sim",
+        "--headless",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--speed",
+        "50",
+        "--duration",
+        "3",
+        "--record",
+        mcap.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = conav(&["replay", "--verify", mcap.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        said.contains("150 cycles") && said.contains("every output reproduced"),
+        "{said}"
+    );
     let out = conav(&["replay", "/nonexistent/run.cycles"]);
     assert!(
         stderr(&out).contains("cannot open the recording"),

@@ -37,6 +37,22 @@ pub trait JsonMessage: Serialize + DeserializeOwned {
     }
 }
 
+/// The JSON Schema of a message as it goes on the wire (with its `"version"`), for tools
+/// that read recordings (Foxglove, the MCAP schema records).
+pub fn json_schema<M: JsonMessage + schemars::JsonSchema>() -> Value {
+    let mut schema = serde_json::to_value(schemars::schema_for!(M)).unwrap_or(Value::Null);
+    if let Some(Value::Object(props)) = schema.get_mut("properties") {
+        props.insert(
+            "version".into(),
+            serde_json::json!({"type": "integer", "const": M::VERSION}),
+        );
+    }
+    if let Value::Object(map) = &mut schema {
+        map.insert("title".into(), Value::from(<M as JsonMessage>::schema_id()));
+    }
+    schema
+}
+
 /// Serialises `msg` with `"version"` set to the current schema version.
 pub fn encode<M: JsonMessage>(msg: &M) -> Vec<u8> {
     // Serialising plain structs of numbers, strings and enums cannot fail, and every

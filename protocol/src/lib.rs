@@ -126,6 +126,30 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
     })
 }
 
+/// The schema name and JSON Schema of a topic's JSON messages (None: a binary topic, or
+/// none at all).
+pub fn json_schema_for(topic: &Topic) -> Option<(String, serde_json::Value)> {
+    fn of<M: JsonMessage + schemars::JsonSchema>() -> Option<(String, serde_json::Value)> {
+        Some((<M as JsonMessage>::schema_id(), json::json_schema::<M>()))
+    }
+    match topic {
+        Topic::Odom | Topic::Truth => of::<Odometry>(),
+        Topic::Pose => of::<PoseEstimate>(),
+        Topic::Status => of::<Status>(),
+        Topic::Scan => of::<Scan>(),
+        Topic::Event(_) => of::<Event>(),
+        Topic::Joy => of::<JoyCommand>(),
+        Topic::Estop => of::<Estop>(),
+        Topic::Mode => of::<ModeCommand>(),
+        Topic::Goal => of::<GoalCommand>(),
+        Topic::Preferences => of::<Preferences>(),
+        Topic::InitialPose => of::<InitialPose>(),
+        Topic::PlanGlobal => of::<GlobalPlan>(),
+        Topic::PlanLocal => of::<LocalPlan>(),
+        Topic::Grid | Topic::Cloud | Topic::Alive => None,
+    }
+}
+
 /// Checks a payload against the schema of its topic, the way the robot would read it.
 ///
 /// Returns the payload as JSON for display: JSON messages as they are, binary ones as a

@@ -4,6 +4,7 @@
 //! z up; angles counter-clockwise; `map` → `odom` → `base_link`). docs/protocol.md has
 //! an example of each.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::events::EventKind;
@@ -11,7 +12,7 @@ use crate::json::{finite, in_range, JsonMessage};
 use crate::DecodeError;
 
 /// A planar pose: position in metres, heading in radians (counter-clockwise from +x).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Pose2 {
     pub x: f64,
@@ -32,7 +33,7 @@ impl Pose2 {
 }
 
 /// A planar velocity in the body frame: forward speed (m/s), yaw rate (rad/s, > 0 turns left).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Twist2 {
     pub v: f64,
@@ -59,7 +60,7 @@ fn default_base_frame() -> String {
 }
 
 /// `state/odom` (frame `odom`) and `sim/truth` (frame `map`): where the chair is and how it moves.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Odometry {
     /// Time of the estimate, seconds on the robot's clock (simulated time in the simulator).
     pub stamp: f64,
@@ -85,7 +86,7 @@ impl JsonMessage for Odometry {
 }
 
 /// A joystick's deflection, both axes in [−1, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Joystick {
     /// Forward deflection: 1 = full speed ahead, −1 = full reverse.
@@ -95,7 +96,7 @@ pub struct Joystick {
 }
 
 /// Where a pose estimate came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseSource {
     /// Wheel + gyro odometry placed by the initial pose: drifts with distance.
@@ -109,7 +110,7 @@ pub enum PoseSource {
 }
 
 /// `state/pose`: the chair's pose in `map`, and how well it is known.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PoseEstimate {
     pub stamp: f64,
     pub frame: String,
@@ -137,7 +138,7 @@ pub struct PoseEstimate {
 }
 
 /// The SLAM stage's mode, on `state/pose`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SlamMode {
     /// Building the map while localising in it.
@@ -162,7 +163,7 @@ impl JsonMessage for PoseEstimate {
 ///
 /// One source owns the stick at a time: the first to stream, until it sends `release` or
 /// falls silent (see docs/protocol.md). The UI bridge names each browser itself.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JoyCommand {
     pub forward: f64,
@@ -218,7 +219,7 @@ impl JsonMessage for JoyCommand {
 }
 
 /// `cmd/estop`: engage (latch) or release the emergency stop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Estop {
     pub engaged: bool,
@@ -233,7 +234,7 @@ impl JsonMessage for Estop {
 }
 
 /// Who decides where the chair goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// The joystick drives, with speed and acceleration limits only.
@@ -246,7 +247,7 @@ pub enum Mode {
 }
 
 /// `state/status`: the node's state at a glance, 5 Hz.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Status {
     pub stamp: f64,
     pub chair: String,
@@ -304,7 +305,7 @@ pub struct Status {
 }
 
 /// A named destination and its pose in `map`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Place {
     pub name: String,
     pub pose: Pose2,
@@ -320,7 +321,7 @@ impl JsonMessage for Status {
 }
 
 /// How much an event matters to the people watching.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Severity {
     Info,
@@ -329,7 +330,7 @@ pub enum Severity {
 }
 
 /// `event/<kind>`: something happened that a person should know about.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Event {
     pub stamp: f64,
     /// The same as the key's last chunk, e.g. `collision`.
@@ -360,7 +361,7 @@ pub const SCAN_MAX_BEAMS: usize = 3600;
 /// `sensor/scan`: a planar projection of the LiDAR cloud, for user interfaces.
 ///
 /// Beam `i` points at `angle_min + i·angle_increment` in `frame`; `null` means no return.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Scan {
     pub stamp: f64,
     #[serde(default = "default_base_frame")]
@@ -397,7 +398,7 @@ impl JsonMessage for Scan {
 }
 
 /// A rectangle on the floor of the `map` frame (m).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Zone {
     pub min: [f64; 2],
@@ -423,7 +424,7 @@ fn default_wall_weight() -> f64 {
 }
 
 /// `cmd/preferences`: how the rider likes to be driven; the global planner's cost layer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Preferences {
     /// Preferred clearance from walls and obstacles (m); closer costs more.
@@ -492,7 +493,7 @@ impl JsonMessage for Preferences {
 }
 
 /// `cmd/goal`: where to go — a pose, a named destination, or cancel. Exactly one.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GoalCommand {
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -509,7 +510,7 @@ pub struct GoalCommand {
 
 /// `cmd/initial_pose`: where the chair is in `map`, as a rider or caregiver sets it (on a
 /// map, or from a known spot): the localisation starts again from there.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InitialPose {
     pub pose: Pose2,
@@ -555,7 +556,7 @@ impl JsonMessage for GoalCommand {
 }
 
 /// `cmd/mode`: switch between manual, shared and autonomous driving.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ModeCommand {
     pub mode: Mode,
@@ -573,7 +574,7 @@ impl JsonMessage for ModeCommand {
 pub const MAX_PATH_POINTS: usize = 20_000;
 
 /// `plan/global`: the global path, in `map`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct GlobalPlan {
     pub stamp: f64,
     pub frame: String,
@@ -603,7 +604,7 @@ impl JsonMessage for GlobalPlan {
 }
 
 /// What the MPC solver did this cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct SolverReport {
     pub status: String,
     pub ok: bool,
@@ -614,7 +615,7 @@ pub struct SolverReport {
 }
 
 /// `plan/local`: the shared controller's horizon, in `map`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LocalPlan {
     pub stamp: f64,
     pub frame: String,
@@ -658,7 +659,7 @@ impl JsonMessage for LocalPlan {
 }
 
 /// Where a goal stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum GoalState {
     Active,
@@ -668,7 +669,7 @@ pub enum GoalState {
 }
 
 /// The goal part of the status.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct GoalStatus {
     pub state: GoalState,
     pub target: Pose2,
@@ -681,7 +682,7 @@ pub struct GoalStatus {
 }
 
 /// The safety supervisor's verdict this cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum SafetyState {
     #[default]

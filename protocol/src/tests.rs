@@ -334,3 +334,27 @@ proptest! {
         let _ = decode::<Estop>(s.as_bytes());
     }
 }
+
+#[test]
+fn every_json_topic_has_a_schema_that_names_its_fields() {
+    for topic in Topic::FIXED {
+        let Some((name, schema)) = crate::json_schema_for(&topic) else {
+            assert!(
+                matches!(topic, Topic::Grid | Topic::Cloud | Topic::Alive),
+                "{topic:?}"
+            );
+            continue;
+        };
+        assert!(name.starts_with("conav."), "{name}");
+        assert_eq!(schema["title"], serde_json::Value::from(name.clone()));
+        let props = schema["properties"].as_object().expect("an object schema");
+        assert!(props.contains_key("version"), "{name}");
+    }
+    let (_, odom) = crate::json_schema_for(&Topic::Odom).unwrap();
+    for field in ["stamp", "pose", "twist"] {
+        assert!(
+            odom["properties"].get(field).is_some(),
+            "odom lacks {field}: {odom}"
+        );
+    }
+}

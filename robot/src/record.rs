@@ -69,11 +69,12 @@ pub enum RecordError {
     Io(#[from] io::Error),
     #[error("not a CoNav cycle recording at byte {offset}: {problem}")]
     Format { offset: u64, problem: String },
-    #[error("frame {frame} ({tag}) at byte {offset}: {problem}")]
+    #[error("frame {frame} ({tag}) at {at}: {problem}")]
     Frame {
         frame: usize,
         tag: char,
-        offset: u64,
+        /// Where in the file: `byte 1234`, or the message of a container format.
+        at: String,
         problem: String,
     },
     #[error("the recording names chair {0:?}, which is not a valid chair id")]
@@ -166,6 +167,121 @@ impl Recording {
     }
 }
 
+/// One frame of a recording: its tag (`H`, `M`, `I`, `C`, `O`) and payload. The file form
+/// lays them end to end; a container (MCAP) stores each as a message of its own.
+pub type Frame = (u8, Vec<u8>);
+
+/// The frames that open a recording: the header, then the map if there is one.
+pub fn header_frames(
+    header: &Header,
+    map: Option<&OccupancyGrid>,
+) -> Result<Vec<Frame>, RecordError> {
+    let mut frames = vec![(b'H', to_json(header)?)];
+    if let Some(map) = map {
+        frames.push((b'M', encode_grid(map)));
+    }
+    Ok(frames)
+}
+
+/// One cycle's frames: its inputs, its cloud if a revolution completed, and the
+/// fingerprint of its outputs when known.
+pub fn cycle_frames(inputs: &Inputs, outputs: Option<u64>) -> Result<Vec<Frame>, RecordError> {
+    let without_cloud = Inputs {
+        cloud: None,
+        ..inputs.clone()
+    };
+    let mut frames = vec![(b'I', to_json(&without_cloud)?)];
+    if let Some(cloud) = &inputs.cloud {
+        frames.push((b'C', encode_cloud(cloud)));
+    }
+    if let Some(print) = outputs {
+        frames.push((b'O', print.to_le_bytes().to_vec()));
+    }
+    Ok(frames)
+}
+
+/// Builds a [`Recording`] frame by frame, checking that each belongs where it comes.
+#[derive(Default)]
+pub struct Assembler {
+    header: Option<Header>,
+    map: Option<OccupancyGrid>,
+    cycles: Vec<Inputs>,
+    outputs: Vec<u64>,
+    frames: usize,
+}
+
+impl Assembler {
+    /// Takes the next frame; `at` says where it was read, for the error.
+    pub fn push(
+        &mut self,
+        tag: u8,
+        payload: &[u8],
+        at: &dyn Fn() -> String,
+    ) -> Result<(), RecordError> {
+        let frame = self.frames;
+        let bad = |problem: String| RecordError::Frame {
+            frame,
+            tag: tag as char,
+            at: at(),
+            problem,
+        };
+        match (tag, &self.header) {
+            (b'H', None) => {
+                self.header = Some(
+                    serde_json::from_slice::<Header>(payload).map_err(|e| bad(e.to_string()))?,
+                )
+            }
+            (b'H', Some(_)) => return Err(bad("a second header".into())),
+            (_, None) => return Err(bad("the header must come first".into())),
+            (b'M', _) if self.map.is_none() && self.cycles.is_empty() => {
+                self.map = Some(decode_grid(payload).map_err(|e| bad(e.to_string()))?)
+            }
+            (b'I', _) => self
+                .cycles
+                .push(serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?),
+            (b'C', _) => {
+                let cloud = decode_cloud(payload).map_err(|e| bad(e.to_string()))?;
+                let open = self.outputs.len() < self.cycles.len();
+                match self.cycles.last_mut() {
+                    Some(last) if last.cloud.is_none() && open => last.cloud = Some(cloud),
+                    _ => return Err(bad("a cloud without a cycle to belong to".into())),
+                }
+            }
+            (b'O', _) if self.outputs.len() + 1 == self.cycles.len() => {
+                let print: [u8; 8] = payload.try_into().map_err(|_| {
+                    bad(format!("{} bytes where a fingerprint has 8", payload.len()))
+                })?;
+                self.outputs.push(u64::from_le_bytes(print));
+            }
+            _ => return Err(bad("a frame of this kind does not belong here".into())),
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// The recording, once every frame is in; `at` says where the input ended.
+    pub fn finish(self, at: &str) -> Result<Recording, RecordError> {
+        let format = |problem: String| RecordError::Format {
+            offset: 0,
+            problem: format!("{problem} (at {at})"),
+        };
+        let header = self.header.ok_or_else(|| format("no header".into()))?;
+        if !self.outputs.is_empty() && self.outputs.len() != self.cycles.len() {
+            return Err(format(format!(
+                "{} cycles but {} output fingerprints",
+                self.cycles.len(),
+                self.outputs.len()
+            )));
+        }
+        Ok(Recording {
+            header,
+            map: self.map,
+            cycles: self.cycles,
+            outputs: self.outputs,
+        })
+    }
+}
+
 /// Writes a recording cycle by cycle, as a run goes.
 pub struct RecordWriter<W: Write> {
     out: W,
@@ -180,25 +296,16 @@ impl<W: Write> RecordWriter<W> {
         out.write_all(MAGIC)?;
         out.write_all(&VERSION.to_le_bytes())?;
         let mut w = Self { out };
-        w.frame(b'H', &to_json(header)?)?;
-        if let Some(map) = map {
-            w.frame(b'M', &encode_grid(map))?;
+        for (tag, payload) in header_frames(header, map)? {
+            w.frame(tag, &payload)?;
         }
         Ok(w)
     }
 
     /// One cycle's inputs, and the fingerprint of its outputs when known.
     pub fn write(&mut self, inputs: &Inputs, outputs: Option<u64>) -> Result<(), RecordError> {
-        let without_cloud = Inputs {
-            cloud: None,
-            ..inputs.clone()
-        };
-        self.frame(b'I', &to_json(&without_cloud)?)?;
-        if let Some(cloud) = &inputs.cloud {
-            self.frame(b'C', &encode_cloud(cloud))?;
-        }
-        if let Some(print) = outputs {
-            self.frame(b'O', &print.to_le_bytes())?;
+        for (tag, payload) in cycle_frames(inputs, outputs)? {
+            self.frame(tag, &payload)?;
         }
         Ok(())
     }
@@ -248,21 +355,18 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
         ));
     }
     let mut at = 10usize;
-    let mut header = None;
-    let mut map = None;
-    let mut cycles: Vec<Inputs> = Vec::new();
-    let mut outputs: Vec<u64> = Vec::new();
-    let mut frame = 0usize;
+    let mut frames = Assembler::default();
     while at < bytes.len() {
         let start = at;
-        let (tag, len) = match bytes.get(at..at + 5) {
-            Some(h) => (h[0], u32::from_le_bytes([h[1], h[2], h[3], h[4]])),
-            None => return Err(format(at, "a frame header is cut short")),
+        let Some(h) = bytes.get(at..at + 5) else {
+            return Err(format(at, "a frame header is cut short"));
         };
+        let (tag, len) = (h[0], u32::from_le_bytes([h[1], h[2], h[3], h[4]]));
+        let here = || format!("byte {start}");
         let bad = |problem: String| RecordError::Frame {
-            frame,
+            frame: frames.frames,
             tag: tag as char,
-            offset: start as u64,
+            at: here(),
             problem,
         };
         if len > MAX_FRAME_BYTES {
@@ -273,55 +377,9 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
             .get(at..at + len as usize)
             .ok_or_else(|| bad(format!("{len} bytes announced, {} left", bytes.len() - at)))?;
         at += len as usize;
-        match (tag, &header) {
-            (b'H', None) => {
-                header = Some(
-                    serde_json::from_slice::<Header>(payload).map_err(|e| bad(e.to_string()))?,
-                )
-            }
-            (b'H', Some(_)) => return Err(bad("a second header".into())),
-            (_, None) => return Err(bad("the header must come first".into())),
-            (b'M', _) if map.is_none() && cycles.is_empty() => {
-                map = Some(decode_grid(payload).map_err(|e| bad(e.to_string()))?)
-            }
-            (b'I', _) => {
-                cycles.push(serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?)
-            }
-            (b'C', _) => {
-                let cloud = decode_cloud(payload).map_err(|e| bad(e.to_string()))?;
-                let open = outputs.len() < cycles.len();
-                match cycles.last_mut() {
-                    Some(last) if last.cloud.is_none() && open => last.cloud = Some(cloud),
-                    _ => return Err(bad("a cloud without a cycle to belong to".into())),
-                }
-            }
-            (b'O', _) if outputs.len() + 1 == cycles.len() => {
-                let print: [u8; 8] = payload
-                    .try_into()
-                    .map_err(|_| bad(format!("{len} bytes where a fingerprint has 8")))?;
-                outputs.push(u64::from_le_bytes(print));
-            }
-            _ => return Err(bad("a frame of this kind does not belong here".into())),
-        }
-        frame += 1;
+        frames.push(tag, payload, &here)?;
     }
-    let header = header.ok_or_else(|| format(at, "no header"))?;
-    if !outputs.is_empty() && outputs.len() != cycles.len() {
-        return Err(format(
-            at,
-            &format!(
-                "{} cycles but {} output fingerprints",
-                cycles.len(),
-                outputs.len()
-            ),
-        ));
-    }
-    Ok(Recording {
-        header,
-        map,
-        cycles,
-        outputs,
-    })
+    frames.finish(&format!("byte {at}"))
 }
 
 /// A hash of everything in one cycle's outputs. Floats enter through their shortest

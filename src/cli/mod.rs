@@ -4,6 +4,7 @@ pub mod accuracy;
 pub mod echo;
 pub mod map;
 pub mod publish;
+pub mod record;
 pub mod replay;
 pub mod router;
 pub mod sim;
@@ -69,7 +70,6 @@ pub fn print_urls(ui: &conav_ui::UiServer) {
     }
 }
 
-/// `--connect` for the client tools: a peer that listens nowhere and reaches what it is told.
 /// How a tool joins the Zenoh network: the flags every client command shares.
 #[derive(clap::Args)]
 pub struct ClientArgs {
@@ -99,6 +99,63 @@ pub fn client_options(args: &ClientArgs) -> SessionOptions {
         connect,
         scout: args.scout,
         config_file: args.zenoh_config.clone(),
+    }
+}
+
+/// How a process that others reach (a simulated chair, a replay) joins the Zenoh network.
+#[derive(clap::Args)]
+pub struct PeerArgs {
+    /// Zenoh endpoint to listen on (repeatable; tcp/127.0.0.1:0 picks a free port).
+    /// Default tcp/127.0.0.1:7447, unless --zenoh-config says where.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Zenoh endpoint (a router or another peer) to connect to (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Enable multicast scouting (off: only named endpoints are reached).
+    #[arg(long)]
+    scout: bool,
+    /// A standard Zenoh JSON5 configuration file to start from (a router to join as a
+    /// client, TLS, …); --listen and --connect apply on top. Credentials come from
+    /// CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD (or CONAV_ZENOH_PASSWORD_FILE).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<std::path::PathBuf>,
+}
+
+impl PeerArgs {
+    pub fn options(&self) -> SessionOptions {
+        let listen = if self.listen.is_empty() && self.zenoh_config.is_none() {
+            vec![DEFAULT_ENDPOINT.to_owned()]
+        } else {
+            self.listen.clone()
+        };
+        SessionOptions {
+            mode: "peer",
+            listen,
+            connect: self.connect.clone(),
+            scout: self.scout,
+            config_file: self.zenoh_config.clone(),
+        }
+    }
+}
+
+/// Ctrl-C or SIGTERM (a container's stop).
+pub async fn wait_for_shutdown() {
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => return std::future::pending().await,
+            };
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
     }
 }
 

@@ -46,7 +46,7 @@ pub async fn run(args: RouterArgs) -> Result<()> {
     let locators = conav_bus::locators(&session).await;
     // One line on stdout that scripts (and the tests) read to find the router.
     println!("conav router: listening on {}", locators.join(" "));
-    wait_for_shutdown().await;
+    super::wait_for_shutdown().await;
     session
         .close()
         .await
@@ -73,24 +73,4 @@ fn with_users(
     std::fs::write(&merged, config.to_string())
         .with_context(|| format!("cannot write {}", merged.display()))?;
     Ok(merged)
-}
-
-/// Ctrl-C or SIGTERM (a container's stop).
-async fn wait_for_shutdown() {
-    #[cfg(unix)]
-    {
-        let mut term =
-            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                Ok(s) => s,
-                Err(_) => return std::future::pending().await,
-            };
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => {}
-            _ = term.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }

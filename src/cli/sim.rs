@@ -3,16 +3,18 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use conav_bus::runner::Runner;
-use conav_bus::{open_session, zenoh_error, Bus, SessionOptions};
+use conav_bus::{open_session, zenoh_error, Bus};
 use conav_protocol::{encode, key, ChairId, JsonMessage, Odometry, Topic};
-use conav_robot::record::RecordWriter;
+use conav_robot::record::{cycle_frames, header_frames, RecordWriter};
 use conav_sim::harness::MapSource;
 use conav_sim::{resolve, Harness};
 use tokio::time::sleep_until;
 use tracing::info;
 use zenoh::bytes::Encoding;
 
-use super::{positive, start_ui, HttpArgs, DEFAULT_ENDPOINT};
+use crate::mcap_log::{now_ns, McapLog};
+
+use super::{positive, start_ui, HttpArgs, PeerArgs};
 
 #[derive(Args)]
 pub struct SimArgs {
@@ -22,20 +24,8 @@ pub struct SimArgs {
     /// The chair's id: its keys live under conav/<ID>/.
     #[arg(long, default_value = "chair1", value_name = "ID")]
     chair: String,
-    /// Zenoh endpoint to listen on (repeatable; tcp/127.0.0.1:0 picks a free port).
-    #[arg(long, value_name = "ENDPOINT")]
-    listen: Vec<String>,
-    /// Zenoh endpoint (a router or another peer) to connect to (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// Enable multicast scouting (off: only named endpoints are reached).
-    #[arg(long)]
-    scout: bool,
-    /// A standard Zenoh JSON5 configuration file to start from (a router to join as a
-    /// client, TLS, …); --listen and --connect apply on top. Credentials come from
-    /// CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD (or CONAV_ZENOH_PASSWORD_FILE).
-    #[arg(long, value_name = "FILE")]
-    zenoh_config: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    zenoh: PeerArgs,
     /// Seed of every random draw in the simulation.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -59,9 +49,23 @@ pub struct SimArgs {
     /// what it has seen so far.
     #[arg(long)]
     mapping: bool,
-    /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav replay`.
+    /// Record every cycle's inputs (and its outputs' fingerprint) to FILE, for `conav
+    /// replay --verify`. A FILE.mcap also holds every sample the chair published, for
+    /// `conav replay` and Foxglove Studio; any other name is a cycle file.
     #[arg(long, value_name = "FILE")]
     record: Option<std::path::PathBuf>,
+}
+
+/// Where `--record` goes: a cycle file, or an MCAP file with the chair's samples beside.
+enum Recorder {
+    Cycles(
+        std::path::PathBuf,
+        RecordWriter<std::io::BufWriter<std::fs::File>>,
+    ),
+    Mcap(
+        Box<McapLog>,
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    ),
 }
 
 pub async fn run(args: SimArgs) -> Result<()> {
@@ -72,19 +76,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
     let scenario = resolve(&args.scenario)?;
-    let listen = if args.listen.is_empty() && args.zenoh_config.is_none() {
-        vec![DEFAULT_ENDPOINT.to_owned()]
-    } else {
-        args.listen
-    };
-    let opts = SessionOptions {
-        mode: "peer",
-        listen,
-        connect: args.connect,
-        scout: args.scout,
-        config_file: args.zenoh_config,
-    };
-    let session = open_session(&opts).await?;
+    let session = open_session(&args.zenoh.options()).await?;
     let locators = conav_bus::locators(&session).await;
     let ui = if args.headless {
         None
@@ -99,6 +91,22 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .congestion_control(zenoh::qos::CongestionControl::Drop)
         .await
         .map_err(|e| anyhow::anyhow!("cannot declare {truth_key}: {}", zenoh_error(&e)))?;
+    // Declared before the chair publishes, so a recording holds its first map.
+    let samples = match &args.record {
+        Some(path) if path.extension().is_some_and(|e| e == "mcap") => {
+            let all = format!("conav/{chair}/**");
+            Some(
+                session
+                    .declare_subscriber(all.clone())
+                    .with(zenoh::handlers::FifoChannel::new(16_384))
+                    .await
+                    .map_err(|e| {
+                        anyhow::anyhow!("cannot subscribe to {all}: {}", zenoh_error(&e))
+                    })?,
+            )
+        }
+        _ => None,
+    };
     let mut bus = Bus::open(session, chair.clone()).await?;
     let source = match &args.map {
         Some(path) => {
@@ -127,8 +135,15 @@ pub async fn run(args: SimArgs) -> Result<()> {
         conav_robot::NodeConfig::default(),
         source,
     );
-    let mut recorder = match &args.record {
-        Some(path) => {
+    let mut recorder = match (&args.record, samples) {
+        (Some(path), Some(samples)) => {
+            harness = harness.recording();
+            let mut log = McapLog::create(path, false).context("--record")?;
+            let (header, map) = harness.header();
+            log.frames(&header_frames(header, map.map(|m| &m.grid))?, now_ns())?;
+            Some(Recorder::Mcap(Box::new(log), samples))
+        }
+        (Some(path), None) => {
             harness = harness.recording();
             let file = std::fs::File::create(path)
                 .with_context(|| format!("--record {}: cannot create the file", path.display()))?;
@@ -136,9 +151,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
             let grid = map.map(|m| &m.grid);
             let writer = RecordWriter::new(std::io::BufWriter::new(file), header, grid)
                 .with_context(|| format!("--record {}", path.display()))?;
-            Some((path.clone(), writer))
+            Some(Recorder::Cycles(path.clone(), writer))
         }
-        None => None,
+        (None, _) => None,
     };
     let period = harness.period_s();
     // One line on stdout that scripts (and the tests) read to find the chair.
@@ -169,12 +184,25 @@ pub async fn run(args: SimArgs) -> Result<()> {
         runner
             .tick(&mut bus, now, |commands| harness.step(commands))
             .await?;
-        if let Some((path, writer)) = &mut recorder {
-            for (inputs, outputs) in harness.drain_recorded() {
-                writer
-                    .write(&inputs, Some(outputs))
-                    .with_context(|| format!("--record {}", path.display()))?;
+        match &mut recorder {
+            Some(Recorder::Cycles(path, writer)) => {
+                for (inputs, outputs) in harness.drain_recorded() {
+                    writer
+                        .write(&inputs, Some(outputs))
+                        .with_context(|| format!("--record {}", path.display()))?;
+                }
             }
+            Some(Recorder::Mcap(log, samples)) => {
+                let at = now_ns();
+                for (inputs, outputs) in harness.drain_recorded() {
+                    log.frames(&cycle_frames(&inputs, Some(outputs))?, at)?;
+                }
+                while let Ok(Some(s)) = samples.try_recv() {
+                    let bytes = s.payload().to_bytes();
+                    log.sample(s.key_expr().as_str(), &s.encoding().to_string(), &bytes, at)?;
+                }
+            }
+            None => {}
         }
         truth_publisher
             .put(encode(&harness.truth()))
@@ -185,10 +213,19 @@ pub async fn run(args: SimArgs) -> Result<()> {
             _ = &mut ctrl_c => break,
         }
     }
-    if let Some((path, writer)) = recorder {
-        writer
+    match recorder {
+        Some(Recorder::Cycles(path, writer)) => writer
             .finish()
-            .with_context(|| format!("--record {}", path.display()))?;
+            .with_context(|| format!("--record {}", path.display()))?,
+        Some(Recorder::Mcap(mut log, samples)) => {
+            let at = now_ns();
+            while let Ok(Some(s)) = samples.try_recv() {
+                let bytes = s.payload().to_bytes();
+                log.sample(s.key_expr().as_str(), &s.encoding().to_string(), &bytes, at)?;
+            }
+            log.finish().context("--record")?;
+        }
+        None => {}
     }
     let truth = harness.truth();
     println!(
