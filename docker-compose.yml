@@ -1,9 +1,10 @@
 # A site: the Zenoh router (the official image, with the repository's deploy/router.json5:
-# user/password authentication, an access list that denies by default), the simulated chair
-# and the web UI, both clients of the router. Credentials are files outside the repository,
-# made by scripts/make-credentials.sh (default ~/.config/conav/secrets; set CONAV_SECRETS to
+# TLS, user/password authentication, an access list that denies by default), the simulated
+# chair and the web UI, both clients of the router. Credentials and certificates are files
+# outside the repository, made by scripts/make-credentials.sh and
+# scripts/make-certificates.sh (default ~/.config/conav/secrets; set CONAV_SECRETS to
 # use another folder). Clients (conav echo/pub with --zenoh-config, Python) connect to
-# tcp/<host>:7447 with a user of the dictionary; the UI is published on the host's loopback
+# tls/<host>:7447 (with the site's ca.pem) and a user of the dictionary; the UI is published on the host's loopback
 # only (put a TLS proxy in front to reach it from elsewhere, see README).
 services:
   zenohd:
@@ -17,6 +18,8 @@ services:
       - ./deploy/router.json5:/etc/conav/router.json5:ro
     secrets:
       - conav-users
+      - conav-router-cert
+      - conav-router-key
     ports:
       - "7447:7447"
     restart: unless-stopped
@@ -31,6 +34,7 @@ services:
       - ./deploy/client.json5:/etc/conav/client.json5:ro
     secrets:
       - robot-chair1
+      - conav-ca
     depends_on:
       - zenohd
     # The chair refuses to start without its router; try again until it is up.
@@ -51,6 +55,7 @@ services:
       - ./deploy/client.json5:/etc/conav/client.json5:ro
     secrets:
       - bridge
+      - conav-ca
     ports:
       - "127.0.0.1:8080:8080"
     depends_on:
@@ -58,6 +63,12 @@ services:
     restart: on-failure
 
 secrets:
+  conav-ca:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/ca.pem
+  conav-router-cert:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/router.pem
+  conav-router-key:
+    file: ${CONAV_SECRETS:-~/.config/conav/secrets}/router-key.pem
   conav-users:
     file: ${CONAV_SECRETS:-~/.config/conav/secrets}/users.txt
   robot-chair1:

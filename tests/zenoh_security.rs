@@ -1,91 +1,21 @@
 //! The Zenoh side closed to strangers, with the repository's router configuration
-//! (deploy/router.json5) run by `conav router`: every client authenticates, and the access
+//! (deploy/router.json5) run by `conav router` on TLS: clients verify the router's
+//! certificate, every client authenticates, and the access
 //! list decides who may put what. A client with a wrong password is refused; a viewer's
 //! `cmd/joy` never reaches the chair (and the router logs the refusal); the UI bridge's
 //! does. The chair, the viewer and the bridge are separate processes on loopback, as on a
 //! site with one router.
 
-use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Output};
 
-const BIN: &str = env!("CARGO_BIN_EXE_conav");
+mod support;
 
-/// A child killed when the test ends, however it ends.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// A private folder with the users' dictionary and a client configuration for `router`.
-struct Site {
-    dir: PathBuf,
-}
-
-impl Site {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("conav-{name}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(
-            dir.join("users.txt"),
-            "robot-chair1:robot-secret-1\nbridge:bridge-secret\nviewer:viewer-secret\n",
-        )
-        .unwrap();
-        Self { dir }
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.dir.join(name)
-    }
-
-    fn client_config(&self, router: &str) -> PathBuf {
-        let path = self.path("client.json5");
-        std::fs::write(
-            &path,
-            format!("{{ mode: \"client\", connect: {{ endpoints: [\"{router}\"] }} }}"),
-        )
-        .unwrap();
-        path
-    }
-}
-
-impl Drop for Site {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
-/// `conav` with `user`'s credentials in its environment (never on its command line).
-fn as_user(user: &str, password: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(BIN);
-    c.args(args)
-        .env("CONAV_ZENOH_USER", user)
-        .env("CONAV_ZENOH_PASSWORD", password)
-        .env("RUST_LOG", "error");
-    c
-}
-
-/// Starts a process and reads its first stdout line, which names where it listens.
-fn spawn_reading_first_line(mut cmd: Command, stderr: Stdio) -> (Killed, String) {
-    let mut child = cmd.stdout(Stdio::piped()).stderr(stderr).spawn().unwrap();
-    let mut reader = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    reader.read_line(&mut line).unwrap();
-    // Keep draining stdout so the child never blocks on a full pipe.
-    std::thread::spawn(move || {
-        let _ = std::io::copy(&mut reader, &mut std::io::sink());
-    });
-    (Killed(child), line)
-}
+use support::site::{as_user, make_certificates, Site, BIN};
 
 fn truth_x(config: &Path) -> f64 {
     let out = as_user(
         "viewer",
-        "viewer-secret",
         &[
             "echo",
             "conav/chair1/sim/truth",
@@ -108,10 +38,9 @@ fn truth_x(config: &Path) -> f64 {
     line["payload"]["pose"]["x"].as_f64().unwrap()
 }
 
-fn drive(user: &str, password: &str, config: &Path) -> Output {
+fn drive(user: &str, config: &Path) -> Output {
     as_user(
         user,
-        password,
         &[
             "pub",
             "conav/chair1/cmd/joy",
@@ -131,36 +60,12 @@ fn drive(user: &str, password: &str, config: &Path) -> Output {
 #[test]
 fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
     let site = Site::new("acl");
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut router = Command::new(BIN);
-    router
-        .args(["router", "--zenoh-config"])
-        .arg(repo.join("deploy/router.json5"))
-        .args(["--listen", "tcp/127.0.0.1:0", "--users"])
-        .arg(site.path("users.txt"))
-        // The access list's refusals are logged at trace level.
-        .env(
-            "RUST_LOG",
-            "error,zenoh::net::routing::interceptor::access_control=trace",
-        );
-    let (mut router, line) = spawn_reading_first_line(router, Stdio::piped());
-    let endpoint = line
-        .split_whitespace()
-        .find(|w| w.starts_with("tcp/"))
-        .unwrap_or_else(|| panic!("no endpoint in {line:?}"))
-        .to_owned();
-    let router_log = router.0.stderr.take().unwrap();
-    let log = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = BufReader::new(router_log).read_to_string(&mut text);
-        text
-    });
-    let config = site.client_config(&endpoint);
+    let router = site.router("tls/127.0.0.1:0");
+    let config = site.client_config(&router.endpoint);
     let config_arg = config.to_str().unwrap();
 
-    let mut robot = as_user(
+    let robot = as_user(
         "robot-chair1",
-        "robot-secret-1",
         &[
             "sim",
             "--headless",
@@ -170,16 +75,13 @@ fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
             config_arg,
         ],
     );
-    if let Ok(cache) = std::env::var("CONAV_CACHE_DIR") {
-        robot.env("CONAV_CACHE_DIR", cache);
-    }
-    let (_robot, line) = spawn_reading_first_line(robot, Stdio::inherit());
+    let (_robot, line) =
+        support::site::spawn_reading_first_line(robot, std::process::Stdio::inherit());
     assert!(line.starts_with("conav sim: chair chair1"), "{line}");
 
     // A wrong password: the session is refused.
     let out = as_user(
         "viewer",
-        "guess",
         &[
             "echo",
             "conav/**",
@@ -189,6 +91,7 @@ fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
             "1",
         ],
     )
+    .env("CONAV_ZENOH_PASSWORD", "guess")
     .output()
     .unwrap();
     assert!(!out.status.success(), "a wrong password must be refused");
@@ -209,10 +112,33 @@ fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
         .output()
         .unwrap();
     assert!(!out.status.success(), "an anonymous client must be refused");
+    // A router whose certificate the client's CA did not sign is not trusted, with the
+    // right password or not.
+    let other = site.path("other-ca");
+    make_certificates(&other);
+    let untrusting =
+        site.client_config_with_ca(&router.endpoint, &other.join("ca.pem"), "other.json5");
+    let out = as_user(
+        "viewer",
+        &[
+            "echo",
+            "conav/**",
+            "--zenoh-config",
+            untrusting.to_str().unwrap(),
+            "--count",
+            "1",
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(
+        !out.status.success(),
+        "a router with an unknown certificate must not be trusted"
+    );
 
     // The viewer sees the chair, but its joystick never reaches it.
     let x0 = truth_x(&config);
-    let out = drive("viewer", "viewer-secret", &config);
+    let out = drive("viewer", &config);
     assert!(
         out.status.success(),
         "{}",
@@ -226,7 +152,7 @@ fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
     );
 
     // The bridge's does.
-    let out = drive("bridge", "bridge-secret", &config);
+    let out = drive("bridge", &config);
     assert!(
         out.status.success(),
         "{}",
@@ -236,8 +162,7 @@ fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
     let x2 = truth_x(&config);
     assert!(x2 - x1 > 0.3, "the bridge drives the chair: {x1} → {x2}");
 
-    drop(router);
-    let log = log.join().unwrap();
+    let log = router.kill();
     assert!(
         log.lines()
             .any(|l| l.contains("unauthorized") && l.contains("conav/chair1/cmd/joy")),

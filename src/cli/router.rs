@@ -20,6 +20,11 @@ pub struct RouterArgs {
     /// outside the repository; replaces the file's `transport/auth/usrpwd/dictionary_file`.
     #[arg(long, value_name = "FILE")]
     users: Option<std::path::PathBuf>,
+    /// One setting of the configuration, as zenohd's --cfg takes it: `PATH:VALUE`, the
+    /// value in JSON5, e.g. `transport/link/tls/listen_certificate:"/etc/conav/router.pem"`
+    /// (repeatable; applied after the file).
+    #[arg(long, value_name = "PATH:VALUE")]
+    cfg: Vec<String>,
 }
 
 pub async fn run(args: RouterArgs) -> Result<()> {
@@ -28,9 +33,28 @@ pub async fn run(args: RouterArgs) -> Result<()> {
     } else {
         args.listen
     };
-    let config_file = match (&args.zenoh_config, &args.users) {
-        (file, Some(users)) => Some(with_users(file.as_deref(), users)?),
-        (file, None) => file.clone(),
+    let mut overrides = Vec::new();
+    if let Some(users) = &args.users {
+        let users = std::fs::canonicalize(users)
+            .with_context(|| format!("--users {}: cannot read it", users.display()))?;
+        let path = serde_json::to_string(&users.display().to_string())?;
+        overrides.push((
+            "--users".to_owned(),
+            "transport/auth/usrpwd/dictionary_file".to_owned(),
+            path,
+        ));
+    }
+    for setting in &args.cfg {
+        let (path, value) = setting.split_once(':').with_context(|| {
+            format!("--cfg {setting}: expected PATH:VALUE, e.g. listen/endpoints:[\"tls/0.0.0.0:7447\"]")
+        })?;
+        overrides.push((format!("--cfg {path}"), path.to_owned(), value.to_owned()));
+    }
+    let merged = !overrides.is_empty();
+    let config_file = if merged {
+        Some(with_overrides(args.zenoh_config.as_deref(), &overrides)?)
+    } else {
+        args.zenoh_config.clone()
     };
     let session = open_session(&SessionOptions {
         mode: "router",
@@ -39,8 +63,9 @@ pub async fn run(args: RouterArgs) -> Result<()> {
         ..SessionOptions::default()
     })
     .await?;
-    if let (Some(tmp), true) = (&config_file, args.users.is_some()) {
-        // The merged copy held the dictionary's path only; the router has read it.
+    if let (Some(tmp), true) = (&config_file, merged) {
+        // The merged copy held paths only (the dictionary's, the keys'); the router has
+        // read it.
         let _ = std::fs::remove_file(tmp);
     }
     let locators = conav_bus::locators(&session).await;
@@ -53,22 +78,21 @@ pub async fn run(args: RouterArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("closing the router: {}", zenoh_error(&e)))
 }
 
-/// A copy of `file` (or of an empty configuration) whose dictionary is `users`.
-fn with_users(
+/// A copy of `file` (or of an empty configuration) with each (flag, path, JSON5 value) set.
+fn with_overrides(
     file: Option<&std::path::Path>,
-    users: &std::path::Path,
+    overrides: &[(String, String, String)],
 ) -> Result<std::path::PathBuf> {
-    let users = std::fs::canonicalize(users)
-        .with_context(|| format!("--users {}: cannot read it", users.display()))?;
     let mut config = match file {
         Some(f) => zenoh::Config::from_file(f)
             .map_err(|e| anyhow::anyhow!("--zenoh-config {}: {}", f.display(), zenoh_error(&e)))?,
         None => zenoh::Config::default(),
     };
-    let path = serde_json::to_string(&users.display().to_string())?;
-    config
-        .insert_json5("transport/auth/usrpwd/dictionary_file", &path)
-        .map_err(|e| anyhow::anyhow!("--users: {}", zenoh_error(&e)))?;
+    for (flag, path, value) in overrides {
+        config
+            .insert_json5(path, value)
+            .map_err(|e| anyhow::anyhow!("{flag}: {}", zenoh_error(&e)))?;
+    }
     let merged = std::env::temp_dir().join(format!("conav-router-{}.json5", std::process::id()));
     std::fs::write(&merged, config.to_string())
         .with_context(|| format!("cannot write {}", merged.display()))?;
