@@ -79,8 +79,27 @@ impl McapLog {
         })
     }
 
-    /// One Zenoh sample, as it was published, at `log_ns`.
-    pub fn sample(&mut self, key: &str, encoding: &str, payload: &[u8], log_ns: u64) -> Result<()> {
+    /// A Zenoh sample received at `log_ns`; its publication time is its timestamp, when the
+    /// publisher stamped it.
+    pub fn zenoh_sample(&mut self, s: &zenoh::sample::Sample, log_ns: u64) -> Result<()> {
+        let published = s.timestamp().map(|t| t.get_time().as_nanos());
+        let bytes = s.payload().to_bytes();
+        self.sample(
+            s.key_expr().as_str(),
+            &s.encoding().to_string(),
+            &bytes,
+            (log_ns, published),
+        )
+    }
+
+    /// One sample, as it was published, at (log time, publication time if known).
+    pub fn sample(
+        &mut self,
+        key: &str,
+        encoding: &str,
+        payload: &[u8],
+        at: (u64, Option<u64>),
+    ) -> Result<()> {
         let topic = parse_key(key).ok().map(|(_, t)| t);
         let id = match self.channels.get(&(key.to_owned(), "zenoh")) {
             Some(id) => *id,
@@ -108,11 +127,11 @@ impl McapLog {
                 self.channel(key, "zenoh", schema, &message_encoding, &meta)?
             }
         };
-        self.write(id, payload, log_ns)?;
+        self.write(id, payload, at)?;
         if self.foxglove_clouds && topic == Some(Topic::Cloud) {
             if let Some(view) = foxglove_cloud(payload) {
                 let id = self.foxglove_channel(key)?;
-                self.write(id, &view, log_ns)?;
+                self.write(id, &view, at)?;
             }
         }
         self.maybe_flush()
@@ -138,7 +157,7 @@ impl McapLog {
                     self.channel(topic, "cycle", 0, encoding, &meta)?
                 }
             };
-            self.write(id, payload, log_ns)?;
+            self.write(id, payload, (log_ns, None))?;
         }
         self.maybe_flush()
     }
@@ -202,13 +221,18 @@ impl McapLog {
         Ok(id)
     }
 
-    fn write(&mut self, channel_id: u16, data: &[u8], log_ns: u64) -> Result<()> {
+    fn write(
+        &mut self,
+        channel_id: u16,
+        data: &[u8],
+        (log_ns, published): (u64, Option<u64>),
+    ) -> Result<()> {
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: self.sequence,
             log_time: log_ns,
-            publish_time: log_ns,
+            publish_time: published.unwrap_or(log_ns),
         };
         self.writer
             .write_to_known_channel(&header, data)
@@ -418,7 +442,7 @@ mod tests {
                 "conav/c1/state/odom",
                 &Odometry::encoding(),
                 &odom(k),
-                1_000 + u64::from(k),
+                (1_000 + u64::from(k), None),
             )
             .unwrap();
             if k % 50 == 0 {
@@ -426,7 +450,7 @@ mod tests {
                     "conav/c1/sensor/cloud",
                     conav_protocol::cloud::CLOUD_ENCODING,
                     &cloud,
-                    1_000 + u64::from(k),
+                    (1_000 + u64::from(k), None),
                 )
                 .unwrap();
                 // Close a chunk, as the clock would.

@@ -32,13 +32,6 @@ pub struct RecordArgs {
     duration: Option<f64>,
 }
 
-struct Received {
-    key: String,
-    encoding: String,
-    payload: Vec<u8>,
-    at_ns: u64,
-}
-
 pub async fn run(args: RecordArgs) -> Result<()> {
     let keys = if args.keyexpr.is_empty() {
         vec!["conav/**".to_owned()]
@@ -52,7 +45,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     let until = deadline(args.duration)?;
     let mut log = McapLog::create(&args.out, args.foxglove_clouds)?;
     let session = open_session(&client_options(&args.zenoh)).await?;
-    let (tx, mut rx) = mpsc::channel::<Received>(QUEUE);
+    let (tx, mut rx) = mpsc::channel::<(zenoh::sample::Sample, u64)>(QUEUE);
     let dropped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut subscribers = Vec::new();
     for (text, expr) in keys.iter().zip(exprs) {
@@ -60,13 +53,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         let sub = session
             .declare_subscriber(expr)
             .callback(move |s| {
-                let got = Received {
-                    key: s.key_expr().as_str().to_owned(),
-                    encoding: s.encoding().to_string(),
-                    payload: s.payload().to_bytes().into_owned(),
-                    at_ns: now_ns(),
-                };
-                if tx.try_send(got).is_err() {
+                if tx.try_send((s, now_ns())).is_err() {
                     dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
             })
@@ -92,8 +79,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         };
         tokio::select! {
             got = rx.recv() => {
-                let Some(r) = got else { break };
-                log.sample(&r.key, &r.encoding, &r.payload, r.at_ns)?;
+                let Some((s, at)) = got else { break };
+                log.zenoh_sample(&s, at)?;
             }
             _ = flush.tick() => log.maybe_flush()?,
             _ = timeout => break,
@@ -102,8 +89,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     }
     drop(subscribers);
     // What arrived before the end is kept.
-    while let Ok(r) = rx.try_recv() {
-        log.sample(&r.key, &r.encoding, &r.payload, r.at_ns)?;
+    while let Ok((s, at)) = rx.try_recv() {
+        log.zenoh_sample(&s, at)?;
     }
     let written = log
         .finish()

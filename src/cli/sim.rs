@@ -198,8 +198,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
                     log.frames(&cycle_frames(&inputs, Some(outputs))?, at)?;
                 }
                 while let Ok(Some(s)) = samples.try_recv() {
-                    let bytes = s.payload().to_bytes();
-                    log.sample(s.key_expr().as_str(), &s.encoding().to_string(), &bytes, at)?;
+                    log.zenoh_sample(&s, at)?;
                 }
             }
             None => {}
@@ -220,8 +219,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         Some(Recorder::Mcap(mut log, samples)) => {
             let at = now_ns();
             while let Ok(Some(s)) = samples.try_recv() {
-                let bytes = s.payload().to_bytes();
-                log.sample(s.key_expr().as_str(), &s.encoding().to_string(), &bytes, at)?;
+                log.zenoh_sample(&s, at)?;
             }
             log.finish().context("--record")?;
         }
