@@ -10,7 +10,9 @@ use std::time::{Duration, Instant};
 
 use conav_bus::{open_session, SessionOptions};
 use conav_protocol::{encode, JsonMessage, Odometry, Pose2, Twist2};
+use futures_util::StreamExt;
 use support::Collector;
+use tokio_tungstenite::tungstenite::Message;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 
@@ -210,7 +212,8 @@ async fn recorded_samples_read_back_survive_a_kill_and_replay_in_order() {
     let mut replay = Command::new(env!("CARGO_BIN_EXE_conav"))
         .args([
             "replay",
-            "--headless",
+            "--http",
+            "127.0.0.1:0",
             "--loop",
             "--speed",
             "4",
@@ -223,10 +226,20 @@ async fn recorded_samples_read_back_survive_a_kill_and_replay_in_order() {
         .stderr(Stdio::inherit())
         .spawn()
         .unwrap();
-    let mut line = String::new();
-    BufReader::new(replay.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut out = BufReader::new(replay.stdout.take().unwrap());
+    let mut read_line = || {
+        let mut line = String::new();
+        out.read_line(&mut line).unwrap();
+        line
+    };
+    let line = read_line();
+    let viewer_page = (0..3)
+        .map(|_| read_line())
+        .find_map(|l| {
+            l.strip_prefix("conav ui: viewer")
+                .map(|u| u.trim().to_owned())
+        })
+        .expect("the replay serves the UI");
     let replay_endpoint = line
         .split_whitespace()
         .find(|w| w.starts_with("tcp/"))
@@ -248,8 +261,37 @@ async fn recorded_samples_read_back_survive_a_kill_and_replay_in_order() {
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     };
+    // The replay's own UI lists the recorded chair and streams its samples, as if live.
+    let host = viewer_page
+        .trim_start_matches("http://")
+        .split('/')
+        .next()
+        .unwrap();
+    let token = viewer_page.rsplit("token=").next().unwrap();
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{host}/ws?token={token}"))
+        .await
+        .expect("the replay's UI socket");
+    let (mut listed, mut streamed) = (false, false);
+    let ui_deadline = Instant::now() + Duration::from_secs(15);
+    while !(listed && streamed) {
+        let t = match tokio::time::timeout_at(ui_deadline.into(), ws.next()).await {
+            Ok(Some(Ok(Message::Text(t)))) => t,
+            Ok(Some(Ok(_))) => continue,
+            _ => break,
+        };
+        let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+        listed |= v["type"] == "chairs"
+            && v["chairs"]
+                .as_array()
+                .is_some_and(|c| c.iter().any(|c| c == "rec1"));
+        streamed |= v["type"] == "sample" && v["chair"] == "rec1" && v["topic"] == "state/odom";
+    }
     let _ = replay.kill();
     let _ = replay.wait();
+    assert!(
+        listed && streamed,
+        "the replay's UI: chair listed {listed}, odometry streamed {streamed}"
+    );
     assert!(
         found,
         "no whole round of the recording among {} samples",

@@ -218,9 +218,20 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
         set("connect/exit_on_failure", "true".into())?;
         set("connect/timeout_ms", "3000".into())?;
     }
+    let tls = config
+        .get_json("connect/endpoints")
+        .is_ok_and(|e| e.contains("\"tls/"));
     zenoh::open(config).await.map_err(|e| BusError::Open {
         what: describe(opts),
-        detail: zenoh_error(&e),
+        detail: if tls {
+            format!(
+                "{} (for a tls/ endpoint, if the router is up: is transport/link/tls/root_ca_certificate the CA that \
+                 signed the router's certificate, and the endpoint's host a name in it?)",
+                zenoh_error(&e)
+            )
+        } else {
+            zenoh_error(&e)
+        },
     })
 }
 
