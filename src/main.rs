@@ -33,6 +33,8 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Measure the pose estimate against the simulator's truth on autonomous runs.
     Accuracy(cli::accuracy::AccuracyArgs),
+    /// Rerun the usability study with simulated participants, or score recorded trials.
+    Study(cli::study::StudyArgs),
     /// Build a map by a mapping drive, or describe a map file.
     Map(cli::map::MapArgs),
     /// Run a Zenoh router for several chairs (authentication and access control from
@@ -69,6 +71,7 @@ fn main() -> std::process::ExitCode {
             Command::Replay(args) => cli::replay::run(args).await,
             Command::Accuracy(args) => cli::accuracy::run_all(&args),
             Command::Map(args) => cli::map::run(&args),
+            Command::Study(args) => cli::study::run(&args),
             Command::Router(args) => cli::router::run(args).await,
         }
     });

@@ -18,7 +18,7 @@ use crate::rng::Rng;
 /// Below this wheel speed a zero command engages the parking brake (m/s).
 const PARK_BELOW_MPS: f64 = 0.03;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ChairModel {
     /// The nominal geometry (what the node is told).
     pub geometry: ChairGeometry,

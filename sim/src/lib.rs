@@ -18,6 +18,7 @@ pub mod rng;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod study;
 
 pub use harness::Harness;
 pub use scenario::{resolve, Scenario};

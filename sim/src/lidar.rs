@@ -18,7 +18,7 @@ pub const VLP16_ELEVATIONS_DEG: [f64; 16] = [
 /// Time between two lasers' firings (s).
 pub const FIRING_INTERVAL_S: f64 = 2.304e-6;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LidarModel {
     /// `base_from_lidar`: on the right armrest, level.
     pub mount: Mount,

@@ -4,7 +4,7 @@
 //! drive command and the simulated motors. Output is a normalised motor effort in [−1, 1],
 //! with anti-windup (the integrator stops while the output saturates).
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PidGains {
     pub kp: f64,
     pub ki: f64,

@@ -9,7 +9,7 @@ use crate::rng::Rng;
 pub const GRAVITY: f64 = 9.806_65;
 
 /// Witmotion-class MEMS IMU.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ImuModel {
     pub rate_hz: f64,
     pub gyro_noise_std: f64,
@@ -90,7 +90,7 @@ impl ImuState {
 }
 
 /// Optical wheel encoders.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EncoderModel {
     pub ticks_per_rev: f64,
     /// Counting error as a fraction of the wheel's rotation between two reads (standard

@@ -17,7 +17,7 @@ use crate::rng::Rng;
 use crate::scenario::{Object, Scenario};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimConfig {
     /// Physics step (s).
     pub step_s: f64,

@@ -8,6 +8,7 @@ pub mod record;
 pub mod replay;
 pub mod router;
 pub mod sim;
+pub mod study;
 pub mod ui;
 
 use std::time::Duration;
