@@ -104,6 +104,10 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
         report.contains("study-hall") && report.contains("Completion time"),
         "{report}"
     );
+    assert!(
+        report.contains("## Modes compared, arm default") && report.contains("Wald χ²(2)"),
+        "the report has the tests between modes: {report}"
+    );
 
     // One thread: the same bytes.
     let out = study(&scenario, &b, "1");

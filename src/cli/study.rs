@@ -10,7 +10,7 @@ use clap::{Args, Subcommand};
 use conav_protocol::Mode;
 use conav_sim::resolve;
 use conav_sim::study::measures::{measure, read_csv, write_csv};
-use conav_sim::study::summary::{markdown_table, rows, summary_csv, trials_csv};
+use conav_sim::study::summary::{markdown_table, rows, summary_csv, tests_markdown, trials_csv};
 use conav_sim::study::{arms::parse_arm, mode_name, run_all, Arm, Plan, MODES};
 
 #[derive(Args)]
@@ -184,11 +184,33 @@ fn study(args: &RunArgs) -> Result<()> {
     write(&args.out.join("trials.csv"), &trials_csv(&trials, &names))?;
     write(&args.out.join("summary.csv"), &summary_csv(&table_rows))?;
     let table = markdown_table(&table_rows);
+    let mode_labels: Vec<String> = modes.iter().map(|m| mode_name(*m).to_owned()).collect();
+    let mut tests = String::new();
+    for (a, arm) in names.iter().enumerate() {
+        let of_arm: Vec<_> = trials.iter().filter(|t| t.id.arm == a).collect();
+        let level =
+            |t: &conav_sim::study::Trial| modes.iter().position(|m| *m == t.id.mode).unwrap_or(0);
+        tests.push_str(&format!(
+            "\n## Modes compared, arm {arm}\n\n{}",
+            tests_markdown(&of_arm, &level, &mode_labels)
+        ));
+    }
+    if names.len() > 1 {
+        for &mode in &modes {
+            let of_mode: Vec<_> = trials.iter().filter(|t| t.id.mode == mode).collect();
+            let level = |t: &conav_sim::study::Trial| t.id.arm;
+            tests.push_str(&format!(
+                "\n## Arms compared, {} mode\n\n{}",
+                mode_name(mode),
+                tests_markdown(&of_mode, &level, &names)
+            ));
+        }
+    }
     let report = format!(
         "# CoNav study: {} in simulation\n\n{} participants × {} repetitions × {} modes ({}), \
          arms: {}; seed {}. Trials that did not reach the end are left out of completion time and \
          trajectory length, and kept for the rest. Participants and their model: docs/study.md.\n\n\
-         {table}\n{total} trials, {simulated:.0} s simulated in {wall_s:.0} s on {jobs} threads.\n",
+         {table}\n{total} trials, {simulated:.0} s simulated in {wall_s:.0} s on {jobs} threads.\n{tests}",
         scenario.name,
         args.participants,
         args.reps,

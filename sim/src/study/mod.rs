@@ -12,6 +12,7 @@
 pub mod arms;
 pub mod measures;
 pub mod participant;
+pub mod stats;
 pub mod summary;
 
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -249,6 +249,126 @@ pub fn summary_csv(rows: &[Row]) -> String {
     out
 }
 
+/// A p value as tables show it.
+fn p_text(p: f64) -> String {
+    if p.is_nan() {
+        "n/a".into()
+    } else if p < 0.001 {
+        "< 0.001".into()
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+/// The tests between the levels of one factor (the modes of an arm, or the arms of a
+/// mode), over `trials`: the mixed model for each continuous measure, Kruskal–Wallis for
+/// collisions, pairwise comparisons with Bonferroni's correction.
+pub fn tests_markdown(
+    trials: &[&Trial],
+    level_of: &dyn Fn(&Trial) -> usize,
+    labels: &[String],
+) -> String {
+    use super::stats::{bonferroni, kruskal_wallis, mann_whitney, mixed_model};
+    let mut out = String::from("| measure | test | statistic | p | pairwise (difference, Bonferroni p) |\n|---|---|---|---|---|\n");
+    let pairs: Vec<(usize, usize)> = (0..labels.len())
+        .flat_map(|a| ((a + 1)..labels.len()).map(move |b| (a, b)))
+        .collect();
+    for (name, title, unit) in MEASURES {
+        // Control percentage is not a measure of autonomous driving.
+        let rows: Vec<(&Trial, f64)> = trials
+            .iter()
+            .filter(|t| !(name == "control_pct" && t.id.mode == conav_protocol::Mode::Autonomous))
+            .filter_map(|t| value(t, name).map(|v| (*t, v)))
+            .collect();
+        // The levels that have data, renumbered with the first as the reference.
+        let present: Vec<usize> = (0..labels.len())
+            .filter(|l| rows.iter().any(|(t, _)| level_of(t) == *l))
+            .collect();
+        let fit = (present.len() >= 2)
+            .then(|| {
+                let y: Vec<f64> = rows.iter().map(|(_, v)| *v).collect();
+                let level: Vec<usize> = rows
+                    .iter()
+                    .map(|(t, _)| present.iter().position(|l| *l == level_of(t)).unwrap_or(0))
+                    .collect();
+                let group: Vec<usize> = rows
+                    .iter()
+                    .map(|(t, _)| t.id.participant as usize)
+                    .collect();
+                mixed_model(&y, &level, &group, present.len())
+            })
+            .flatten();
+        let Some(m) = fit else {
+            let _ = writeln!(
+                out,
+                "| {title} | mixed model | n/a | n/a | too few levels or trials |"
+            );
+            continue;
+        };
+        let (chi2, df, p) = m.wald_levels().unwrap_or((f64::NAN, 0, f64::NAN));
+        let npairs = present.len() * (present.len() - 1) / 2;
+        let mut pw = Vec::new();
+        for (a, b) in &pairs {
+            let (Some(ia), Some(ib)) = (
+                present.iter().position(|l| l == a),
+                present.iter().position(|l| l == b),
+            ) else {
+                continue;
+            };
+            let (diff, _, z, p) = m.contrast(ia, ib);
+            pw.push(format!(
+                "{}→{}: {diff:+.2} {unit} (z {z:.2}, p {})",
+                labels[*a],
+                labels[*b],
+                p_text(bonferroni(p, npairs))
+            ));
+        }
+        let _ = writeln!(
+            out,
+            "| {title} | mixed model, random intercept per participant | Wald χ²({df}) = {chi2:.2} | {} | {} |",
+            p_text(p),
+            pw.join("; ")
+        );
+    }
+    let groups: Vec<Vec<f64>> = (0..labels.len())
+        .map(|l| {
+            trials
+                .iter()
+                .filter(|t| level_of(t) == l)
+                .map(|t| f64::from(t.measures.collisions))
+                .collect()
+        })
+        .collect();
+    match kruskal_wallis(&groups) {
+        Some((h, df, p)) => {
+            let present = groups.iter().filter(|g| !g.is_empty()).count();
+            let npairs = present * present.saturating_sub(1) / 2;
+            let pw: Vec<String> = pairs
+                .iter()
+                .filter_map(|(a, b)| {
+                    let (_, _, p) = mann_whitney(&groups[*a], &groups[*b])?;
+                    Some(format!(
+                        "{}–{}: p {}",
+                        labels[*a],
+                        labels[*b],
+                        p_text(bonferroni(p, npairs))
+                    ))
+                })
+                .collect();
+            let _ = writeln!(
+                out,
+                "| Collisions | Kruskal–Wallis; Mann–Whitney U pairwise | H({df}) = {h:.2} | {} | {} |",
+                p_text(p),
+                pw.join("; ")
+            );
+        }
+        None => {
+            let _ = writeln!(out, "| Collisions | Kruskal–Wallis | n/a | n/a | the same count everywhere, or one level |");
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
