@@ -100,6 +100,7 @@ pub enum Role {
 }
 
 const GLANCE_S: f64 = 0.2;
+const DECIDE_S: f64 = 0.1;
 const RAYS: usize = 121;
 const FOV_RAD: f64 = 100.0 * std::f64::consts::PI / 180.0;
 const SIGHT_M: f64 = 8.0;
@@ -132,6 +133,8 @@ pub struct Participant {
     slow_since: Option<f64>,
     /// Since when the chair has not moved under a pushed stick.
     stuck_since: Option<f64>,
+    next_decision: f64,
+    decision: Joystick,
     /// Backing away from being stuck, until then, turning this way (+1 left).
     backing: Option<(f64, f64)>,
     intervening_until: f64,
@@ -165,6 +168,8 @@ impl Participant {
             wrong_way_since: None,
             slow_since: None,
             stuck_since: None,
+            next_decision: 0.0,
+            decision: Joystick::default(),
             backing: None,
             intervening_until: f64::NEG_INFINITY,
             intervening: false,
@@ -185,7 +190,7 @@ impl Participant {
             self.glance(t, pose, world);
             self.next_glance = t + GLANCE_S;
         }
-        let own = self.unstick(t, pose).unwrap_or_else(|| self.decide(pose));
+        let own = self.unstick(t, pose).unwrap_or_else(|| self.decide(t, pose));
         let hands_on = match self.role {
             Role::Drive => true,
             Role::Watch => false,
@@ -257,21 +262,30 @@ impl Participant {
     /// How far the chair, with `half` on each side, goes along `a` (relative to the
     /// heading) before something seen is in the way, up to `reach`.
     fn free_along(&self, pose: Pose2, a: f64, half: f64, reach: f64) -> f64 {
-        let (s, c) = (pose.theta + a).sin_cos();
-        let mut free = reach;
-        for (_, p) in &self.seen {
-            let (dx, dy) = (p[0] - pose.x, p[1] - pose.y);
-            let along = c * dx + s * dy;
-            let across = -s * dx + c * dy;
-            if along > 0.0 && along < free && across.abs() < half {
-                free = along;
-            }
-        }
-        free
+        free_among(&self.relative(pose, f64::INFINITY), pose.theta + a, half, reach)
     }
 
-    /// The person's own stick for where the chair is (before the reaction delay).
-    fn decide(&mut self, pose: Pose2) -> Joystick {
+    /// What was seen, relative to the chair's centre, within `radius`.
+    fn relative(&self, pose: Pose2, radius: f64) -> Vec<[f64; 2]> {
+        self.seen
+            .iter()
+            .map(|(_, p)| [p[0] - pose.x, p[1] - pose.y])
+            .filter(|d| d[0].hypot(d[1]) < radius)
+            .collect()
+    }
+
+    /// The person's own stick for where the chair is (before the reaction delay), decided
+    /// anew ten times a second.
+    fn decide(&mut self, t: f64, pose: Pose2) -> Joystick {
+        if t < self.next_decision {
+            return self.decision;
+        }
+        self.next_decision = t + DECIDE_S;
+        self.decision = self.choose(pose);
+        self.decision
+    }
+
+    fn choose(&mut self, pose: Pose2) -> Joystick {
         let to_goal = (self.goal.x - pose.x).hypot(self.goal.y - pose.y);
         if to_goal < 0.3 {
             return Joystick::default();
@@ -288,13 +302,14 @@ impl Participant {
             (w + (0.5 * comfort).max(SQUEEZE_M), reach.min(2.0)),
             (w + SQUEEZE_M, reach.min(1.2)),
         ];
+        let near = self.relative(pose, reach + w + comfort.max(SQUEEZE_M));
         let mut chosen = None;
         let mut farthest = (0.0, f64::NEG_INFINITY);
         for (half, reach) in tries {
             let mut best: Option<(f64, f64)> = None;
             for k in 0..RAYS {
                 let a = -FOV_RAD + 2.0 * FOV_RAD * k as f64 / (RAYS - 1) as f64;
-                let free = self.free_along(pose, a, half, reach);
+                let free = free_among(&near, pose.theta + a, half, reach);
                 if free > farthest.1 {
                     farthest = (a, free);
                 }
@@ -411,4 +426,19 @@ impl Participant {
         let dz = self.limits.deadzone;
         fraction.signum() * (dz + (1.0 - dz) * fraction.abs().min(1.0))
     }
+}
+
+/// How far along `heading` a body `half` wide on each side goes before one of `points`
+/// (relative to it) is in the way, up to `reach`.
+fn free_among(points: &[[f64; 2]], heading: f64, half: f64, reach: f64) -> f64 {
+    let (s, c) = heading.sin_cos();
+    let mut free = reach;
+    for d in points {
+        let along = c * d[0] + s * d[1];
+        let across = -s * d[0] + c * d[1];
+        if along > 0.0 && along < free && across.abs() < half {
+            free = along;
+        }
+    }
+    free
 }
