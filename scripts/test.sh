@@ -40,6 +40,9 @@ if ! "$venv/bin/python" -c "import zenoh, mcap" >/dev/null 2>&1; then
 fi
 export CONAV_PYTHON="$PWD/$venv/bin/python"
 
+# A TrueType font for the study's figures (their text).
+[ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || apt_install fonts-dejavu-core
+
 # OpenSSL makes the test certificates for Zenoh's TLS.
 command -v openssl >/dev/null 2>&1 || apt_install openssl
 

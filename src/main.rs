@@ -2,6 +2,7 @@
 
 mod cli;
 mod mcap_log;
+mod plots;
 
 use clap::{Parser, Subcommand};
 

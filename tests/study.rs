@@ -88,7 +88,15 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
         said.contains("| default | manual |") && said.contains("9 trials"),
         "{said}"
     );
-    for file in ["trials.csv", "summary.csv", "report.md"] {
+    for file in [
+        "trials.csv",
+        "summary.csv",
+        "report.md",
+        "figures/trajectories-default.svg",
+        "figures/trajectories-default.png",
+        "figures/measures.svg",
+        "figures/measures.png",
+    ] {
         assert!(a.join(file).is_file(), "{file} is written");
     }
     let trajectories: Vec<_> = std::fs::read_dir(a.join("trajectories")).unwrap().collect();

@@ -223,7 +223,30 @@ fn study(args: &RunArgs) -> Result<()> {
         names.join(", "),
         args.seed,
     );
-    write(&args.out.join("report.md"), &report)?;
+    let figures = match crate::plots::study_figures(
+        &args.out.join("figures"),
+        &scenario.world,
+        &trials,
+        &names,
+        &modes,
+    ) {
+        Ok(files) => format!(
+            "\n## Figures\n\n{}\n",
+            files
+                .iter()
+                .filter(|f| f.extension().is_some_and(|e| e == "svg"))
+                .filter_map(|f| f
+                    .file_name()
+                    .map(|n| format!("![{0}](figures/{0})", n.to_string_lossy())))
+                .collect::<Vec<_>>()
+                .join("\n\n")
+        ),
+        Err(e) => {
+            eprintln!("conav study: no figures: {e:#}");
+            format!("\n## Figures\n\nNot drawn: {e:#}.\n")
+        }
+    };
+    write(&args.out.join("report.md"), &format!("{report}{figures}"))?;
     println!("{table}");
     println!(
         "conav study: {total} trials, {simulated:.0} s simulated in {wall_s:.1} s; written to {}",

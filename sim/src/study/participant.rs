@@ -190,7 +190,9 @@ impl Participant {
             self.glance(t, pose, world);
             self.next_glance = t + GLANCE_S;
         }
-        let own = self.unstick(t, pose).unwrap_or_else(|| self.decide(t, pose));
+        let own = self
+            .unstick(t, pose)
+            .unwrap_or_else(|| self.decide(t, pose));
         let hands_on = match self.role {
             Role::Drive => true,
             Role::Watch => false,
@@ -262,7 +264,12 @@ impl Participant {
     /// How far the chair, with `half` on each side, goes along `a` (relative to the
     /// heading) before something seen is in the way, up to `reach`.
     fn free_along(&self, pose: Pose2, a: f64, half: f64, reach: f64) -> f64 {
-        free_among(&self.relative(pose, f64::INFINITY), pose.theta + a, half, reach)
+        free_among(
+            &self.relative(pose, f64::INFINITY),
+            pose.theta + a,
+            half,
+            reach,
+        )
     }
 
     /// What was seen, relative to the chair's centre, within `radius`.
