@@ -31,7 +31,7 @@ pub struct ReplayArgs {
     /// Recorded seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     speed: f64,
-    /// Start again from the beginning at the end, until stopped.
+    /// Start again from the beginning at the end (after half a second), until stopped.
     #[arg(long = "loop")]
     repeat: bool,
     #[command(flatten)]
@@ -214,6 +214,11 @@ async fn publish(shown: &str, entries: &[Entry], args: &ReplayArgs) -> Result<()
         rounds += 1;
         if !args.repeat {
             break;
+        }
+        // A pause between rounds, which a screen shows as the chair standing still.
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(500)) => {}
+            _ = &mut shutdown => break 'replay,
         }
     }
     println!("conav replay: {shown}: published {rounds} time(s) through");
