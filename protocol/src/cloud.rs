@@ -82,26 +82,26 @@ pub fn encode_cloud(cloud: &PointCloud) -> Vec<u8> {
 }
 
 /// Little-endian reads at fixed offsets of a slice whose length was checked first.
-struct Reader<'a>(&'a [u8]);
+pub(crate) struct Reader<'a>(pub(crate) &'a [u8]);
 
 impl Reader<'_> {
-    fn bytes<const N: usize>(&self, at: usize) -> [u8; N] {
+    pub(crate) fn bytes<const N: usize>(&self, at: usize) -> [u8; N] {
         let mut b = [0u8; N];
         if let Some(s) = self.0.get(at..at + N) {
             b.copy_from_slice(s);
         }
         b
     }
-    fn u16(&self, at: usize) -> u16 {
+    pub(crate) fn u16(&self, at: usize) -> u16 {
         u16::from_le_bytes(self.bytes(at))
     }
-    fn u32(&self, at: usize) -> u32 {
+    pub(crate) fn u32(&self, at: usize) -> u32 {
         u32::from_le_bytes(self.bytes(at))
     }
-    fn f32(&self, at: usize) -> f32 {
+    pub(crate) fn f32(&self, at: usize) -> f32 {
         f32::from_le_bytes(self.bytes(at))
     }
-    fn f64(&self, at: usize) -> f64 {
+    pub(crate) fn f64(&self, at: usize) -> f64 {
         f64::from_le_bytes(self.bytes(at))
     }
 }
@@ -114,11 +114,16 @@ fn bad(field: impl Into<String>, problem: impl Into<String>) -> DecodeError {
     }
 }
 
-fn finite32(field: &str, v: f32) -> Result<f32, DecodeError> {
+/// `v` if finite, else the error `bad` makes for `field`.
+pub(crate) fn finite32(
+    field: &str,
+    v: f32,
+    bad: fn(String, String) -> DecodeError,
+) -> Result<f32, DecodeError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(bad(field, format!("must be finite, got {v}")))
+        Err(bad(field.to_owned(), format!("must be finite, got {v}")))
     }
 }
 
@@ -169,11 +174,11 @@ pub fn peek_cloud(bytes: &[u8]) -> Result<(f64, u32), DecodeError> {
 pub fn decode_cloud(bytes: &[u8]) -> Result<PointCloud, DecodeError> {
     let (stamp, n) = peek_cloud(bytes)?;
     let r = Reader(bytes);
-    let scan_duration_s = finite32("scan_duration", r.f32(20))?;
+    let scan_duration_s = finite32("scan_duration", r.f32(20), bad)?;
     let mount = ["x", "y", "z", "roll", "pitch", "yaw"]
         .iter()
         .enumerate()
-        .map(|(i, name)| finite32(&format!("base_from_lidar.{name}"), r.f32(24 + 4 * i)))
+        .map(|(i, name)| finite32(&format!("base_from_lidar.{name}"), r.f32(24 + 4 * i), bad))
         .collect::<Result<Vec<_>, _>>()?;
     let base_from_lidar = Mount {
         x: mount[0],
@@ -186,7 +191,7 @@ pub fn decode_cloud(bytes: &[u8]) -> Result<PointCloud, DecodeError> {
     let mut points = Vec::with_capacity(n as usize);
     for i in 0..n as usize {
         let at = CLOUD_HEADER_BYTES + i * CLOUD_POINT_BYTES;
-        let f = |k: usize, name: &str| finite32(&format!("points[{i}].{name}"), r.f32(at + 4 * k));
+        let f = |k: usize, name: &str| finite32(&format!("points[{i}].{name}"), r.f32(at + 4 * k), bad);
         points.push(CloudPoint {
             x: f(0, "x")?,
             y: f(1, "y")?,

@@ -6,6 +6,7 @@
 //! docs/protocol.md is the reader's version of this crate.
 
 pub mod cloud;
+pub mod depth;
 pub mod events;
 pub mod grid;
 pub mod json;
@@ -15,6 +16,7 @@ pub mod messages;
 use thiserror::Error;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
+pub use depth::{decode_depth, encode_depth, DepthImage, Intrinsics};
 pub use events::EventKind;
 pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};

@@ -331,12 +331,17 @@ pub struct World {
     pub solids: Vec<Solid>,
     pub floor: bool,
     pub ceiling_m: Option<f64>,
+    /// Drop-offs: regions with no floor (a stair head, a kerb, a platform edge), each as a
+    /// solid of empty space from `z_min` (the lower floor, below 0) up to the floor (0).
+    pub drops: Vec<Solid>,
 }
 
 /// The shape intervals crossed by one horizontal ray, reused across the rings of a column.
 #[derive(Debug, Default)]
 pub struct Column {
     spans: Vec<(f64, f64, f64, f64, u8)>,
+    /// Where the ray is over a drop-off: (t_in, t_out, lower floor's height).
+    drops: Vec<(f64, f64, f64)>,
     scratch: Vec<(f64, f64)>,
 }
 
@@ -350,6 +355,14 @@ impl World {
             s.ray_intervals(origin, dir, &mut col.scratch);
             for &(a, b) in &col.scratch {
                 col.spans.push((a, b, s.z_min, s.z_max, s.reflectivity));
+            }
+        }
+        col.drops.clear();
+        for d in &self.drops {
+            col.scratch.clear();
+            d.ray_intervals(origin, dir, &mut col.scratch);
+            for &(a, b) in &col.scratch {
+                col.drops.push((a, b, d.z_min));
             }
         }
     }
@@ -378,7 +391,17 @@ impl World {
             }
         };
         if self.floor && tan_elev < 0.0 {
-            consider(-z0 / tan_elev, FLOOR_REFLECTIVITY);
+            // Over a drop-off the ray goes on down: to the lower floor, or to the far side
+            // of the hole if it leaves the hole first.
+            let t_floor = -z0 / tan_elev;
+            match col
+                .drops
+                .iter()
+                .find(|&&(a, b, _)| (a..=b).contains(&t_floor))
+            {
+                Some(&(_, b, z_low)) => consider(((z_low - z0) / tan_elev).min(b), FLOOR_REFLECTIVITY),
+                None => consider(t_floor, FLOOR_REFLECTIVITY),
+            }
         }
         if let Some(zc) = self.ceiling_m {
             if tan_elev > 0.0 {
@@ -428,6 +451,7 @@ mod tests {
             solids: vec![wall_at_x(5.0)],
             floor: true,
             ceiling_m: None,
+            drops: Vec::new(),
         };
         let mut col = Column::default();
         world.column([0.0, 0.0], [1.0, 0.0], &[], &mut col);
@@ -453,6 +477,7 @@ mod tests {
             solids: vec![low, wall_at_x(10.0)],
             floor: true,
             ceiling_m: Some(2.7),
+            drops: Vec::new(),
         };
         let mut col = Column::default();
         world.column([0.0, 0.0], [1.0, 0.0], &[], &mut col);

@@ -5,6 +5,7 @@
 //! [`sim`] steps them all and implements the robot's hardware traits; [`harness`] runs
 //! the robot's node against it. Deterministic for a seed.
 
+pub mod camera;
 pub mod chair;
 pub mod contacts;
 pub mod geometry;

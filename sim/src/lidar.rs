@@ -208,6 +208,7 @@ mod tests {
             solids: vec![wall],
             floor: false,
             ceiling_m: None,
+            drops: Vec::new(),
         }
     }
 

@@ -52,6 +52,9 @@ pub enum ScenarioError {
 /// cells.
 pub const MAX_EXTENT_M: f64 = 200.0;
 
+/// The object kind of a drop-off: entering one is a fall.
+pub const DROP_OFF: &str = "drop-off";
+
 /// Solids lower than this can stand where the chair is (m): a start or a destination
 /// inside one is refused. (The chair with its rider, as the simulator models it.)
 const CHAIR_HEIGHT_M: f64 = 1.35;
@@ -159,6 +162,14 @@ enum ObstacleSpec {
         yaw: f64,
         #[serde(default = "board_width")]
         width: f64,
+    },
+    /// A region with no floor: a stair head, a kerb, a platform edge. `depth` is how far
+    /// below the floor the lower level lies (m).
+    #[serde(rename = "drop_off")]
+    DropOff {
+        name: Option<String>,
+        points: Vec<P2>,
+        depth: f64,
     },
 }
 
@@ -282,7 +293,38 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         }
     };
 
+    let polygon = |span: &std::ops::Range<usize>, points: &[P2]| {
+        if points.len() < 3 {
+            return Err(invalid(
+                span.clone(),
+                "points",
+                format!("needs at least 3 points, got {}", points.len()),
+            ));
+        }
+        finite(
+            span,
+            "points",
+            &points.iter().flatten().copied().collect::<Vec<_>>(),
+        )?;
+        match self_crossing(points) {
+            Some((a, b)) => Err(invalid(
+                span.clone(),
+                "points",
+                format!(
+                    "the polygon crosses itself (edge {} from point {} and edge {} from \
+                     point {}); give a simple polygon, its points in order",
+                    a + 1,
+                    a + 1,
+                    b + 1,
+                    b + 1
+                ),
+            )),
+            None => Ok(()),
+        }
+    };
+
     let mut solids = Vec::new();
+    let mut drops = Vec::new();
     let mut objects: Vec<Object> = Vec::new();
     let mut extent_lo = [f64::INFINITY; 2];
     let mut extent_hi = [f64::NEG_INFINITY; 2];
@@ -330,33 +372,8 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 (label(name, "cylinder"), "cylinder")
             }
             ObstacleSpec::Polygon { name, points, z } => {
-                if points.len() < 3 {
-                    return Err(invalid(
-                        span,
-                        "points",
-                        format!("needs at least 3 points, got {}", points.len()),
-                    ));
-                }
-                finite(
-                    &span,
-                    "points",
-                    &points.iter().flatten().copied().collect::<Vec<_>>(),
-                )?;
+                polygon(&span, points)?;
                 heights(&span, *z)?;
-                if let Some((a, b)) = self_crossing(points) {
-                    return Err(invalid(
-                        span,
-                        "points",
-                        format!(
-                            "the polygon crosses itself (edge {} from point {} and edge {} from \
-                             point {}); give a simple polygon, its points in order",
-                            a + 1,
-                            a + 1,
-                            b + 1,
-                            b + 1
-                        ),
-                    ));
-                }
                 solids.push(Solid::new(
                     id,
                     Outline::Polygon(points.clone()),
@@ -365,6 +382,22 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                     120,
                 ));
                 (label(name, "polygon"), "polygon")
+            }
+            ObstacleSpec::DropOff {
+                name,
+                points,
+                depth,
+            } => {
+                polygon(&span, points)?;
+                positive(&span, "depth", *depth)?;
+                drops.push(Solid::new(
+                    id,
+                    Outline::Polygon(points.clone()),
+                    -depth,
+                    0.0,
+                    40,
+                ));
+                (label(name, "drop-off"), DROP_OFF)
             }
             ObstacleSpec::Whiteboard {
                 name,
@@ -380,7 +413,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
             }
         };
         // The world must stay small enough for its 5 cm map (and for the sensors' rays).
-        for s in solids.iter().filter(|s| s.object == id) {
+        for s in solids.iter().chain(&drops).filter(|s| s.object == id) {
             let (l, h) = s.outline.bounds();
             extent_lo = [extent_lo[0].min(l[0]), extent_lo[1].min(l[1])];
             extent_hi = [extent_hi[0].max(h[0]), extent_hi[1].max(h[1])];
@@ -389,7 +422,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         if span_m[0] > MAX_EXTENT_M || span_m[1] > MAX_EXTENT_M {
             let field = match ob.get_ref() {
                 ObstacleSpec::Box { size, .. } if size[0].max(size[1]) > MAX_EXTENT_M => "size",
-                ObstacleSpec::Polygon { .. } => "points",
+                ObstacleSpec::Polygon { .. } | ObstacleSpec::DropOff { .. } => "points",
                 _ => "center",
             };
             return Err(invalid(
@@ -427,6 +460,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         solids
             .iter()
             .filter(|s| s.z_min < CHAIR_HEIGHT_M && s.z_max > 0.0)
+            .chain(&drops)
             .find(|s| s.outline.contains([x, y]))
             .and_then(|s| objects.get(s.object))
             .map(|o| o.name.clone())
@@ -508,6 +542,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
             solids,
             floor: spec.world.floor,
             ceiling_m: spec.world.ceiling_m,
+            drops,
         },
         objects,
         start: pose(&start),
