@@ -32,11 +32,12 @@ pub const ENCODING: &str = "zenoh.encoding";
 const VIEW_OF: &str = "conav.view_of";
 
 /// The channel of each cycle frame tag.
-const CYCLE_TOPICS: [(u8, &str); 5] = [
+const CYCLE_TOPICS: [(u8, &str); 6] = [
     (b'H', "cycle/header"),
     (b'M', "cycle/map"),
     (b'I', "cycle/inputs"),
     (b'C', "cycle/cloud"),
+    (b'D', "cycle/depth"),
     (b'O', "cycle/outputs"),
 ];
 

@@ -14,7 +14,8 @@ use std::sync::{mpsc, Arc, Mutex};
 
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
-    bounded, cloud::CLOUD_ENCODING, decode_command, encode, encode_cloud, encode_grid, key, keys,
+    bounded, cloud::CLOUD_ENCODING, decode_command, depth::DEPTH_ENCODING, encode, encode_cloud,
+    encode_depth, encode_grid, key, keys,
     parse_key, ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry,
     PoseEstimate, Scan, Status, Topic, MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
@@ -31,6 +32,37 @@ use conav_robot::Outputs;
 
 /// `state/status` is published at this rate (Hz); odometry at every node cycle.
 pub const STATUS_RATE_HZ: f64 = 5.0;
+/// Depth images are published at most this often (Hz); the robot itself uses every frame.
+pub const DEPTH_RATE_HZ: f64 = 5.0;
+
+/// Lets a stream through at most `rate` times a second of robot time.
+#[derive(Debug, Clone, Copy)]
+struct Pacer {
+    next_s: f64,
+    period_s: f64,
+}
+
+impl Pacer {
+    fn new(rate_hz: f64) -> Self {
+        Self {
+            next_s: f64::NEG_INFINITY,
+            period_s: 1.0 / rate_hz,
+        }
+    }
+
+    /// True when a sample stamped `stamp` is due; the next is due a period later.
+    fn due(&mut self, stamp: f64) -> bool {
+        if stamp < self.next_s {
+            return false;
+        }
+        self.next_s = if self.next_s.is_finite() {
+            (self.next_s + self.period_s).max(stamp)
+        } else {
+            stamp + self.period_s
+        };
+        true
+    }
+}
 
 #[derive(Debug, Error)]
 pub enum BusError {
@@ -288,12 +320,14 @@ pub struct Bus {
     status: Publisher<'static>,
     scan: Publisher<'static>,
     cloud: Publisher<'static>,
+    depth: Publisher<'static>,
     grid: Publisher<'static>,
     plan_global: Publisher<'static>,
     plan_local: Publisher<'static>,
     inbound: mpsc::Receiver<Inbound>,
     refusals: Mutex<Refusals>,
-    next_status_s: f64,
+    status_pacer: Pacer,
+    depth_pacer: Pacer,
     /// The latest map and global plan, for late joiners' queries.
     latest_map: Arc<Mutex<Option<Vec<u8>>>>,
     latest_plan: Arc<Mutex<Option<Vec<u8>>>>,
@@ -366,6 +400,7 @@ impl Bus {
         let status = publisher(Topic::Status, Status::encoding(), drop).await?;
         let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
         let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
+        let depth = publisher(Topic::Depth, DEPTH_ENCODING.into(), drop).await?;
         let block = CongestionControl::Block;
         let grid = publisher(Topic::Grid, GRID_ENCODING.into(), block).await?;
         let plan_global = publisher(Topic::PlanGlobal, GlobalPlan::encoding(), block).await?;
@@ -436,12 +471,14 @@ impl Bus {
             status,
             scan,
             cloud,
+            depth,
             grid,
             plan_global,
             plan_local,
             inbound,
             refusals: Mutex::new(Refusals::default()),
-            next_status_s: f64::NEG_INFINITY,
+            status_pacer: Pacer::new(STATUS_RATE_HZ),
+            depth_pacer: Pacer::new(DEPTH_RATE_HZ),
             latest_map,
             latest_plan,
             _commands: commands,
@@ -504,27 +541,24 @@ impl Bus {
 
     /// Publishes one cycle's outputs: odometry every cycle, the pose in `map` at each
     /// revolution, status at 5 Hz, scan and cloud
-    /// when a revolution completed, the map and the global plan when they change (and keeps
+    /// when a revolution completed, the camera's depth at 5 Hz, the map and the global plan when they change (and keeps
     /// them for queries), the local plan at each MPC solve, every event.
     pub async fn publish(&mut self, out: &Outputs) -> Result<(), BusError> {
         put(&self.odom, encode(&out.odom)).await?;
         if let Some(pose) = &out.pose {
             put(&self.pose, encode(pose)).await?;
         }
-        if out.status.stamp >= self.next_status_s {
+        if self.status_pacer.due(out.status.stamp) {
             put(&self.status, encode(&out.status)).await?;
-            let period = 1.0 / STATUS_RATE_HZ;
-            self.next_status_s = if self.next_status_s.is_finite() {
-                (self.next_status_s + period).max(out.status.stamp)
-            } else {
-                out.status.stamp + period
-            };
         }
         if let Some(scan) = &out.scan {
             put(&self.scan, encode(scan)).await?;
         }
         if let Some(cloud) = &out.cloud {
             put(&self.cloud, encode_cloud(cloud)).await?;
+        }
+        if let Some(depth) = out.depth.as_ref().filter(|d| self.depth_pacer.due(d.stamp)) {
+            put(&self.depth, encode_depth(depth)).await?;
         }
         if let Some(map) = &out.map {
             put_latest(&self.grid, &self.latest_map, encode_grid(map)).await?;

@@ -69,6 +69,8 @@ pub enum Topic {
     Scan,
     /// `sensor/cloud`: the LiDAR cloud, binary, 10 Hz.
     Cloud,
+    /// `sensor/depth`: the RGB-D camera's depth image, binary, 5 Hz for clients.
+    Depth,
     /// `map/grid`: the occupancy grid.
     Grid,
     /// `plan/global`: the global path.
@@ -97,12 +99,13 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 16] = [
+    pub const FIXED: [Topic; 17] = [
         Topic::Odom,
         Topic::Pose,
         Topic::Status,
         Topic::Scan,
         Topic::Cloud,
+        Topic::Depth,
         Topic::Grid,
         Topic::PlanGlobal,
         Topic::PlanLocal,
@@ -132,6 +135,7 @@ impl Topic {
             Topic::Status => "state/status".into(),
             Topic::Scan => "sensor/scan".into(),
             Topic::Cloud => "sensor/cloud".into(),
+            Topic::Depth => "sensor/depth".into(),
             Topic::Grid => "map/grid".into(),
             Topic::PlanGlobal => "plan/global".into(),
             Topic::PlanLocal => "plan/local".into(),
@@ -161,6 +165,7 @@ impl Topic {
             | Topic::Status
             | Topic::Scan
             | Topic::Cloud
+            | Topic::Depth
             | Topic::Grid
             | Topic::PlanGlobal
             | Topic::PlanLocal

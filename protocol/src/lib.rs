@@ -1,7 +1,7 @@
 //! conav-protocol: the one protocol every CoNav part speaks.
 //!
 //! Key expressions ([`keys`]), JSON messages ([`messages`], coded by [`json`]) and the
-//! binary cloud layout ([`cloud`]). Pure data and codecs: no I/O, no async, and no decoder
+//! binary cloud and depth layouts ([`cloud`], [`depth`]). Pure data and codecs: no I/O, no async, and no decoder
 //! panics on any input; each failure is a [`DecodeError`] that names the field at fault.
 //! docs/protocol.md is the reader's version of this crate.
 
@@ -114,6 +114,7 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Status => Status::encoding(),
         Topic::Scan => Scan::encoding(),
         Topic::Cloud => cloud::CLOUD_ENCODING.into(),
+        Topic::Depth => depth::DEPTH_ENCODING.into(),
         Topic::Event(_) => Event::encoding(),
         Topic::Joy => JoyCommand::encoding(),
         Topic::Estop => Estop::encoding(),
@@ -148,7 +149,7 @@ pub fn json_schema_for(topic: &Topic) -> Option<(String, serde_json::Value)> {
         Topic::InitialPose => of::<InitialPose>(),
         Topic::PlanGlobal => of::<GlobalPlan>(),
         Topic::PlanLocal => of::<LocalPlan>(),
-        Topic::Grid | Topic::Cloud | Topic::Alive => None,
+        Topic::Grid | Topic::Cloud | Topic::Depth | Topic::Alive => None,
     }
 }
 
@@ -191,6 +192,14 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
             let (stamp, points) = cloud::peek_cloud(payload)?;
             Ok(
                 json!({"schema": "conav.cloud.v1", "bytes": payload.len(), "stamp": stamp, "points": points}),
+            )
+        }
+        Topic::Depth => {
+            let d = depth::decode_depth(payload)?;
+            let valid = d.depth_mm.iter().filter(|&&v| v > 0).count();
+            Ok(
+                json!({"schema": "conav.depth.v1", "bytes": payload.len(), "stamp": d.stamp,
+                "width": d.width, "height": d.height, "valid_pixels": valid}),
             )
         }
         other => Err(DecodeError::Unsupported(other.suffix())),

@@ -357,6 +357,8 @@ impl JsonMessage for Event {
 
 /// The most beams a scan may carry (a 0.1° full circle).
 pub const SCAN_MAX_BEAMS: usize = 3600;
+/// The most camera or drop-off points a scan may carry.
+pub const SCAN_MAX_POINTS: usize = 8192;
 
 /// `sensor/scan`: a planar projection of the LiDAR cloud, for user interfaces.
 ///
@@ -371,6 +373,13 @@ pub struct Scan {
     pub range_min: f64,
     pub range_max: f64,
     pub ranges: Vec<Option<f64>>,
+    /// Remembered obstacles only the RGB-D camera saw (below the LiDAR), as (x, y) in
+    /// `frame` (m).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub camera: Vec<[f64; 2]>,
+    /// Where the camera saw the floor end (drop-offs: no-go), as (x, y) in `frame` (m).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub drops: Vec<[f64; 2]>,
 }
 
 impl JsonMessage for Scan {
@@ -391,6 +400,18 @@ impl JsonMessage for Scan {
         for (i, r) in self.ranges.iter().enumerate() {
             if let Some(r) = r {
                 in_range(&format!("ranges[{i}]"), *r, 0.0, 1e4)?;
+            }
+        }
+        for (name, points) in [("camera", &self.camera), ("drops", &self.drops)] {
+            if points.len() > SCAN_MAX_POINTS {
+                return Err(DecodeError::Field {
+                    field: name.into(),
+                    problem: format!("{} points, at most {SCAN_MAX_POINTS}", points.len()),
+                });
+            }
+            for (i, p) in points.iter().enumerate() {
+                finite(&format!("{name}[{i}][0]"), p[0])?;
+                finite(&format!("{name}[{i}][1]"), p[1])?;
             }
         }
         Ok(())

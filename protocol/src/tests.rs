@@ -281,7 +281,7 @@ proptest! {
     #[test]
     fn scan_round_trips(ranges in proptest::collection::vec(proptest::option::of(0.0f64..100.0), 0..400)) {
         let m = Scan { stamp: 1.0, frame: "base_link".into(), angle_min: -std::f64::consts::PI, angle_increment: 0.01,
-            range_min: 0.1, range_max: 100.0, ranges };
+            range_min: 0.1, range_max: 100.0, ranges, camera: vec![[1.0, -0.5]], drops: Vec::new() };
         prop_assert_eq!(decode::<Scan>(&encode(&m)).unwrap(), m);
     }
 
@@ -340,7 +340,7 @@ fn every_json_topic_has_a_schema_that_names_its_fields() {
     for topic in Topic::FIXED {
         let Some((name, schema)) = crate::json_schema_for(&topic) else {
             assert!(
-                matches!(topic, Topic::Grid | Topic::Cloud | Topic::Alive),
+                matches!(topic, Topic::Grid | Topic::Cloud | Topic::Depth | Topic::Alive),
                 "{topic:?}"
             );
             continue;

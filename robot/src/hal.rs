@@ -5,7 +5,7 @@
 //! never sees anything else of the outside world. A clock is the main loop's: it stamps
 //! [`crate::Inputs::now`]; the node itself reads none.
 
-use conav_protocol::{PointCloud, Twist2};
+use conav_protocol::{DepthImage, PointCloud, Twist2};
 use serde::{Deserialize, Serialize};
 
 /// One IMU reading in the `base_link` frame (the IMU is mounted axis-aligned with it).
@@ -36,6 +36,12 @@ pub trait Lidar {
     fn take_cloud(&mut self) -> Option<PointCloud>;
 }
 
+/// An RGB-D camera: hands over its latest depth frame once (a chair without one returns
+/// None, and the node drives on the LiDAR alone).
+pub trait Camera {
+    fn take_depth(&mut self) -> Option<DepthImage>;
+}
+
 /// An inertial unit: hands over the samples taken since the last call.
 pub trait Imu {
     fn take_samples(&mut self, out: &mut Vec<ImuSample>);
@@ -52,6 +58,6 @@ pub trait Drive {
 }
 
 /// Everything the node needs from a chair, real or simulated.
-pub trait Hal: Clock + Lidar + Imu + Encoders + Drive {}
+pub trait Hal: Clock + Lidar + Camera + Imu + Encoders + Drive {}
 
-impl<T: Clock + Lidar + Imu + Encoders + Drive> Hal for T {}
+impl<T: Clock + Lidar + Camera + Imu + Encoders + Drive> Hal for T {}

@@ -10,7 +10,7 @@
 //! report. The guard runs last and on every path.
 
 use conav_protocol::{
-    ChairId, Command, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
+    ChairId, Command, DepthImage, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
     Odometry as OdomMsg, Place, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan,
     SlamMode, Status, Twist2,
 };
@@ -19,13 +19,16 @@ use serde::{Deserialize, Serialize};
 use crate::config::NodeConfig;
 use crate::hal::{EncoderReading, Hal, ImuSample};
 use crate::stages::arbitrate::{Arbiter, Intent};
-use crate::stages::guard::{clearance, Guard};
+use crate::stages::guard::{clearance, Guard, Watch};
 use crate::stages::health::{Health, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::owner::JoystickOwner;
 use crate::stages::perceive::Perception;
 use crate::stages::plan::{MapData, Motion, Phase, Planner};
-use crate::stages::report;
+use crate::geometry::point_relative;
+use crate::stages::perceive::SEEN_BY_CAMERA;
+use crate::stages::report::{self, BelowLidar};
+use conav_protocol::messages::SCAN_MAX_POINTS;
 use crate::stages::solve::Controller;
 use crate::teleop::RateLimiter;
 
@@ -38,6 +41,9 @@ pub struct Inputs {
     pub imu: Vec<ImuSample>,
     /// A completed LiDAR revolution, if one completed.
     pub cloud: Option<PointCloud>,
+    /// A depth frame of the RGB-D camera, if one arrived.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<DepthImage>,
     pub commands: Vec<Command>,
 }
 
@@ -51,6 +57,8 @@ pub struct Outputs {
     pub events: Vec<Event>,
     /// The cloud received this cycle, passed on for publishing.
     pub cloud: Option<PointCloud>,
+    /// The camera's depth frame received this cycle, passed on for publishing.
+    pub depth: Option<DepthImage>,
     pub scan: Option<Scan>,
     /// The map, on the first cycle (and whenever it changes).
     pub map: Option<OccupancyGrid>,
@@ -155,6 +163,9 @@ impl Node {
         let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
         needs.joystick &= goal_active || self.command.current() != Twist2::default();
         let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
+        if inputs.depth.is_some() {
+            self.health.camera_heard(now, &mut events);
+        }
         let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
         if health.rider_link_lost && self.arbiter.mode() == Mode::Autonomous {
             // The rider's device stopped streaming: the rider may no longer reach its
@@ -173,9 +184,9 @@ impl Node {
                 p.forget_sensed();
             }
         }
-        let cloud = inputs.cloud.as_ref();
+        let sensed = (inputs.cloud.as_ref(), inputs.depth.as_ref());
         self.perception
-            .update(cloud, &self.localiser, pose, now, goal_active);
+            .update(sensed, &self.localiser, pose, now, goal_active);
         let held = self.held(&health);
         self.plan(now, pose, held.is_some(), &mut events);
         let intent = self.arbiter.decide(now, &health, &self.guard.latch);
@@ -196,11 +207,16 @@ impl Node {
             (Intent::Track { .. }, Some(c)) => self.command.set(c),
             _ => self.command.halt(),
         };
+        let watch = Watch {
+            encoders_ok: health.encoders_ok,
+            obstacles: self.perception.points_in_base(),
+            drops: self.perception.drops_in_base(),
+            speed_cap: health.speed_cap,
+        };
         let (command, safety) = self.guard.check(
             now,
             proposed,
-            health.encoders_ok,
-            self.perception.points_in_base(),
+            watch,
             &self.cfg.geometry,
             &self.cfg.zones,
             &mut events,
@@ -455,7 +471,33 @@ impl Node {
             map,
             self.planner.as_mut().and_then(Planner::take_plan),
             local_plan,
+            self.below_lidar(),
         )
+    }
+
+    /// What only the camera sees, around the chair now: for the scan (built only when a
+    /// revolution completed).
+    fn below_lidar(&self) -> BelowLidar {
+        let pose = self.localiser.map_from_base();
+        let camera_only = self
+            .perception
+            .remembered()
+            .iter()
+            .zip(self.perception.seen_by())
+            .filter(|(_, by)| **by == SEEN_BY_CAMERA)
+            .map(|(p, _)| point_relative(pose, *p))
+            .take(SCAN_MAX_POINTS)
+            .collect();
+        BelowLidar {
+            camera: camera_only,
+            drops: self
+                .perception
+                .drops_in_base()
+                .iter()
+                .copied()
+                .take(SCAN_MAX_POINTS)
+                .collect(),
+        }
     }
 
     pub fn config(&self) -> &NodeConfig {
@@ -501,6 +543,7 @@ pub fn read_inputs(hal: &mut impl Hal, commands: Vec<Command>) -> Inputs {
         encoders: hal.read(),
         imu,
         cloud: hal.take_cloud(),
+        depth: hal.take_depth(),
         commands,
     }
 }

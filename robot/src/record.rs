@@ -11,7 +11,8 @@
 //! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (1), then frames of a
 //! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`
 //! the map (`conav.grid.v1`, optional), then per cycle `I` its inputs (JSON, without the
-//! cloud), when a revolution completed `C` its cloud (`conav.cloud.v1`), and `O` the
+//! cloud and the depth), when a revolution completed `C` its cloud (`conav.cloud.v1`), when
+//! a camera frame arrived `D` its depth image (`conav.depth.v1`), and `O` the
 //! fingerprint of the outputs the node made (u64 little-endian; optional, but then for
 //! every cycle), so a replay can be checked against the run. A reader refuses anything else
 //! with an error naming the frame and the offset.
@@ -20,7 +21,8 @@ use std::hash::Hasher;
 use std::io::{self, Read, Write};
 
 use conav_protocol::{
-    decode_cloud, decode_grid, encode_cloud, encode_grid, ChairId, OccupancyGrid, Pose2,
+    decode_cloud, decode_depth, decode_grid, encode_cloud, encode_depth, encode_grid, ChairId,
+    OccupancyGrid, Pose2,
 };
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -188,11 +190,15 @@ pub fn header_frames(
 pub fn cycle_frames(inputs: &Inputs, outputs: Option<u64>) -> Result<Vec<Frame>, RecordError> {
     let without_cloud = Inputs {
         cloud: None,
+        depth: None,
         ..inputs.clone()
     };
     let mut frames = vec![(b'I', to_json(&without_cloud)?)];
     if let Some(cloud) = &inputs.cloud {
         frames.push((b'C', encode_cloud(cloud)));
+    }
+    if let Some(depth) = &inputs.depth {
+        frames.push((b'D', encode_depth(depth)));
     }
     if let Some(print) = outputs {
         frames.push((b'O', print.to_le_bytes().to_vec()));
@@ -245,6 +251,14 @@ impl Assembler {
                 match self.cycles.last_mut() {
                     Some(last) if last.cloud.is_none() && open => last.cloud = Some(cloud),
                     _ => return Err(bad("a cloud without a cycle to belong to".into())),
+                }
+            }
+            (b'D', _) => {
+                let depth = decode_depth(payload).map_err(|e| bad(e.to_string()))?;
+                let open = self.outputs.len() < self.cycles.len();
+                match self.cycles.last_mut() {
+                    Some(last) if last.depth.is_none() && open => last.depth = Some(depth),
+                    _ => return Err(bad("a depth image without a cycle to belong to".into())),
                 }
             }
             (b'O', _) if self.outputs.len() + 1 == self.cycles.len() => {
@@ -439,6 +453,19 @@ mod tests {
                         intensity: 40,
                     }],
                     ..PointCloud::default()
+                }),
+                depth: (k % 3 == 1).then(|| conav_protocol::DepthImage {
+                    stamp: now,
+                    width: 2,
+                    height: 1,
+                    intrinsics: conav_protocol::Intrinsics {
+                        fx: 1.0,
+                        fy: 1.0,
+                        cx: 0.5,
+                        cy: 0.0,
+                    },
+                    depth_mm: vec![1200, 0],
+                    ..Default::default()
                 }),
                 commands: vec![Command::joy(0.1 * f64::from(k), -0.3)],
             });

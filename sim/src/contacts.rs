@@ -33,6 +33,12 @@ pub fn overlapping(
             out.push(s.object);
         }
     }
+    // Over the edge of a drop-off: the chair's footprint reaches past where the floor ends.
+    for d in &world.drops {
+        if !out.contains(&d.object) && d.overlaps(footprint) {
+            out.push(d.object);
+        }
+    }
 }
 
 impl Contacts {

@@ -21,6 +21,8 @@ pub fn rasterize(
             .solids
             .iter()
             .filter(|s| s.z_max > clearance_m && s.z_min < height_m)
+            // A drop-off is no place for the chair either.
+            .chain(&world.drops)
     };
     let mut lo = [f64::INFINITY; 2];
     let mut hi = [f64::NEG_INFINITY; 2];

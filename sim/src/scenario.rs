@@ -552,7 +552,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
 }
 
 /// The solids of a whiteboard on legs; `yaw` is the direction along the board's face.
-fn whiteboard(object: usize, center: P2, yaw: f64, width: f64) -> Vec<Solid> {
+pub fn whiteboard(object: usize, center: P2, yaw: f64, width: f64) -> Vec<Solid> {
     let (s, c) = yaw.sin_cos();
     let along = |d: f64| [center[0] + c * d, center[1] + s * d];
     let end = 0.5 * width - 0.5 * LEG_SIDE_M;

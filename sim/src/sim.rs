@@ -6,15 +6,20 @@
 //! traits, so the node drives it exactly as it would drive the real chair. One seed, one
 //! run: all randomness comes from [`Rng`] streams forked from it.
 
-use conav_protocol::{CloudPoint, Event, EventKind, Odometry, PointCloud, Pose2, Twist2};
-use conav_robot::hal::{Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar};
+use conav_protocol::{
+    CloudPoint, DepthImage, Event, EventKind, Odometry, PointCloud, Pose2, Severity, Twist2,
+};
+use conav_robot::hal::{
+    Camera as CameraHal, Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar,
+};
 
+use crate::camera::{Camera, CameraModel};
 use crate::chair::{Chair, ChairModel};
 use crate::contacts::{overlapping, Contacts, RELEASE_MARGIN_M};
 use crate::geometry::{Column, Outline, Rect, Solid, World};
 use crate::lidar::{Lasers, LidarModel};
 use crate::rng::Rng;
-use crate::scenario::{Object, Scenario};
+use crate::scenario::{Object, Scenario, DROP_OFF};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -23,6 +28,8 @@ pub struct SimConfig {
     pub step_s: f64,
     pub chair: ChairModel,
     pub lidar: LidarModel,
+    /// The RGB-D camera under the LiDAR (depth only).
+    pub camera: CameraModel,
     pub imu: ImuModel,
     pub encoders: EncoderModel,
     /// Cast the chair's own seat and rider into the LiDAR, as the real sensor sees them.
@@ -35,6 +42,7 @@ impl Default for SimConfig {
             step_s: 0.005,
             chair: ChairModel::default(),
             lidar: LidarModel::default(),
+            camera: CameraModel::default(),
             imu: ImuModel::default(),
             encoders: EncoderModel::default(),
             self_body: true,
@@ -68,6 +76,14 @@ struct LidarState {
     done: Option<PointCloud>,
 }
 
+struct CameraState {
+    camera: Camera,
+    next_frame_s: f64,
+    done: Option<DepthImage>,
+    /// Frames are not delivered from this time on (a failed camera, for tests).
+    fail_from_s: f64,
+}
+
 pub struct Sim {
     cfg: SimConfig,
     world: World,
@@ -75,10 +91,12 @@ pub struct Sim {
     chair: Chair,
     steps: u64,
     lidar: LidarState,
+    camera: Option<CameraState>,
     imu: ImuState,
     encoders: EncoderState,
     contacts: Contacts,
     events: Vec<Event>,
+    falls: u32,
     hit: Vec<usize>,
     near: Vec<usize>,
     rng_chair: Rng,
@@ -92,6 +110,7 @@ impl Sim {
         let mut root = Rng::new(seed);
         let (rng_chair, rng_lidar, mut rng_imu, rng_encoders) =
             (root.fork(), root.fork(), root.fork(), root.fork());
+        let rng_camera = root.fork();
         let imu = ImuState::new(cfg.imu, &mut rng_imu);
         Self {
             cfg,
@@ -107,10 +126,17 @@ impl Sim {
                 points: Vec::with_capacity(cfg.lidar.columns * 16),
                 done: None,
             },
+            camera: cfg.camera.enabled.then(|| CameraState {
+                camera: Camera::new(cfg.camera, rng_camera),
+                next_frame_s: 0.0,
+                done: None,
+                fail_from_s: f64::INFINITY,
+            }),
             imu,
             encoders: EncoderState::default(),
             contacts: Contacts::new(scenario.objects.len()),
             events: Vec::new(),
+            falls: 0,
             hit: Vec::new(),
             near: Vec::new(),
             rng_chair,
@@ -144,9 +170,27 @@ impl Sim {
         }
     }
 
-    /// Collisions so far.
+    /// Collisions so far (falls included).
     pub fn collisions(&self) -> u32 {
         self.contacts.total
+    }
+
+    /// Falls so far: entries into a drop-off.
+    pub fn falls(&self) -> u32 {
+        self.falls
+    }
+
+    /// What renders the camera's depth ("wgpu on <adapter>", or the CPU ray cast and why);
+    /// None without a camera.
+    pub fn camera_renderer(&self) -> Option<&str> {
+        self.camera.as_ref().map(|c| c.camera.renderer())
+    }
+
+    /// Stops the camera's frames from `t` on (a failed camera or cable).
+    pub fn fail_camera_from(&mut self, t: f64) {
+        if let Some(c) = &mut self.camera {
+            c.fail_from_s = t;
+        }
     }
 
     /// Events raised since the last call (collisions).
@@ -200,19 +244,24 @@ impl Sim {
             self.chair.block();
         }
         for obj in self.contacts.update(&self.hit, &self.near) {
-            let name = self
+            let (name, kind) = self
                 .objects
                 .get(obj)
-                .map_or("an obstacle", |o| o.name.as_str());
-            self.events.push(
+                .map_or(("an obstacle", ""), |o| (o.name.as_str(), o.kind));
+            let event = if kind == DROP_OFF {
+                self.falls += 1;
                 EventKind::Collision
-                    .at(t0 + dt, format!("the chair touched {name}"))
-                    .with_pose(self.chair.pose),
-            );
+                    .at(t0 + dt, format!("fall: the chair went over the edge of {name}"))
+                    .with_severity(Severity::Critical)
+            } else {
+                EventKind::Collision.at(t0 + dt, format!("the chair touched {name}"))
+            };
+            self.events.push(event.with_pose(self.chair.pose));
         }
         self.steps += 1;
         let t1 = self.time_s();
         self.fire_lidar(t0, t1, before);
+        self.fire_camera(t1);
         self.imu.update(t1, self.chair.twist, &mut self.rng_imu);
     }
 
@@ -257,6 +306,21 @@ impl Sim {
         }
     }
 
+    /// Takes a depth frame when one is due by `t1`, from the pose now (the frame's exposure
+    /// is within one 5 ms physics step of its stamp).
+    fn fire_camera(&mut self, t1: f64) {
+        let Some(c) = &mut self.camera else { return };
+        if t1 < c.next_frame_s {
+            return;
+        }
+        let stamp = c.next_frame_s;
+        c.next_frame_s += c.camera.model().period_s();
+        if stamp >= c.fail_from_s {
+            return;
+        }
+        c.done = Some(c.camera.capture(&self.world, self.chair.pose, stamp));
+    }
+
     /// The world as built from the scenario.
     pub fn world(&self) -> &World {
         &self.world
@@ -275,6 +339,19 @@ impl Sim {
         self.contacts.track(self.objects.len());
     }
 
+    /// Wheels a whiteboard on legs in while the simulation runs (`yaw` along its face).
+    pub fn add_whiteboard(&mut self, name: &str, center: [f64; 2], yaw: f64, width: f64) {
+        let id = self.objects.len();
+        self.objects.push(Object {
+            name: name.into(),
+            kind: "whiteboard",
+        });
+        self.world
+            .solids
+            .extend(crate::scenario::whiteboard(id, center, yaw, width));
+        self.contacts.track(self.objects.len());
+    }
+
     /// The command the motors are following now (after the latency).
     pub fn applied_command(&self) -> Twist2 {
         self.chair.applied()
@@ -290,6 +367,12 @@ impl Clock for Sim {
 impl Lidar for Sim {
     fn take_cloud(&mut self) -> Option<PointCloud> {
         self.lidar.done.take()
+    }
+}
+
+impl CameraHal for Sim {
+    fn take_depth(&mut self) -> Option<DepthImage> {
+        self.camera.as_mut().and_then(|c| c.done.take())
     }
 }
 

@@ -36,7 +36,7 @@ pub fn frame_of(key: &str, payload: &[u8]) -> Option<(String, Frame, bool)> {
         return None;
     }
     let slot = format!("{chair}/{}", topic.suffix());
-    if matches!(topic, Topic::Grid | Topic::Cloud) {
+    if matches!(topic, Topic::Grid | Topic::Cloud | Topic::Depth) {
         return Some((slot, binary_frame(&chair, &topic, payload), false));
     }
     // Only well-formed messages reach the browsers.

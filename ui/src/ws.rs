@@ -73,23 +73,26 @@ pub struct Peer {
     pub idle: Duration,
 }
 
-/// What a client asked for.
+/// What a client asked for: the heavy binary streams are sent only on request.
 #[derive(Debug, Default)]
 struct Options {
     cloud: bool,
+    depth: bool,
 }
 
-/// True for a binary frame that carries a LiDAR cloud.
-fn is_cloud(frame: &Frame) -> bool {
-    match frame {
-        Frame::Binary(b) => {
-            let n = b
-                .get(1..3)
-                .map_or(0, |l| usize::from(u16::from_le_bytes([l[0], l[1]])));
-            b.get(3..3 + n)
-                .is_some_and(|name| name.ends_with(b"/sensor/cloud"))
+impl Options {
+    /// True when the client gets `frame`: anything but a cloud or a depth image it did not
+    /// ask for.
+    fn wants(&self, frame: &Frame) -> bool {
+        let Frame::Binary(b) = frame else { return true };
+        let n = b
+            .get(1..3)
+            .map_or(0, |l| usize::from(u16::from_le_bytes([l[0], l[1]])));
+        match b.get(3..3 + n) {
+            Some(name) if name.ends_with(b"/sensor/cloud") => self.cloud,
+            Some(name) if name.ends_with(b"/sensor/depth") => self.depth,
+            _ => true,
         }
-        Frame::Text(_) => false,
     }
 }
 
@@ -116,7 +119,9 @@ async fn handle_text(
             )))
         }
         Some("options") => {
-            options.cloud = v.get("cloud").and_then(Value::as_bool).unwrap_or(false);
+            let flag = |name: &str| v.get(name).and_then(Value::as_bool).unwrap_or(false);
+            options.cloud = flag("cloud");
+            options.depth = flag("depth");
             return Ok(None);
         }
         Some("cmd") => {}
@@ -214,7 +219,7 @@ pub async fn serve(socket: WebSocket, peer: Peer, hub: Arc<Hub>, session: Sessio
         changed.as_mut().enable();
         let (frames, next) = hub.since(seen);
         seen = next;
-        for f in frames.into_iter().filter(|f| options.cloud || !is_cloud(f)) {
+        for f in frames.into_iter().filter(|f| options.wants(f)) {
             if tx.send(to_message(f)).await.is_err() {
                 return;
             }

@@ -62,6 +62,8 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
         range_min: cfg.range_min_m,
         range_max: cfg.range_max_m,
         ranges,
+        camera: Vec::new(),
+        drops: Vec::new(),
     }
 }
 

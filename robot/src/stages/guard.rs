@@ -4,10 +4,20 @@
 //! starts no motion (ISO 13850): the joystick must come back to neutral before the rider's
 //! stick drives again, so a stuck or held stick cannot lurch the chair, and plan-driven
 //! motion (shared, autonomous) waits for the rider to renew or resume the goal. Silent encoders stop the chair. Then a
-//! collision monitor (stop and slow zones around the footprint) limits motion toward any
-//! watched obstacle point, so the chair can always back away. A stop asks the drive for zero
-//! at once; the chair's own controller brakes at its programmed deceleration, as the R-Net
-//! does when the stick is released.
+//! collision monitor limits motion toward any watched point, so the chair can always back
+//! away or turn away:
+//!
+//! - a slow zone around the footprint caps the speed toward points within it;
+//! - the footprint swept by the command over the time the chair needs to stop (its reaction
+//!   time at the commanded speed, then braking) must not come nearer than the stop margin to
+//!   an obstacle point, or the drop margin to a drop-off point, where it was not already that
+//!   near. A turn in place sweeps the corners; an arc sweeps its outer front corner. What
+//!   would touch is slowed, keeping the arc, to the fastest command that does not; what
+//!   cannot move at all without touching is stopped, and then a pure turn or a pure drive
+//!   that is free is still let through.
+//!
+//! A stop asks the drive for zero at once; the chair's own controller brakes at its
+//! programmed deceleration, as the R-Net does when the stick is released.
 
 use conav_protocol::{Event, EventKind, Joystick, SafetyState, Severity, Twist2};
 use serde::{Deserialize, Serialize};
@@ -15,14 +25,23 @@ use serde::{Deserialize, Serialize};
 use crate::config::{ChairGeometry, DriveLimits};
 use crate::teleop::is_neutral;
 
-/// Stop and slow-down zones around the footprint, like a collision monitor.
+/// The collision monitor: a slow zone around the footprint and the swept footprint's
+/// margins.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ZoneConfig {
-    /// An obstacle point within this distance of the footprint stops motion toward it (m).
+    /// The swept footprint may not come nearer than this to an obstacle point (m).
     pub stop_margin_m: f64,
-    /// Within this distance, speed toward it is capped at `slow_speed_mps` (m).
+    /// Within this distance, speed toward a point is capped at `slow_speed_mps` (m).
     pub slow_margin_m: f64,
     pub slow_speed_mps: f64,
+    /// The swept footprint may not come nearer than this to a drop-off point (m).
+    pub drop_margin_m: f64,
+    /// From a command to the chair braking: the drive's latency and motor lag (s).
+    pub reaction_s: f64,
+    /// The braking the sweep assumes, forward and turning (m/s², rad/s²): below the
+    /// chair's, so it stops short of what the sweep allows.
+    pub brake_mps2: f64,
+    pub brake_rps2: f64,
 }
 
 impl Default for ZoneConfig {
@@ -31,6 +50,10 @@ impl Default for ZoneConfig {
             stop_margin_m: 0.04,
             slow_margin_m: 0.2,
             slow_speed_mps: 0.3,
+            drop_margin_m: 0.25,
+            reaction_s: 0.25,
+            brake_mps2: 1.2,
+            brake_rps2: 2.0,
         }
     }
 }
@@ -99,35 +122,174 @@ impl EstopLatch {
     }
 }
 
-/// Checks `cmd` against obstacle points in `base_link`; returns the command allowed and the
-/// verdict. Only motion toward a point is limited, so the chair can always back away.
+/// Distance from the footprint (a rectangle of half-sides `hl`, `hw` centred on the origin)
+/// to `p`; 0 inside.
+fn rect_distance(p: [f64; 2], hl: f64, hw: f64) -> f64 {
+    let dx = (p[0].abs() - hl).max(0.0);
+    let dy = (p[1].abs() - hw).max(0.0);
+    dx.hypot(dy)
+}
+
+/// The poses (x, y, θ in today's `base_link`) the chair passes through if it takes `cmd`
+/// now: `reaction_s` at the commanded speed, then braking to a stop, sampled finely enough
+/// that no corner moves more than 2 cm between samples.
+pub fn sweep(cmd: Twist2, cfg: &ZoneConfig, geometry: &ChairGeometry) -> Vec<[f64; 3]> {
+    let stop_v = cfg.reaction_s + cmd.v.abs() / cfg.brake_mps2;
+    let stop_w = cfg.reaction_s + cmd.w.abs() / cfg.brake_rps2;
+    let horizon = if cmd.w == 0.0 { stop_v } else { stop_v.max(stop_w) };
+    let speed_at = |t: f64, s: f64, a: f64| {
+        let left = (s.abs() - a * (t - cfg.reaction_s).max(0.0)).max(0.0);
+        left.copysign(s)
+    };
+    let corner = 0.5 * geometry.length_m.hypot(geometry.width_m);
+    let reach = cmd.v.abs() * horizon + cmd.w.abs() * horizon * corner;
+    let n = ((reach / 0.02).ceil() as usize).clamp(1, 200);
+    let dt = horizon / n as f64;
+    let mut pose = [0.0f64; 3];
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let t = (i as f64 + 0.5) * dt;
+        let (v, w) = (
+            speed_at(t, cmd.v, cfg.brake_mps2),
+            speed_at(t, cmd.w, cfg.brake_rps2),
+        );
+        let mid = pose[2] + 0.5 * w * dt;
+        pose = [
+            pose[0] + v * dt * mid.cos(),
+            pose[1] + v * dt * mid.sin(),
+            pose[2] + w * dt,
+        ];
+        out.push(pose);
+    }
+    out
+}
+
+/// True when the footprint swept by `poses` comes nearer than `margin` to `p` and nearer
+/// than it is now: motion that only moves away from a close point is never refused.
+fn sweep_touches(poses: &[[f64; 3]], p: [f64; 2], margin: f64, hl: f64, hw: f64) -> bool {
+    let now = rect_distance(p, hl, hw);
+    poses.iter().any(|&[x, y, th]| {
+        let (s, c) = th.sin_cos();
+        let (dx, dy) = (p[0] - x, p[1] - y);
+        let d = rect_distance([c * dx + s * dy, -s * dx + c * dy], hl, hw);
+        d < margin && d < now - 1e-3
+    })
+}
+
+/// What limited a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    Obstacle,
+    DropOff,
+}
+
+/// The first of `cmd`'s sweep's offenders: an obstacle or a drop-off point it would come too
+/// near.
+fn offender(
+    cmd: Twist2,
+    obstacles: &[[f64; 2]],
+    drops: &[[f64; 2]],
+    geometry: &ChairGeometry,
+    cfg: &ZoneConfig,
+) -> Option<Limit> {
+    if cmd == Twist2::default() {
+        return None;
+    }
+    let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
+    let poses = sweep(cmd, cfg, geometry);
+    let far = poses
+        .iter()
+        .map(|p| p[0].hypot(p[1]))
+        .fold(0.0, f64::max)
+        + hl.hypot(hw);
+    let near = |p: &&[f64; 2], m: f64| p[0].hypot(p[1]) <= far + m;
+    // The wide margin is for driving at an edge (the braking is what is uncertain); a turn
+    // in place sweeps exactly where it sweeps.
+    let drop_margin = if cmd.v == 0.0 {
+        cfg.stop_margin_m
+    } else {
+        cfg.drop_margin_m
+    };
+    if drops
+        .iter()
+        .filter(|p| near(p, drop_margin))
+        .any(|p| sweep_touches(&poses, *p, drop_margin, hl, hw))
+    {
+        return Some(Limit::DropOff);
+    }
+    obstacles
+        .iter()
+        .filter(|p| near(p, cfg.stop_margin_m))
+        .any(|p| sweep_touches(&poses, *p, cfg.stop_margin_m, hl, hw))
+        .then_some(Limit::Obstacle)
+}
+
+/// The fastest `k·cmd` (k in [0, 1], the arc kept) whose sweep touches nothing, and what
+/// limited it.
+fn scaled(
+    cmd: Twist2,
+    obstacles: &[[f64; 2]],
+    drops: &[[f64; 2]],
+    geometry: &ChairGeometry,
+    cfg: &ZoneConfig,
+) -> (f64, Option<Limit>) {
+    let Some(limit) = offender(cmd, obstacles, drops, geometry, cfg) else {
+        return (1.0, None);
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..8 {
+        let k = 0.5 * (lo + hi);
+        let c = Twist2::new(k * cmd.v, k * cmd.w);
+        if offender(c, obstacles, drops, geometry, cfg).is_some() {
+            hi = k;
+        } else {
+            lo = k;
+        }
+    }
+    // Too slow to be worth moving: a stop.
+    (if lo < 0.05 { 0.0 } else { lo }, Some(limit))
+}
+
+/// Checks `cmd` against obstacle and drop-off points in `base_link`: the slow zone, then the
+/// swept footprint. Returns the command allowed, the verdict, and what limited it.
 pub fn zones(
-    points_in_base: &[[f64; 2]],
+    obstacles: &[[f64; 2]],
+    drops: &[[f64; 2]],
     geometry: &ChairGeometry,
     cfg: &ZoneConfig,
     cmd: Twist2,
-) -> (Twist2, SafetyState) {
-    let (half_length_m, half_width_m) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
-    let within =
-        |p: &[f64; 2], m: f64| p[0].abs() <= half_length_m + m && p[1].abs() <= half_width_m + m;
+) -> (Twist2, SafetyState, Option<Limit>) {
+    let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
     let toward = |p: &[f64; 2]| (cmd.v > 0.0 && p[0] > 0.0) || (cmd.v < 0.0 && p[0] < 0.0);
     let mut out = cmd;
     let mut state = SafetyState::Clear;
-    for p in points_in_base {
-        if !toward(p) {
-            continue;
-        }
-        if within(p, cfg.stop_margin_m) {
-            out.v = 0.0;
-            state = SafetyState::Stop;
-            break;
-        }
-        if within(p, cfg.slow_margin_m) {
-            out.v = out.v.clamp(-cfg.slow_speed_mps, cfg.slow_speed_mps);
-            state = SafetyState::Slow;
-        }
+    let slow = obstacles
+        .iter()
+        .chain(drops)
+        .any(|p| toward(p) && p[0].abs() <= hl + cfg.slow_margin_m && p[1].abs() <= hw + cfg.slow_margin_m);
+    if slow && out.v.abs() > cfg.slow_speed_mps {
+        let k = cfg.slow_speed_mps / out.v.abs();
+        out = Twist2::new(out.v * k, out.w * k);
+        state = SafetyState::Slow;
     }
-    (out, state)
+    let (k, limit) = scaled(out, obstacles, drops, geometry, cfg);
+    if k >= 1.0 {
+        return (out, state, None);
+    }
+    if k > 0.0 {
+        return (Twist2::new(out.v * k, out.w * k), SafetyState::Slow, limit);
+    }
+    // Nothing of the arc is free: a pure turn or a pure drive may still be.
+    let turn = scaled(Twist2::new(0.0, out.w), obstacles, drops, geometry, cfg).0;
+    let drive = scaled(Twist2::new(out.v, 0.0), obstacles, drops, geometry, cfg).0;
+    let allowed = if turn * out.w.abs() * 0.5 >= drive * out.v.abs() && turn > 0.0 {
+        Twist2::new(0.0, out.w * turn)
+    } else if drive > 0.0 {
+        Twist2::new(out.v * drive, 0.0)
+    } else {
+        Twist2::default()
+    };
+    (allowed, SafetyState::Stop, limit)
 }
 
 /// The distance from the footprint (a rectangle centred on `base_link`) to the nearest of
@@ -136,47 +298,72 @@ pub fn clearance(points_in_base: &[[f64; 2]], geometry: &ChairGeometry) -> Optio
     let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
     points_in_base
         .iter()
-        .map(|p| {
-            let dx = (p[0].abs() - hl).max(0.0);
-            let dy = (p[1].abs() - hw).max(0.0);
-            dx.hypot(dy)
-        })
+        .map(|p| rect_distance(*p, hl, hw))
         .reduce(f64::min)
 }
 
-/// The guard's state: the latch, and whether the stop zone was occupied last cycle.
+/// The guard's state: the latch, and what stopped motion last cycle.
 #[derive(Debug, Clone, Default)]
 pub struct Guard {
     pub latch: EstopLatch,
-    stopping: bool,
+    stopping: Option<Limit>,
+}
+
+/// What the guard watches this cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct Watch<'a> {
+    pub encoders_ok: bool,
+    /// Obstacle and drop-off points in `base_link`.
+    pub obstacles: &'a [[f64; 2]],
+    pub drops: &'a [[f64; 2]],
+    /// A speed cap in force (m/s): the camera is silent.
+    pub speed_cap: Option<f64>,
 }
 
 impl Guard {
     /// The command the drive gets: zero under the e-stop or without encoders, else `cmd`
-    /// limited by the zones. Raises `safety_stop` when the stop zone is entered.
-    #[allow(clippy::too_many_arguments)]
+    /// under the speed cap, limited by the zones. Raises `safety_stop` when motion is
+    /// stopped, saying whether by an obstacle or by a drop-off.
     pub fn check(
         &mut self,
         now: f64,
         cmd: Twist2,
-        encoders_ok: bool,
-        points_in_base: &[[f64; 2]],
+        watch: Watch<'_>,
         geometry: &ChairGeometry,
         cfg: &ZoneConfig,
         events: &mut Vec<Event>,
     ) -> (Twist2, SafetyState) {
-        let cmd = if self.latch.engaged() || !encoders_ok {
+        let mut cmd = if self.latch.engaged() || !watch.encoders_ok {
             Twist2::default()
         } else {
             cmd
         };
-        let (out, safety) = zones(points_in_base, geometry, cfg, cmd);
-        let stopping = safety == SafetyState::Stop;
-        if stopping && !self.stopping {
-            events.push(
-                EventKind::SafetyStop
-                    .at(now, "obstacle in the stop zone: motion toward it stopped"),
-            );
+        let mut capped = false;
+        if let Some(cap) = watch.speed_cap {
+            if cmd.v.abs() > cap {
+                let k = cap / cmd.v.abs();
+                cmd = Twist2::new(cmd.v * k, cmd.w * k);
+                capped = true;
+            }
+        }
+        let (out, mut safety, limit) = zones(watch.obstacles, watch.drops, geometry, cfg, cmd);
+        if capped && safety == SafetyState::Clear {
+            safety = SafetyState::Slow;
+        }
+        let stopping = (safety == SafetyState::Stop).then_some(limit).flatten();
+        if stopping.is_some() && stopping != self.stopping {
+            events.push(match stopping {
+                Some(Limit::DropOff) => EventKind::SafetyStop
+                    .at(
+                        now,
+                        "drop-off ahead: stopped before the edge; turn away or back up",
+                    )
+                    .with_severity(Severity::Critical),
+                _ => EventKind::SafetyStop.at(
+                    now,
+                    "obstacle in the chair's path: motion toward it stopped",
+                ),
+            });
         }
         self.stopping = stopping;
         (out, safety)
@@ -217,19 +404,137 @@ mod tests {
         assert!(l.engaged(), "a resume does not release the e-stop");
     }
 
+    fn check(points: &[[f64; 2]], cmd: Twist2) -> (Twist2, SafetyState) {
+        let (out, s, _) = zones(
+            points,
+            &[],
+            &ChairGeometry::default(),
+            &ZoneConfig::default(),
+            cmd,
+        );
+        (out, s)
+    }
+
     #[test]
     fn stops_toward_near_points_slows_near_ones_and_lets_the_chair_back_away() {
-        let cfg = ZoneConfig::default();
-        let g = ChairGeometry::default();
         let fwd = Twist2::new(0.8, 0.0);
-        let (cmd, s) = zones(&[[0.46, 0.0]], &g, &cfg, fwd);
+        let (cmd, s) = check(&[[0.46, 0.0]], fwd);
         assert_eq!((cmd.v, s), (0.0, SafetyState::Stop));
-        let (cmd, s) = zones(&[[0.6, 0.0]], &g, &cfg, fwd);
+        let (cmd, s) = check(&[[0.6, 0.0]], fwd);
         assert_eq!((cmd.v, s), (0.3, SafetyState::Slow));
-        let (cmd, s) = zones(&[[0.46, 0.0]], &g, &cfg, Twist2::new(-0.3, 0.0));
+        let (cmd, s) = check(&[[0.46, 0.0]], Twist2::new(-0.3, 0.0));
         assert_eq!((cmd.v, s), (-0.3, SafetyState::Clear));
-        let (cmd, s) = zones(&[[2.0, 0.0]], &g, &cfg, fwd);
+        let (cmd, s) = check(&[[2.0, 0.0]], fwd);
         assert_eq!((cmd, s), (fwd, SafetyState::Clear));
+    }
+
+    #[test]
+    fn a_point_within_stopping_distance_slows_the_chair_to_what_stops_short_of_it() {
+        // 1 m/s needs 0.25 s + 1/1.2 s of braking: 0.67 m; the point is 0.57 m ahead.
+        let cfg = ZoneConfig::default();
+        let (cmd, s) = check(&[[1.0, 0.0]], Twist2::new(1.0, 0.0));
+        assert_eq!(s, SafetyState::Slow);
+        assert!(cmd.v > 0.3 && cmd.v < 1.0, "{cmd:?}");
+        let stop = cmd.v * cfg.reaction_s + cmd.v * cmd.v / (2.0 * cfg.brake_mps2);
+        assert!(stop <= 0.565 - cfg.stop_margin_m + 0.01, "stops within {stop} m");
+    }
+
+    #[test]
+    fn a_turn_in_place_is_refused_toward_a_point_beside_any_corner_and_allowed_away() {
+        let g = ChairGeometry::default();
+        let (hl, hw) = (0.5 * g.length_m, 0.5 * g.width_m);
+        for sx in [1.0f64, -1.0] {
+            for sy in [1.0f64, -1.0] {
+                // Beside the corner (off its side) and ahead of it (off its end).
+                let beside = [sx * (hl - 0.05), sy * (hw + 0.03)];
+                let ahead = [sx * (hl + 0.03), sy * (hw - 0.05)];
+                for (p, toward) in [(beside, sx * sy), (ahead, -sx * sy)] {
+                    let (cmd, s) = check(&[p], Twist2::new(0.0, 0.8 * toward));
+                    assert_eq!(
+                        (cmd, s),
+                        (Twist2::default(), SafetyState::Stop),
+                        "corner ({sx}, {sy}), point {p:?}: turning toward it"
+                    );
+                    let away = Twist2::new(0.0, -0.8 * toward);
+                    let (cmd, s) = check(&[p], away);
+                    assert_eq!((cmd, s), (away, SafetyState::Clear), "point {p:?}: away");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_arc_into_a_point_the_straight_path_passes_is_slowed_or_stopped() {
+        let g = ChairGeometry::default();
+        let (hl, hw) = (0.5 * g.length_m, 0.5 * g.width_m);
+        // 6 cm right of the right side, 30 cm ahead of the front (beyond the slow zone).
+        let p = [hl + 0.3, -(hw + 0.06)];
+        let straight = Twist2::new(1.0, 0.0);
+        assert_eq!(check(&[p], straight), (straight, SafetyState::Clear), "passing it");
+        let left = Twist2::new(1.0, 0.8);
+        assert_eq!(check(&[p], left), (left, SafetyState::Clear), "veering away");
+        let right = Twist2::new(1.0, -0.8);
+        let (cmd, s) = check(&[p], right);
+        assert_ne!(s, SafetyState::Clear, "veering into it");
+        assert!(cmd.v < 1.0, "{cmd:?}");
+        // Whatever it allows, its own sweep stays off the point.
+        let cfg = ZoneConfig::default();
+        assert!(offender(cmd, &[p], &[], &g, &cfg).is_none(), "{cmd:?}");
+    }
+
+    #[test]
+    fn drop_offs_keep_a_wider_margin_and_say_so() {
+        let mut guard = Guard::default();
+        let mut events = Vec::new();
+        let g = ChairGeometry::default();
+        // Inside the drop margin (0.25 m) of the front.
+        let drops = [[0.435 + 0.2, 0.0], [0.435 + 0.2, 0.1]];
+        let watch = Watch {
+            encoders_ok: true,
+            obstacles: &[],
+            drops: &drops,
+            speed_cap: None,
+        };
+        let (cmd, s) = guard.check(
+            0.0,
+            Twist2::new(1.0, 0.0),
+            watch,
+            &g,
+            &ZoneConfig::default(),
+            &mut events,
+        );
+        assert_eq!((cmd, s), (Twist2::default(), SafetyState::Stop));
+        assert!(events[0].message.contains("drop-off"), "{events:?}");
+        // An obstacle there would only slow the chair.
+        let (cmd, s) = check(&drops, Twist2::new(1.0, 0.0));
+        assert!(cmd.v > 0.0 && s == SafetyState::Slow, "{cmd:?}");
+        // Turning away, or backing up, is allowed.
+        let back = Twist2::new(-0.3, 0.0);
+        let (cmd, _) = guard.check(1.0, back, watch, &g, &ZoneConfig::default(), &mut events);
+        assert_eq!(cmd, back);
+        let turn = Twist2::new(0.0, 0.8);
+        let (cmd, _) = guard.check(1.1, turn, watch, &g, &ZoneConfig::default(), &mut events);
+        assert_eq!(cmd, turn);
+    }
+
+    #[test]
+    fn the_speed_cap_slows_and_is_reported() {
+        let mut guard = Guard::default();
+        let watch = Watch {
+            encoders_ok: true,
+            obstacles: &[],
+            drops: &[],
+            speed_cap: Some(0.5),
+        };
+        let (cmd, s) = guard.check(
+            0.0,
+            Twist2::new(1.0, 0.4),
+            watch,
+            &ChairGeometry::default(),
+            &ZoneConfig::default(),
+            &mut Vec::new(),
+        );
+        assert_eq!((cmd, s), (Twist2::new(0.5, 0.2), SafetyState::Slow));
     }
 
     #[test]
@@ -237,11 +542,16 @@ mod tests {
         let mut g = Guard::default();
         let mut events = Vec::new();
         g.latch.command(true, 0.0);
+        let watch = Watch {
+            encoders_ok: true,
+            obstacles: &[],
+            drops: &[],
+            speed_cap: None,
+        };
         let (cmd, _) = g.check(
             0.0,
             Twist2::new(0.8, 0.5),
-            true,
-            &[],
+            watch,
             &ChairGeometry::default(),
             &ZoneConfig::default(),
             &mut events,

@@ -4,9 +4,10 @@
 //! falls silent raises one event when the silence starts and none while it lasts. The
 //! verdict is what the later stages may rely on this cycle. What a silence means is decided
 //! downstream: silent encoders stop every mode, a silent LiDAR stops shared and autonomous
-//! driving, a silent joystick stops manual and shared driving.
+//! driving, a silent joystick stops manual and shared driving, and a camera that delivered
+//! frames and stopped caps the speed at what the LiDAR alone can watch over.
 
-use conav_protocol::{Event, EventKind, Joystick};
+use conav_protocol::{Event, EventKind, Joystick, Severity};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -21,6 +22,12 @@ pub struct HealthConfig {
     /// rider link: the chair stops until resumed (s). Longer than the joystick's timeout, so
     /// a busy tablet's brief stall does not cost the rider a Resume.
     pub rider_link_timeout_s: f64,
+    /// A camera that delivered frames and is silent this long is lost (s) …
+    pub camera_timeout_s: f64,
+    /// … and the speed is capped at this until it is back (m/s): the LiDAR alone sees a
+    /// whiteboard's feet only from 2.8 m and more, so the chair must be able to stop within
+    /// what it remembers of them.
+    pub camera_lost_speed_mps: f64,
 }
 
 impl Default for HealthConfig {
@@ -30,6 +37,8 @@ impl Default for HealthConfig {
             lidar_timeout_s: 0.5,
             joystick_timeout_s: 0.5,
             rider_link_timeout_s: 1.5,
+            camera_timeout_s: 0.5,
+            camera_lost_speed_mps: 0.5,
         }
     }
 }
@@ -46,6 +55,8 @@ pub struct Verdict {
     /// The rider's stream has been silent `rider_link_timeout_s` as of this cycle
     /// (whatever the mode).
     pub rider_link_lost: bool,
+    /// A speed cap in force: the camera was heard and is silent (m/s).
+    pub speed_cap: Option<f64>,
 }
 
 /// One watched source: when it was last heard, and whether its silence was reported.
@@ -81,6 +92,7 @@ pub struct Health {
     joystick: Watch,
     /// The same stream, watched with the rider link's longer timeout.
     rider_link: Watch,
+    camera: Watch,
     last_joystick: Joystick,
 }
 
@@ -93,8 +105,22 @@ impl Health {
             // The chair starts braked with no joystick heard: that is no news.
             joystick: Watch::new(true),
             rider_link: Watch::new(true),
+            camera: Watch::new(false),
             last_joystick: Joystick::default(),
         }
+    }
+
+    /// A camera frame arrived at `now`; an event if it ends a silence.
+    pub fn camera_heard(&mut self, now: f64, events: &mut Vec<Event>) {
+        if self.camera.silent && self.camera.last_s.is_some() {
+            events.push(
+                EventKind::SensorTimeout
+                    .at(now, "camera delivering again: speed limit lifted")
+                    .with_severity(Severity::Info),
+            );
+        }
+        self.camera.last_s = Some(now);
+        self.camera.silent = false;
     }
 
     /// A joystick sample arrived at `now`.
@@ -175,12 +201,29 @@ impl Health {
                 ),
             ));
         }
+        let (camera_fresh, camera_lost) = self.camera.check(now, cfg.camera_timeout_s);
+        if camera_lost {
+            events.push(
+                EventKind::SensorTimeout
+                    .at(
+                        now,
+                        format!(
+                            "camera silent for {} s: low obstacles and drop-offs near the chair \
+                             are not seen; speed limited to {} m/s (LiDAR only)",
+                            cfg.camera_timeout_s, cfg.camera_lost_speed_mps
+                        ),
+                    )
+                    .with_severity(Severity::Warning),
+            );
+        }
+        let camera_known = self.camera.last_s.is_some();
         Verdict {
             encoders_ok,
             lidar_ok,
             joystick: joystick_fresh.then_some(self.last_joystick),
             localised: true,
             rider_link_lost,
+            speed_cap: (camera_known && !camera_fresh).then_some(cfg.camera_lost_speed_mps),
         }
     }
 }

@@ -1,4 +1,5 @@
-//! Stage 3, perceive: obstacle points from the LiDAR, remembered, and what is new in them.
+//! Stage 3, perceive: obstacle points from the LiDAR and the camera, remembered, and what
+//! is new in them.
 //!
 //! Each revolution's obstacle points are placed in `map` by the pose at their firing time
 //! (de-skewing: a turning chair would otherwise smear the boards by tens of centimetres),
@@ -7,15 +8,23 @@
 //! afar), and compared with the static map: points it does not explain, clustered so a lone
 //! return is not news, are obstacles the map lacks. With a goal under way the static map
 //! around the chair plus that news becomes the rolling local grid the plan stage checks.
+//!
+//! The RGB-D camera's frames feed the same memory by the same rules
+//! ([`crate::perception::depth`]): low obstacles the LiDAR cannot see near the chair, and
+//! drop-off points where the floor ends. Each remembered cell knows who saw it (LiDAR,
+//! camera, or the camera as a missing floor), for the guard's words and the caregiver's map.
+//! Without a static map there is nothing to remember against: the memory then keeps only
+//! the latest revolution and frame (`unmapped_keep_s`).
 
 use std::collections::BTreeMap;
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
-use conav_protocol::{PointCloud, Pose2};
+use conav_protocol::{DepthImage, PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ChairGeometry;
 use crate::geometry::{point_relative, transform_point};
+use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{obstacle_points, ObstacleConfig};
 use crate::planning::Costmap;
 use crate::stages::localise::Localiser;
@@ -37,7 +46,17 @@ pub struct PerceptionConfig {
     pub news_cluster_points: usize,
     /// Side of the rolling local grid (m).
     pub local_window_m: f64,
+    /// The camera's depth → obstacle and drop-off points.
+    pub depth: DepthConfig,
+    /// Without a static map, points are kept this long (s): the latest revolution and frame.
+    pub unmapped_keep_s: f64,
 }
+
+/// Who saw a remembered cell (bit flags).
+pub const SEEN_BY_LIDAR: u8 = 1;
+pub const SEEN_BY_CAMERA: u8 = 2;
+/// The camera saw the floor missing there.
+pub const SEEN_AS_DROP: u8 = 4;
 
 impl Default for PerceptionConfig {
     fn default() -> Self {
@@ -50,6 +69,8 @@ impl Default for PerceptionConfig {
             news_cluster_m: 0.12,
             news_cluster_points: 2,
             local_window_m: 10.0,
+            depth: DepthConfig::default(),
+            unmapped_keep_s: 0.15,
         }
     }
 }
@@ -61,13 +82,18 @@ pub struct Perception {
     plan_margin_m: f64,
     /// The static map, when the node has one: what is not news.
     map: Option<OccupancyGrid>,
-    /// Remembered obstacle points in `map`, one per cell: (last seen, point_in_map).
-    memory: BTreeMap<(i64, i64), (f64, [f64; 2])>,
+    /// Remembered points in `map`, one per cell: (last seen, point_in_map, seen by).
+    memory: BTreeMap<(i64, i64), (f64, [f64; 2], u8)>,
+    /// Remembered obstacle and drop-off points, and who saw each.
     remembered: Vec<[f64; 2]>,
+    seen_by: Vec<u8>,
     news: Vec<[f64; 2]>,
-    /// The remembered points seen from the chair now (`base_link`), for the guard.
+    /// The remembered obstacle and drop-off points seen from the chair now (`base_link`).
     points_in_base: Vec<[f64; 2]>,
+    drops_in_base: Vec<[f64; 2]>,
     local: Option<Costmap>,
+    /// The camera's last frame found the floor in its image.
+    floor_seen: bool,
 }
 
 impl Perception {
@@ -84,9 +110,12 @@ impl Perception {
             map,
             memory: BTreeMap::new(),
             remembered: Vec::new(),
+            seen_by: Vec::new(),
             news: Vec::new(),
             points_in_base: Vec::new(),
+            drops_in_base: Vec::new(),
             local: None,
+            floor_seen: false,
         }
     }
 
@@ -96,6 +125,7 @@ impl Perception {
     pub fn forget(&mut self) {
         self.memory.clear();
         self.remembered.clear();
+        self.seen_by.clear();
         self.news.clear();
         self.local = None;
     }
@@ -105,58 +135,86 @@ impl Perception {
         self.map = Some(grid);
     }
 
-    /// Folds in a revolution (if one completed) seen from `map_from_base`; builds the local
-    /// grid when `local_grid_wanted` (a goal is under way).
+    /// Folds in a revolution and a camera frame (each if one arrived) seen from
+    /// `map_from_base`; builds the local grid when `local_grid_wanted` (a goal is under way).
+    /// Every cycle, the remembered points are placed around the chair's pose now, for the
+    /// guard.
     pub fn update(
         &mut self,
-        cloud: Option<&PointCloud>,
+        sensed: (Option<&PointCloud>, Option<&DepthImage>),
         localiser: &Localiser,
         map_from_base: Pose2,
         now: f64,
         local_grid_wanted: bool,
     ) {
-        let Some(cloud) = cloud else { return };
-        let points_in_map: Vec<[f64; 2]> = obstacle_points(cloud, &self.cfg.obstacles)
-            .iter()
-            .map(|p| {
-                let at = localiser.map_from_base_at(p[2]).unwrap_or(map_from_base);
-                transform_point(at, [p[0], p[1]])
-            })
-            .collect();
-        // Without a map there is nothing to remember against: the scan itself is watched.
-        let watched = if self.map.is_some() {
-            self.remember(points_in_map, map_from_base, now);
-            &self.remembered
-        } else {
-            self.remembered = points_in_map;
-            &self.remembered
-        };
-        self.points_in_base = watched
-            .iter()
-            .map(|p| point_relative(map_from_base, *p))
-            .collect();
-        self.local = local_grid_wanted
-            .then(|| self.local_grid(map_from_base))
-            .flatten();
+        let (cloud, depth) = sensed;
+        if cloud.is_some() || depth.is_some() {
+            let mut fresh: Vec<([f64; 2], u8)> = Vec::new();
+            if let Some(cloud) = cloud {
+                fresh.extend(obstacle_points(cloud, &self.cfg.obstacles).iter().map(|p| {
+                    let at = localiser.map_from_base_at(p[2]).unwrap_or(map_from_base);
+                    (transform_point(at, [p[0], p[1]]), SEEN_BY_LIDAR)
+                }));
+            }
+            if let Some(image) = depth {
+                let seen = depth_points(image, &self.cfg.depth, self.cfg.obstacles.self_body);
+                self.floor_seen = seen.floor.found;
+                let at = localiser
+                    .map_from_base_at(image.stamp)
+                    .unwrap_or(map_from_base);
+                let place = |p: &[f64; 2], by: u8| (transform_point(at, *p), by);
+                fresh.extend(seen.obstacles.iter().map(|p| place(p, SEEN_BY_CAMERA)));
+                fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
+            }
+            self.remember(fresh, map_from_base, now);
+            self.local = local_grid_wanted
+                .then(|| self.local_grid(map_from_base))
+                .flatten();
+        }
+        self.points_in_base.clear();
+        self.drops_in_base.clear();
+        for (p, by) in self.remembered.iter().zip(&self.seen_by) {
+            let q = point_relative(map_from_base, *p);
+            if by & SEEN_AS_DROP != 0 {
+                self.drops_in_base.push(q);
+            } else {
+                self.points_in_base.push(q);
+            }
+        }
     }
 
-    fn remember(&mut self, points_in_map: Vec<[f64; 2]>, map_from_base: Pose2, now: f64) {
+    fn remember(&mut self, fresh: Vec<([f64; 2], u8)>, map_from_base: Pose2, now: f64) {
         let cell = self.cfg.memory_cell_m;
-        for p in points_in_map {
+        for (p, by) in fresh {
             let key = ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
-            self.memory.insert(key, (now, p));
+            // Who saw a cell accumulates: one the camera saw as missing floor stays a
+            // drop-off until it is forgotten.
+            let entry = self.memory.entry(key).or_insert((now, p, 0));
+            *entry = (now, p, entry.2 | by);
         }
-        let (keep_s, radius) = (self.cfg.memory_s, self.cfg.memory_radius_m);
+        let mapped = self.map.is_some();
+        let keep_s = if mapped {
+            self.cfg.memory_s
+        } else {
+            self.cfg.unmapped_keep_s
+        };
+        let radius = self.cfg.memory_radius_m;
         let here = [map_from_base.x, map_from_base.y];
-        self.memory.retain(|_, (seen, p)| {
+        self.memory.retain(|_, (seen, p, _)| {
             now - *seen <= keep_s && (p[0] - here[0]).hypot(p[1] - here[1]) <= radius
         });
-        self.remembered = self.memory.values().map(|(_, p)| *p).collect();
+        self.remembered = self.memory.values().map(|(_, p, _)| *p).collect();
+        self.seen_by = self.memory.values().map(|(_, _, by)| *by).collect();
+        if !mapped {
+            self.news.clear();
+            return;
+        }
         let unexplained: Vec<[f64; 2]> = self
             .remembered
             .iter()
-            .copied()
-            .filter(|p| !self.known(p))
+            .zip(&self.seen_by)
+            .filter(|(p, by)| **by & SEEN_AS_DROP != 0 || !self.known(p))
+            .map(|(p, _)| *p)
             .collect();
         // A lone return is noise; something new shows up as a few points together.
         let r2 = self.cfg.news_cluster_m.powi(2);
@@ -242,9 +300,24 @@ impl Perception {
         &self.news
     }
 
-    /// The remembered points seen from the chair (`base_link`) at the last revolution.
+    /// Who saw each of [`Perception::remembered`] (`SEEN_BY_*`, `SEEN_AS_DROP` flags).
+    pub fn seen_by(&self) -> &[u8] {
+        &self.seen_by
+    }
+
+    /// The remembered obstacle points seen from the chair now (`base_link`).
     pub fn points_in_base(&self) -> &[[f64; 2]] {
         &self.points_in_base
+    }
+
+    /// The remembered drop-off points seen from the chair now (`base_link`).
+    pub fn drops_in_base(&self) -> &[[f64; 2]] {
+        &self.drops_in_base
+    }
+
+    /// The camera's last frame found the floor.
+    pub fn floor_seen(&self) -> bool {
+        self.floor_seen
     }
 
     /// The rolling local grid, while a goal is under way.

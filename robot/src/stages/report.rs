@@ -2,12 +2,21 @@
 //! interfaces, the map when it changed, plans, events).
 
 use conav_protocol::{
-    Event, GlobalPlan, LocalPlan, OccupancyGrid, Odometry, Pose2, Status, Twist2,
+    Event, GlobalPlan, LocalPlan, OccupancyGrid, Odometry, Pose2, Scan, Status, Twist2,
 };
 
 use crate::config::NodeConfig;
 use crate::node::{Inputs, Outputs};
 use crate::perception::scan::project;
+
+/// What the camera alone sees, in `base_link`, for the scan's user interfaces.
+#[derive(Debug, Clone, Default)]
+pub struct BelowLidar {
+    /// Obstacles only the camera saw.
+    pub camera: Vec<[f64; 2]>,
+    /// Drop-off points.
+    pub drops: Vec<[f64; 2]>,
+}
 
 #[allow(clippy::too_many_arguments)]
 pub fn outputs(
@@ -21,6 +30,7 @@ pub fn outputs(
     map: Option<OccupancyGrid>,
     global_plan: Option<GlobalPlan>,
     local_plan: Option<LocalPlan>,
+    below_lidar: BelowLidar,
 ) -> Outputs {
     Outputs {
         command,
@@ -33,8 +43,13 @@ pub fn outputs(
         },
         status,
         events,
-        scan: inputs.cloud.as_ref().map(|c| project(c, &cfg.scan)),
+        scan: inputs.cloud.as_ref().map(|c| Scan {
+            camera: below_lidar.camera,
+            drops: below_lidar.drops,
+            ..project(c, &cfg.scan)
+        }),
         cloud: inputs.cloud,
+        depth: inputs.depth,
         map,
         global_plan,
         local_plan,

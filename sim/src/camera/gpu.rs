@@ -12,6 +12,14 @@ impl GpuDepth {
         Err("no GPU renderer in this build".into())
     }
 
+    pub fn with_adapters(
+        width: u32,
+        height: u32,
+        _adapters: super::Adapters,
+    ) -> Result<Self, String> {
+        Self::new(width, height)
+    }
+
     pub fn adapter(&self) -> &str {
         &self.adapter
     }

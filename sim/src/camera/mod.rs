@@ -17,7 +17,8 @@
 pub mod gpu;
 
 use conav_protocol::{DepthImage, Intrinsics, Mount, Pose2};
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use conav_robot::perception::depth::base_from_optical;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Column, World};
@@ -170,25 +171,6 @@ pub struct View {
     pub far_m: f64,
 }
 
-/// The camera body frame → optical frame: z forward = body x, x right = −body y, y down =
-/// −body z.
-fn body_from_optical() -> Rotation3<f64> {
-    Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
-        0.0, 0.0, 1.0, //
-        -1.0, 0.0, 0.0, //
-        0.0, -1.0, 0.0,
-    ))
-}
-
-/// A mount (roll, pitch, yaw as R = Rz·Ry·Rx) as an isometry.
-pub fn mount_isometry(m: &Mount) -> Isometry3<f64> {
-    let r = UnitQuaternion::from_euler_angles(f64::from(m.roll), f64::from(m.pitch), f64::from(m.yaw));
-    Isometry3::from_parts(
-        Translation3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z)),
-        r,
-    )
-}
-
 impl View {
     /// The camera of `model` on a chair at `pose` (on the floor, level).
     pub fn of(model: &CameraModel, pose: Pose2) -> Self {
@@ -199,9 +181,7 @@ impl View {
         let k = model.intrinsics();
         let (width, height) = model.resolution.size();
         Self {
-            world_from_optical: world_from_base
-                * mount_isometry(&model.mount)
-                * UnitQuaternion::from_rotation_matrix(&body_from_optical()),
+            world_from_optical: world_from_base * base_from_optical(&model.mount),
             width,
             height,
             fx: f64::from(k.fx),
@@ -293,6 +273,15 @@ pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut R
     out
 }
 
+/// Which adapters the GPU backend may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Adapters {
+    /// Whatever wgpu's Vulkan backend finds (a GPU, or lavapipe).
+    Any,
+    /// None: as on a machine without Vulkan (for tests of the fallback).
+    None,
+}
+
 /// The camera: its model, its renderer and its own random stream.
 pub struct Camera {
     model: CameraModel,
@@ -307,10 +296,15 @@ impl Camera {
     /// A camera of `model`. With the GPU backend and no adapter, says so once (a warning in
     /// the log) and casts on the CPU.
     pub fn new(model: CameraModel, rng: Rng) -> Self {
+        Self::with_backends(model, rng, Adapters::Any)
+    }
+
+    /// The same, choosing among `adapters` only.
+    pub fn with_backends(model: CameraModel, rng: Rng, adapters: Adapters) -> Self {
         let (w, h) = model.resolution.size();
         let (gpu, renderer) = match model.backend {
             Backend::Cpu => (None, "CPU ray cast (chosen)".to_owned()),
-            Backend::Gpu => match gpu::GpuDepth::new(w, h) {
+            Backend::Gpu => match gpu::GpuDepth::with_adapters(w, h, adapters) {
                 Ok(g) => {
                     let name = format!("wgpu on {}", g.adapter());
                     (Some(g), name)
