@@ -18,6 +18,7 @@ import { setupAccess } from "./access.js";
 // Caregiver-only panels (plots.js, trips.js): each does nothing where its section was removed.
 import { plotStatus } from "./plots.js";
 import { tripsStatus } from "./trips.js";
+import { setupDepth, depthFrame } from "./depthview.js";
 
 const role = document.body.dataset.role;
 const token = new URLSearchParams(location.search).get("token") || "";
@@ -68,12 +69,15 @@ function onSample(topic, p) {
   }
 }
 
-// The map is the one binary sample: "<chair>/map/grid" (codec.js).
+// Binary samples: the map, "<chair>/map/grid", and (when the camera view asked for it) the
+// depth image, "<chair>/sensor/depth" (codec.js).
 function onBinary(buf) {
   const frame = decodeFrame(buf);
   if (!frame) return;
   state.chair ??= frame.chair;
-  if (frame.chair !== state.chair || frame.topic !== "map/grid") return;
+  if (frame.chair !== state.chair) return;
+  if (frame.topic === "sensor/depth") return depthFrame(buf, frame.body);
+  if (frame.topic !== "map/grid") return;
   const grid = decodeGrid(buf, frame.body);
   if (!grid) return;
   const { res, w, h, ox, oy } = grid;
@@ -157,5 +161,6 @@ function hintFor(s) {
 
 setupControls(role);
 if (role === "rider") setupAccess();
+setupDepth();
 startDrawing();
 open(token, { onText, onBinary, onLink });

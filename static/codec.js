@@ -1,13 +1,17 @@
 // Decoding the bridge's binary frames, and nothing else: no DOM, no page state, so it can be
 // read (and tried in node) on its own. A binary frame is a 1, a little-endian u16 name
-// length, the name "<chair>/<topic>" in UTF-8, then the sample; the one binary sample today
-// is the map, `<chair>/map/grid`, in the conav.grid.v1 layout: a 40-byte header ("CNGR",
-// resolution f32 at 16, width u32 at 20, height u32 at 24, origin x and y f32 at 28 and 32)
-// then one byte a cell, row 0 at the bottom (0 free to 100 occupied, 255 unknown).
+// length, the name "<chair>/<topic>" in UTF-8, then the sample. The map, `<chair>/map/grid`,
+// is in the conav.grid.v1 layout: a 40-byte header ("CNGR", resolution f32 at 16, width u32
+// at 20, height u32 at 24, origin x and y f32 at 28 and 32) then one byte a cell, row 0 at
+// the bottom (0 free to 100 occupied, 255 unknown). The camera's depth, `<chair>/sensor/depth`
+// (sent only when asked for), is conav.depth.v1: a 64-byte header ("CNDP", stamp f64 at 8,
+// width u32 at 16, height u32 at 20) then a u16 of millimetres a pixel, row 0 at the top.
 
 const FRAME_SAMPLE = 1;
 const GRID_HEADER = 40;
 const GRID_MAGIC = 0x434e4752; // "CNGR", read big-endian
+const DEPTH_HEADER = 64;
+const DEPTH_MAGIC = 0x434e4450; // "CNDP", read big-endian
 
 /**
  * Splits a binary frame (an ArrayBuffer) into `{ chair, topic, body }`, where `body` is the
@@ -38,4 +42,21 @@ export function decodeGrid(buf, offset = 0) {
   if (buf.byteLength < offset + GRID_HEADER + w * h) return null;
   const cells = new Uint8Array(buf, offset + GRID_HEADER, w * h);
   return { res, w, h, ox, oy, cells };
+}
+
+/**
+ * Reads a conav.depth.v1 image starting at byte `offset` of `buf`: `{ stamp, w, h, mm }`, `mm`
+ * a Uint16Array of w × h millimetres (0: no depth) from the top left; `null` if it is not a
+ * depth image or is cut short.
+ */
+export function decodeDepth(buf, offset = 0) {
+  if (buf.byteLength < offset + DEPTH_HEADER) return null;
+  const g = new DataView(buf, offset);
+  if (g.getUint32(0, false) !== DEPTH_MAGIC) return null;
+  const stamp = g.getFloat64(8, true), w = g.getUint32(16, true), h = g.getUint32(20, true);
+  const start = offset + DEPTH_HEADER;
+  if (w === 0 || h === 0 || buf.byteLength !== start + 2 * w * h) return null;
+  // A copy: the pixels may start at an odd offset, and a Uint16Array view needs an even one.
+  const mm = new Uint16Array(buf.slice(start, start + 2 * w * h));
+  return { stamp, w, h, mm };
 }

@@ -410,13 +410,24 @@ function drawFrame() {
   if (s) {
     const { x, y, theta } = s.pose;
     if (Array.isArray(state.scan?.ranges)) {
-      ctx.fillStyle = "#ef4444";
+      ctx.fillStyle = "#dc2626";
       state.scan.ranges.forEach((r, i) => {
         if (r == null || r > 30) return;
         const a = theta + state.scan.angle_min + i * state.scan.angle_increment;
         const [px, py] = toPx(x + r * Math.cos(a), y + r * Math.sin(a));
         ctx.fillRect(px - 1.5 * d, py - 1.5 * d, 3 * d, 3 * d);
       });
+      // What only the camera sees (below the LiDAR), and where the floor ends: their own
+      // colours, as the caregiver's legend says; in base_link, placed by the pose.
+      const [c, sn] = [Math.cos(theta), Math.sin(theta)];
+      for (const [list, colour] of [[state.scan.camera, "#7c3aed"], [state.scan.drops, "#c2410c"]]) {
+        if (!Array.isArray(list)) continue;
+        ctx.fillStyle = colour;
+        for (const [bx, by] of list) {
+          const [px, py] = toPx(x + c * bx - sn * by, y + sn * bx + c * by);
+          ctx.fillRect(px - 2 * d, py - 2 * d, 4 * d, 4 * d);
+        }
+      }
     }
     drawChair(s, d);
     state.drawn.chair = true;

@@ -10,6 +10,9 @@ import { state } from "./state.js";
 
 let ws = null;
 let token = "";
+// What this page asked the bridge for (the heavy binary streams: `cloud`, `depth`); sent on
+// every connect, since a new socket starts with none.
+let options = {};
 let handlers = { onText() {}, onBinary() {}, onLink() {} };
 
 /**
@@ -27,7 +30,10 @@ function connect() {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   ws = new WebSocket(`${scheme}://${location.host}/ws?token=${encodeURIComponent(token)}`);
   ws.binaryType = "arraybuffer";
-  ws.onopen = () => { state.lastFrame = performance.now(); };
+  ws.onopen = () => {
+    state.lastFrame = performance.now();
+    if (Object.keys(options).length) ws.send(JSON.stringify({ type: "options", ...options }));
+  };
   ws.onmessage = (m) => {
     state.lastFrame = performance.now();
     setConnected(true);
@@ -67,6 +73,12 @@ export function send(topic, payload) {
   if (!ws || ws.readyState !== 1 || !state.chair) return false;
   ws.send(JSON.stringify({ type: "cmd", chair: state.chair, topic, payload }));
   return true;
+}
+
+/** Asks the bridge for the binary streams in `opts` (e.g. `{ depth: true }`), now and on every reconnect. */
+export function setOptions(opts) {
+  options = { ...options, ...opts };
+  if (ws && ws.readyState === 1) ws.send(JSON.stringify({ type: "options", ...options }));
 }
 
 /** Drops the socket; the heartbeat opens a new one, and the bridge sends everything again. */

@@ -12,8 +12,14 @@ use conav_sim::scenario::parse;
 use conav_sim::{Harness, SimConfig};
 use support::{chair, goto, mode, reached, run, Script};
 
-/// A 12 m × 6 m hall with nothing in it but its walls; `extra` is more TOML.
+/// A 12 m × 6 m hall with nothing in it but its walls, its end 9 m ahead of its start;
+/// `extra` is more TOML.
 fn hall(extra: &str) -> conav_sim::Scenario {
+    hall_to(extra, 10.0)
+}
+
+/// The same with the end at x = `end_x`.
+fn hall_to(extra: &str, end_x: f64) -> conav_sim::Scenario {
     let text = format!(
         r#"
 name = "camera-hall"
@@ -26,7 +32,7 @@ name = "start"
 pose = {{ x = 1.0, y = 3.0 }}
 [[destination]]
 name = "end"
-pose = {{ x = 10.0, y = 3.0 }}
+pose = {{ x = {end_x}, y = 3.0 }}
 [[obstacle]]
 kind = "polygon"
 name = "walls"
@@ -160,11 +166,48 @@ fn a_whiteboard_foot_below_the_lidar_is_seen_by_the_camera_and_avoided() {
     }
 }
 
+/// Drives to `end` autonomously; when the chair is 1.5 m from it, a whiteboard's foot lying
+/// on its own (0.6 m × 5 cm, 10 cm high) is across the path: nothing of it stands where the
+/// LiDAR's beams are.
+fn past_a_foot(camera: bool) -> (support::Run, u32) {
+    let scenario = hall("");
+    let mut h = Harness::with_config(
+        &scenario,
+        chair("foot"),
+        22,
+        with_camera(camera),
+        NodeConfig::default(),
+    );
+    let script = Script::new()
+        .at(2.0, mode(Mode::Autonomous))
+        .at(2.0, goto("end"));
+    let mut all = support::Run::default();
+    let mut placed = false;
+    while h.sim.time_s() < 60.0 {
+        let until = h.sim.time_s() + 0.02;
+        let r = run(&mut h, &script, until, reached);
+        all.events.extend(r.events);
+        if r.done_at.is_some() {
+            all.done_at = r.done_at;
+            break;
+        }
+        if !placed && h.truth().pose.x >= 3.5 {
+            let outline = Solid::rectangle([5.0 + 0.435, 3.0], 0.05, 0.6, 0.0);
+            h.sim.add_obstacle("a whiteboard's foot", outline, [0.0, 0.1]);
+            placed = true;
+        }
+    }
+    assert!(placed);
+    (all, h.sim.collisions())
+}
+
 #[test]
-fn without_the_camera_the_same_foot_is_touched() {
-    // The same run on the LiDAR alone: what the camera is for.
-    let (r, collisions) = past_a_board(Mode::Autonomous, false, 21);
-    assert!(collisions > 0, "{:?}", r.kinds());
+fn a_foot_on_its_own_is_touched_on_the_lidar_alone_and_avoided_with_the_camera() {
+    let (r, collisions) = past_a_foot(false);
+    assert!(collisions > 0, "the LiDAR alone: {:?}", r.kinds());
+    let (r, collisions) = past_a_foot(true);
+    assert_eq!(collisions, 0, "with the camera: {:?}", r.collisions());
+    assert!(r.done_at.is_some(), "reached the end: {:?}", r.kinds());
 }
 
 /// A stair head across the hall from x = 6 m on: the floor ends, 2 m down.
@@ -178,9 +221,7 @@ depth = 2.0
 
 #[test]
 fn full_speed_at_a_drop_off_in_manual_stops_short_and_turning_away_is_allowed() {
-    let mut scenario = hall(STAIRS);
-    // The end lies short of the stairs (the start is what matters here).
-    scenario.destinations[1].1 = Pose2::new(5.0, 3.0, 0.0);
+    let scenario = hall_to(STAIRS, 5.0);
     let mut h = Harness::with_config(
         &scenario,
         chair("stairs"),

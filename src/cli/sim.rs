@@ -156,6 +156,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
         (None, _) => None,
     };
     let period = harness.period_s();
+    if let Some(renderer) = harness.sim.camera_renderer() {
+        info!(%renderer, "the RGB-D camera renders its depth");
+    }
     // One line on stdout that scripts (and the tests) read to find the chair.
     println!(
         "conav sim: chair {chair} in {} ({}), listening on {}",

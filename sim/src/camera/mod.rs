@@ -304,7 +304,14 @@ impl Camera {
         let (w, h) = model.resolution.size();
         let (gpu, renderer) = match model.backend {
             Backend::Cpu => (None, "CPU ray cast (chosen)".to_owned()),
-            Backend::Gpu => match gpu::GpuDepth::with_adapters(w, h, adapters) {
+            Backend::Gpu => match gpu::GpuDepth::with_backends(
+                w,
+                h,
+                match adapters {
+                    Adapters::Any => wgpu::Backends::VULKAN.with_env(),
+                    Adapters::None => wgpu::Backends::empty(),
+                },
+            ) {
                 Ok(g) => {
                     let name = format!("wgpu on {}", g.adapter());
                     (Some(g), name)

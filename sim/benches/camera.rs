@@ -1,0 +1,90 @@
+//! The RGB-D camera's costs on this machine: rendering plus read-back of one 672 × 376 depth
+//! frame of the study corridor with wgpu (on whatever adapter it finds: lavapipe, Mesa's CPU
+//! Vulkan, where there is no GPU), the same frame by the CPU ray cast, the stereo noise, and
+//! the robot's depth → obstacle points.
+//!
+//! Frames are taken from 100 poses along the corridor's centre line (x from 0 to 25 m, facing
+//! the end), each timed; median and p99 are printed per stage. Criterion then times one frame
+//! of each stage from the middle pose.
+
+use std::time::Instant;
+
+use conav_protocol::Pose2;
+use conav_robot::perception::depth::{depth_points, DepthConfig};
+use conav_robot::perception::obstacles::ObstacleConfig;
+use conav_sim::camera::{cast_depth, Camera, CameraModel, View};
+use conav_sim::resolve;
+use conav_sim::rng::Rng;
+use criterion::{criterion_group, criterion_main, Criterion};
+
+fn summary(name: &str, mut ms: Vec<f64>) {
+    ms.sort_by(f64::total_cmp);
+    let pick = |q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
+    eprintln!(
+        "{name}: {} frames, median {:.2} ms, p99 {:.2} ms",
+        ms.len(),
+        pick(0.5),
+        pick(0.99)
+    );
+}
+
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t0 = Instant::now();
+    let out = f();
+    (out, t0.elapsed().as_secs_f64() * 1e3)
+}
+
+fn bench(c: &mut Criterion) {
+    let corridor = resolve("corridor").expect("the built-in corridor");
+    let world = &corridor.world;
+    let poses: Vec<Pose2> = (0..100)
+        .map(|i| Pose2::new(0.25 * f64::from(i), 0.0, 0.0))
+        .collect();
+    let model = CameraModel::default();
+    let mut gpu = Camera::new(model, Rng::new(1));
+    eprintln!("camera renderer: {}", gpu.renderer());
+    let cfg = DepthConfig::default();
+    let body = ObstacleConfig::default().self_body;
+    let (mut render, mut cpu, mut noise, mut points) = (vec![], vec![], vec![], vec![]);
+    let mut scratch = Vec::new();
+    let mut obstacles = 0usize;
+    for (i, &pose) in poses.iter().enumerate() {
+        render.push(timed(|| gpu.render(world, pose).1.len()).1);
+        cpu.push(timed(|| cast_depth(world, &View::of(&model, pose), &mut scratch)).1);
+        let (image, ms) = timed(|| gpu.capture(world, pose, 0.1 * i as f64));
+        noise.push(ms);
+        let (seen, ms) = timed(|| depth_points(&image, &cfg, body));
+        points.push(ms);
+        obstacles += seen.obstacles.len();
+    }
+    summary(&format!("render + read-back ({})", gpu.renderer()), render);
+    summary("CPU ray cast", cpu);
+    summary("capture (render + stereo noise)", noise);
+    summary(
+        &format!(
+            "depth → obstacle points (stride {}, {} points a frame on average)",
+            cfg.stride,
+            obstacles / poses.len()
+        ),
+        points,
+    );
+
+    let mid = poses[50];
+    let mut group = c.benchmark_group("camera");
+    group.sample_size(20);
+    group.bench_function("render_672x376_gpu", |b| {
+        b.iter(|| gpu.render(world, mid).1.len())
+    });
+    let view = View::of(&model, mid);
+    group.bench_function("render_672x376_cpu_ray_cast", |b| {
+        b.iter(|| cast_depth(world, &view, &mut scratch))
+    });
+    let image = gpu.capture(world, mid, 0.0);
+    group.bench_function("depth_to_obstacle_points", |b| {
+        b.iter(|| depth_points(&image, &cfg, body))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
