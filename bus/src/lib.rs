@@ -15,9 +15,9 @@ use std::sync::{mpsc, Arc, Mutex};
 use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
     bounded, cloud::CLOUD_ENCODING, decode_command, depth::DEPTH_ENCODING, encode, encode_cloud,
-    encode_depth, encode_grid, key, keys,
-    parse_key, ChairId, Command, Event, EventKind, GlobalPlan, JsonMessage, LocalPlan, Odometry,
-    PoseEstimate, Scan, Status, Topic, MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
+    encode_depth, encode_grid, key, keys, parse_key, ChairId, Command, Event, EventKind,
+    GlobalPlan, JsonMessage, LocalPlan, Odometry, PoseEstimate, Scan, Status, Topic,
+    MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
 use thiserror::Error;
 use tracing::warn;

@@ -191,7 +191,8 @@ pub fn decode_cloud(bytes: &[u8]) -> Result<PointCloud, DecodeError> {
     let mut points = Vec::with_capacity(n as usize);
     for i in 0..n as usize {
         let at = CLOUD_HEADER_BYTES + i * CLOUD_POINT_BYTES;
-        let f = |k: usize, name: &str| finite32(&format!("points[{i}].{name}"), r.f32(at + 4 * k), bad);
+        let f =
+            |k: usize, name: &str| finite32(&format!("points[{i}].{name}"), r.f32(at + 4 * k), bad);
         points.push(CloudPoint {
             x: f(0, "x")?,
             y: f(1, "y")?,

@@ -75,7 +75,9 @@ pub fn encode_depth(image: &DepthImage) -> Vec<u8> {
     out.extend_from_slice(&image.height.to_le_bytes());
     let k = &image.intrinsics;
     let m = &image.base_from_camera;
-    for v in [k.fx, k.fy, k.cx, k.cy, m.x, m.y, m.z, m.roll, m.pitch, m.yaw] {
+    for v in [
+        k.fx, k.fy, k.cx, k.cy, m.x, m.y, m.z, m.roll, m.pitch, m.yaw,
+    ] {
         out.extend_from_slice(&v.to_le_bytes());
     }
     for d in &image.depth_mm {

@@ -340,7 +340,10 @@ fn every_json_topic_has_a_schema_that_names_its_fields() {
     for topic in Topic::FIXED {
         let Some((name, schema)) = crate::json_schema_for(&topic) else {
             assert!(
-                matches!(topic, Topic::Grid | Topic::Cloud | Topic::Depth | Topic::Alive),
+                matches!(
+                    topic,
+                    Topic::Grid | Topic::Cloud | Topic::Depth | Topic::Alive
+                ),
                 "{topic:?}"
             );
             continue;

@@ -17,6 +17,7 @@ use conav_protocol::{
 use serde::{Deserialize, Serialize};
 
 use crate::config::NodeConfig;
+use crate::geometry::point_relative;
 use crate::hal::{EncoderReading, Hal, ImuSample};
 use crate::stages::arbitrate::{Arbiter, Intent};
 use crate::stages::guard::{clearance, Guard, Watch};
@@ -24,13 +25,12 @@ use crate::stages::health::{Health, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::owner::JoystickOwner;
 use crate::stages::perceive::Perception;
-use crate::stages::plan::{MapData, Motion, Phase, Planner};
-use crate::geometry::point_relative;
 use crate::stages::perceive::SEEN_BY_CAMERA;
+use crate::stages::plan::{MapData, Motion, Phase, Planner};
 use crate::stages::report::{self, BelowLidar};
-use conav_protocol::messages::SCAN_MAX_POINTS;
 use crate::stages::solve::Controller;
 use crate::teleop::RateLimiter;
+use conav_protocol::messages::SCAN_MAX_POINTS;
 
 /// What the node receives in one cycle.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -399,7 +399,9 @@ impl World {
                 .iter()
                 .find(|&&(a, b, _)| (a..=b).contains(&t_floor))
             {
-                Some(&(_, b, z_low)) => consider(((z_low - z0) / tan_elev).min(b), FLOOR_REFLECTIVITY),
+                Some(&(_, b, z_low)) => {
+                    consider(((z_low - z0) / tan_elev).min(b), FLOOR_REFLECTIVITY)
+                }
                 None => consider(t_floor, FLOOR_REFLECTIVITY),
             }
         }

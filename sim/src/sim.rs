@@ -251,7 +251,10 @@ impl Sim {
             let event = if kind == DROP_OFF {
                 self.falls += 1;
                 EventKind::Collision
-                    .at(t0 + dt, format!("fall: the chair went over the edge of {name}"))
+                    .at(
+                        t0 + dt,
+                        format!("fall: the chair went over the edge of {name}"),
+                    )
                     .with_severity(Severity::Critical)
             } else {
                 EventKind::Collision.at(t0 + dt, format!("the chair touched {name}"))

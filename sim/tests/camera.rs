@@ -98,7 +98,11 @@ fn a_box_at_a_known_distance_reads_true_on_both_backends() {
     let renderer = gpu.renderer().to_owned();
     println!("camera renderer: {renderer}");
     let (_, depth) = gpu.render(&world, pose);
-    assert!((centre(depth) - 2.7).abs() < 1e-3, "{renderer}: {}", centre(depth));
+    assert!(
+        (centre(depth) - 2.7).abs() < 1e-3,
+        "{renderer}: {}",
+        centre(depth)
+    );
 }
 
 #[test]
@@ -149,7 +153,8 @@ fn past_a_board(m: Mode, camera: bool, seed: u64) -> (support::Run, u32) {
             break;
         }
         if !placed && h.truth().pose.x >= 3.5 {
-            h.sim.add_whiteboard("the whiteboard", [5.5, 3.45], 0.0, 1.2);
+            h.sim
+                .add_whiteboard("the whiteboard", [5.5, 3.45], 0.0, 1.2);
             placed = true;
         }
     }
@@ -162,7 +167,11 @@ fn a_whiteboard_foot_below_the_lidar_is_seen_by_the_camera_and_avoided() {
     for m in [Mode::Autonomous, Mode::Shared] {
         let (r, collisions) = past_a_board(m, true, 21);
         assert_eq!(collisions, 0, "{m:?}: {:?}", r.collisions());
-        assert!(r.done_at.is_some(), "{m:?}: reached the end: {:?}", r.kinds());
+        assert!(
+            r.done_at.is_some(),
+            "{m:?}: reached the end: {:?}",
+            r.kinds()
+        );
     }
 }
 
@@ -193,7 +202,8 @@ fn past_a_foot(camera: bool) -> (support::Run, u32) {
         }
         if !placed && h.truth().pose.x >= 3.5 {
             let outline = Solid::rectangle([5.0 + 0.435, 3.0], 0.05, 0.6, 0.0);
-            h.sim.add_obstacle("a whiteboard's foot", outline, [0.0, 0.1]);
+            h.sim
+                .add_obstacle("a whiteboard's foot", outline, [0.0, 0.1]);
             placed = true;
         }
     }
@@ -234,7 +244,11 @@ fn full_speed_at_a_drop_off_in_manual_stops_short_and_turning_away_is_allowed() 
     let r = run(&mut h, &script, 12.0, |_| false);
     let front = h.truth().pose.x + 0.5 * NodeConfig::default().geometry.length_m;
     assert_eq!(h.sim.falls(), 0, "{:?}", r.collisions());
-    assert!(front <= 6.0 - 0.2, "stopped {:.2} m before the edge", 6.0 - front);
+    assert!(
+        front <= 6.0 - 0.2,
+        "stopped {:.2} m before the edge",
+        6.0 - front
+    );
     assert!(front > 4.5, "drove up to it: front at {front:.2}");
     let warned = r
         .events
@@ -244,8 +258,8 @@ fn full_speed_at_a_drop_off_in_manual_stops_short_and_turning_away_is_allowed() 
     println!("stopped {:.2} m before the edge", 6.0 - front);
     // Turning away is allowed.
     let before = h.truth().pose.theta;
-    let turn = Script::new().joy(12.0, 16.0, 0.0, 1.0);
-    let r = run(&mut h, &turn, 16.0, |_| false);
+    let turn = Script::new().joy(12.0, 14.0, 0.0, 1.0);
+    let r = run(&mut h, &turn, 14.0, |_| false);
     assert!(h.truth().pose.theta - before > 1.0, "{:?}", h.truth().pose);
     assert_eq!(h.sim.falls(), 0, "{:?}", r.collisions());
 }
@@ -260,7 +274,8 @@ fn turning_in_place_next_to_a_board_never_touches_it() {
         NodeConfig::default(),
     );
     // A board 4 cm beyond the chair's left front corner reach, its feet along the chair.
-    h.sim.add_whiteboard("the whiteboard", [1.0, 3.0 + 0.32 + 0.30 + 0.06], 0.0, 1.2);
+    h.sim
+        .add_whiteboard("the whiteboard", [1.0, 3.0 + 0.32 + 0.30 + 0.06], 0.0, 1.2);
     let script = Script::new()
         .joy(0.0, 8.0, 0.0, 1.0)
         .joy(8.0, 16.0, 0.0, -1.0);
@@ -287,7 +302,10 @@ fn a_camera_that_stops_delivering_frames_is_reported_and_the_chair_slows() {
     let lost = lost.unwrap_or_else(|| panic!("{:?}", r.events));
     assert!((3.4..3.7).contains(&lost.stamp), "{lost:?}");
     let cap = NodeConfig::default().health.camera_lost_speed_mps;
-    assert!(support::top_speed(&speeds, 2.0, 3.4) > 0.8, "full speed before");
+    assert!(
+        support::top_speed(&speeds, 2.0, 3.4) > 0.8,
+        "full speed before"
+    );
     assert!(
         support::top_speed(&speeds, 5.0, 8.0) <= cap + 0.03,
         "at most {cap} m/s after: {}",

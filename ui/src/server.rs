@@ -48,7 +48,11 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("access.js", include_str!("../../static/access.js"), JS),
     ("plots.js", include_str!("../../static/plots.js"), JS),
     ("trips.js", include_str!("../../static/trips.js"), JS),
-    ("depthview.js", include_str!("../../static/depthview.js"), JS),
+    (
+        "depthview.js",
+        include_str!("../../static/depthview.js"),
+        JS,
+    ),
     ("overview.js", include_str!("../../static/overview.js"), JS),
     ("style.css", include_str!("../../static/style.css"), CSS),
 ];

@@ -367,7 +367,10 @@ mod tests {
                 let p = o + r * d;
                 (0.0..=0.1).contains(&p.z) && p.y.abs() < 0.3
             });
-            [Some(floor), top, face].into_iter().flatten().reduce(f64::min)
+            [Some(floor), top, face]
+                .into_iter()
+                .flatten()
+                .reduce(f64::min)
         });
         let out = depth_points(&img, &DepthConfig::default(), NO_BODY);
         assert!(!out.obstacles.is_empty());
@@ -397,7 +400,10 @@ mod tests {
         assert!(out.obstacles.is_empty(), "{:?}", out.obstacles);
         assert!(!out.drops.is_empty());
         let nearest = out.drops.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-        assert!((1.2..1.25).contains(&nearest), "the edge is at 1.2 m: {nearest}");
+        assert!(
+            (1.2..1.25).contains(&nearest),
+            "the edge is at 1.2 m: {nearest}"
+        );
     }
 
     #[test]

@@ -136,7 +136,11 @@ fn rect_distance(p: [f64; 2], hl: f64, hw: f64) -> f64 {
 pub fn sweep(cmd: Twist2, cfg: &ZoneConfig, geometry: &ChairGeometry) -> Vec<[f64; 3]> {
     let stop_v = cfg.reaction_s + cmd.v.abs() / cfg.brake_mps2;
     let stop_w = cfg.reaction_s + cmd.w.abs() / cfg.brake_rps2;
-    let horizon = if cmd.w == 0.0 { stop_v } else { stop_v.max(stop_w) };
+    let horizon = if cmd.w == 0.0 {
+        stop_v
+    } else {
+        stop_v.max(stop_w)
+    };
     let speed_at = |t: f64, s: f64, a: f64| {
         let left = (s.abs() - a * (t - cfg.reaction_s).max(0.0)).max(0.0);
         left.copysign(s)
@@ -197,11 +201,7 @@ fn offender(
     }
     let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
     let poses = sweep(cmd, cfg, geometry);
-    let far = poses
-        .iter()
-        .map(|p| p[0].hypot(p[1]))
-        .fold(0.0, f64::max)
-        + hl.hypot(hw);
+    let far = poses.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max) + hl.hypot(hw);
     let near = |p: &&[f64; 2], m: f64| p[0].hypot(p[1]) <= far + m;
     // The wide margin is for driving at an edge (the braking is what is uncertain); a turn
     // in place sweeps exactly where it sweeps.
@@ -246,8 +246,9 @@ fn scaled(
             lo = k;
         }
     }
-    // Too slow to be worth moving: a stop.
-    (if lo < 0.05 { 0.0 } else { lo }, Some(limit))
+    // Too slow to be worth moving (the motors would not turn the wheels): a stop.
+    let crawl = lo * cmd.v.abs() < 0.08 && lo * cmd.w.abs() < 0.1;
+    (if crawl { 0.0 } else { lo }, Some(limit))
 }
 
 /// Checks `cmd` against obstacle and drop-off points in `base_link`: the slow zone, then the
@@ -263,10 +264,9 @@ pub fn zones(
     let toward = |p: &[f64; 2]| (cmd.v > 0.0 && p[0] > 0.0) || (cmd.v < 0.0 && p[0] < 0.0);
     let mut out = cmd;
     let mut state = SafetyState::Clear;
-    let slow = obstacles
-        .iter()
-        .chain(drops)
-        .any(|p| toward(p) && p[0].abs() <= hl + cfg.slow_margin_m && p[1].abs() <= hw + cfg.slow_margin_m);
+    let slow = obstacles.iter().chain(drops).any(|p| {
+        toward(p) && p[0].abs() <= hl + cfg.slow_margin_m && p[1].abs() <= hw + cfg.slow_margin_m
+    });
     if slow && out.v.abs() > cfg.slow_speed_mps {
         let k = cfg.slow_speed_mps / out.v.abs();
         out = Twist2::new(out.v * k, out.w * k);
@@ -350,13 +350,17 @@ impl Guard {
         if capped && safety == SafetyState::Clear {
             safety = SafetyState::Slow;
         }
-        let stopping = (safety == SafetyState::Stop).then_some(limit).flatten();
+        // Obstacles are news when they stop the chair; a drop-off as soon as it limits it.
+        let stopping = match limit {
+            Some(Limit::DropOff) => limit,
+            _ => (safety == SafetyState::Stop).then_some(limit).flatten(),
+        };
         if stopping.is_some() && stopping != self.stopping {
             events.push(match stopping {
                 Some(Limit::DropOff) => EventKind::SafetyStop
                     .at(
                         now,
-                        "drop-off ahead: stopped before the edge; turn away or back up",
+                        "drop-off ahead: the chair stops before the edge; turn away or back up",
                     )
                     .with_severity(Severity::Critical),
                 _ => EventKind::SafetyStop.at(
@@ -436,7 +440,10 @@ mod tests {
         assert_eq!(s, SafetyState::Slow);
         assert!(cmd.v > 0.3 && cmd.v < 1.0, "{cmd:?}");
         let stop = cmd.v * cfg.reaction_s + cmd.v * cmd.v / (2.0 * cfg.brake_mps2);
-        assert!(stop <= 0.565 - cfg.stop_margin_m + 0.01, "stops within {stop} m");
+        assert!(
+            stop <= 0.565 - cfg.stop_margin_m + 0.01,
+            "stops within {stop} m"
+        );
     }
 
     #[test]
@@ -470,9 +477,17 @@ mod tests {
         // 6 cm right of the right side, 30 cm ahead of the front (beyond the slow zone).
         let p = [hl + 0.3, -(hw + 0.06)];
         let straight = Twist2::new(1.0, 0.0);
-        assert_eq!(check(&[p], straight), (straight, SafetyState::Clear), "passing it");
+        assert_eq!(
+            check(&[p], straight),
+            (straight, SafetyState::Clear),
+            "passing it"
+        );
         let left = Twist2::new(1.0, 0.8);
-        assert_eq!(check(&[p], left), (left, SafetyState::Clear), "veering away");
+        assert_eq!(
+            check(&[p], left),
+            (left, SafetyState::Clear),
+            "veering away"
+        );
         let right = Twist2::new(1.0, -0.8);
         let (cmd, s) = check(&[p], right);
         assert_ne!(s, SafetyState::Clear, "veering into it");
