@@ -6,5 +6,8 @@ COPY . .
 RUN cargo build --release --locked --bin conav
 
 FROM debian:12.12-slim
+# Vulkan for the simulated camera's depth rendering (Mesa's CPU device where there is no GPU).
+RUN apt-get update && apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 \
+    && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/target/release/conav /usr/local/bin/conav
 ENTRYPOINT ["conav"]

@@ -43,6 +43,13 @@ export CONAV_PYTHON="$PWD/$venv/bin/python"
 # A TrueType font for the study's figures (their text).
 [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || apt_install fonts-dejavu-core
 
+# The simulated RGB-D camera renders with wgpu on Vulkan: Mesa's CPU device (lavapipe) where
+# there is no GPU. (Without any adapter the camera casts on the CPU and the tests still pass,
+# more slowly.)
+if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1 || ! ldconfig -p | grep -q libvulkan.so.1; then
+    apt_install mesa-vulkan-drivers libvulkan1
+fi
+
 # OpenSSL makes the test certificates for Zenoh's TLS.
 command -v openssl >/dev/null 2>&1 || apt_install openssl
 

@@ -11,6 +11,9 @@ const $ = (id) => document.getElementById(id);
 const NEAR_M = 0.3, FAR_M = 6.0;
 let shown = false;
 let lastStamp = null;
+// For the tests and for people poking at the page: depth frames received and drawn.
+const seen = { received: 0, drawn: 0 };
+window.conavDepth = seen;
 
 /** Wires the view's button; does nothing on pages without the view. */
 export function setupDepth() {
@@ -34,6 +37,7 @@ function hueChannel(h, n) {
 
 /** Draws one `sensor/depth` sample (the frame `buf`, its body at `offset`) if the view is open. */
 export function depthFrame(buf, offset) {
+  seen.received++;
   if (!shown) return;
   const img = decodeDepth(buf, offset);
   const canvas = $("depth");
@@ -59,6 +63,7 @@ export function depthFrame(buf, offset) {
     out.data[o + 2] = hueChannel(h, 4);
   }
   ctx.putImageData(out, 0, 0);
+  seen.drawn++;
   lastStamp = img.stamp;
   const share = Math.round((100 * valid) / img.mm.length);
   const near = Number.isFinite(nearest) ? `, nearest ${nearest.toFixed(2)} m` : "";

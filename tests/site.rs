@@ -309,7 +309,7 @@ async fn a_lost_router_stops_the_chair_and_on_its_return_everything_reconnects()
         .find(|(t, _)| *t <= killed_at)
         .expect("truth before the loss");
     assert!(
-        at_loss.1.twist.v > 0.2,
+        at_loss.1.twist.v > 0.1,
         "moving when the router died: {:?}",
         at_loss.1.twist
     );

@@ -346,6 +346,21 @@ pub struct Column {
 }
 
 impl World {
+    /// The part of the world a sensor at `origin` can meet within `range_m` (horizontally):
+    /// the solids and drop-offs whose bounds come that near, floor and ceiling as they are.
+    pub fn within(&self, origin: P2, range_m: f64) -> World {
+        let near = |s: &&Solid| {
+            let d = sub(s.bound_center, origin);
+            dot(d, d).sqrt() <= range_m + s.bound_radius
+        };
+        World {
+            solids: self.solids.iter().filter(near).cloned().collect(),
+            floor: self.floor,
+            ceiling_m: self.ceiling_m,
+            drops: self.drops.iter().filter(near).cloned().collect(),
+        }
+    }
+
     /// Collects, for the horizontal ray from `origin` along `dir`, every span inside a
     /// solid (t_in, t_out, z_min, z_max, reflectivity). `extra` solids are cast too.
     pub fn column(&self, origin: P2, dir: P2, extra: &[Solid], col: &mut Column) {

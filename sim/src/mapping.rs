@@ -250,6 +250,8 @@ pub fn surveyed_with(
     progress: impl FnMut(Progress),
 ) -> (MapData, PathBuf, bool) {
     static MAPS: OnceLock<Mutex<HashMap<u64, MapData>>> = OnceLock::new();
+    // The building as it was when surveyed: what was moved in since is not on the map.
+    let scenario = &scenario.as_surveyed();
     let key = scenario_key(scenario);
     let path = survey_path(scenario, key);
     // Held through a survey, so that parallel tests survey a scenario once.

@@ -17,6 +17,7 @@ use crate::geometry::{self_crossing, Outline, Solid, World, P2};
 pub const BUILTIN: &[(&str, &str)] = &[
     ("corridor", include_str!("../scenarios/corridor.toml")),
     ("ring", include_str!("../scenarios/ring.toml")),
+    ("lhall", include_str!("../scenarios/lhall.toml")),
 ];
 
 /// Whiteboard on legs: board 1.2 m × 0.9 m from 0.85 m to 1.75 m (bottom tray at
@@ -81,6 +82,10 @@ struct FileSpec {
     training_area: Option<Spanned<AreaSpec>>,
     #[serde(default, rename = "obstacle")]
     obstacles: Vec<Spanned<ObstacleSpec>>,
+    /// Obstacles (by name) that were not there when the building was surveyed: the robot's
+    /// surveyed map lacks them, as it would lack a board wheeled in since.
+    #[serde(default)]
+    moved_in: Vec<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -209,9 +214,22 @@ pub struct Scenario {
     pub start: Pose2,
     pub destinations: Vec<(String, Pose2)>,
     pub training_area: Option<Area>,
+    /// Objects (indices into `objects`) moved in since the building was surveyed.
+    pub moved_in: Vec<usize>,
 }
 
 impl Scenario {
+    /// The building as it was surveyed: without what was moved in since (the same objects,
+    /// so their indices hold).
+    pub fn as_surveyed(&self) -> Scenario {
+        let mut out = self.clone();
+        let moved = |s: &Solid| self.moved_in.contains(&s.object);
+        out.world.solids.retain(|s| !moved(s));
+        out.world.drops.retain(|s| !moved(s));
+        out.moved_in.clear();
+        out
+    }
+
     pub fn destination(&self, name: &str) -> Option<Pose2> {
         self.destinations
             .iter()
@@ -534,6 +552,23 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         None => None,
     };
 
+    let mut moved_in = Vec::new();
+    for name in &spec.moved_in {
+        match objects.iter().position(|o| o.name == *name) {
+            Some(i) => moved_in.push(i),
+            None => {
+                return Err(ScenarioError::Invalid {
+                    source_name: source_name.to_owned(),
+                    line: text
+                        .lines()
+                        .position(|l| l.trim_start().starts_with("moved_in"))
+                        .map_or(1, |p| p + 1),
+                    field: "moved_in".into(),
+                    problem: format!("no obstacle is named {name:?}"),
+                })
+            }
+        }
+    }
     Ok(Scenario {
         name: spec.name,
         description: spec.description,
@@ -548,6 +583,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         start: pose(&start),
         destinations,
         training_area,
+        moved_in,
     })
 }
 
@@ -718,5 +754,29 @@ pose = { x = 3.0, y = 0.0 }
         assert!(err.contains("hallway") && err.contains("corridor"), "{err}");
         let err = resolve("/nonexistent/x.toml").unwrap_err().to_string();
         assert!(err.starts_with("/nonexistent/x.toml: cannot read"), "{err}");
+    }
+
+    #[test]
+    fn what_was_moved_in_is_not_in_the_surveyed_building() {
+        let s = resolve("lhall").unwrap();
+        assert_eq!(s.moved_in.len(), 4);
+        assert_eq!(s.world.drops.len(), 1, "the stair head");
+        let surveyed = s.as_surveyed();
+        let boards = |sc: &Scenario| {
+            sc.world
+                .solids
+                .iter()
+                .filter(|x| sc.objects[x.object].kind == "whiteboard")
+                .count()
+        };
+        assert_eq!(boards(&s), 15);
+        assert_eq!(boards(&surveyed), 0);
+        assert_eq!(surveyed.world.drops.len(), 1, "the stairs were there");
+        let text = MINIMAL.replace(
+            "name = \"room\"",
+            "name = \"room\"\nmoved_in = [\"nothing\"]",
+        );
+        let err = parse(&text, "t.toml").unwrap_err().to_string();
+        assert!(err.contains("moved_in") && err.contains("nothing"), "{err}");
     }
 }

@@ -331,3 +331,51 @@ test("the caregiver's live plots have data after a few seconds", { timeout: 6000
     await care.close();
   }
 });
+
+test("the caregiver opens the camera's depth beside the map, sent only while it is open", { timeout: 60000 }, async () => {
+  const sim = await singleSim();
+  const br = await browser();
+  const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    await care.goto(sim.urls.caregiver);
+    await until(care, () => window.conav?.status != null, undefined, 20000);
+    // Closed: no depth image comes at all.
+    await care.waitForTimeout(1500);
+    assert.equal(await care.evaluate(() => window.conavDepth.received), 0, "depth sent unasked");
+    assert.equal(await care.isHidden("#depth"), true);
+    await care.click("#depth-toggle");
+    assert.equal(await care.getAttribute("#depth-toggle", "aria-pressed"), "true");
+    await until(care, () => window.conavDepth.drawn >= 3, undefined, 15000);
+    assert.match(await care.textContent("#depth-summary"), /^Depth at \d+\.\d s: 672 × 376, \d+ % of pixels with depth, nearest \d\.\d\d m\.$/);
+    // False colour: most pixels have depth; the floor just ahead (the bottom rows) is near,
+    // so red, and the far corridor (the top rows) is far, toward blue.
+    const colours = await care.evaluate(() => {
+      const c = document.getElementById("depth");
+      const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+      let lit = 0;
+      for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 0) lit++;
+      const px = (x, y) => Array.from(c.getContext("2d").getImageData(x, y, 1, 1).data);
+      // Blue minus red, summed over a band of rows.
+      const blueness = (y0, y1) => {
+        let s = 0;
+        for (let y = y0; y < y1; y++) for (let x = 0; x < c.width; x += 4) { const p = px(x, y); s += p[2] - p[0]; }
+        return s;
+      };
+      return { lit: lit / (c.width * c.height), bottom: px(c.width >> 1, c.height - 2),
+        top: blueness(0, c.height >> 2), low: blueness(c.height - (c.height >> 2), c.height) };
+    });
+    assert.ok(colours.lit > 0.5, `${colours.lit} of the pixels lit`);
+    assert.ok(colours.bottom[0] > 200 && colours.bottom[2] < 80, `near floor is red: ${colours.bottom}`);
+    assert.ok(colours.top > colours.low, `far (top) is bluer than near (bottom): ${colours.top} vs ${colours.low}`);
+    await care.screenshot({ path: join(artifacts, "caregiver-depth.png") });
+    // Closed again: the images stop.
+    await care.click("#depth-toggle");
+    await care.waitForTimeout(600);
+    const before = await care.evaluate(() => window.conavDepth.received);
+    await care.waitForTimeout(1500);
+    assert.equal(await care.evaluate(() => window.conavDepth.received), before, "depth still sent after closing");
+    assert.match(await care.textContent(".camera .legend"), /seen only by the camera/);
+  } finally {
+    await care.close();
+  }
+});

@@ -268,8 +268,7 @@ pub fn zones(
         toward(p) && p[0].abs() <= hl + cfg.slow_margin_m && p[1].abs() <= hw + cfg.slow_margin_m
     });
     if slow && out.v.abs() > cfg.slow_speed_mps {
-        let k = cfg.slow_speed_mps / out.v.abs();
-        out = Twist2::new(out.v * k, out.w * k);
+        out.v = out.v.clamp(-cfg.slow_speed_mps, cfg.slow_speed_mps);
         state = SafetyState::Slow;
     }
     let (k, limit) = scaled(out, obstacles, drops, geometry, cfg);

@@ -211,6 +211,19 @@ impl View {
 pub fn cast_depth(world: &World, view: &View, out: &mut Vec<f32>) {
     out.clear();
     let o = view.origin();
+    // Only what lies within range is cast against: a corner pixel's ray is the longest for
+    // its depth.
+    let corners = [
+        (0, 0),
+        (view.width - 1, 0),
+        (0, view.height - 1),
+        (view.width - 1, view.height - 1),
+    ];
+    let longest = corners
+        .iter()
+        .map(|&(u, v)| view.ray(u, v).norm())
+        .fold(1.0, f64::max);
+    let world = &world.within([o.x, o.y], view.far_m * longest);
     let mut col = Column::default();
     for v in 0..view.height {
         for u in 0..view.width {
