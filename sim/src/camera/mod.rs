@@ -370,11 +370,7 @@ impl Camera {
     /// One frame as the robot receives it, exposed at `stamp` from a chair at `pose`.
     pub fn capture(&mut self, world: &World, pose: Pose2, stamp: f64) -> DepthImage {
         let model = self.model;
-        let view = View::of(&model, pose);
-        match &mut self.gpu {
-            Some(g) => g.render(world, &view, &mut self.scratch),
-            None => cast_depth(world, &view, &mut self.scratch),
-        }
+        let view = self.render(world, pose).0;
         let depth_mm = stereo_noise(&model, &view, &self.scratch, &mut self.rng);
         DepthImage {
             stamp,
