@@ -11,6 +11,7 @@ pub mod config;
 pub mod control;
 pub mod geometry;
 pub mod hal;
+pub mod hashing;
 pub mod node;
 pub mod odometry;
 pub mod perception;

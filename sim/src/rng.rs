@@ -46,6 +46,19 @@ impl Rng {
         r * c
     }
 
+    /// Nearly standard normal from one draw, for per-pixel noise where Box–Muller's
+    /// logarithm and sine would cost more than the rest of the frame: the sum of four
+    /// 16-bit uniforms (Irwin–Hall), centred and scaled to unit variance. Its tails end at
+    /// ±3.46 and its excess kurtosis is −0.3; mean and variance are exact.
+    pub fn normal_quick(&mut self) -> f64 {
+        let r = self.next_u64();
+        let lanes = (r & 0xffff) + ((r >> 16) & 0xffff) + ((r >> 32) & 0xffff) + (r >> 48);
+        // Each lane is uniform on {0, …, 65535}: mean 32767.5, variance (65536² − 1)/12.
+        const MEAN: f64 = 4.0 * 32_767.5;
+        const SCALE: f64 = 1.0 / 37_837.227; // 1 / sqrt(4 · (65536² − 1) / 12)
+        (lanes as f64 - MEAN) * SCALE
+    }
+
     /// Normal with standard deviation `std`.
     pub fn gauss(&mut self, std: f64) -> f64 {
         if std == 0.0 {
@@ -73,6 +86,14 @@ mod tests {
         assert!(
             mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
             "{mean} {var}"
+        );
+        let xs: Vec<f64> = (0..n).map(|_| r.normal_quick()).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        let within_1 = xs.iter().filter(|x| x.abs() < 1.0).count() as f64 / n as f64;
+        assert!(
+            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05 && (within_1 - 0.683).abs() < 0.015,
+            "{mean} {var} {within_1}"
         );
     }
 }

@@ -15,7 +15,7 @@
 //! planner, the MPC and the guard. Thresholds grow with the stereo noise, σ_z = k·z² per
 //! metre of depth, so far floor is not read as a kerb.
 
-use std::collections::HashSet;
+use crate::hashing::CellSet;
 
 use conav_protocol::{DepthImage, Mount};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -245,7 +245,7 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
     let floor = find_floor(&candidates, cfg);
     let [bx0, bx1, by0, by1] = self_body;
     let own = |p: &Point3<f64>| (bx0..=bx1).contains(&p.x) && (by0..=by1).contains(&p.y);
-    let mut seen = HashSet::new();
+    let mut seen = CellSet::default();
     let mut thin = |p: [f64; 2], kind: u8, out: &mut Vec<[f64; 2]>| {
         let key = (
             (p[0] / cfg.voxel_m).floor() as i64,

@@ -8,7 +8,7 @@
 //! What is left — a whiteboard's feet and board, a manikin, a wall — is collapsed onto the
 //! floor and thinned to one point per `voxel_m` square.
 
-use std::collections::HashSet;
+use crate::hashing::CellSet;
 
 use conav_protocol::PointCloud;
 
@@ -44,7 +44,7 @@ impl Default for ObstacleConfig {
 /// robot's clock), thinned.
 pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]> {
     let base_from_lidar = Rigid3::from_mount(&cloud.base_from_lidar);
-    let mut seen = HashSet::new();
+    let mut seen = CellSet::default();
     let mut out = Vec::new();
     let [bx0, bx1, by0, by1] = cfg.self_body;
     for p in &cloud.points {

@@ -35,7 +35,8 @@ pub struct Costmap {
     clearance: Vec<f32>,
     /// Extra cost per metre travelled through the cell (0 = none); infinite = no-go.
     extra: Vec<f32>,
-    masks: [Vec<(i32, i32)>; 4],
+    /// The footprint at each heading as rows of cells: (dy, first dx, last dx).
+    masks: [Vec<(i32, i32, i32)>; 4],
     preferences: Preferences,
     /// The optimistic coarse copy the planner searches first, kept in step with this map.
     coarse: Option<Box<Costmap>>,
@@ -48,20 +49,29 @@ pub const COARSE_FACTOR: usize = 4;
 const CLEARANCE_CAP_M: f32 = 3.0;
 
 /// Cells covered by a `length × width` rectangle (grown by `margin`) at `yaw`, centred on a
-/// cell: the Minkowski sum of one cell with the footprint.
-fn footprint_mask(length: f64, width: f64, margin: f64, yaw: f64, res: f64) -> Vec<(i32, i32)> {
+/// cell: the Minkowski sum of one cell with the footprint. The rectangle is convex, so each
+/// row's cells are one run: (dy, first dx, last dx).
+fn footprint_mask(
+    length: f64,
+    width: f64,
+    margin: f64,
+    yaw: f64,
+    res: f64,
+) -> Vec<(i32, i32, i32)> {
     let (hl, hw) = (0.5 * length + margin, 0.5 * width + margin);
     let reach = (hl.hypot(hw) / res).ceil() as i32 + 1;
     let (s, c) = yaw.sin_cos();
     let mut out = Vec::new();
     for dy in -reach..=reach {
-        for dx in -reach..=reach {
-            // The offset cell's centre within the rectangle grown by half a cell.
+        // The offset cells whose centre lies within the rectangle grown by half a cell.
+        let inside = (-reach..=reach).filter(|&dx| {
             let (x, y) = (f64::from(dx) * res, f64::from(dy) * res);
             let (lx, ly) = (c * x + s * y, -s * x + c * y);
-            if lx.abs() <= hl + 0.5 * res && ly.abs() <= hw + 0.5 * res {
-                out.push((dx, dy));
-            }
+            lx.abs() <= hl + 0.5 * res && ly.abs() <= hw + 0.5 * res
+        });
+        let (first, last) = inside.fold((i32::MAX, i32::MIN), |(a, b), dx| (a.min(dx), b.max(dx)));
+        if first <= last {
+            out.push((dy, first, last));
         }
     }
     out
@@ -194,33 +204,62 @@ impl Costmap {
 
     fn rebuild(&mut self) {
         let (w, h) = (self.width as i64, self.height as i64);
-        for layer in &mut self.blocked {
-            layer.iter_mut().for_each(|b| *b = false);
-        }
+        // Only boundary cells need stamping: an interior cell's mask is covered by its
+        // neighbours'. Interior cells are blocked themselves.
+        let mut boundary = Vec::new();
+        let mut interior = Vec::new();
         for cy in 0..h {
             for cx in 0..w {
                 let i = (cy * w + cx) as usize;
                 if !self.occupied[i] {
                     continue;
                 }
-                // Only boundary cells need stamping: an interior cell's mask is covered by its neighbours'.
-                let interior = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(dx, dy)| {
+                let inside = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(dx, dy)| {
                     self.index(cx + dx, cy + dy)
                         .is_some_and(|j| self.occupied[j])
                 });
-                if interior {
-                    for layer in &mut self.blocked {
-                        layer[i] = true;
-                    }
-                    continue;
+                if inside {
+                    interior.push((cx, cy));
+                } else {
+                    boundary.push((cx, cy));
                 }
-                for (layer, mask) in self.blocked.iter_mut().zip(&self.masks) {
-                    for &(dx, dy) in mask {
-                        let (x, y) = (cx + i64::from(dx), cy + i64::from(dy));
-                        if x >= 0 && y >= 0 && x < w && y < h {
-                            layer[(y * w + x) as usize] = true;
-                        }
-                    }
+            }
+        }
+        // Each stamp marks its rows' runs in a difference array (+1 at a run's first cell,
+        // −1 after its last); a running sum along each row then finds the blocked cells.
+        let stride = w as usize + 1;
+        let mut marks = vec![0i32; stride * h as usize];
+        let mut mark = |marks: &mut [i32], y: i64, x0: i64, x1: i64| {
+            let (a, b) = (x0.max(0), x1.min(w - 1));
+            if (0..h).contains(&y) && a <= b {
+                let row = y as usize * stride;
+                marks[row + a as usize] += 1;
+                marks[row + b as usize + 1] -= 1;
+            }
+        };
+        for (layer, spans) in self.blocked.iter_mut().zip(&self.masks) {
+            marks.fill(0);
+            for &(cx, cy) in &interior {
+                mark(&mut marks, cy, cx, cx);
+            }
+            for &(cx, cy) in &boundary {
+                for &(dy, x0, x1) in spans {
+                    mark(
+                        &mut marks,
+                        cy + i64::from(dy),
+                        cx + i64::from(x0),
+                        cx + i64::from(x1),
+                    );
+                }
+            }
+            for (row, cells) in marks
+                .chunks_exact(stride)
+                .zip(layer.chunks_exact_mut((w as usize).max(1)))
+            {
+                let mut run = 0;
+                for (m, b) in row.iter().zip(cells) {
+                    run += m;
+                    *b = run > 0;
                 }
             }
         }

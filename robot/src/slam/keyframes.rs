@@ -285,6 +285,9 @@ impl KeyframeMap {
             tolerance_m: cfg.verify_tolerance_m,
             search_m: cfg.verify_m,
             search_rad: cfg.verify_rad,
+            // A loop closure measures the drift: the best fit, not the one nearest the
+            // drifted estimate (the verification's fit and the graph judge it).
+            ambiguity: 0.0,
             ..CheckConfig::default()
         };
         let (pose, fit) = search(&field, &scan, self.graph.nodes[k], &check)?;

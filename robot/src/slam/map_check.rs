@@ -26,6 +26,9 @@ pub struct CheckConfig {
     pub search_rad: f64,
     /// The search's best pose is taken only when this share of the returns fits there.
     pub accept_fit: f64,
+    /// Poses that score within this share of the search's best look alike (a corridor
+    /// looks the same a metre further on): of those, the nearest the estimate is taken.
+    pub ambiguity: f64,
     /// While lost, the search is tried again every this many revolutions (1 s).
     pub retry_revolutions: u32,
     /// Fewer returns in the band than this and the revolution says nothing.
@@ -41,6 +44,7 @@ impl Default for CheckConfig {
             search_m: 1.5,
             search_rad: 0.6,
             accept_fit: 0.7,
+            ambiguity: 0.05,
             retry_revolutions: 10,
             min_points: 30,
         }
@@ -86,8 +90,16 @@ fn score(field: &DistanceField, points: &[[f64; 2]], pose: Pose2, tol: f64) -> f
         .sum()
 }
 
+/// How far `a` is from `b` for choosing among alike poses: metres, and 0.5 m a radian.
+fn apart(a: Pose2, b: Pose2) -> f64 {
+    (a.x - b.x).hypot(a.y - b.y) + 0.5 * wrap_angle(a.theta - b.theta).abs()
+}
+
 /// Searches around `around` for the pose where the scan fits the map best: a grid of
-/// 10 cm and 2°, then one of 2.5 cm and 0.5° around the best. Returns it and its fit.
+/// 10 cm and 2°, then one of 2.5 cm and 0.5° around the chosen one. Of the coarse poses
+/// that score within `ambiguity` of the best, the one nearest `around` is chosen, so that
+/// a corridor's sameness along its length does not move the chair to where it looks alike.
+/// Returns the pose and its fit.
 pub fn search(
     field: &DistanceField,
     points_in_base: &[[f64; 2]],
@@ -101,17 +113,13 @@ pub fn search(
     let stride = points_in_base.len().div_ceil(240);
     let sparse: Vec<[f64; 2]> = points_in_base.iter().step_by(stride).copied().collect();
     let tol = cfg.tolerance_m;
-    let sweep = |best: (Pose2, f64),
-                 centre: Pose2,
-                 reach_m: f64,
-                 step_m: f64,
-                 reach_rad: f64,
-                 step_rad: f64| {
+    // Every pose of a grid around `centre`, scored.
+    let sweep = |centre: Pose2, reach_m: f64, step_m: f64, reach_rad: f64, step_rad: f64| {
         let (nxy, nth) = (
             (reach_m / step_m).round() as i32,
             (reach_rad / step_rad).round() as i32,
         );
-        let mut found = best;
+        let mut scored = Vec::new();
         for k in -nth..=nth {
             let theta = wrap_angle(centre.theta + f64::from(k) * step_rad);
             for i in -nxy..=nxy {
@@ -121,33 +129,23 @@ pub fn search(
                         centre.y + f64::from(j) * step_m,
                         theta,
                     );
-                    let s = score(field, &sparse, pose, tol);
-                    if s > found.1 {
-                        found = (pose, s);
-                    }
+                    scored.push((pose, score(field, &sparse, pose, tol)));
                 }
             }
         }
-        found
+        scored
     };
-    let start = (around, f64::NEG_INFINITY);
-    let coarse = sweep(
-        start,
-        around,
-        cfg.search_m,
-        0.1,
-        cfg.search_rad,
-        2f64.to_radians(),
-    );
-    let fine = sweep(
-        coarse,
-        coarse.0,
-        0.1,
-        0.025,
-        2f64.to_radians(),
-        0.5f64.to_radians(),
-    );
-    let pose = fine.0;
+    let best = |scored: &[(Pose2, f64)]| scored.iter().map(|c| c.1).fold(0.0, f64::max);
+    let coarse = sweep(around, cfg.search_m, 0.1, cfg.search_rad, 2f64.to_radians());
+    let alike = (1.0 - cfg.ambiguity) * best(&coarse);
+    let chosen = coarse
+        .iter()
+        .filter(|c| c.1 >= alike)
+        .min_by(|a, b| apart(a.0, around).total_cmp(&apart(b.0, around)))?
+        .0;
+    let fine = sweep(chosen, 0.1, 0.025, 2f64.to_radians(), 0.5f64.to_radians());
+    let top = best(&fine);
+    let pose = fine.iter().find(|c| c.1 >= top).map_or(chosen, |c| c.0);
     fit(field, points_in_base, pose, cfg).map(|f| (pose, f))
 }
 
@@ -205,6 +203,34 @@ mod tests {
         assert!(
             err < 0.05 && wrap_angle(found.theta - truth.theta).abs() < 0.02,
             "{found:?}"
+        );
+    }
+
+    #[test]
+    fn along_a_featureless_corridor_the_search_keeps_to_the_estimate() {
+        // Walls at y = ±1 m for 20 m: every x fits alike.
+        let mut grid = OccupancyGrid::new(0.05, 400, 60, [-10.0, -1.5, 0.0]);
+        for cy in 0..60u32 {
+            for cx in 0..400u32 {
+                if (grid.center_of(cx, cy).1.abs() - 1.0).abs() < 0.026 {
+                    grid.cells[(cy * 400 + cx) as usize] = OCCUPIED;
+                }
+            }
+        }
+        let field = DistanceField::new(&grid, 0.5);
+        let truth = Pose2::new(0.0, 0.0, 0.0);
+        // What a LiDAR sees to 4 m: the walls, not their ends.
+        let scan: Vec<[f64; 2]> = scan_from(&grid, truth)
+            .into_iter()
+            .filter(|p| p[0].abs() < 4.0)
+            .collect();
+        let estimate = Pose2::new(0.4, 0.3, 0.15);
+        let cfg = CheckConfig::default();
+        let (found, f) = search(&field, &scan, estimate, &cfg).unwrap();
+        assert!(f > 0.95, "fit {f}");
+        assert!(
+            (found.x - estimate.x).abs() < 0.15 && found.y.abs() < 0.05 && found.theta.abs() < 0.02,
+            "the walls corrected, the length kept: {found:?}"
         );
     }
 

@@ -6,7 +6,7 @@
 //! measured between the point's firing time and the end (the gyro's rotation over the
 //! sweep, the wheels' distance). Without it a turning chair's walls smear and bend.
 
-use std::collections::HashSet;
+use crate::hashing::CellSet;
 
 use conav_protocol::{PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -45,9 +45,9 @@ pub fn preprocess(
     let end_s = cloud.stamp + f64::from(cloud.scan_duration_s);
     let base_end_from_odom = odom_at(end_s).map(|p| lift(p).inverse());
     let [bx0, bx1, by0, by1] = self_body;
-    let mut seen = HashSet::new();
-    let mut seen_fine = HashSet::new();
-    let mut seen_plan = HashSet::new();
+    let mut seen = CellSet::default();
+    let mut seen_fine = CellSet::default();
+    let mut seen_plan = CellSet::default();
     let mut plan_points = Vec::new();
     let mut points = Vec::new();
     let mut map_points = Vec::new();

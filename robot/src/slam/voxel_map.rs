@@ -4,8 +4,7 @@
 //! Points are in `map`. A query looks in the voxel of the point and its 26 neighbours for
 //! the plane nearest to it; the registration then pulls the point onto that plane.
 
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
+use crate::hashing::CellMap;
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
@@ -22,31 +21,7 @@ struct Voxel {
     plane: Option<Plane>,
 }
 
-/// A fast hash for voxel keys (three small integers, no adversary): a multiply-xorshift.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct KeyHasher(u64);
-
-impl Hasher for KeyHasher {
-    fn finish(&self) -> u64 {
-        let mut h = self.0;
-        h ^= h >> 29;
-        h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        h ^ (h >> 32)
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0100_0000_01B3);
-        }
-    }
-    fn write_i32(&mut self, v: i32) {
-        self.0 = (self.0.rotate_left(21) ^ (v as u32 as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    }
-    fn write_usize(&mut self, v: usize) {
-        self.0 = (self.0 ^ v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    }
-}
-
-type Voxels = HashMap<[i32; 3], Voxel, BuildHasherDefault<KeyHasher>>;
+type Voxels = CellMap<[i32; 3], Voxel>;
 
 #[derive(Debug, Clone)]
 pub struct VoxelMap {

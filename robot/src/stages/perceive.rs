@@ -46,6 +46,10 @@ pub struct PerceptionConfig {
     pub news_cluster_points: usize,
     /// Side of the rolling local grid (m).
     pub local_window_m: f64,
+    /// The local grid is rebuilt at most this often (s): the LiDAR's rate. A camera frame
+    /// between two rebuilds joins the memory (and the guard's points) at once, the grid at
+    /// the next.
+    pub local_grid_period_s: f64,
     /// The camera's depth → obstacle and drop-off points.
     pub depth: DepthConfig,
     /// Without a static map, points are kept this long (s): the latest revolution and frame.
@@ -69,6 +73,7 @@ impl Default for PerceptionConfig {
             news_cluster_m: 0.12,
             news_cluster_points: 2,
             local_window_m: 10.0,
+            local_grid_period_s: 0.1,
             depth: DepthConfig::default(),
             unmapped_keep_s: 0.15,
         }
@@ -92,6 +97,8 @@ pub struct Perception {
     points_in_base: Vec<[f64; 2]>,
     drops_in_base: Vec<[f64; 2]>,
     local: Option<Costmap>,
+    /// When the local grid was last built.
+    local_built: f64,
     /// The camera's last frame found the floor in its image.
     floor_seen: bool,
 }
@@ -115,6 +122,7 @@ impl Perception {
             points_in_base: Vec::new(),
             drops_in_base: Vec::new(),
             local: None,
+            local_built: f64::NEG_INFINITY,
             floor_seen: false,
         }
     }
@@ -167,9 +175,14 @@ impl Perception {
                 fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
             }
             self.remember(fresh, map_from_base, now);
-            self.local = local_grid_wanted
-                .then(|| self.local_grid(map_from_base))
-                .flatten();
+            if !local_grid_wanted {
+                self.local = None;
+            } else if now - self.local_built >= self.cfg.local_grid_period_s - 1e-9
+                || self.local.is_none()
+            {
+                self.local = self.local_grid(map_from_base);
+                self.local_built = now;
+            }
         }
         self.points_in_base.clear();
         self.drops_in_base.clear();

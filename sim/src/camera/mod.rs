@@ -11,8 +11,10 @@
 //!
 //! Noise, as a stereo matcher makes it: depth z is triangulated from disparity
 //! f·b / z, so a disparity error σ_d (pixels) becomes σ_z = z²·σ_d / (f·b); and the matcher
-//! finds nothing where one eye sees what the other cannot, at depth edges. Both are drawn
-//! from the camera's own seeded stream, so a run is the same for its seed.
+//! finds nothing where one eye sees what the other cannot, at depth edges. The disparity
+//! error is drawn from the camera's own seeded stream, so a run is the same for its seed,
+//! as a four-term Irwin–Hall sum ([`Rng::normal_quick`]): the right mean and variance at a
+//! tenth of Box–Muller's cost per pixel, with tails cut at 3.5 σ.
 
 pub mod gpu;
 
@@ -260,6 +262,7 @@ pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut R
     let jump = model.edge_jump as f32;
     let max_mm = (model.max_range_m * 1000.0).min(f64::from(u16::MAX));
     let mut out = vec![0u16; depth.len()];
+    let sigma_per_z2 = model.disparity_noise_px / fb;
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
@@ -268,15 +271,19 @@ pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut R
                 continue;
             }
             // The farther pixel of a large jump is hidden from one eye.
-            let edge = [(u > 0, i.wrapping_sub(1)), (u + 1 < w, i + 1)]
-                .into_iter()
-                .chain([(v > 0, i.wrapping_sub(w)), (v + 1 < h, i + w)])
-                .any(|(ok, j)| ok && depth[j] > 0.0 && d - depth[j] > jump * d);
+            let nearer = |j: usize| {
+                let e = depth[j];
+                e > 0.0 && d - e > jump * d
+            };
+            let edge = (u > 0 && nearer(i - 1))
+                || (u + 1 < w && nearer(i + 1))
+                || (v > 0 && nearer(i - w))
+                || (v + 1 < h && nearer(i + w));
             if edge {
                 continue;
             }
             let z = f64::from(d);
-            let noisy = z + rng.gauss(z * z * model.disparity_noise_px / fb);
+            let noisy = z + z * z * sigma_per_z2 * rng.normal_quick();
             let mm = (noisy * 1000.0).round();
             if mm >= 1.0 && mm <= max_mm {
                 out[i] = mm as u16;
