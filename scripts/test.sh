@@ -6,6 +6,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# Each phase says when it starts, in seconds since this script began.
+phase() { echo "test.sh: $* (at ${SECONDS} s)"; }
+# The tests run optimised code that a fresh checkout builds from nothing: without
+# incremental compilation that build is quicker and its code (simulations, mostly) faster.
+export CARGO_PROFILE_RELEASE_INCREMENTAL=false
+
 apt_install() {
     if command -v apt-get >/dev/null 2>&1; then
         if [ "$(id -u)" = 0 ]; then
@@ -62,6 +68,8 @@ command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install
 command -v docker-compose >/dev/null 2>&1 || apt_install docker-compose
 docker-compose config -q
 
+phase "formatting and lints"
+
 cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
@@ -70,6 +78,10 @@ python3 scripts/check_versions.py
 # The robot's map of the corridor, surveyed once into a cache of this checkout (the tests'
 # chairs drive on it, as `conav sim` does).
 export CONAV_CACHE_DIR="${CARGO_TARGET_DIR:-$PWD/target}/conav-cache"
+phase "the corridor's survey"
 cargo run --release --quiet -- map survey --scenario corridor
+phase "the workspace's tests"
 cargo test --release --workspace
+phase "the browser tests"
 CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/
+phase "done"

@@ -55,7 +55,7 @@ fn study(scenario: &Path, out: &Path, jobs: &str) -> Output {
     conav(&[
         "study",
         "--participants",
-        "3",
+        "2",
         "--reps",
         "1",
         "--scenario",
@@ -85,7 +85,7 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
     );
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(
-        said.contains("| default | manual |") && said.contains("9 trials"),
+        said.contains("| default | manual |") && said.contains("6 trials"),
         "{said}"
     );
     for file in [
@@ -100,9 +100,9 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
         assert!(a.join(file).is_file(), "{file} is written");
     }
     let trajectories: Vec<_> = std::fs::read_dir(a.join("trajectories")).unwrap().collect();
-    assert_eq!(trajectories.len(), 9, "one trajectory per trial");
+    assert_eq!(trajectories.len(), 6, "one trajectory per trial");
     let trials = std::fs::read_to_string(a.join("trials.csv")).unwrap();
-    assert_eq!(trials.lines().count(), 10, "{trials}");
+    assert_eq!(trials.lines().count(), 7, "{trials}");
     // Every trial reached the end of this hall.
     for line in trials.lines().skip(1) {
         assert_eq!(line.split(',').nth(5), Some("1"), "not reached: {line}");

@@ -140,6 +140,9 @@ impl Lcg {
     }
 }
 
+/// Hypotheses are scored on an even thinning of the candidates to at most this many.
+const SCORED_CANDIDATES: usize = 1000;
+
 /// RANSAC over `candidates` for a level plane, refined by least squares on its inliers.
 fn find_floor(candidates: &[Point3<f64>], cfg: &DepthConfig) -> Floor {
     if candidates.len() < cfg.min_floor_points.max(3) {
@@ -148,6 +151,7 @@ fn find_floor(candidates: &[Point3<f64>], cfg: &DepthConfig) -> Floor {
     let min_nz = cfg.max_floor_tilt_deg.to_radians().cos();
     let mut rng = Lcg(candidates.len() as u64);
     let mut best: Option<(usize, Vector3<f64>, f64)> = None;
+    let thin = candidates.len().div_ceil(SCORED_CANDIDATES);
     for _ in 0..cfg.ransac_iterations {
         let [a, b, c] = [0, 1, 2].map(|_| candidates[rng.below(candidates.len())]);
         let Some(mut n) = (b - a).cross(&(c - a)).try_normalize(1e-9) else {
@@ -162,15 +166,20 @@ fn find_floor(candidates: &[Point3<f64>], cfg: &DepthConfig) -> Floor {
         let d = -n.dot(&a.coords);
         let support = candidates
             .iter()
+            .step_by(thin)
             .filter(|p| (n.dot(&p.coords) + d).abs() <= cfg.floor_tolerance_m)
             .count();
         if best.is_none_or(|(s, _, _)| support > s) {
             best = Some((support, n, d));
         }
     }
-    let Some((support, n, d)) = best else {
+    let Some((_, n, d)) = best else {
         return Floor::nominal();
     };
+    let support = candidates
+        .iter()
+        .filter(|p| (n.dot(&p.coords) + d).abs() <= cfg.floor_tolerance_m)
+        .count();
     if support < cfg.min_floor_points {
         return Floor::nominal();
     }

@@ -229,7 +229,7 @@ impl Costmap {
         // −1 after its last); a running sum along each row then finds the blocked cells.
         let stride = w as usize + 1;
         let mut marks = vec![0i32; stride * h as usize];
-        let mut mark = |marks: &mut [i32], y: i64, x0: i64, x1: i64| {
+        let mark = |marks: &mut [i32], y: i64, x0: i64, x1: i64| {
             let (a, b) = (x0.max(0), x1.min(w - 1));
             if (0..h).contains(&y) && a <= b {
                 let row = y as usize * stride;

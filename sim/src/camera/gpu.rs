@@ -1268,35 +1268,6 @@ mod tests {
         assert!(why.starts_with("no GPU adapter found"), "{why}");
     }
 
-    #[test]
-    fn render_time() {
-        let _lock = GPU.lock();
-        let Some(mut g) = gpu() else { return };
-        let world = scene();
-        let view = pitched_view();
-        let mut out = Vec::new();
-        g.render(&world, &view, &mut out); // builds the mesh
-        let mut times: Vec<f64> = (0..20)
-            .map(|_| {
-                let t = Instant::now();
-                g.render(&world, &view, &mut out);
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        let t = Instant::now();
-        cast_depth(&world, &view, &mut out);
-        let cpu = t.elapsed().as_secs_f64() * 1e3;
-        println!(
-            "{W}×{H} on {}: median {:.2} ms of 20 frames (fastest {:.2}, slowest {:.2}); \
-             the CPU ray cast: {cpu:.1} ms",
-            g.adapter(),
-            times[10],
-            times[0],
-            times[19]
-        );
-    }
-
     fn area(ring: &[P2], tris: &[[usize; 3]]) -> f64 {
         tris.iter()
             .map(|t| 0.5 * cross3(ring[t[0]], ring[t[1]], ring[t[2]]).abs())

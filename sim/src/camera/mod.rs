@@ -13,7 +13,7 @@
 //! f·b / z, so a disparity error σ_d (pixels) becomes σ_z = z²·σ_d / (f·b); and the matcher
 //! finds nothing where one eye sees what the other cannot, at depth edges. The disparity
 //! error is drawn from the camera's own seeded stream, so a run is the same for its seed,
-//! as a four-term Irwin–Hall sum ([`Rng::normal_quick`]): the right mean and variance at a
+//! as a four-term Irwin–Hall sum ([`quick_normal`]): the right mean and variance at a
 //! tenth of Box–Muller's cost per pixel, with tails cut at 3.5 σ.
 
 pub mod gpu;
@@ -24,7 +24,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Column, World};
-use crate::rng::Rng;
+use crate::rng::{draw_at, quick_normal, Rng};
 
 /// The image sizes the camera offers (ZED 2 modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -262,31 +262,35 @@ pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut R
     let jump = model.edge_jump as f32;
     let max_mm = (model.max_range_m * 1000.0).min(f64::from(u16::MAX));
     let mut out = vec![0u16; depth.len()];
+    if w == 0 || depth.len() != w * h {
+        return out;
+    }
     let sigma_per_z2 = model.disparity_noise_px / fb;
-    for v in 0..h {
-        for u in 0..w {
-            let i = v * w + u;
-            let d = depth[i];
+    // One draw a frame keys the pixels' draws, each by its index.
+    let key = rng.next_u64();
+    let rows: Vec<&[f32]> = depth.chunks_exact(w).collect();
+    for (v, (row, out_row)) in rows.iter().zip(out.chunks_exact_mut(w)).enumerate() {
+        let (up, down) = (v.checked_sub(1).map(|k| rows[k]), rows.get(v + 1));
+        for (u, (&d, px)) in row.iter().zip(out_row.iter_mut()).enumerate() {
             if d <= 0.0 {
                 continue;
             }
             // The farther pixel of a large jump is hidden from one eye.
-            let nearer = |j: usize| {
-                let e = depth[j];
-                e > 0.0 && d - e > jump * d
-            };
-            let edge = (u > 0 && nearer(i - 1))
-                || (u + 1 < w && nearer(i + 1))
-                || (v > 0 && nearer(i - w))
-                || (v + 1 < h && nearer(i + w));
+            let limit = d - jump * d;
+            let nearer = |e: f32| e > 0.0 && e < limit;
+            let edge = (u > 0 && nearer(row[u - 1]))
+                || row.get(u + 1).is_some_and(|&e| nearer(e))
+                || up.is_some_and(|r| nearer(r[u]))
+                || down.is_some_and(|r| nearer(r[u]));
             if edge {
                 continue;
             }
             let z = f64::from(d);
-            let noisy = z + z * z * sigma_per_z2 * rng.normal_quick();
-            let mm = (noisy * 1000.0).round();
-            if mm >= 1.0 && mm <= max_mm {
-                out[i] = mm as u16;
+            let n = quick_normal(draw_at(key, (v * w + u) as u64));
+            // Rounded to millimetres (positive, so adding a half and truncating rounds).
+            let mm = (z + z * z * sigma_per_z2 * n) * 1000.0 + 0.5;
+            if mm >= 1.0 && mm < max_mm + 1.0 {
+                *px = mm as u16;
             }
         }
     }
