@@ -288,6 +288,7 @@ impl KeyframeMap {
             // A loop closure measures the drift: the best fit, not the one nearest the
             // drifted estimate (the verification's fit and the graph judge it).
             ambiguity: 0.0,
+            near_m: 0.0,
             ..CheckConfig::default()
         };
         let (pose, fit) = search(&field, &scan, self.graph.nodes[k], &check)?;

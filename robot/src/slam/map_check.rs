@@ -29,6 +29,12 @@ pub struct CheckConfig {
     /// Poses that score within this share of the search's best look alike (a corridor
     /// looks the same a metre further on): of those, the nearest the estimate is taken.
     pub ambiguity: f64,
+    /// The search looks this near the estimate first (m) …
+    pub near_m: f64,
+    /// … and this far in heading (rad, 10°): a pose there that fits `accept_fit` is taken
+    /// without looking farther, since drift moves an estimate by centimetres, not metres.
+    /// 0: the whole search at once.
+    pub near_rad: f64,
     /// While lost, the search is tried again every this many revolutions (1 s).
     pub retry_revolutions: u32,
     /// Fewer returns in the band than this and the revolution says nothing.
@@ -45,6 +51,8 @@ impl Default for CheckConfig {
             search_rad: 0.6,
             accept_fit: 0.7,
             ambiguity: 0.05,
+            near_m: 0.4,
+            near_rad: 0.17,
             retry_revolutions: 10,
             min_points: 30,
         }
@@ -136,17 +144,27 @@ pub fn search(
         scored
     };
     let best = |scored: &[(Pose2, f64)]| scored.iter().map(|c| c.1).fold(0.0, f64::max);
-    let coarse = sweep(around, cfg.search_m, 0.1, cfg.search_rad, 2f64.to_radians());
-    let alike = (1.0 - cfg.ambiguity) * best(&coarse);
-    let chosen = coarse
-        .iter()
-        .filter(|c| c.1 >= alike)
-        .min_by(|a, b| apart(a.0, around).total_cmp(&apart(b.0, around)))?
-        .0;
-    let fine = sweep(chosen, 0.1, 0.025, 2f64.to_radians(), 0.5f64.to_radians());
-    let top = best(&fine);
-    let pose = fine.iter().find(|c| c.1 >= top).map_or(chosen, |c| c.0);
-    fit(field, points_in_base, pose, cfg).map(|f| (pose, f))
+    // Within `reach` of the estimate: the coarse pose chosen, refined, and its fit.
+    let within = |reach_m: f64, reach_rad: f64| {
+        let coarse = sweep(around, reach_m, 0.1, reach_rad, 2f64.to_radians());
+        let alike = (1.0 - cfg.ambiguity) * best(&coarse);
+        let chosen = coarse
+            .iter()
+            .filter(|c| c.1 >= alike)
+            .min_by(|a, b| apart(a.0, around).total_cmp(&apart(b.0, around)))?
+            .0;
+        let fine = sweep(chosen, 0.1, 0.025, 2f64.to_radians(), 0.5f64.to_radians());
+        let top = best(&fine);
+        let pose = fine.iter().find(|c| c.1 >= top).map_or(chosen, |c| c.0);
+        fit(field, points_in_base, pose, cfg).map(|f| (pose, f))
+    };
+    if cfg.near_m > 0.0 && cfg.near_m < cfg.search_m {
+        let near = within(cfg.near_m, cfg.near_rad.min(cfg.search_rad));
+        if near.is_some_and(|(_, f)| f >= cfg.accept_fit) {
+            return near;
+        }
+    }
+    within(cfg.search_m, cfg.search_rad)
 }
 
 #[cfg(test)]
@@ -225,7 +243,10 @@ mod tests {
             .filter(|p| p[0].abs() < 4.0)
             .collect();
         let estimate = Pose2::new(0.4, 0.3, 0.15);
-        let cfg = CheckConfig::default();
+        let cfg = CheckConfig {
+            near_m: 0.0,
+            ..CheckConfig::default()
+        };
         let (found, f) = search(&field, &scan, estimate, &cfg).unwrap();
         assert!(f > 0.95, "fit {f}");
         assert!(
