@@ -107,6 +107,8 @@ fn apart(a: Pose2, b: Pose2) -> f64 {
 /// 10 cm and 2°, then one of 2.5 cm and 0.5° around the chosen one. Of the coarse poses
 /// that score within `ambiguity` of the best, the one nearest `around` is chosen, so that
 /// a corridor's sameness along its length does not move the chair to where it looks alike.
+/// With `near_m` set, this is done first within `near_m` and `near_rad` of `around`, and
+/// the whole reach is searched only when nothing there fits `accept_fit`.
 /// Returns the pose and its fit.
 pub fn search(
     field: &DistanceField,
