@@ -460,10 +460,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         if !(c.is_finite() && c > 0.0) {
             return Err(ScenarioError::Invalid {
                 source_name: source_name.to_owned(),
-                line: text
-                    .lines()
-                    .position(|l| l.trim_start().starts_with("ceiling_m"))
-                    .map_or(1, |p| p + 1),
+                line: line_of_key(text, "ceiling_m"),
                 field: "world.ceiling_m".into(),
                 problem: format!("must be > 0, got {c}"),
             });
@@ -559,10 +556,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
             None => {
                 return Err(ScenarioError::Invalid {
                     source_name: source_name.to_owned(),
-                    line: text
-                        .lines()
-                        .position(|l| l.trim_start().starts_with("moved_in"))
-                        .map_or(1, |p| p + 1),
+                    line: line_of_key(text, "moved_in"),
                     field: "moved_in".into(),
                     problem: format!("no obstacle is named {name:?}"),
                 })
@@ -616,6 +610,14 @@ pub fn whiteboard(object: usize, center: P2, yaw: f64, width: f64) -> Vec<Solid>
         ));
     }
     out
+}
+
+/// The line (from 1) where `key` is first set in `text`, for errors about a whole key; 1
+/// when it is not found.
+fn line_of_key(text: &str, key: &str) -> usize {
+    text.lines()
+        .position(|l| l.trim_start().starts_with(key))
+        .map_or(1, |p| p + 1)
 }
 
 #[cfg(test)]
