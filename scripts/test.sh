@@ -68,20 +68,34 @@ command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || apt_install
 command -v docker-compose >/dev/null 2>&1 || apt_install docker-compose
 docker-compose config -q
 
-phase "formatting and lints"
-
+phase "formatting"
 cargo fmt --all -- --check
-cargo clippy --release --workspace --all-targets -- -D warnings
+
+# One build serves the lints, the survey and the tests. Clippy's driver compiles the
+# workspace's own crates (and lints them as `cargo clippy --all-targets -- -D warnings`
+# does) in the same build the tests run, so no dependency is compiled twice: `cargo
+# clippy` would check every dependency once more, and a plain `cargo run` would build them
+# again without the tests' features.
+clippy_driver="$(rustc --print sysroot)/bin/clippy-driver"
+if [ ! -x "$clippy_driver" ]; then
+    echo "test.sh: clippy-driver not found at $clippy_driver; install it: rustup component add clippy" >&2
+    exit 1
+fi
+export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+phase "the build, with lints"
+cargo build --release --workspace --all-targets
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
-# clippy, so that cargo has fetched the registry).
+# the build, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
 # The robot's map of the corridor, surveyed once into a cache of this checkout (the tests'
-# chairs drive on it, as `conav sim` does).
-export CONAV_CACHE_DIR="${CARGO_TARGET_DIR:-$PWD/target}/conav-cache"
+# chairs drive on it, as `conav sim` does), by the binary the build made.
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+export CONAV_CACHE_DIR="$target/conav-cache"
 phase "the corridor's survey"
-cargo run --release --quiet -- map survey --scenario corridor
+"$target/release/conav" map survey --scenario corridor
 phase "the workspace's tests"
 cargo test --release --workspace
 phase "the browser tests"
-CONAV_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/conav" node --test tests/browser/
+CONAV_BIN="$target/release/conav" node --test tests/browser/
 phase "done"

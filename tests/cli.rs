@@ -1,7 +1,7 @@
 //! The `conav` command line: clear errors that exit non-zero, and `echo`/`pub` against a
 //! running simulator.
 
-mod support;
+use crate::support;
 
 use std::process::{Command, Output};
 

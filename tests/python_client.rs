@@ -1,7 +1,7 @@
 //! The README's Python example, run unchanged with the stock `eclipse-zenoh` package
 //! against a running simulator.
 
-mod support;
+use crate::support;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

@@ -2,7 +2,7 @@
 //! crate and with the stock Python reader, a recorder killed outright, a file cut in the
 //! middle of a chunk, and a replay that a subscriber sees as the same sequence.
 
-mod support;
+use crate::support;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};

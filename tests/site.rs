@@ -4,7 +4,7 @@
 //! shared mode: the chair stops on its own watchdogs, the UI shows the loss, and when the
 //! router returns everything reconnects without a restart.
 
-mod support;
+use crate::support;
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -1,6 +1,6 @@
 //! The web UI's server over real sockets: tokens, roles, malformed frames, slow clients.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 

@@ -1,7 +1,7 @@
 //! End to end over Zenoh on loopback: the `conav sim` binary on a free port, a client that
 //! subscribes to its odometry and drives it with joystick messages, as a developer would.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 

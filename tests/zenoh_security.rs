@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-mod support;
+use crate::support;
 
 use support::site::{as_user, make_certificates, Site, BIN};
 

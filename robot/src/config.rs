@@ -192,11 +192,6 @@ impl NodeConfig {
             10.0,
         )?;
         positive(
-            "perception.local_window_m",
-            self.perception.local_window_m,
-            100.0,
-        )?;
-        positive(
             "perception.obstacles.voxel_m",
             self.perception.obstacles.voxel_m,
             10.0,

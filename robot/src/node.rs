@@ -131,12 +131,7 @@ impl Node {
             owner: JoystickOwner::new(cfg.owner),
             health: Health::new(cfg.health),
             localiser,
-            perception: Perception::new(
-                cfg.perception,
-                cfg.geometry,
-                cfg.goal.plan_margin_m,
-                map.as_ref().map(|m| m.grid.clone()),
-            ),
+            perception: Perception::new(cfg.perception, map.as_ref().map(|m| m.grid.clone())),
             planner: map
                 .as_ref()
                 .map(|m| Planner::new(cfg.goal, cfg.geometry, m)),
@@ -185,8 +180,7 @@ impl Node {
             }
         }
         let sensed = (inputs.cloud.as_ref(), inputs.depth.as_ref());
-        self.perception
-            .update(sensed, &self.localiser, pose, now, goal_active);
+        self.perception.update(sensed, &self.localiser, pose, now);
         let held = self.held(&health);
         self.plan(now, pose, held.is_some(), &mut events);
         let intent = self.arbiter.decide(now, &health, &self.guard.latch);
@@ -316,13 +310,12 @@ impl Node {
         let Some(planner) = &mut self.planner else {
             return;
         };
-        let local = self.perception.local_grid_costmap();
         let news = self.perception.news();
         let motion = Motion {
             speed_mps: self.command.current().v,
             held,
         };
-        planner.update(now, pose, motion, local, news, events);
+        planner.update(now, pose, motion, news, events);
         if planner.take_controller_reset() {
             self.controller.reset();
         }
@@ -388,7 +381,7 @@ impl Node {
             destinations: marks.clone(),
         };
         match &mut self.planner {
-            Some(p) => p.replace_map(self.cfg.geometry, &map),
+            Some(p) => p.replace_map(self.cfg.geometry, &map, now),
             None => self.planner = Some(Planner::new(self.cfg.goal, self.cfg.geometry, &map)),
         }
         self.perception.set_map(map.grid.clone());

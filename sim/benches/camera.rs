@@ -1,5 +1,6 @@
-//! The RGB-D camera's costs on this machine: rendering plus read-back of one 672 × 376 depth
-//! frame of the study corridor with wgpu (on whatever adapter it finds: lavapipe, Mesa's CPU
+//! The RGB-D camera's costs on this machine: rendering plus read-back of one depth map (the
+//! 672 × 376 image binned 4 × 4, 168 × 94, as the chair's camera delivers it) of the study
+//! corridor with wgpu (on whatever adapter it finds: lavapipe, Mesa's CPU
 //! Vulkan, where there is no GPU), the same frame by the CPU ray cast, the stereo noise, and
 //! the robot's depth → obstacle points.
 //!
@@ -62,8 +63,8 @@ fn bench(c: &mut Criterion) {
     summary("capture (render + stereo noise)", noise);
     summary(
         &format!(
-            "depth → obstacle points (stride {}, {} points a frame on average)",
-            cfg.stride,
+            "depth → obstacle points (at most {} columns, {} points a frame on average)",
+            cfg.columns,
             obstacles / poses.len()
         ),
         points,
@@ -72,11 +73,11 @@ fn bench(c: &mut Criterion) {
     let mid = poses[50];
     let mut group = c.benchmark_group("camera");
     group.sample_size(20);
-    group.bench_function("render_672x376_gpu", |b| {
+    group.bench_function("render_168x94_gpu", |b| {
         b.iter(|| gpu.render(world, mid).1.len())
     });
     let view = View::of(&model, mid);
-    group.bench_function("render_672x376_cpu_ray_cast", |b| {
+    group.bench_function("render_168x94_cpu_ray_cast", |b| {
         b.iter(|| cast_depth(world, &view, &mut scratch))
     });
     let image = gpu.capture(world, mid, 0.0);

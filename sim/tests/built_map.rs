@@ -2,7 +2,7 @@
 //! the robot's own scans; a fresh chair given only that grid (and the named destinations)
 //! drives autonomously from `start` to `end` on it without touching anything.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{EventKind, Mode};
 use conav_robot::{MapData, NodeConfig};

@@ -2,7 +2,7 @@
 //! whiteboard's foot below the LiDAR seen and avoided, a drop-off stopped short of in manual
 //! driving, a turn in place beside a board, and a camera that stops delivering frames.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{EventKind, Mode, Pose2};
 use conav_robot::NodeConfig;
@@ -117,7 +117,8 @@ fn without_an_adapter_the_camera_says_so_and_casts_on_the_cpu() {
     let world = hall("").world;
     let mut camera = camera;
     let image = camera.capture(&world, Pose2::new(1.0, 3.0, 0.0), 0.0);
-    assert!(image.depth_mm.iter().filter(|&&d| d > 0).count() > 10_000);
+    let seen = image.depth_mm.iter().filter(|&&d| d > 0).count();
+    assert!(seen > image.depth_mm.len() / 2, "{seen} pixels with depth");
 }
 
 fn wgpu_none() -> conav_sim::camera::Adapters {

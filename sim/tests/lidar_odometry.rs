@@ -2,7 +2,7 @@
 //! corridor (walls only) the estimate does not slide along the axis, and the scans see the
 //! degeneracy; the pose estimate tracks the truth better than the wheels alone.
 
-mod support;
+use crate::support;
 
 use conav_robot::NodeConfig;
 use conav_sim::{Harness, SimConfig};

@@ -1,7 +1,7 @@
 //! Localisation on the map the robot surveyed: the scans are checked against it every
 //! revolution, so a wrong start is found again or reported, never driven on silently.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{Command, EventKind, InitialPose, Mode, Pose2};
 use conav_sim::Harness;

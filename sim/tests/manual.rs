@@ -1,7 +1,7 @@
 //! Manual driving in the corridor: the joystick drives, the seed reaches the sensors, the
 //! odometry tracks the truth without seeing it, the collision monitor stops short of a post.
 
-mod support;
+use crate::support;
 
 use conav_protocol::EventKind;
 use conav_sim::geometry::Outline;

@@ -1,9 +1,11 @@
 //! Shared and autonomous navigation in the corridor and in an open hall, closed loop with the
 //! simulated sensors: the goal is reached without a collision, a rider's push bends the path
-//! and the plan takes over again, a failing solver brakes, and a pedestrian stepping in is
-//! planned around or waited for, never hit.
+//! and the plan takes over again, a failing solver brakes, a pedestrian stepping in where
+//! there is no way round is waited for, and a board wheeled onto the path in the open is
+//! planned around, never hit. The plan is made again only when the way changes: once for
+//! the board, never on a corridor with nothing new.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{EventKind, Mode};
 use conav_robot::control::mpc::Budget;
@@ -26,6 +28,22 @@ fn autonomous_from_start_to_end_without_a_collision() {
     let mut h = corridor(11);
     let r = run(&mut h, &start(Mode::Autonomous), 120.0, reached);
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    // The path is made again only when something the map lacks blocks it: the boards'
+    // 10 cm feet, which the LiDAR's survey left off the map, when the camera first sees
+    // them (at most once a board; it was every 1–2 s while the plan was checked on a clock).
+    let replans: Vec<_> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Replanned)
+        .collect();
+    assert!(replans.len() <= 8, "{replans:?}");
+    assert!(
+        replans
+            .iter()
+            .all(|e| e.message.starts_with("something new blocks the path ahead")),
+        "{replans:?}"
+    );
+    assert_eq!(r.plans, 1 + replans.len(), "plans made");
     assert!(
         r.done_at.is_some(),
         "the goal was reached within 120 s: {:?}",
@@ -104,12 +122,42 @@ fn a_failing_solver_brakes_the_chair_and_says_so() {
     );
 }
 
-/// Drives autonomously to `end`; once `due` says so, a pedestrian steps onto the path
-/// `ahead_m` in front of the chair. Returns the run and whether the goal was reached.
-fn with_pedestrian(
+/// A pedestrian, 0.25 m in radius, standing at `at`.
+fn pedestrian(at: [f64; 2], _heading: f64) -> Outline {
+    Outline::Circle {
+        center: at,
+        radius: 0.25,
+    }
+}
+
+/// A board 1.2 m wide and 5 cm thick, across the way at `at` for a chair heading `heading`.
+fn board(at: [f64; 2], heading: f64) -> Outline {
+    let (along, across) = (
+        [heading.cos(), heading.sin()],
+        [-heading.sin(), heading.cos()],
+    );
+    let corner = |a: f64, c: f64| {
+        [
+            at[0] + a * along[0] + c * across[0],
+            at[1] + a * along[1] + c * across[1],
+        ]
+    };
+    Outline::Polygon(vec![
+        corner(-0.025, -0.6),
+        corner(0.025, -0.6),
+        corner(0.025, 0.6),
+        corner(-0.025, 0.6),
+    ])
+}
+
+/// Drives autonomously to `end`; once `due` says so, `what` (placed by `shape`) is put on
+/// the path `ahead_m` in front of the chair. Returns the run and whether the goal was
+/// reached.
+fn with_obstacle(
     h: &mut Harness,
     limit_s: f64,
     ahead_m: f64,
+    shape: fn([f64; 2], f64) -> Outline,
     due: impl Fn(&Harness) -> bool,
 ) -> (support::Run, bool) {
     let script = start(Mode::Autonomous);
@@ -122,21 +170,16 @@ fn with_pedestrian(
         });
         done = r.done_at.is_some();
         all.events.extend(r.events);
+        all.plans += r.plans;
         if !placed && due(h) {
             let p = h.truth().pose;
             let at = [p.x + ahead_m * p.theta.cos(), p.y + ahead_m * p.theta.sin()];
-            h.sim.add_obstacle(
-                "pedestrian",
-                Outline::Circle {
-                    center: at,
-                    radius: 0.25,
-                },
-                [0.0, 1.75],
-            );
+            h.sim
+                .add_obstacle("moved in", shape(at, p.theta), [0.0, 1.75]);
             placed = true;
         }
     }
-    assert!(placed, "the pedestrian stepped in");
+    assert!(placed, "the obstacle was moved in");
     (all, done)
 }
 
@@ -145,7 +188,7 @@ fn a_pedestrian_blocking_the_corridor_is_waited_for_then_the_goal_given_up_stand
     // At 14 s, a pedestrian steps onto the path 1.8 m ahead, where the corridor leaves no
     // way round between the boards.
     let mut h = corridor(14);
-    let (r, reached) = with_pedestrian(&mut h, 60.0, 1.8, |h| h.sim.time_s() >= 14.0);
+    let (r, reached) = with_obstacle(&mut h, 60.0, 1.8, pedestrian, |h| h.sim.time_s() >= 14.0);
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
     assert!(!reached);
     assert!(
@@ -181,12 +224,30 @@ z = [0.0, 3.0]
 "#;
 
 #[test]
-fn in_the_open_a_pedestrian_on_the_path_is_planned_around() {
+fn in_the_open_with_nothing_new_the_chair_goes_on_one_plan() {
     let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
     let mut h = Harness::new(&hall, chair("hall"), 16);
-    // Someone steps onto the straight path 2.5 m ahead once the chair is under way.
-    let (r, reached) = with_pedestrian(&mut h, 60.0, 2.5, |h| h.truth().pose.x >= 3.0);
+    let r = run(&mut h, &start(Mode::Autonomous), 40.0, reached);
+    assert!(r.done_at.is_some(), "reached the end: {:?}", r.kinds());
+    assert!(r.collisions().is_empty(), "{:?}", r.collisions());
+    assert_eq!(r.count(EventKind::Replanned), 0, "{:?}", r.events);
+    assert_eq!(r.plans, 1, "plans made");
+}
+
+#[test]
+fn in_the_open_a_board_wheeled_onto_the_path_is_planned_around_once() {
+    let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
+    let mut h = Harness::new(&hall, chair("hall"), 16);
+    // A board is wheeled across the straight path 2.5 m ahead once the chair is under way.
+    let (r, reached) = with_obstacle(&mut h, 60.0, 2.5, board, |h| h.truth().pose.x >= 3.0);
     assert!(reached, "reached the end: {:?}", r.kinds());
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
-    assert!(r.kinds().contains(&EventKind::Replanned), "{:?}", r.kinds());
+    // The first plan, then one around the board: the way changed once.
+    let replans: Vec<_> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Replanned)
+        .collect();
+    assert_eq!(replans.len(), 1, "{replans:?}");
+    assert_eq!(r.plans, 2, "plans made");
 }

@@ -1,7 +1,7 @@
 //! Record and replay: a fresh node stepped through a run's recorded inputs reproduces every
 //! output of the run bit for bit, in each mode, also through the file form.
 
-mod support;
+use crate::support;
 
 use conav_protocol::Mode;
 use conav_robot::record::Recording;

@@ -2,7 +2,7 @@
 //! included, so shared driving follows the plan hands-off; the robot says why it waits;
 //! and a rider link lost in autonomous mode holds the chair until the goal is resumed.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{EventKind, Mode};
 use conav_sim::{resolve, Harness};

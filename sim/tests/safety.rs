@@ -1,7 +1,7 @@
 //! Safety semantics, closed loop: a released e-stop starts no motion until the rider asks
 //! for it, and one input source holds the joystick at a time.
 
-mod support;
+use crate::support;
 
 use conav_protocol::{EventKind, Mode};
 use conav_sim::{resolve, Harness};

@@ -346,7 +346,7 @@ test("the caregiver opens the camera's depth beside the map, sent only while it 
     await care.click("#depth-toggle");
     assert.equal(await care.getAttribute("#depth-toggle", "aria-pressed"), "true");
     await until(care, () => window.conavDepth.drawn >= 3, undefined, 15000);
-    assert.match(await care.textContent("#depth-summary"), /^Depth at \d+\.\d s: 672 × 376, \d+ % of pixels with depth, nearest \d\.\d\d m\.$/);
+    assert.match(await care.textContent("#depth-summary"), /^Depth at \d+\.\d s: 168 × 94, \d+ % of pixels with depth, nearest \d\.\d\d m\.$/);
     // False colour: most pixels have depth; the floor just ahead (the bottom rows) is near,
     // so red, and the far corridor (the top rows) is far, toward blue.
     const colours = await care.evaluate(() => {

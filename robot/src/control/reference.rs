@@ -47,6 +47,41 @@ impl PathTracker {
         total
     }
 
+    /// The path from the segment the chair was last projected on.
+    pub fn ahead(&self) -> &[[f64; 2]] {
+        let from = self.progress.min(self.points.len().saturating_sub(1));
+        self.points.get(from..).unwrap_or_default()
+    }
+
+    /// How far `at` is from the path (m), over the segments from the last projection to
+    /// 3 m of path past it.
+    pub fn distance_m(&self, at: Pose2) -> f64 {
+        let ahead = self.ahead();
+        if ahead.len() < 2 {
+            return ahead
+                .first()
+                .map_or(0.0, |p| (p[0] - at.x).hypot(p[1] - at.y));
+        }
+        let mut best = f64::INFINITY;
+        let mut walked = 0.0;
+        for w in ahead.windows(2) {
+            if walked > 3.0 {
+                break;
+            }
+            let (a, b) = (w[0], w[1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let t = if len2 > 0.0 {
+                (((at.x - a[0]) * d[0] + (at.y - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            best = best.min((a[0] + t * d[0] - at.x).hypot(a[1] + t * d[1] - at.y));
+            walked += len2.sqrt();
+        }
+        best
+    }
+
     /// Moves the projection forward to the segment nearest `at` (never backwards, and only
     /// within a few metres past the best match, so a path that folds back is followed in
     /// order).

@@ -5,7 +5,7 @@
 //! down at the floor from just ahead of the footrest, so it sees them, and it sees where the
 //! floor ends.
 //!
-//! Each frame, every `stride`-th pixel is lifted into `base_link` through the intrinsics and
+//! Each frame, every n-th pixel (at most `columns` a row) is lifted into `base_link` through the intrinsics and
 //! `base_from_camera` (nalgebra). The floor is found robustly: RANSAC over the points near
 //! the nominal floor, refined by least squares on its inliers; if too few points support a
 //! level plane, the calibrated floor (z = 0) stands in. Points in the height band above it
@@ -23,8 +23,10 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthConfig {
-    /// Every `stride`-th pixel of every `stride`-th row is used.
-    pub stride: u32,
+    /// At most this many columns of a frame are used: every n-th pixel of every n-th row,
+    /// n = ⌈width / columns⌉ (a 168-pixel-wide depth map is read whole, a 672-pixel one at
+    /// every 4th).
+    pub columns: u32,
     /// Obstacles farther than this (horizontally, from `base_link`) are left to the LiDAR (m).
     pub max_range_m: f64,
     /// Points within this height of the nominal floor are floor candidates (m).
@@ -52,7 +54,7 @@ pub struct DepthConfig {
 impl Default for DepthConfig {
     fn default() -> Self {
         Self {
-            stride: 4,
+            columns: 168,
             max_range_m: 4.0,
             floor_band_m: 0.12,
             ransac_iterations: 40,
@@ -233,7 +235,7 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
     }
     let base_from_optical = base_from_optical(&image.base_from_camera);
     let origin = base_from_optical * Point3::origin();
-    let stride = cfg.stride.max(1);
+    let stride = image.width.div_ceil(cfg.columns.max(1)).max(1);
     // Every sampled pixel: its ray (optical z = 1) in base_link, and its point if it has depth.
     let mut rays = Vec::new();
     let mut candidates = Vec::new();
@@ -402,7 +404,7 @@ mod tests {
         });
         // Every pixel: rows this coarse image's are 4 cm apart on the floor there.
         let cfg = DepthConfig {
-            stride: 1,
+            columns: u32::MAX,
             ..DepthConfig::default()
         };
         let out = depth_points(&img, &cfg, NO_BODY);

@@ -38,6 +38,8 @@ pub struct Costmap {
     /// The footprint at each heading as rows of cells: (dy, first dx, last dx).
     masks: [Vec<(i32, i32, i32)>; 4],
     preferences: Preferences,
+    /// The sensed obstacles marked on top of the static map (map points).
+    sensed: Vec<[f64; 2]>,
     /// The optimistic coarse copy the planner searches first, kept in step with this map.
     coarse: Option<Box<Costmap>>,
 }
@@ -98,6 +100,7 @@ impl Costmap {
             extra: vec![0.0; w * h],
             masks,
             preferences: Preferences::default(),
+            sensed: Vec::new(),
             coarse: None,
         };
         cm.rebuild();
@@ -175,6 +178,7 @@ impl Costmap {
             extra,
             masks: std::array::from_fn(|_| Vec::new()),
             preferences: self.preferences.clone(),
+            sensed: Vec::new(),
             coarse: None,
         }
     }
@@ -190,9 +194,15 @@ impl Costmap {
         self.rebuild_costs();
     }
 
+    /// The sensed obstacles marked now.
+    pub fn sensed(&self) -> &[[f64; 2]] {
+        &self.sensed
+    }
+
     /// Marks sensed obstacles (map points) on top of the static map, replacing the previous
     /// ones, and updates the layers.
     pub fn set_sensed(&mut self, points: &[[f64; 2]]) {
+        self.sensed = points.to_vec();
         self.occupied.clone_from(&self.static_occupied);
         for p in points {
             if let Some(i) = self.cell_of(*p) {

@@ -10,6 +10,7 @@
 //! runs in the node, in tests and on recorded data alike.
 
 pub mod config;
+pub mod envelope;
 pub mod keyframes;
 pub mod map_check;
 pub mod map_match;

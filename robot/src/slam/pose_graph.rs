@@ -2,20 +2,16 @@
 //! odometry between consecutive keyframes and by verified loop closures, optimised on SE(2)
 //! with the first keyframe held and a Cauchy kernel on loop edges.
 //!
-//! The solver is tiny-solver's Gauss–Newton (sparse Cholesky on faer, derivatives by dual
-//! numbers). We compared it with a dense hand-written Gauss–Newton on a 240-keyframe ring
-//! walked twice (docs/architecture.md): the same poses to within 5 µm, 7 ms against 92 ms,
-//! and the same bits from run to run (it orders its residual blocks and columns, and sums
-//! in sequence), which record and replay need. Here it only sees edges; the consistency
-//! check that drops false loops is ours.
+//! The solver is Gauss–Newton on (x, y, yaw) with analytic Jacobians, the normal equations
+//! solved sparse ([`super::envelope`]): a keyframe chain with loops keeps its matrix
+//! banded. Loop edges are weighed by the Cauchy kernel as iteratively reweighted least
+//! squares. Every sum runs in a fixed order, so the same graph gives the same bits, which
+//! record and replay need. Here it only sees edges; the consistency check that drops false
+//! loops is ours.
 
 use conav_protocol::Pose2;
-use tiny_solver::factors::Factor;
-use tiny_solver::loss_functions::CauchyLoss;
-use tiny_solver::na;
-use tiny_solver::optimizer::{GaussNewtonOptimizer, Optimizer, OptimizerOptions};
-use tiny_solver::problem::Problem;
 
+use super::envelope::BlockSystem;
 use crate::geometry::{relative, wrap_angle};
 
 /// A measured pose of node `to` in the frame of node `from`, with its information.
@@ -50,40 +46,6 @@ pub struct PoseGraph {
 /// a wrong one far off loses it.
 const LOOP_KERNEL: f64 = 3.0;
 
-/// An edge's error, weighted by the square root of its information, for the solver: the
-/// measured pose of `j` in `i` against the estimated one, e = t2v(Z⁻¹ · Xi⁻¹ · Xj).
-struct Between {
-    z: [f64; 3],
-    sqrt_info: [f64; 3],
-}
-
-impl<T: na::RealField> Factor<T> for Between {
-    fn residual_func(&self, params: &[na::DVector<T>]) -> na::DVector<T> {
-        let c = |v: f64| T::from_f64(v).unwrap_or_else(T::zero);
-        let (pi, pj) = (&params[0], &params[1]);
-        let (si, ci) = pi[2].clone().sin_cos();
-        let (sz, cz) = self.z[2].sin_cos();
-        let dx = pj[0].clone() - pi[0].clone();
-        let dy = pj[1].clone() - pi[1].clone();
-        let a = ci.clone() * dx.clone() + si.clone() * dy.clone() - c(self.z[0]);
-        let b = -si * dx + ci * dy - c(self.z[1]);
-        let ex = c(cz) * a.clone() + c(sz) * b.clone();
-        let ey = -c(sz) * a + c(cz) * b;
-        let dth = pj[2].clone() - pi[2].clone() - c(self.z[2]);
-        // Wrapped by atan2, whose derivative is 1 away from ±π.
-        let eth = dth.clone().sin().atan2(dth.cos());
-        na::DVector::from_vec(vec![
-            c(self.sqrt_info[0]) * ex,
-            c(self.sqrt_info[1]) * ey,
-            c(self.sqrt_info[2]) * eth,
-        ])
-    }
-}
-
-fn name(i: usize) -> String {
-    format!("x{i}")
-}
-
 impl PoseGraph {
     /// The error of `edge` at the current nodes (x, y, yaw in the measured pose's frame).
     fn error(&self, edge: &Edge) -> [f64; 3] {
@@ -110,64 +72,145 @@ impl PoseGraph {
         self.edges.iter().map(|e| self.chi2_of(e)).sum()
     }
 
-    /// Gauss–Newton with node 0 held, at most `max_iterations` steps. Nodes no edge
-    /// reaches keep their pose.
+    /// An edge's weight under the robust kernel at its current error (1 for odometry).
+    fn kernel_weight(&self, edge: &Edge) -> f64 {
+        if edge.is_loop {
+            1.0 / (1.0 + self.chi2_of(edge) / (LOOP_KERNEL * LOOP_KERNEL))
+        } else {
+            1.0
+        }
+    }
+
+    /// The cost Gauss–Newton lowers: the weighted squared errors, loop edges through the
+    /// Cauchy kernel ρ(s) = c²·ln(1 + s/c²).
+    fn robust_cost(&self) -> f64 {
+        let c2 = LOOP_KERNEL * LOOP_KERNEL;
+        self.edges
+            .iter()
+            .map(|e| {
+                let s = self.chi2_of(e);
+                if e.is_loop {
+                    c2 * (s / c2).ln_1p()
+                } else {
+                    s
+                }
+            })
+            .sum()
+    }
+
+    /// Gauss–Newton with node 0 held, at most `max_iterations` steps; it stops earlier
+    /// once the cost falls by less than a millionth, and a step that would raise the cost
+    /// is not taken. Nodes no edge reaches keep their pose.
     pub fn optimise(&mut self, max_iterations: usize) -> Optimised {
         let initial_chi2 = self.chi2();
-        if self.nodes.len() < 2 || self.edges.is_empty() {
-            return Optimised {
-                iterations: 0,
-                initial_chi2,
-                final_chi2: initial_chi2,
-            };
-        }
-        let mut problem = Problem::new();
-        let mut used = vec![false; self.nodes.len()];
-        for e in &self.edges {
-            let factor = Between {
-                z: [e.measured.x, e.measured.y, e.measured.theta],
-                sqrt_info: e.info.map(f64::sqrt),
-            };
-            let loss: Option<Box<dyn tiny_solver::loss_functions::Loss + Send>> = if e.is_loop {
-                Some(Box::new(CauchyLoss::new(LOOP_KERNEL)))
-            } else {
-                None
-            };
-            let (a, b) = (name(e.from), name(e.to));
-            problem.add_residual_block(3, &[a.as_str(), b.as_str()], Box::new(factor), loss);
-            used[e.from] = true;
-            used[e.to] = true;
-        }
-        for k in 0..3 {
-            problem.fix_variable("x0", k);
-        }
-        let initial: std::collections::HashMap<String, na::DVector<f64>> = self
-            .nodes
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| used[*i])
-            .map(|(i, p)| (name(i), na::DVector::from_vec(vec![p.x, p.y, p.theta])))
-            .collect();
-        let options = OptimizerOptions {
-            max_iteration: max_iterations,
-            ..OptimizerOptions::default()
+        let mut report = Optimised {
+            iterations: 0,
+            initial_chi2,
+            final_chi2: initial_chi2,
         };
-        if let Some(result) =
-            GaussNewtonOptimizer::new().optimize(&problem, &initial, Some(options))
-        {
-            for (i, node) in self.nodes.iter_mut().enumerate() {
-                if let Some(v) = result.get(&name(i)).filter(|v| v.len() == 3) {
-                    if v.iter().all(|x| x.is_finite()) {
-                        *node = Pose2::new(v[0], v[1], wrap_angle(v[2]));
-                    }
+        let n = self.nodes.len();
+        if n < 2 || self.edges.iter().any(|e| e.from >= n || e.to >= n) {
+            return report;
+        }
+        // The free nodes (reached by an edge, not node 0), numbered for the solve.
+        let mut index = vec![None; n];
+        let mut free = 0;
+        for e in &self.edges {
+            for v in [e.from, e.to] {
+                if v != 0 && index[v].is_none() {
+                    index[v] = Some(free);
+                    free += 1;
                 }
             }
         }
-        Optimised {
-            iterations: max_iterations,
-            initial_chi2,
-            final_chi2: self.chi2(),
+        if free == 0 {
+            return report;
         }
+        let mut cost = self.robust_cost();
+        for _ in 0..max_iterations {
+            report.iterations += 1;
+            let mut h = BlockSystem::new(free);
+            let mut g = vec![0.0; 3 * free];
+            for e in self.edges.iter().filter(|e| e.from != e.to) {
+                let (err, ja, jb) = self.linearised(e);
+                let w = self.kernel_weight(e);
+                let info = e.info.map(|v| v * w);
+                let sides = [(index[e.from], &ja), (index[e.to], &jb)];
+                for (ia, a) in sides {
+                    let Some(ia) = ia else { continue };
+                    for (ib, b) in sides {
+                        let Some(ib) = ib else { continue };
+                        if ib > ia {
+                            continue;
+                        }
+                        // Aᵀ Λ B, once per pair of ends (the system mirrors it).
+                        let mut m = [[0.0; 3]; 3];
+                        for (r, row) in m.iter_mut().enumerate() {
+                            for (c, v) in row.iter_mut().enumerate() {
+                                *v = (0..3).map(|k| a[k][r] * info[k] * b[k][c]).sum();
+                            }
+                        }
+                        h.add(ia, ib, &m);
+                    }
+                    for (r, gr) in g[3 * ia..3 * ia + 3].iter_mut().enumerate() {
+                        *gr += (0..3).map(|k| a[k][r] * info[k] * err[k]).sum::<f64>();
+                    }
+                }
+            }
+            let Some(step) = h.solve(&g) else {
+                break;
+            };
+            let before = self.nodes.clone();
+            for (v, slot) in index.iter().enumerate() {
+                if let Some(i) = slot {
+                    let p = &mut self.nodes[v];
+                    *p = Pose2::new(
+                        p.x - step[3 * i],
+                        p.y - step[3 * i + 1],
+                        wrap_angle(p.theta - step[3 * i + 2]),
+                    );
+                }
+            }
+            let next = self.robust_cost();
+            if !next.is_finite() || next > cost {
+                self.nodes = before;
+                break;
+            }
+            let fell = cost - next;
+            cost = next;
+            if fell <= 1e-6 * cost.max(1e-12) {
+                break;
+            }
+        }
+        report.final_chi2 = self.chi2();
+        report
+    }
+
+    /// An edge's error and its Jacobians with respect to its two nodes (rows: x, y, yaw of
+    /// the error; columns: x, y, yaw of the node).
+    fn linearised(&self, edge: &Edge) -> ([f64; 3], [[f64; 3]; 3], [[f64; 3]; 3]) {
+        let (xi, xj, z) = (self.nodes[edge.from], self.nodes[edge.to], edge.measured);
+        let (si, ci) = xi.theta.sin_cos();
+        let (sz, cz) = z.theta.sin_cos();
+        let (dx, dy) = (xj.x - xi.x, xj.y - xi.y);
+        // a = R(θi)ᵀ (tj − ti) − tz, then e = R(θz)ᵀ a.
+        let rot = |u: [f64; 2]| [cz * u[0] + sz * u[1], -sz * u[0] + cz * u[1]];
+        let da_dxi = rot([-ci, si]);
+        let da_dyi = rot([-si, -ci]);
+        let da_dthi = rot([-si * dx + ci * dy, -ci * dx - si * dy]);
+        let da_dxj = rot([ci, -si]);
+        let da_dyj = rot([si, ci]);
+        let ja = [
+            [da_dxi[0], da_dyi[0], da_dthi[0]],
+            [da_dxi[1], da_dyi[1], da_dthi[1]],
+            [0.0, 0.0, -1.0],
+        ];
+        let jb = [
+            [da_dxj[0], da_dyj[0], 0.0],
+            [da_dxj[1], da_dyj[1], 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        (self.error(edge), ja, jb)
     }
 
     /// [`PoseGraph::optimise`], then the consistency check: a loop edge still more than

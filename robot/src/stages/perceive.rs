@@ -6,8 +6,8 @@
 //! folded into a memory of one point per cell that forgets what is old or far (the VLP-16
 //! cannot see a whiteboard's 10 cm feet within 2.8 m, so the chair must remember them from
 //! afar), and compared with the static map: points it does not explain, clustered so a lone
-//! return is not news, are obstacles the map lacks. With a goal under way the static map
-//! around the chair plus that news becomes the rolling local grid the plan stage checks.
+//! return is not news, are obstacles the map lacks: the plan stage plans around them and
+//! checks its path against them.
 //!
 //! The RGB-D camera's frames feed the same memory by the same rules
 //! ([`crate::perception::depth`]): low obstacles the LiDAR cannot see near the chair, and
@@ -22,11 +22,9 @@ use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
 use conav_protocol::{DepthImage, PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ChairGeometry;
 use crate::geometry::{point_relative, transform_point};
 use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{obstacle_points, ObstacleConfig};
-use crate::planning::Costmap;
 use crate::stages::localise::Localiser;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -44,12 +42,6 @@ pub struct PerceptionConfig {
     /// `news_cluster_m` of them.
     pub news_cluster_m: f64,
     pub news_cluster_points: usize,
-    /// Side of the rolling local grid (m).
-    pub local_window_m: f64,
-    /// The local grid is rebuilt at most this often (s): the LiDAR's rate. A camera frame
-    /// between two rebuilds joins the memory (and the guard's points) at once, the grid at
-    /// the next.
-    pub local_grid_period_s: f64,
     /// The camera's depth → obstacle and drop-off points.
     pub depth: DepthConfig,
     /// Without a static map, points are kept this long (s): the latest revolution and frame.
@@ -72,8 +64,6 @@ impl Default for PerceptionConfig {
             known_tolerance_m: 0.15,
             news_cluster_m: 0.12,
             news_cluster_points: 2,
-            local_window_m: 10.0,
-            local_grid_period_s: 0.1,
             depth: DepthConfig::default(),
             unmapped_keep_s: 0.15,
         }
@@ -82,9 +72,6 @@ impl Default for PerceptionConfig {
 
 pub struct Perception {
     cfg: PerceptionConfig,
-    geometry: ChairGeometry,
-    /// The planner's margin around the footprint, for the local grid's costmap (m).
-    plan_margin_m: f64,
     /// The static map, when the node has one: what is not news.
     map: Option<OccupancyGrid>,
     /// Remembered points in `map`, one per cell: (last seen, point_in_map, seen by).
@@ -96,24 +83,14 @@ pub struct Perception {
     /// The remembered obstacle and drop-off points seen from the chair now (`base_link`).
     points_in_base: Vec<[f64; 2]>,
     drops_in_base: Vec<[f64; 2]>,
-    local: Option<Costmap>,
-    /// When the local grid was last built.
-    local_built: f64,
     /// The camera's last frame found the floor in its image.
     floor_seen: bool,
 }
 
 impl Perception {
-    pub fn new(
-        cfg: PerceptionConfig,
-        geometry: ChairGeometry,
-        plan_margin_m: f64,
-        map: Option<OccupancyGrid>,
-    ) -> Self {
+    pub fn new(cfg: PerceptionConfig, map: Option<OccupancyGrid>) -> Self {
         Self {
             cfg,
-            geometry,
-            plan_margin_m,
             map,
             memory: BTreeMap::new(),
             remembered: Vec::new(),
@@ -121,8 +98,6 @@ impl Perception {
             news: Vec::new(),
             points_in_base: Vec::new(),
             drops_in_base: Vec::new(),
-            local: None,
-            local_built: f64::NEG_INFINITY,
             floor_seen: false,
         }
     }
@@ -135,7 +110,6 @@ impl Perception {
         self.remembered.clear();
         self.seen_by.clear();
         self.news.clear();
-        self.local = None;
     }
 
     /// Takes a new static map (one the chair built further).
@@ -144,7 +118,7 @@ impl Perception {
     }
 
     /// Folds in a revolution and a camera frame (each if one arrived) seen from
-    /// `map_from_base`; builds the local grid when `local_grid_wanted` (a goal is under way).
+    /// `map_from_base`.
     /// Every cycle, the remembered points are placed around the chair's pose now, for the
     /// guard.
     pub fn update(
@@ -153,7 +127,6 @@ impl Perception {
         localiser: &Localiser,
         map_from_base: Pose2,
         now: f64,
-        local_grid_wanted: bool,
     ) {
         let (cloud, depth) = sensed;
         if cloud.is_some() || depth.is_some() {
@@ -175,14 +148,6 @@ impl Perception {
                 fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
             }
             self.remember(fresh, map_from_base, now);
-            if !local_grid_wanted {
-                self.local = None;
-            } else if now - self.local_built >= self.cfg.local_grid_period_s - 1e-9
-                || self.local.is_none()
-            {
-                self.local = self.local_grid(map_from_base);
-                self.local_built = now;
-            }
         }
         self.points_in_base.clear();
         self.drops_in_base.clear();
@@ -258,51 +223,6 @@ impl Perception {
         })
     }
 
-    /// The static map around the chair, plus the news, as a costmap.
-    fn local_grid(&self, map_from_base: Pose2) -> Option<Costmap> {
-        let g = self.map.as_ref()?;
-        let res = g.resolution_m;
-        let cells = (self.cfg.local_window_m / f64::from(res)).round() as u32;
-        let half = 0.5 * self.cfg.local_window_m;
-        // Aligned with the map's cells, so the static part is the map itself, not a resampling.
-        let snap = |v: f64, o: f32| {
-            f64::from(o) + ((v - half - f64::from(o)) / f64::from(res)).floor() * f64::from(res)
-        };
-        let origin = [
-            snap(map_from_base.x, g.origin[0]) as f32,
-            snap(map_from_base.y, g.origin[1]) as f32,
-            0.0,
-        ];
-        let mut window = OccupancyGrid::new(res, cells, cells, origin);
-        for cy in 0..cells {
-            for cx in 0..cells {
-                let (x, y) = window.center_of(cx, cy);
-                let occupied = g
-                    .cell_of(x, y)
-                    .is_none_or(|(gx, gy)| g.get(gx, gy) != Some(0));
-                if occupied {
-                    if let Some(c) = window.cells.get_mut((cy * cells + cx) as usize) {
-                        *c = OCCUPIED;
-                    }
-                }
-            }
-        }
-        for p in &self.news {
-            if let Some((cx, cy)) = window.cell_of(p[0], p[1]) {
-                if let Some(c) = window.cells.get_mut((cy * cells + cx) as usize) {
-                    *c = OCCUPIED;
-                }
-            }
-        }
-        let g = self.geometry;
-        Some(Costmap::new(
-            &window,
-            g.length_m,
-            g.width_m,
-            self.plan_margin_m,
-        ))
-    }
-
     /// The remembered obstacle points in `map`.
     pub fn remembered(&self) -> &[[f64; 2]] {
         &self.remembered
@@ -331,10 +251,5 @@ impl Perception {
     /// The camera's last frame found the floor.
     pub fn floor_seen(&self) -> bool {
         self.floor_seen
-    }
-
-    /// The rolling local grid, while a goal is under way.
-    pub fn local_grid_costmap(&self) -> Option<&Costmap> {
-        self.local.as_ref()
     }
 }

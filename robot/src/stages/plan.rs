@@ -10,11 +10,20 @@
 //!               Failed ◀──give up── Blocked { since }      (cancel: ──▶ Cancelled)
 //! ```
 //!
-//! Paths are planned on the footprint-aware costmap with the rider's preference layer.
-//! While following, the path ahead is checked against the local grid (perception's news);
-//! when something new blocks it, the plan is made again around it, retried every
-//! `replan_retry_s` and given up after `give_up_s`. A goal that comes no `progress_m`
-//! closer in `no_progress_s` raises `no_progress`, once per episode.
+//! Paths are planned on the footprint-aware costmap with the rider's preference layer and
+//! what perception sees that the map lacks (its news), `plan_margin_m` clear of both. A
+//! path is made again only when the way changes (Nav2's replanning on a blocked path, not on
+//! a clock):
+//! - something new lies inside the chair's own footprint at a point of the path ahead (a
+//!   board wheeled in). Planned `plan_margin_m` clear of what it saw, the path is not made
+//!   again when those points move by less (a pose estimate's jitter);
+//! - a new map (one the chair built further) blocks the path;
+//! - the goal or the preferences change;
+//! - the chair is more than `off_path_m` from its path (a rider's push took it away).
+//!
+//! A blocked path is planned again around what blocks it, retried every `replan_retry_s`
+//! and given up after `give_up_s`. A goal that comes no `progress_m` closer in
+//! `no_progress_s` raises `no_progress`, once per episode.
 
 use conav_protocol::grid::OccupancyGrid;
 use conav_protocol::{
@@ -34,11 +43,15 @@ pub struct GoalConfig {
     pub reached_speed_mps: f64,
     /// Extra margin around the footprint when planning (m).
     pub plan_margin_m: f64,
-    /// How far ahead along the path the local grid is checked for new obstacles (m) …
+    /// How far ahead along the path it is checked for what the map lacks (m) …
     pub lookahead_m: f64,
-    /// … in steps of this length (m), starting past the chair's own footprint (m).
+    /// … in steps of this length (m), starting past the chair's own footprint (m) …
     pub check_step_m: f64,
     pub check_skip_m: f64,
+    /// … and it is blocked where such a point lies within the footprint grown by this (m).
+    pub block_margin_m: f64,
+    /// The chair farther than this from its path is planned for again (m).
+    pub off_path_m: f64,
     /// While the path is blocked and no new one is found, retry this often (s) …
     pub replan_retry_s: f64,
     /// … and give the goal up after this long (s).
@@ -58,6 +71,8 @@ impl Default for GoalConfig {
             lookahead_m: 4.0,
             check_step_m: 0.05,
             check_skip_m: 0.6,
+            block_margin_m: 0.0,
+            off_path_m: 1.0,
             replan_retry_s: 1.0,
             give_up_s: 20.0,
             progress_m: 0.2,
@@ -119,6 +134,8 @@ struct Goal {
     target: Pose2,
     name: Option<String>,
     phase: Phase,
+    /// Why the path is being made again, once it is.
+    reason: Option<&'static str>,
     last_try: f64,
     /// The best remaining distance so far, since when, and whether its lack was told.
     progress: (f64, f64, bool),
@@ -141,6 +158,7 @@ impl Goal {
 
 pub struct Planner {
     cfg: GoalConfig,
+    geometry: ChairGeometry,
     costmap: Costmap,
     destinations: Vec<(String, Pose2)>,
     goal: Option<Goal>,
@@ -153,6 +171,7 @@ impl Planner {
     pub fn new(cfg: GoalConfig, geometry: ChairGeometry, map: &MapData) -> Self {
         Self {
             cfg,
+            geometry,
             costmap: Costmap::new(
                 &map.grid,
                 geometry.length_m,
@@ -179,17 +198,34 @@ impl Planner {
     }
 
     /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
-    /// preferences, and an active goal is planned again on it.
-    pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData) {
+    /// preferences and what was seen, and a path it blocks is planned again.
+    pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData, now: f64) {
         let prefs = self.costmap.preferences().clone();
+        let sensed = self.costmap.sensed().to_vec();
+        self.geometry = geometry;
         self.costmap = Costmap::new(
             &map.grid,
             geometry.length_m,
             geometry.width_m,
             self.cfg.plan_margin_m,
         );
+        self.costmap.set_preferences(prefs);
+        self.costmap.set_sensed(&sensed);
         self.destinations = map.destinations.clone();
-        self.set_preferences(prefs);
+        let costmap = &self.costmap;
+        if let Some(g) = self.goal.as_mut() {
+            if let Phase::Following(path) = &g.phase {
+                let free = path
+                    .points
+                    .windows(2)
+                    .all(|w| costmap.segment_free(w[0], w[1]));
+                if !free {
+                    g.phase = Phase::Planning;
+                    g.reason = Some("the map changed on the path");
+                    g.last_try = now.min(g.last_try);
+                }
+            }
+        }
     }
 
     pub fn has_active_goal(&self) -> bool {
@@ -228,6 +264,7 @@ impl Planner {
                         target: Pose2::default(),
                         name: Some(d),
                         phase: Phase::Failed(reason),
+                        reason: None,
                         last_try: now,
                         progress: (f64::INFINITY, now, false),
                     });
@@ -241,6 +278,7 @@ impl Planner {
             target,
             name,
             phase: Phase::Planning,
+            reason: None,
             last_try: f64::NEG_INFINITY,
             progress: (f64::INFINITY, now, false),
         });
@@ -252,19 +290,19 @@ impl Planner {
         if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {
             if let Phase::Following(_) = g.phase {
                 g.phase = Phase::Planning;
+                g.reason = Some("the preferences changed");
             }
             g.last_try = f64::NEG_INFINITY;
         }
     }
 
-    /// One cycle of the lifecycle at `pose`, the chair as `motion` says, with the local
-    /// grid (while a goal is under way) and the news that blocked it.
+    /// One cycle of the lifecycle at `pose`, the chair as `motion` says, with what
+    /// perception sees that the map lacks (`news`, map points).
     pub fn update(
         &mut self,
         now: f64,
         pose: Pose2,
         motion: Motion,
-        local: Option<&Costmap>,
         news: &[[f64; 2]],
         events: &mut Vec<Event>,
     ) {
@@ -279,20 +317,25 @@ impl Planner {
             return;
         }
         self.check_progress(now, pose, motion.held, events);
-        let blocked = self.path_blocked(pose, local);
+        let changed = self.way_changed(pose, news);
         let Some(goal) = self.goal.as_mut() else {
             return;
         };
-        if matches!(goal.phase, Phase::Following(_)) && !blocked {
+        if let (Phase::Following(_), Some(why)) = (&goal.phase, changed) {
+            goal.phase = Phase::Planning;
+            goal.reason = Some(why);
+        }
+        if matches!(goal.phase, Phase::Following(_)) {
             return;
         }
         if now - goal.last_try < cfg.replan_retry_s {
             return;
         }
         goal.last_try = now;
-        let replanning = !matches!(goal.phase, Phase::Planning);
-        if blocked {
-            // Plan around what the scan shows.
+        let reason = goal.reason.take();
+        let was_blocked = matches!(goal.phase, Phase::Blocked { .. });
+        // Plan around what perception sees now (the costmap is rebuilt only when it differs).
+        if self.costmap.sensed() != news {
             self.costmap.set_sensed(news);
         }
         let via = self.costmap.preferences().via.clone();
@@ -307,13 +350,10 @@ impl Planner {
                     .windows(2)
                     .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
                     .sum();
-                if replanning {
+                if let Some(why) = reason.or(was_blocked.then_some("the path was blocked")) {
                     events.push(EventKind::Replanned.at(
                         now,
-                        format!(
-                            "path blocked ahead: new path of {length_m:.1} m to {}",
-                            goal.describe()
-                        ),
+                        format!("{why}: new path of {length_m:.1} m to {}", goal.describe()),
                     ));
                 }
                 goal.phase = Phase::Following(PathTracker::new(points.clone()));
@@ -331,6 +371,7 @@ impl Planner {
                     Phase::Blocked { since } => since,
                     _ => now,
                 };
+                let replanning = reason.is_some() || was_blocked;
                 if now - since >= cfg.give_up_s || !replanning {
                     events.push(
                         EventKind::GoalFailed.at(now, format!("goal {}: {e}", goal.describe())),
@@ -338,9 +379,73 @@ impl Planner {
                     goal.phase = Phase::Failed(e.to_string());
                 } else {
                     goal.phase = Phase::Blocked { since };
+                    goal.reason = reason;
                 }
             }
         }
+    }
+
+    /// Why the path being followed must be made again, if it must: something new inside
+    /// the footprint ahead, or the chair far from it.
+    fn way_changed(&self, pose: Pose2, news: &[[f64; 2]]) -> Option<&'static str> {
+        let Some(Phase::Following(path)) = self.goal.as_ref().map(|g| &g.phase) else {
+            return None;
+        };
+        if path.distance_m(pose) > self.cfg.off_path_m {
+            return Some("the chair left its path");
+        }
+        self.path_blocked(pose, path.ahead(), news)
+            .then_some("something new blocks the path ahead")
+    }
+
+    /// True when one of `news` lies inside the chair's footprint (grown by
+    /// `block_margin_m`), heading along the path, at a point of `path` (from the chair's
+    /// projection on) ahead of `pose`.
+    fn path_blocked(&self, pose: Pose2, path: &[[f64; 2]], news: &[[f64; 2]]) -> bool {
+        let cfg = self.cfg;
+        let half_l = 0.5 * self.geometry.length_m + cfg.block_margin_m;
+        let half_w = 0.5 * self.geometry.width_m + cfg.block_margin_m;
+        // Only what lies within reach of the stretch checked.
+        let reach = cfg.lookahead_m + cfg.check_skip_m + half_l.hypot(half_w);
+        let near: Vec<[f64; 2]> = news
+            .iter()
+            .filter(|q| (q[0] - pose.x).hypot(q[1] - pose.y) <= reach)
+            .copied()
+            .collect();
+        if near.is_empty() {
+            return false;
+        }
+        let mut walked = 0.0;
+        for w in path.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            if len <= 0.0 {
+                continue;
+            }
+            let (c, s) = ((b[0] - a[0]) / len, (b[1] - a[1]) / len);
+            let steps = (len / cfg.check_step_m).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let f = k as f64 / steps as f64;
+                let p = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let d = (p[0] - pose.x).hypot(p[1] - pose.y);
+                // Only past the chair's own footprint.
+                if d < cfg.check_skip_m {
+                    continue;
+                }
+                walked += len / steps as f64;
+                if walked > cfg.lookahead_m {
+                    return false;
+                }
+                let inside = near.iter().any(|q| {
+                    let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+                    (c * dx + s * dy).abs() <= half_l && (-s * dx + c * dy).abs() <= half_w
+                });
+                if inside {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Raises `no_progress` once when an active goal has come no closer for a while in
@@ -366,46 +471,6 @@ impl Planner {
                 format!("no progress toward {} for {waited:.0} s", goal.describe()),
             ));
         }
-    }
-
-    /// True when the path ahead of `pose` runs into something new in the local grid:
-    /// blocked there, though the static map leaves it free.
-    fn path_blocked(&self, pose: Pose2, local: Option<&Costmap>) -> bool {
-        let (Some(local), Some(Phase::Following(path))) =
-            (local, self.goal.as_ref().map(|g| &g.phase))
-        else {
-            return false;
-        };
-        let cfg = self.cfg;
-        let mut walked = 0.0;
-        let mut started = false;
-        for w in path.points.windows(2) {
-            let (a, b) = (w[0], w[1]);
-            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
-            let steps = (len / cfg.check_step_m).ceil().max(1.0) as usize;
-            for k in 0..=steps {
-                let f = k as f64 / steps as f64;
-                let p = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
-                let d = (p[0] - pose.x).hypot(p[1] - pose.y);
-                // Only ahead of the chair, past its own footprint.
-                if !started {
-                    started = d < cfg.check_skip_m;
-                    continue;
-                }
-                if d < cfg.check_skip_m {
-                    continue;
-                }
-                walked += len / steps as f64;
-                if walked > cfg.lookahead_m {
-                    return false;
-                }
-                let q = [p[0] + 1e-3 * (b[0] - a[0]), p[1] + 1e-3 * (b[1] - a[1])];
-                if !local.segment_free(p, q) && self.costmap.segment_free(p, q) {
-                    return true;
-                }
-            }
-        }
-        false
     }
 
     /// s_global: the path from the chair's projection on it, `n` steps of `dt` at `speed`;

@@ -1002,6 +1002,14 @@ mod tests {
     const W: u32 = 672;
     const H: u32 = 376;
 
+    /// The default camera, its depth at the image's full size (W × H).
+    fn full_size() -> CameraModel {
+        CameraModel {
+            depth_binning: 1,
+            ..CameraModel::default()
+        }
+    }
+
     fn gpu() -> Option<GpuDepth> {
         match GpuDepth::new(W, H) {
             Ok(g) => {
@@ -1017,7 +1025,7 @@ mod tests {
 
     /// The default camera (35° down, on the right armrest) on a chair at the origin.
     fn pitched_view() -> View {
-        View::of(&CameraModel::default(), Pose2::new(0.0, 0.0, 0.0))
+        View::of(&full_size(), Pose2::new(0.0, 0.0, 0.0))
     }
 
     /// A level camera 0.8 m above the origin looking along +x: optical z = world x.
@@ -1031,7 +1039,7 @@ mod tests {
                 pitch: 0.0,
                 yaw: 0.0,
             },
-            ..CameraModel::default()
+            ..full_size()
         };
         View::of(&model, Pose2::new(0.0, 0.0, 0.0))
     }
@@ -1197,7 +1205,7 @@ mod tests {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         // Ahead and down, as mounted; level (floor and ceiling); and looking down into the
         // pits from beside them (their walls and bottoms).
-        let mut steep = CameraModel::default();
+        let mut steep = full_size();
         steep.mount.pitch = 60f32.to_radians();
         let views = [
             ("pitched", pitched_view(), 1000),

@@ -60,6 +60,11 @@ pub struct CameraModel {
     /// Whether the chair carries the camera.
     pub enabled: bool,
     pub resolution: Resolution,
+    /// The depth map is delivered at 1/n of the image's width and height, as the ZED SDK
+    /// retrieves a measure at a lower resolution (4: 168 × 94 at VGA). The simulator renders
+    /// at that size, and the frame's size and intrinsics say so; the stereo noise stays the
+    /// full image's (its disparity in the sensor's own pixels).
+    pub depth_binning: u32,
     pub rate_hz: f64,
     /// Horizontal and vertical field of view (deg).
     pub hfov_deg: f64,
@@ -85,6 +90,7 @@ impl Default for CameraModel {
         Self {
             enabled: true,
             resolution: Resolution::Vga,
+            depth_binning: 4,
             rate_hz: 15.0,
             hfov_deg: 110.0,
             vfov_deg: 70.0,
@@ -111,10 +117,17 @@ impl CameraModel {
         1.0 / self.rate_hz
     }
 
-    /// Pinhole intrinsics for the image size and field of view; pixel centres at integer
-    /// coordinates, the principal point in the middle.
-    pub fn intrinsics(&self) -> Intrinsics {
+    /// The size of the depth map delivered: the image's, binned.
+    pub fn depth_size(&self) -> (u32, u32) {
         let (w, h) = self.resolution.size();
+        let n = self.depth_binning.max(1);
+        ((w / n).max(1), (h / n).max(1))
+    }
+
+    /// Pinhole intrinsics of the delivered depth map for its size and the field of view;
+    /// pixel centres at integer coordinates, the principal point in the middle.
+    pub fn intrinsics(&self) -> Intrinsics {
+        let (w, h) = self.depth_size();
         let fx = 0.5 * f64::from(w) / (0.5 * self.hfov_deg.to_radians()).tan();
         let fy = 0.5 * f64::from(h) / (0.5 * self.vfov_deg.to_radians()).tan();
         Intrinsics {
@@ -149,6 +162,12 @@ impl CameraModel {
                 self.max_range_m
             ));
         }
+        if !(1..=16).contains(&self.depth_binning) {
+            return Err(format!(
+                "camera.depth_binning must be between 1 and 16, got {}",
+                self.depth_binning
+            ));
+        }
         if !(self.disparity_noise_px >= 0.0 && self.edge_jump >= 0.0) {
             return Err("camera noise settings must be >= 0".into());
         }
@@ -181,7 +200,7 @@ impl View {
             UnitQuaternion::from_euler_angles(0.0, 0.0, pose.theta),
         );
         let k = model.intrinsics();
-        let (width, height) = model.resolution.size();
+        let (width, height) = model.depth_size();
         Self {
             world_from_optical: world_from_base * base_from_optical(&model.mount),
             width,
@@ -255,10 +274,11 @@ pub fn cast_depth(world: &World, view: &View, out: &mut Vec<f32>) {
 }
 
 /// Adds the stereo matcher's faults to noise-free depth: drop-outs at depth edges, then
-/// σ_z = z²·σ_d / (f·b); quantised to millimetres.
+/// σ_z = z²·σ_d / (f·b), with f the full image's focal length (pixels); quantised to
+/// millimetres.
 pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut Rng) -> Vec<u16> {
     let (w, h) = (view.width as usize, view.height as usize);
-    let fb = view.fx * model.baseline_m;
+    let fb = view.fx * f64::from(model.depth_binning.max(1)) * model.baseline_m;
     let jump = model.edge_jump as f32;
     let max_mm = (model.max_range_m * 1000.0).min(f64::from(u16::MAX));
     let mut out = vec![0u16; depth.len()];
@@ -325,7 +345,7 @@ impl Camera {
 
     /// The same, choosing among `adapters` only.
     pub fn with_backends(model: CameraModel, rng: Rng, adapters: Adapters) -> Self {
-        let (w, h) = model.resolution.size();
+        let (w, h) = model.depth_size();
         let (gpu, renderer) = match model.backend {
             Backend::Cpu => (None, "CPU ray cast (chosen)".to_owned()),
             Backend::Gpu => match gpu::GpuDepth::with_backends(

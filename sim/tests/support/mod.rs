@@ -105,8 +105,9 @@ pub struct Run {
     pub trail: Vec<(f64, Pose2)>,
     /// When `done` said so, if it did.
     pub done_at: Option<f64>,
-    /// The first global plan published.
+    /// The first global plan published, and how many were.
     pub plan: Vec<[f64; 2]>,
+    pub plans: usize,
     /// The largest η the status showed, with its time.
     pub etas: Vec<(f64, f64)>,
 }
@@ -149,8 +150,11 @@ pub fn run(
         r.events.extend(out.events.iter().cloned());
         r.trail.push((t, h.truth().pose));
         r.etas.push((t, out.status.eta));
-        if let (true, Some(p)) = (r.plan.is_empty(), &out.global_plan) {
-            r.plan.clone_from(&p.points);
+        if let Some(p) = &out.global_plan {
+            if r.plans == 0 {
+                r.plan.clone_from(&p.points);
+            }
+            r.plans += 1;
         }
         if done(&out) {
             r.done_at = Some(t);
