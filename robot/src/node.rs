@@ -218,6 +218,10 @@ impl Node {
         if safety != SafetyState::Clear {
             self.command.set(command);
         }
+        if let Some(p) = self.planner.as_mut() {
+            let driven_by_plan = matches!(intent, Intent::Track { .. });
+            p.guard_stopped(now, driven_by_plan && safety == SafetyState::Stop);
+        }
         let waiting = held.or_else(|| self.blocked(safety)).map(str::to_owned);
         let mut out = self.report(inputs, command, safety, solved.local_plan, events, waiting);
         out.pose = pose_estimate;
@@ -381,7 +385,7 @@ impl Node {
             destinations: marks.clone(),
         };
         match &mut self.planner {
-            Some(p) => p.replace_map(self.cfg.geometry, &map, now),
+            Some(p) => p.replace_map(self.cfg.geometry, &map),
             None => self.planner = Some(Planner::new(self.cfg.goal, self.cfg.geometry, &map)),
         }
         self.perception.set_map(map.grid.clone());

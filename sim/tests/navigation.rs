@@ -71,7 +71,7 @@ fn shared_a_push_left_bends_the_path_then_the_plan_takes_over() {
         r.trail
             .iter()
             .filter(move |(t, _)| (from..to).contains(t))
-            .map(|(_, p)| offset_from(&r.plan, *p))
+            .map(|(t, p)| offset_from(r.path_at(*t), *p))
     };
     let eta_during_push = r
         .etas
@@ -89,7 +89,8 @@ fn shared_a_push_left_bends_the_path_then_the_plan_takes_over() {
         max_left > 0.25 && max_left > before + 0.2,
         "deviated left by {max_left:.2} m (before: {before:.2} m)"
     );
-    // Back on the plan: a few seconds after the push the chair follows it again.
+    // Back on the plan (the one in force: the boards' feet may have moved it): a few
+    // seconds after the push the chair follows it again.
     let later = offsets(12.0, 14.0).map(f64::abs).fold(0.0, f64::max);
     assert!(later < 0.2, "returned to the plan: {later:.2} m off");
     assert!(r.done_at.is_some(), "and reached the end");

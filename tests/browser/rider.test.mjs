@@ -250,25 +250,26 @@ test("switch access with keys alone: scanning picks Shared, then `end`, and the 
     await rider.evaluate(() => document.activeElement?.blur());
     for (let i = 0; i < 40 && await rider.evaluate(() => document.activeElement?.id) !== "scan-dwell"; i++) await rider.keyboard.press("Tab");
     assert.equal(await rider.evaluate(() => document.activeElement?.id), "scan-dwell", "the dwell not reached with Tab");
+    // A dwell of 2 s: the switch has time to choose even on a loaded machine.
     await rider.keyboard.press("Control+A");
-    await rider.keyboard.type("1");
+    await rider.keyboard.type("2");
     await rider.keyboard.press("Shift+Tab"); // back to the switch count, then the toggle
     await rider.keyboard.press("Shift+Tab");
     assert.equal(await rider.evaluate(() => document.activeElement?.id), "scan-toggle");
-    assert.equal(await rider.evaluate(() => window.conav.switches.dwell), 1);
+    assert.equal(await rider.evaluate(() => window.conav.switches.dwell), 2);
     await rider.keyboard.press("Enter"); // off: Enter presses the focused button as ever
     assert.equal(await rider.getAttribute("#scan-toggle", "aria-pressed"), "true");
 
-    // The highlight moves by itself, one item a second; the switch (Space) chooses.
+    // The highlight moves by itself, one item a dwell; the switch (Space) chooses.
     const first = await rider.evaluate(() => document.querySelector(".scan-hl")?.id);
     assert.equal(first, "estop", "scanning does not start at the E-STOP");
-    await until(rider, () => document.querySelector(".scan-hl")?.dataset.mode === "shared");
+    await until(rider, () => document.querySelector(".scan-hl")?.dataset.mode === "shared", undefined, 40000);
     await rider.keyboard.press("Space");
     await until(rider, () => window.conav.status.mode === "shared");
     // Space went to scanning, not to the focused toggle.
     assert.equal(await rider.getAttribute("#scan-toggle", "aria-pressed"), "true");
     assert.equal(await rider.evaluate(() => document.querySelectorAll(".scan-hl").length), 1);
-    await until(rider, () => document.querySelector(".scan-hl")?.dataset.destination === "end");
+    await until(rider, () => document.querySelector(".scan-hl")?.dataset.destination === "end", undefined, 40000);
     await rider.keyboard.press("Space");
     await until(rider, () => window.conav.status.goal?.destination === "end" && window.conav.status.goal.state === "active"
       && window.conav.status.command.v > 0.1, undefined, 30000);

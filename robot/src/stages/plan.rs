@@ -19,7 +19,9 @@
 //!   again when those points move by less (a pose estimate's jitter);
 //! - a new map (one the chair built further) blocks the path;
 //! - the goal or the preferences change;
-//! - the chair is more than `off_path_m` from its path (a rider's push took it away).
+//! - the chair is more than `off_path_m` from its path (a rider's push took it away);
+//! - the collision monitor has held the chair short of something for `held_short_s` (the
+//!   path passes too close to what stops it: a new path from where the chair stands).
 //!
 //! A blocked path is planned again around what blocks it, retried every `replan_retry_s`
 //! and given up after `give_up_s`. A goal that comes no `progress_m` closer in
@@ -50,8 +52,10 @@ pub struct GoalConfig {
     pub check_skip_m: f64,
     /// … and it is blocked where such a point lies within the footprint grown by this (m).
     pub block_margin_m: f64,
-    /// The chair farther than this from its path is planned for again (m).
+    /// The chair farther than this from its path is planned for again (m) …
     pub off_path_m: f64,
+    /// … and so is a chair the collision monitor has stopped for this long (s).
+    pub held_short_s: f64,
     /// While the path is blocked and no new one is found, retry this often (s) …
     pub replan_retry_s: f64,
     /// … and give the goal up after this long (s).
@@ -70,9 +74,10 @@ impl Default for GoalConfig {
             plan_margin_m: 0.05,
             lookahead_m: 4.0,
             check_step_m: 0.05,
-            check_skip_m: 0.6,
+            check_skip_m: 0.3,
             block_margin_m: 0.0,
-            off_path_m: 1.0,
+            off_path_m: 2.0,
+            held_short_s: 1.5,
             replan_retry_s: 1.0,
             give_up_s: 20.0,
             progress_m: 0.2,
@@ -165,6 +170,8 @@ pub struct Planner {
     new_plan: Option<GlobalPlan>,
     /// The controller must forget its warm start (a new goal, a new path, a cancel).
     controller_reset: bool,
+    /// Since when the collision monitor has stopped the chair on its path.
+    held_short_since: Option<f64>,
 }
 
 impl Planner {
@@ -182,6 +189,7 @@ impl Planner {
             goal: None,
             new_plan: None,
             controller_reset: false,
+            held_short_since: None,
         }
     }
 
@@ -199,7 +207,7 @@ impl Planner {
 
     /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
     /// preferences and what was seen, and a path it blocks is planned again.
-    pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData, now: f64) {
+    pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData) {
         let prefs = self.costmap.preferences().clone();
         let sensed = self.costmap.sensed().to_vec();
         self.geometry = geometry;
@@ -222,7 +230,7 @@ impl Planner {
                 if !free {
                     g.phase = Phase::Planning;
                     g.reason = Some("the map changed on the path");
-                    g.last_try = now.min(g.last_try);
+                    g.last_try = f64::NEG_INFINITY;
                 }
             }
         }
@@ -284,6 +292,17 @@ impl Planner {
         });
     }
 
+    /// Tells whether the collision monitor stopped the chair's plan-driven motion this
+    /// cycle.
+    pub fn guard_stopped(&mut self, now: f64, stopped: bool) {
+        let following = matches!(self.phase(), Some(Phase::Following(_)));
+        self.held_short_since = match (stopped && following, self.held_short_since) {
+            (false, _) => None,
+            (true, Some(t)) => Some(t),
+            (true, None) => Some(now),
+        };
+    }
+
     /// Takes `cmd/preferences`: an active goal is planned again under them.
     pub fn set_preferences(&mut self, prefs: Preferences) {
         self.costmap.set_preferences(prefs);
@@ -317,22 +336,20 @@ impl Planner {
             return;
         }
         self.check_progress(now, pose, motion.held, events);
-        let changed = self.way_changed(pose, news);
+        let changed = self.way_changed(now, pose, news);
         let Some(goal) = self.goal.as_mut() else {
             return;
         };
-        if let (Phase::Following(_), Some(why)) = (&goal.phase, changed) {
-            goal.phase = Phase::Planning;
-            goal.reason = Some(why);
-        }
-        if matches!(goal.phase, Phase::Following(_)) {
+        let following = matches!(goal.phase, Phase::Following(_));
+        if following && changed.is_none() {
             return;
         }
+        // A path that must be made again is followed until it may be.
         if now - goal.last_try < cfg.replan_retry_s {
             return;
         }
         goal.last_try = now;
-        let reason = goal.reason.take();
+        let reason = changed.or(goal.reason.take());
         let was_blocked = matches!(goal.phase, Phase::Blocked { .. });
         // Plan around what perception sees now (the costmap is rebuilt only when it differs).
         if self.costmap.sensed() != news {
@@ -357,6 +374,7 @@ impl Planner {
                     ));
                 }
                 goal.phase = Phase::Following(PathTracker::new(points.clone()));
+                self.held_short_since = None;
                 self.new_plan = Some(GlobalPlan {
                     stamp: now,
                     frame: "map".into(),
@@ -386,13 +404,19 @@ impl Planner {
     }
 
     /// Why the path being followed must be made again, if it must: something new inside
-    /// the footprint ahead, or the chair far from it.
-    fn way_changed(&self, pose: Pose2, news: &[[f64; 2]]) -> Option<&'static str> {
+    /// the footprint ahead, the chair far from it, or held short of it.
+    fn way_changed(&self, now: f64, pose: Pose2, news: &[[f64; 2]]) -> Option<&'static str> {
         let Some(Phase::Following(path)) = self.goal.as_ref().map(|g| &g.phase) else {
             return None;
         };
         if path.distance_m(pose) > self.cfg.off_path_m {
             return Some("the chair left its path");
+        }
+        if self
+            .held_short_since
+            .is_some_and(|t| now - t >= self.cfg.held_short_s)
+        {
+            return Some("the chair was held short of its path");
         }
         self.path_blocked(pose, path.ahead(), news)
             .then_some("something new blocks the path ahead")

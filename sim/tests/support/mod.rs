@@ -108,6 +108,8 @@ pub struct Run {
     /// The first global plan published, and how many were.
     pub plan: Vec<[f64; 2]>,
     pub plans: usize,
+    /// Every global plan published, with its time.
+    pub paths: Vec<(f64, Vec<[f64; 2]>)>,
     /// The largest η the status showed, with its time.
     pub etas: Vec<(f64, f64)>,
 }
@@ -126,6 +128,14 @@ impl Run {
             .iter()
             .filter(|e| e.kind == EventKind::Collision)
             .collect()
+    }
+
+    /// The path in force at time `t`: the last published at or before it.
+    pub fn path_at(&self, t: f64) -> &[[f64; 2]] {
+        let i = self.paths.partition_point(|(s, _)| *s <= t);
+        self.paths
+            .get(i.saturating_sub(1))
+            .map_or(&self.plan[..], |(_, p)| &p[..])
     }
 
     /// The true pose at time `t` (the last cycle before it).
@@ -155,6 +165,7 @@ pub fn run(
                 r.plan.clone_from(&p.points);
             }
             r.plans += 1;
+            r.paths.push((t, p.points.clone()));
         }
         if done(&out) {
             r.done_at = Some(t);
