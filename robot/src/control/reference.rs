@@ -47,45 +47,38 @@ impl PathTracker {
         total
     }
 
-    /// The path from the segment the chair was last projected on.
-    pub fn ahead(&self) -> &[[f64; 2]] {
-        let from = self.progress.min(self.points.len().saturating_sub(1));
-        self.points.get(from..).unwrap_or_default()
+    /// The path still to go: `at`'s projection on it (as [`PathTracker::sample`] finds
+    /// it, from the last projection on, without moving it), then the points after it.
+    pub fn ahead_of(&self, at: Pose2) -> Vec<[f64; 2]> {
+        if self.points.len() < 2 {
+            return self.points.clone();
+        }
+        let (seg, t) = self.nearest(at);
+        let (a, b) = (self.points[seg], self.points[seg + 1]);
+        let mut out = vec![[a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]];
+        out.extend_from_slice(&self.points[seg + 1..]);
+        out
     }
 
-    /// How far `at` is from the path (m), over the segments from the last projection to
-    /// 3 m of path past it.
+    /// How far `at` is from its projection on the path (m).
     pub fn distance_m(&self, at: Pose2) -> f64 {
-        let ahead = self.ahead();
-        if ahead.len() < 2 {
-            return ahead
-                .first()
-                .map_or(0.0, |p| (p[0] - at.x).hypot(p[1] - at.y));
-        }
-        let mut best = f64::INFINITY;
-        let mut walked = 0.0;
-        for w in ahead.windows(2) {
-            if walked > 3.0 {
-                break;
-            }
-            let (a, b) = (w[0], w[1]);
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let len2 = d[0] * d[0] + d[1] * d[1];
-            let t = if len2 > 0.0 {
-                (((at.x - a[0]) * d[0] + (at.y - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            best = best.min((a[0] + t * d[0] - at.x).hypot(a[1] + t * d[1] - at.y));
-            walked += len2.sqrt();
-        }
-        best
+        self.ahead_of(at)
+            .first()
+            .map_or(0.0, |p| (p[0] - at.x).hypot(p[1] - at.y))
     }
 
     /// Moves the projection forward to the segment nearest `at` (never backwards, and only
     /// within a few metres past the best match, so a path that folds back is followed in
     /// order).
     fn project(&mut self, at: Pose2) -> (usize, f64) {
+        let (seg, t) = self.nearest(at);
+        self.progress = seg;
+        (seg, t)
+    }
+
+    /// The segment nearest `at` and the fraction along it, searched from the last
+    /// projection to 3 m of path past the best match.
+    fn nearest(&self, at: Pose2) -> (usize, f64) {
         let mut best = (self.progress, 0.0, f64::INFINITY);
         let mut walked = 0.0;
         for i in self.progress..self.points.len().saturating_sub(1) {
@@ -110,7 +103,6 @@ impl PathTracker {
             }
             walked += len2.sqrt();
         }
-        self.progress = best.0;
         (best.0, best.1)
     }
 

@@ -29,7 +29,7 @@ pub struct Edge {
 /// What one optimisation did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Optimised {
-    /// The most steps it was allowed (the solver stops earlier once the error stops falling).
+    /// The steps taken (a step that would raise the cost is tried, counted, and undone).
     pub iterations: usize,
     /// The weighted squared error before and after.
     pub initial_chi2: f64,
@@ -115,7 +115,7 @@ impl PoseGraph {
         // The free nodes (reached by an edge, not node 0), numbered for the solve.
         let mut index = vec![None; n];
         let mut free = 0;
-        for e in &self.edges {
+        for e in self.edges.iter().filter(|e| e.from != e.to) {
             for v in [e.from, e.to] {
                 if v != 0 && index[v].is_none() {
                     index[v] = Some(free);

@@ -21,7 +21,8 @@
 //! - the goal or the preferences change;
 //! - the chair is more than `off_path_m` from its path (a rider's push took it away);
 //! - the collision monitor has held the chair short of something for `held_short_s` (the
-//!   path passes too close to what stops it: a new path from where the chair stands).
+//!   path passes too close to what stops it: a new path from where the chair stands, once
+//!   a hold; a hold that lasts `give_up_s` gives the goal up).
 //!
 //! A blocked path is planned again around what blocks it, retried every `replan_retry_s`
 //! and given up after `give_up_s`. A goal that comes no `progress_m` closer in
@@ -85,6 +86,9 @@ impl Default for GoalConfig {
         }
     }
 }
+
+/// Why a path is made again when the collision monitor holds the chair short of it.
+const HELD_SHORT: &str = "the chair was held short of its path";
 
 /// The map the robot navigates in.
 #[derive(Debug, Clone, PartialEq)]
@@ -170,8 +174,11 @@ pub struct Planner {
     new_plan: Option<GlobalPlan>,
     /// The controller must forget its warm start (a new goal, a new path, a cancel).
     controller_reset: bool,
-    /// Since when the collision monitor has stopped the chair on its path.
-    held_short_since: Option<f64>,
+    /// Since when the collision monitor has stopped the chair on its path, and whether
+    /// that hold has made the path again already.
+    held_short: Option<(f64, bool)>,
+    /// A new map came: is the path still free on it?
+    map_changed: bool,
 }
 
 impl Planner {
@@ -189,7 +196,8 @@ impl Planner {
             goal: None,
             new_plan: None,
             controller_reset: false,
-            held_short_since: None,
+            held_short: None,
+            map_changed: false,
         }
     }
 
@@ -201,8 +209,18 @@ impl Planner {
     /// plans an active goal again.
     pub fn forget_sensed(&mut self) {
         self.costmap.set_sensed(&[]);
-        let prefs = self.costmap.preferences().clone();
-        self.set_preferences(prefs);
+        self.plan_again("the position was corrected");
+    }
+
+    /// Makes an active goal's path again at the next cycle, for `why`.
+    fn plan_again(&mut self, why: &'static str) {
+        if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {
+            if let Phase::Following(_) = g.phase {
+                g.phase = Phase::Planning;
+                g.reason = Some(why);
+            }
+            g.last_try = f64::NEG_INFINITY;
+        }
     }
 
     /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
@@ -220,20 +238,8 @@ impl Planner {
         self.costmap.set_preferences(prefs);
         self.costmap.set_sensed(&sensed);
         self.destinations = map.destinations.clone();
-        let costmap = &self.costmap;
-        if let Some(g) = self.goal.as_mut() {
-            if let Phase::Following(path) = &g.phase {
-                let free = path
-                    .points
-                    .windows(2)
-                    .all(|w| costmap.segment_free(w[0], w[1]));
-                if !free {
-                    g.phase = Phase::Planning;
-                    g.reason = Some("the map changed on the path");
-                    g.last_try = f64::NEG_INFINITY;
-                }
-            }
-        }
+        // Whether it blocks the path is checked from where the chair is, at the next cycle.
+        self.map_changed = true;
     }
 
     pub fn has_active_goal(&self) -> bool {
@@ -296,23 +302,17 @@ impl Planner {
     /// cycle.
     pub fn guard_stopped(&mut self, now: f64, stopped: bool) {
         let following = matches!(self.phase(), Some(Phase::Following(_)));
-        self.held_short_since = match (stopped && following, self.held_short_since) {
+        self.held_short = match (stopped && following, self.held_short) {
             (false, _) => None,
-            (true, Some(t)) => Some(t),
-            (true, None) => Some(now),
+            (true, Some(held)) => Some(held),
+            (true, None) => Some((now, false)),
         };
     }
 
     /// Takes `cmd/preferences`: an active goal is planned again under them.
     pub fn set_preferences(&mut self, prefs: Preferences) {
         self.costmap.set_preferences(prefs);
-        if let Some(g) = self.goal.as_mut().filter(|g| g.phase.active()) {
-            if let Phase::Following(_) = g.phase {
-                g.phase = Phase::Planning;
-                g.reason = Some("the preferences changed");
-            }
-            g.last_try = f64::NEG_INFINITY;
-        }
+        self.plan_again("the preferences changed");
     }
 
     /// One cycle of the lifecycle at `pose`, the chair as `motion` says, with what
@@ -337,6 +337,20 @@ impl Planner {
         }
         self.check_progress(now, pose, motion.held, events);
         let changed = self.way_changed(now, pose, news);
+        self.map_changed = false;
+        if let Some((since, _)) = self.held_short {
+            if now - since >= cfg.give_up_s {
+                self.held_short = None;
+                if let Some(goal) = self.goal.as_mut() {
+                    let why = format!("held short of its path for {:.0} s", now - since);
+                    events.push(
+                        EventKind::GoalFailed.at(now, format!("goal {}: {why}", goal.describe())),
+                    );
+                    goal.phase = Phase::Failed(why);
+                }
+                return;
+            }
+        }
         let Some(goal) = self.goal.as_mut() else {
             return;
         };
@@ -350,6 +364,13 @@ impl Planner {
         }
         goal.last_try = now;
         let reason = changed.or(goal.reason.take());
+        if reason == Some(HELD_SHORT) {
+            // Once a hold: a new path that the chair is held short of again ends in the
+            // goal given up, not in a path made every few seconds.
+            if let Some(held) = self.held_short.as_mut() {
+                held.1 = true;
+            }
+        }
         let was_blocked = matches!(goal.phase, Phase::Blocked { .. });
         // Plan around what perception sees now (the costmap is rebuilt only when it differs).
         if self.costmap.sensed() != news {
@@ -374,7 +395,6 @@ impl Planner {
                     ));
                 }
                 goal.phase = Phase::Following(PathTracker::new(points.clone()));
-                self.held_short_since = None;
                 self.new_plan = Some(GlobalPlan {
                     stamp: now,
                     frame: "map".into(),
@@ -409,28 +429,45 @@ impl Planner {
         let Some(Phase::Following(path)) = self.goal.as_ref().map(|g| &g.phase) else {
             return None;
         };
-        if path.distance_m(pose) > self.cfg.off_path_m {
+        let ahead = path.ahead_of(pose);
+        let off_m = ahead
+            .first()
+            .map_or(0.0, |p| (p[0] - pose.x).hypot(p[1] - pose.y));
+        if off_m > self.cfg.off_path_m {
             return Some("the chair left its path");
         }
         if self
-            .held_short_since
-            .is_some_and(|t| now - t >= self.cfg.held_short_s)
+            .held_short
+            .is_some_and(|(t, replanned)| !replanned && now - t >= self.cfg.held_short_s)
         {
-            return Some("the chair was held short of its path");
+            return Some(HELD_SHORT);
         }
-        self.path_blocked(pose, path.ahead(), news)
+        if self.map_changed && !self.free_ahead(pose, &ahead) {
+            return Some("the map changed on the path");
+        }
+        self.path_blocked(pose, &ahead, off_m, news)
             .then_some("something new blocks the path ahead")
+    }
+
+    /// True when the costmap leaves `path` free past the chair's own footprint.
+    fn free_ahead(&self, pose: Pose2, path: &[[f64; 2]]) -> bool {
+        let skip = self.cfg.check_skip_m;
+        path.windows(2).all(|w| {
+            let (a, b) = (w[0], w[1]);
+            let near = |p: [f64; 2]| (p[0] - pose.x).hypot(p[1] - pose.y) < skip;
+            (near(a) && near(b)) || self.costmap.segment_free(a, b)
+        })
     }
 
     /// True when one of `news` lies inside the chair's footprint (grown by
     /// `block_margin_m`), heading along the path, at a point of `path` (from the chair's
-    /// projection on) ahead of `pose`.
-    fn path_blocked(&self, pose: Pose2, path: &[[f64; 2]], news: &[[f64; 2]]) -> bool {
+    /// projection on, `off_m` from it) ahead of `pose`.
+    fn path_blocked(&self, pose: Pose2, path: &[[f64; 2]], off_m: f64, news: &[[f64; 2]]) -> bool {
         let cfg = self.cfg;
         let half_l = 0.5 * self.geometry.length_m + cfg.block_margin_m;
         let half_w = 0.5 * self.geometry.width_m + cfg.block_margin_m;
         // Only what lies within reach of the stretch checked.
-        let reach = cfg.lookahead_m + cfg.check_skip_m + half_l.hypot(half_w);
+        let reach = off_m + cfg.lookahead_m + cfg.check_skip_m + half_l.hypot(half_w);
         let near: Vec<[f64; 2]> = news
             .iter()
             .filter(|q| (q[0] - pose.x).hypot(q[1] - pose.y) <= reach)

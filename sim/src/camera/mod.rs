@@ -278,7 +278,9 @@ pub fn cast_depth(world: &World, view: &View, out: &mut Vec<f32>) {
 /// millimetres.
 pub fn stereo_noise(model: &CameraModel, view: &View, depth: &[f32], rng: &mut Rng) -> Vec<u16> {
     let (w, h) = (view.width as usize, view.height as usize);
-    let fb = view.fx * f64::from(model.depth_binning.max(1)) * model.baseline_m;
+    let full_fx =
+        0.5 * f64::from(model.resolution.size().0) / (0.5 * model.hfov_deg.to_radians()).tan();
+    let fb = full_fx * model.baseline_m;
     let jump = model.edge_jump as f32;
     let max_mm = (model.max_range_m * 1000.0).min(f64::from(u16::MAX));
     let mut out = vec![0u16; depth.len()];
