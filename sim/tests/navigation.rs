@@ -36,6 +36,10 @@ fn autonomous_from_start_to_end_without_a_collision() {
         .iter()
         .filter(|e| e.kind == EventKind::Replanned)
         .collect();
+    eprintln!(
+        "corridor, autonomous: {} re-plans: {replans:?}",
+        replans.len()
+    );
     assert!(replans.len() <= 8, "{replans:?}");
     assert!(
         replans
