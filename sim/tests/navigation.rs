@@ -31,11 +31,7 @@ fn autonomous_from_start_to_end_without_a_collision() {
     // The path is made again only when something the map lacks blocks it: the boards'
     // 10 cm feet, which the LiDAR's survey left off the map, when the camera first sees
     // them (at most once a board; it was every 1–2 s while the plan was checked on a clock).
-    let replans: Vec<_> = r
-        .events
-        .iter()
-        .filter(|e| e.kind == EventKind::Replanned)
-        .collect();
+    let replans = r.events_of(EventKind::Replanned);
     eprintln!(
         "corridor, autonomous: {} re-plans: {replans:?}",
         replans.len()
@@ -248,11 +244,7 @@ fn in_the_open_a_board_wheeled_onto_the_path_is_planned_around_once() {
     assert!(reached, "reached the end: {:?}", r.kinds());
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
     // The first plan, then one around the board: the way changed once.
-    let replans: Vec<_> = r
-        .events
-        .iter()
-        .filter(|e| e.kind == EventKind::Replanned)
-        .collect();
+    let replans = r.events_of(EventKind::Replanned);
     assert_eq!(replans.len(), 1, "{replans:?}");
     assert_eq!(r.plans, 2, "plans made");
 }

@@ -123,11 +123,13 @@ impl Run {
         self.events.iter().filter(|e| e.kind == kind).count()
     }
 
+    /// The events of `kind`, in order.
+    pub fn events_of(&self, kind: EventKind) -> Vec<&Event> {
+        self.events.iter().filter(|e| e.kind == kind).collect()
+    }
+
     pub fn collisions(&self) -> Vec<&Event> {
-        self.events
-            .iter()
-            .filter(|e| e.kind == EventKind::Collision)
-            .collect()
+        self.events_of(EventKind::Collision)
     }
 
     /// The path in force at time `t`: the last published at or before it.
