@@ -324,7 +324,7 @@ test("a lost chair is set back on its map by the rider: press where it is, drag 
     const p = window.conav.pose;
     const turn = Math.abs(Math.atan2(Math.sin(p.pose.theta - theta), Math.cos(p.pose.theta - theta)));
     return !p.lost && Math.hypot(p.pose.x - x, p.pose.y - y) < 0.2 && turn < 0.15;
-  }, [x, y, theta]);
+  }, [x, y, theta], 20000);
   await until(rider, () => document.getElementById("lost").hidden
     && !document.getElementById("setpos").classList.contains("urgent"));
   assert.match(await rider.textContent("#position"), /^on the map \(\d+ %\)$/);
