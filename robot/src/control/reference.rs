@@ -60,13 +60,6 @@ impl PathTracker {
         out
     }
 
-    /// How far `at` is from its projection on the path (m).
-    pub fn distance_m(&self, at: Pose2) -> f64 {
-        self.ahead_of(at)
-            .first()
-            .map_or(0.0, |p| (p[0] - at.x).hypot(p[1] - at.y))
-    }
-
     /// Moves the projection forward to the segment nearest `at` (never backwards, and only
     /// within a few metres past the best match, so a path that folds back is followed in
     /// order).

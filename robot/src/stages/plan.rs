@@ -236,7 +236,9 @@ impl Planner {
             self.cfg.plan_margin_m,
         );
         self.costmap.set_preferences(prefs);
-        self.costmap.set_sensed(&sensed);
+        if !sensed.is_empty() {
+            self.costmap.set_sensed(&sensed);
+        }
         self.destinations = map.destinations.clone();
         // Whether it blocks the path is checked from where the chair is, at the next cycle.
         self.map_changed = true;
