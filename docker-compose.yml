@@ -47,7 +47,8 @@ services:
     environment:
       CONAV_ZENOH_USER: bridge
       CONAV_ZENOH_PASSWORD_FILE: /run/secrets/bridge
-      # Set these to keep the tokens across restarts; otherwise the log prints fresh ones.
+      # Set these to keep the tokens across restarts; otherwise each start makes fresh ones,
+      # written (never to the log) to an owner-only file: docker-compose exec ui cat /tmp/conav-ui-8080.urls
       CONAV_RIDER_TOKEN:
       CONAV_CAREGIVER_TOKEN:
       CONAV_VIEWER_TOKEN:

@@ -1,6 +1,7 @@
 //! `conav`: run the simulated chair, watch its keys, send it commands.
 
 mod cli;
+mod log;
 mod mcap_log;
 mod plots;
 
@@ -44,13 +45,11 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("error,conav=info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    log::init();
+    // This process's own password (from the environment or its file) never reaches a log.
+    if let Ok(Some((_, password))) = conav_bus::credentials() {
+        log::hide(&password);
+    }
     let cli = Cli::parse();
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -95,6 +95,10 @@ fn an_unreachable_router_is_a_clear_error() {
     assert!(!out.status.success());
     let err = stderr(&out);
     assert!(err.contains(&endpoint) && err.contains("connect"), "{err}");
+    assert!(
+        err.contains("nothing answers at 127.0.0.1:"),
+        "it says why: {err}"
+    );
 }
 
 #[test]

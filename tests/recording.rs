@@ -233,13 +233,8 @@ async fn recorded_samples_read_back_survive_a_kill_and_replay_in_order() {
         line
     };
     let line = read_line();
-    let viewer_page = (0..3)
-        .map(|_| read_line())
-        .find_map(|l| {
-            l.strip_prefix("conav ui: viewer")
-                .map(|u| u.trim().to_owned())
-        })
-        .expect("the replay serves the UI");
+    let viewer_page =
+        support::ui_urls(&read_line()).expect("the replay serves the UI")["viewer"].clone();
     let replay_endpoint = line
         .split_whitespace()
         .find(|w| w.starts_with("tcp/"))

@@ -6,6 +6,7 @@
 
 use crate::support;
 
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -13,7 +14,7 @@ use conav_protocol::{decode, Odometry};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 use support::site::{
-    as_user, password, spawn_reading_first_line, spawn_reading_lines, Killed, Site,
+    as_user, password, session_as, spawn_reading_first_line, spawn_reading_lines, Killed, Site,
 };
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{connect_async, MaybeTlsStream, WebSocketStream};
@@ -40,13 +41,10 @@ fn bridge(config: &str) -> (Killed, String) {
             &["ui", "--zenoh-config", config, "--http", "127.0.0.1:0"],
         ),
         Stdio::inherit(),
-        3,
+        1,
     );
-    let rider = lines
-        .iter()
-        .find_map(|l| l.strip_prefix("conav ui: rider"))
-        .unwrap_or_else(|| panic!("no rider URL in {lines:?}"))
-        .trim();
+    let urls = support::ui_urls(&lines[0]).unwrap_or_else(|| panic!("no UI URLs in {lines:?}"));
+    let rider = urls["rider"].as_str();
     let host = rider
         .trim_start_matches("http://")
         .split('/')
@@ -214,7 +212,60 @@ print(" ".join(sorted(seen)))
         "the Python client: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    drop(router);
+
+    // One chair's credentials cannot make another chair alive: robot-chair1's token on
+    // chair3's key is refused at the router (and logged), while its own chair's is seen.
+    let impostor = session_as("robot-chair1", Path::new(config)).await;
+    let _token = impostor
+        .liveliness()
+        .declare_token("conav/chair3/alive")
+        .await
+        .expect("the declaration itself is local");
+    let viewer = session_as("viewer", Path::new(config)).await;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let mut alive = Vec::new();
+    let replies = viewer.liveliness().get("conav/*/alive").await.unwrap();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            alive.push(sample.key_expr().to_string());
+        }
+    }
+    alive.sort();
+    assert_eq!(
+        alive,
+        ["conav/chair1/alive", "conav/chair2/alive"],
+        "only the chairs themselves are alive (what the UI's chair list shows)"
+    );
+
+    // A caregiver's tool asks every chair for its map at once, and each answers for itself.
+    let mut maps = Vec::new();
+    let replies = viewer.get("conav/*/map/grid").await.unwrap();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            maps.push(sample.key_expr().to_string());
+        }
+    }
+    maps.sort();
+    assert_eq!(
+        maps,
+        ["conav/chair1/map/grid", "conav/chair2/map/grid"],
+        "every chair's map, to one wildcard query"
+    );
+    let _ = impostor.close().await;
+    let _ = viewer.close().await;
+
+    let log = router.kill();
+    assert!(
+        log.lines().any(|l| l.contains("unauthorized")
+            && l.to_lowercase().contains("liveliness")
+            && l.contains("conav/chair3/alive")),
+        "the router logs the refused token: {}",
+        log.lines()
+            .filter(|l| l.contains("unauthorized"))
+            .take(5)
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -128,7 +128,7 @@ pub const PASSWORD_FILE_ENV: &str = "CONAV_ZENOH_PASSWORD_FILE";
 
 /// The user and password to authenticate with, from the environment (never from the
 /// command line, where other users of the machine see it).
-fn credentials() -> Result<Option<(String, String)>, BusError> {
+pub fn credentials() -> Result<Option<(String, String)>, BusError> {
     let Ok(user) = std::env::var(USER_ENV) else {
         return Ok(None);
     };
@@ -250,21 +250,154 @@ pub async fn open_session(opts: &SessionOptions) -> Result<Session, BusError> {
         set("connect/exit_on_failure", "true".into())?;
         set("connect/timeout_ms", "3000".into())?;
     }
-    let tls = config
+    let endpoints: Vec<String> = config
         .get_json("connect/endpoints")
-        .is_ok_and(|e| e.contains("\"tls/"));
-    zenoh::open(config).await.map_err(|e| BusError::Open {
-        what: describe(opts),
-        detail: if tls {
-            format!(
-                "{} (for a tls/ endpoint, if the router is up: is transport/link/tls/root_ca_certificate the CA that \
-                 signed the router's certificate, and the endpoint's host a name in it?)",
-                zenoh_error(&e)
-            )
-        } else {
-            zenoh_error(&e)
-        },
+        .ok()
+        .and_then(|e| serde_json::from_str(&e).ok())
+        .unwrap_or_default();
+    let root_ca: Option<String> = config
+        .get_json("transport/link/tls/root_ca_certificate")
+        .ok()
+        .and_then(|c| serde_json::from_str(&c).ok());
+    let authenticates = config
+        .get_json("transport/auth/usrpwd/user")
+        .is_ok_and(|u| u != "null");
+    match zenoh::open(config).await {
+        Ok(session) => Ok(session),
+        Err(e) => {
+            let why = tokio::task::spawn_blocking(move || {
+                why_refused(&endpoints, root_ca.as_deref(), authenticates)
+            })
+            .await
+            .ok()
+            .flatten();
+            Err(BusError::Open {
+                what: describe(opts),
+                detail: match why {
+                    Some(why) => format!("{why} (zenoh: {})", zenoh_error(&e)),
+                    None => zenoh_error(&e),
+                },
+            })
+        }
+    }
+}
+
+/// Why a session to the first reachable of `endpoints` failed, where this client can find
+/// out by itself (zenoh says only that it could not connect, or "Timeout"): nothing answers
+/// at the address; the router's TLS certificate is not one `root_ca` trusts; or the router
+/// took the connection and the handshake, then refused the session, which leaves the user
+/// and password (or their absence). `None` when the endpoints say nothing probeable.
+fn why_refused(endpoints: &[String], root_ca: Option<&str>, authenticates: bool) -> Option<String> {
+    use std::net::ToSocketAddrs;
+    let (tls, address) = endpoints.iter().find_map(|e| {
+        let (proto, rest) = e.split_once('/')?;
+        let address = rest.split(['#', '?']).next()?;
+        matches!(proto, "tcp" | "tls").then(|| (proto == "tls", address.to_owned()))
+    })?;
+    let addrs: Vec<std::net::SocketAddr> = match address.to_socket_addrs() {
+        Ok(a) => a.collect(),
+        Err(e) => {
+            return Some(format!(
+                "cannot resolve the router's address {address}: {e}"
+            ))
+        }
+    };
+    let timeout = std::time::Duration::from_secs(2);
+    let Some(stream) = addrs
+        .iter()
+        .find_map(|a| std::net::TcpStream::connect_timeout(a, timeout).ok())
+    else {
+        return Some(format!(
+            "nothing answers at {address}: is the router running there, and is this its address?"
+        ));
+    };
+    if tls {
+        if let Some(ca) = root_ca {
+            let host = address
+                .rsplit_once(':')
+                .map_or(address.as_str(), |(h, _)| h)
+                .trim_start_matches('[')
+                .trim_end_matches(']');
+            if let Some(why) = tls_refusal(stream, host, ca) {
+                return Some(why);
+            }
+        }
+    }
+    Some(if authenticates {
+        format!(
+            "the router at {address} took the connection{} but refused the session: it did not \
+             accept this user and password ({USER_ENV}, {PASSWORD_ENV} or {PASSWORD_FILE_ENV})",
+            if tls { " and trusted TLS" } else { "" }
+        )
+    } else {
+        format!(
+            "the router at {address} took the connection but refused the session: no user and \
+             password were given, and it asks for them ({USER_ENV} with {PASSWORD_ENV} or \
+             {PASSWORD_FILE_ENV})"
+        )
     })
+}
+
+/// Why a TLS handshake with `host` over `stream` fails against the authority in `ca_file`,
+/// if it is the certificate; `None` when the handshake passes (or fails otherwise).
+fn tls_refusal(mut stream: std::net::TcpStream, host: &str, ca_file: &str) -> Option<String> {
+    let pem = match std::fs::read(ca_file) {
+        Ok(p) => p,
+        Err(e) => {
+            return Some(format!(
+                "cannot read transport/link/tls/root_ca_certificate {ca_file}: {e}"
+            ))
+        }
+    };
+    let mut roots = rustls::RootCertStore::empty();
+    for cert in rustls_pemfile::certs(&mut pem.as_slice()) {
+        let added = cert
+            .map_err(|e| e.to_string())
+            .and_then(|c| roots.add(c).map_err(|e| e.to_string()));
+        if let Err(e) = added {
+            return Some(format!(
+                "root_ca_certificate {ca_file}: not a certificate: {e}"
+            ));
+        }
+    }
+    if roots.is_empty() {
+        return Some(format!(
+            "root_ca_certificate {ca_file}: no PEM certificate in it"
+        ));
+    }
+    // The ring provider, which zenoh's own TLS link is built on (no post-quantum key
+    // exchange there either; this handshake only checks the certificate).
+    #[allow(deprecated)]
+    let provider = std::sync::Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .ok()?
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let name = rustls::pki_types::ServerName::try_from(host.to_owned()).ok()?;
+    let mut conn = rustls::ClientConnection::new(std::sync::Arc::new(config), name).ok()?;
+    let _ = stream.set_read_timeout(Some(std::time::Duration::from_secs(3)));
+    let _ = stream.set_write_timeout(Some(std::time::Duration::from_secs(3)));
+    while conn.is_handshaking() {
+        match conn.complete_io(&mut stream) {
+            Ok((0, 0)) => return None,
+            Ok(_) => {}
+            Err(e) => {
+                let cert = e
+                    .get_ref()
+                    .and_then(|inner| inner.downcast_ref::<rustls::Error>())
+                    .is_some_and(|r| matches!(r, rustls::Error::InvalidCertificate(_)));
+                return cert.then(|| {
+                    format!(
+                        "the router's TLS certificate is not trusted: {e} (is \
+                         transport/link/tls/root_ca_certificate {ca_file} the authority that \
+                         signed it, and {host} a name in it?)"
+                    )
+                });
+            }
+        }
+    }
+    None
 }
 
 fn describe(opts: &SessionOptions) -> String {

@@ -35,6 +35,11 @@ pub struct HttpArgs {
     /// a proxy (repeatable).
     #[arg(long, value_name = "ORIGIN")]
     pub allow_origin: Vec<String>,
+    /// Where the pages' URLs (each with its role's token) are written, owner-only, when
+    /// stdout is not a terminal (a log, `docker logs`, a pipe). Default
+    /// `$XDG_RUNTIME_DIR/conav-ui-<port>.urls`, or the temporary folder without one.
+    #[arg(long, value_name = "FILE")]
+    pub urls_file: Option<std::path::PathBuf>,
 }
 
 /// Starts the web UI on `session` with fresh tokens; refuses a reachable plain-HTTP address
@@ -64,11 +69,49 @@ pub async fn start_ui(session: zenoh::Session, args: &HttpArgs) -> Result<conav_
     Ok(conav_ui::start_with(session, args.http, tokens, limits).await?)
 }
 
-/// The ready-to-open URLs, one line each, on stdout.
-pub fn print_urls(ui: &conav_ui::UiServer) {
-    for role in conav_ui::Role::ALL {
-        println!("conav ui: {:<9} {}", role.name(), ui.url(role));
+/// The ready-to-open URLs, one line per role, each with its role's token: on stdout when it
+/// is a terminal; otherwise (a log file, `docker logs`, a pipe) into an owner-only file
+/// whose path is printed instead, so that no token is left in a log.
+pub fn print_urls(ui: &conav_ui::UiServer, args: &HttpArgs) -> Result<()> {
+    use std::io::IsTerminal;
+    let text: String = conav_ui::Role::ALL
+        .iter()
+        .map(|role| format!("conav ui: {:<9} {}\n", role.name(), ui.url(*role)))
+        .collect();
+    if std::io::stdout().is_terminal() {
+        print!("{text}");
+        return Ok(());
     }
+    let path = match &args.urls_file {
+        Some(p) => p.clone(),
+        None => std::env::var_os("XDG_RUNTIME_DIR")
+            .map(std::path::PathBuf::from)
+            .filter(|d| d.is_dir())
+            .unwrap_or_else(std::env::temp_dir)
+            .join(format!("conav-ui-{}.urls", ui.addr.port())),
+    };
+    write_private(&path, &text)
+        .map_err(|e| anyhow::anyhow!("--urls-file {}: cannot write it: {e}", path.display()))?;
+    println!(
+        "conav ui: URLs in {} (owner-only; they are printed here only on a terminal)",
+        path.display()
+    );
+    Ok(())
+}
+
+/// Writes `text` to a new file at `path` that only its owner may read; whatever was there
+/// (a file, a link planted in a shared folder) is replaced, never followed.
+fn write_private(path: &std::path::Path, text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+        _ => {}
+    }
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    options.open(path)?.write_all(text.as_bytes())
 }
 
 /// How a tool joins the Zenoh network: the flags every client command shares.

@@ -185,7 +185,7 @@ async fn publish(shown: &str, entries: &[Entry], args: &ReplayArgs) -> Result<()
         conav_bus::locators(&session).await.join(" ")
     );
     if let Some(ui) = &ui {
-        super::print_urls(ui);
+        super::print_urls(ui, &args.http)?;
     }
     let shutdown = super::wait_for_shutdown();
     tokio::pin!(shutdown);

@@ -3,7 +3,7 @@
 //! standard Zenoh JSON5 file (deploy/router.json5: user/password authentication and an
 //! access-control list that denies by default).
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use conav_bus::{open_session, zenoh_error, SessionOptions};
 
@@ -25,6 +25,10 @@ pub struct RouterArgs {
     /// (repeatable; applied after the file).
     #[arg(long, value_name = "PATH:VALUE")]
     cfg: Vec<String>,
+    /// Start although the access list is on and no users dictionary is given: every client
+    /// then opens a session without a password (the list's default decides what it may do).
+    #[arg(long)]
+    allow_anonymous: bool,
 }
 
 pub async fn run(args: RouterArgs) -> Result<()> {
@@ -56,6 +60,17 @@ pub async fn run(args: RouterArgs) -> Result<()> {
     } else {
         args.zenoh_config.clone()
     };
+    let config = match &config_file {
+        Some(f) => zenoh::Config::from_file(f)
+            .map_err(|e| anyhow::anyhow!("--zenoh-config {}: {}", f.display(), zenoh_error(&e)))?,
+        None => zenoh::Config::default(),
+    };
+    if let Err(e) = check_authentication(&config, args.allow_anonymous) {
+        if let (Some(tmp), true) = (&config_file, merged) {
+            let _ = std::fs::remove_file(tmp);
+        }
+        return Err(e);
+    }
     let session = open_session(&SessionOptions {
         mode: "router",
         listen,
@@ -76,6 +91,53 @@ pub async fn run(args: RouterArgs) -> Result<()> {
         .close()
         .await
         .map_err(|e| anyhow::anyhow!("closing the router: {}", zenoh_error(&e)))
+}
+
+/// Refuses a router that would let anyone in: an access list but no users dictionary (a
+/// client could then open a session with no password at all), or a dictionary that names
+/// no user. Every password the dictionary holds is hidden from the log.
+fn check_authentication(config: &zenoh::Config, allow_anonymous: bool) -> Result<()> {
+    let setting = |path: &str| {
+        config
+            .get_json(path)
+            .ok()
+            .filter(|v| v != "null" && !v.is_empty())
+    };
+    let access_list = setting("access_control/enabled").is_some_and(|v| v == "true");
+    let Some(dictionary) = setting("transport/auth/usrpwd/dictionary_file") else {
+        if access_list && !allow_anonymous {
+            bail!(
+                "the configuration turns the access list on but gives no users dictionary, so any \
+                 client could open a session without a password: give --users FILE (one \
+                 user:password per line, e.g. from scripts/make-credentials.sh), or \
+                 --allow-anonymous if that is what you mean"
+            );
+        }
+        if allow_anonymous {
+            tracing::warn!("no users dictionary: clients open sessions without a password");
+        }
+        return Ok(());
+    };
+    let path: String = serde_json::from_str(&dictionary).with_context(|| {
+        format!("transport/auth/usrpwd/dictionary_file: not a path: {dictionary}")
+    })?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("the users dictionary {path}: cannot read it"))?;
+    let mut users = 0;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        match line.split_once(':') {
+            Some((user, password)) if !user.is_empty() && !password.is_empty() => {
+                crate::log::hide(password);
+                users += 1;
+            }
+            // The line itself may be a password; never shown.
+            _ => bail!("the users dictionary {path}: a line is not user:password"),
+        }
+    }
+    if users == 0 {
+        bail!("the users dictionary {path} names no user (one user:password per line)");
+    }
+    Ok(())
 }
 
 /// A copy of `file` (or of an empty configuration) with each (flag, path, JSON5 value) set.

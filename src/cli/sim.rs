@@ -173,7 +173,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         "simulation running"
     );
     if let Some(ui) = &ui {
-        super::print_urls(ui);
+        super::print_urls(ui, &args.http)?;
     }
 
     let mut runner = Runner::new(period, speed);

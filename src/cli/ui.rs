@@ -17,7 +17,7 @@ pub struct UiArgs {
 pub async fn run(args: UiArgs) -> Result<()> {
     let session = open_session(&client_options(&args.zenoh)).await?;
     let ui = start_ui(session.clone(), &args.http).await?;
-    print_urls(&ui);
+    print_urls(&ui, &args.http)?;
     tokio::signal::ctrl_c().await?;
     ui.abort();
     session

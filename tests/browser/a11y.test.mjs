@@ -14,6 +14,7 @@ import { createRequire } from "node:module";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
+import { uiUrls } from "./urls.mjs";
 
 const here = dirname(fileURLToPath(import.meta.url));
 const root = join(here, "..", "..");
@@ -38,7 +39,7 @@ before(async () => {
     const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 30000);
     sim.stdout.on("data", (d) => {
       out += d;
-      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      Object.assign(urls, uiUrls(out) ?? {});
       if (urls.rider && urls.caregiver && urls.viewer) {
         urls.overview = urls.caregiver.replace("/caregiver?", "/overview?");
         urls["overview-viewer"] = urls.viewer.replace("/viewer?", "/overview?");

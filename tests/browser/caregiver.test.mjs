@@ -17,6 +17,7 @@ import { mkdirSync } from "node:fs";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
+import { uiUrls } from "./urls.mjs";
 
 const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
@@ -27,7 +28,7 @@ const sims = new Set();
 let browserPromise = null;
 
 // Starts `conav sim` with `args`; resolves with its Zenoh endpoint and, unless headless, the
-// UI's URLs by role, read from the lines it prints on stdout.
+// UI's URLs by role, read from the owner-only file its stdout names.
 function startSim(args) {
   const headless = args.includes("--headless");
   const proc = spawn(bin, ["sim", ...args], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
@@ -41,7 +42,7 @@ function startSim(args) {
     proc.stdout.on("data", (d) => {
       out += d;
       endpoint ??= /conav sim: chair \S+ in .* listening on (\S+)/.exec(out)?.[1] ?? null;
-      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      Object.assign(urls, uiUrls(out) ?? {});
       if (endpoint && (headless || (urls.rider && urls.caregiver && urls.viewer))) {
         clearTimeout(timer);
         resolve({ proc, endpoint, urls });

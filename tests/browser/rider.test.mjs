@@ -18,6 +18,7 @@ import { mkdirSync } from "node:fs";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
+import { uiUrls } from "./urls.mjs";
 
 const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
 const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
@@ -36,7 +37,7 @@ before(async () => {
     const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 30000);
     sim.stdout.on("data", (d) => {
       out += d;
-      for (const m of out.matchAll(/conav ui: (\w+)\s+(http:\S+)/g)) urls[m[1]] = m[2];
+      Object.assign(urls, uiUrls(out) ?? {});
       if (urls.rider && urls.caregiver && urls.viewer) { clearTimeout(timer); resolve(); }
     });
     sim.on("exit", (code) => reject(new Error(`conav sim exited with ${code}`)));

@@ -57,15 +57,12 @@ impl SimProcess {
             .unwrap_or_else(|| panic!("no endpoint in {line:?}"))
             .to_owned();
         let mut urls = std::collections::HashMap::new();
-        while ui && urls.len() < 3 {
+        while ui && urls.is_empty() {
             line.clear();
             if reader.read_line(&mut line).unwrap_or(0) == 0 {
                 panic!("conav sim printed no UI URLs");
             }
-            let words: Vec<&str> = line.split_whitespace().collect();
-            if let ["conav", "ui:", role, url] = words.as_slice() {
-                urls.insert((*role).to_owned(), (*url).to_owned());
-            }
+            urls = ui_urls(&line).unwrap_or_default();
         }
         Self {
             child,
@@ -100,6 +97,34 @@ impl Drop for SimProcess {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// The web UI's URLs by role, from the line `conav ui: URLs in FILE …` that a process whose
+/// stdout is not a terminal prints (the file, owner-only, holds `conav ui: ROLE URL` lines);
+/// `None` for any other line.
+pub fn ui_urls(line: &str) -> Option<std::collections::HashMap<String, String>> {
+    let path = line
+        .strip_prefix("conav ui: URLs in ")?
+        .split_whitespace()
+        .next()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(path).ok()?.permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600, "{path} is for its owner only");
+    }
+    let text = std::fs::read_to_string(path).ok()?;
+    let urls: std::collections::HashMap<String, String> = text
+        .lines()
+        .filter_map(
+            |l| match l.split_whitespace().collect::<Vec<_>>().as_slice() {
+                ["conav", "ui:", role, url] => Some(((*role).to_owned(), (*url).to_owned())),
+                _ => None,
+            },
+        )
+        .collect();
+    assert_eq!(urls.len(), 3, "{path}: one URL per role: {text}");
+    Some(urls)
 }
 
 /// A client session connected to `endpoint` only.

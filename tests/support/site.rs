@@ -75,6 +75,13 @@ impl Site {
         std::fs::create_dir_all(&dir).unwrap();
         let users: String = USERS.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
         std::fs::write(dir.join("users.txt"), users).unwrap();
+        for (user, password) in USERS {
+            std::fs::write(
+                dir.join(format!("{user}.password")),
+                format!("{password}\n"),
+            )
+            .unwrap();
+        }
         make_certificates(&dir);
         Self { dir }
     }
@@ -85,6 +92,14 @@ impl Site {
 
     /// The router on `listen` (e.g. `tls/127.0.0.1:0`), its access refusals logged.
     pub fn router(&self, listen: &str) -> Router {
+        self.router_logging(
+            listen,
+            "error,zenoh::net::routing::interceptor::access_control=trace",
+        )
+    }
+
+    /// The router on `listen`, logging at `rust_log`.
+    pub fn router_logging(&self, listen: &str, rust_log: &str) -> Router {
         let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
         let tls = |key: &str, file: &str| {
             format!(
@@ -99,10 +114,7 @@ impl Site {
             .arg(self.path("users.txt"))
             .args(["--cfg", &tls("listen_certificate", "router.pem")])
             .args(["--cfg", &tls("listen_private_key", "router-key.pem")])
-            .env(
-                "RUST_LOG",
-                "error,zenoh::net::routing::interceptor::access_control=trace",
-            );
+            .env("RUST_LOG", rust_log);
         let (mut process, line) = spawn_reading_first_line(cmd, Stdio::piped());
         let endpoint = line
             .split_whitespace()
@@ -175,6 +187,21 @@ pub fn as_user(user: &str, args: &[&str]) -> Command {
         c.env("CONAV_CACHE_DIR", cache);
     }
     c
+}
+
+/// A Zenoh session of this test as `user`, with the client configuration at `config`.
+pub async fn session_as(user: &str, config: &Path) -> zenoh::Session {
+    let mut conf = zenoh::Config::from_file(config).expect("the client configuration");
+    conf.insert_json5("transport/auth/usrpwd/user", &format!("{user:?}"))
+        .unwrap();
+    conf.insert_json5(
+        "transport/auth/usrpwd/password",
+        &format!("{:?}", password(user)),
+    )
+    .unwrap();
+    zenoh::open(conf)
+        .await
+        .unwrap_or_else(|e| panic!("a session as {user}: {e}"))
 }
 
 /// Starts a process and reads its first stdout line, which names where it listens.
