@@ -50,7 +50,17 @@ async fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     })
     .await?;
     let tokens = conav_ui::Tokens::generate()?;
-    let ui = conav_ui::start(bridge, "127.0.0.1:0".parse()?, tokens.clone()).await?;
+    // The bench's 50 viewers are more than a server admits by default (32): it measures the
+    // bridge under that load, not the limit.
+    let defaults = conav_ui::Limits::default();
+    let mut sockets_per_role = defaults.sockets_per_role;
+    sockets_per_role[2] = sockets_per_role[2].max(CLIENTS);
+    let limits = conav_ui::Limits {
+        sockets_per_role,
+        max_connections: defaults.max_connections.max(2 * CLIENTS),
+        ..defaults
+    };
+    let ui = conav_ui::start_with(bridge, "127.0.0.1:0".parse()?, tokens.clone(), limits).await?;
     let epoch = Instant::now();
 
     let latencies = Arc::new(Mutex::new(Vec::new()));
