@@ -39,6 +39,8 @@ enum Command {
     Study(cli::study::StudyArgs),
     /// Build a map by a mapping drive, or describe a map file.
     Map(cli::map::MapArgs),
+    /// Decode a VLP-16 capture file with the chair's driver: every point, or a summary.
+    Lidar(cli::lidar::LidarArgs),
     /// Run a Zenoh router for several chairs (authentication and access control from
     /// its configuration file).
     Router(cli::router::RouterArgs),
@@ -73,6 +75,7 @@ fn main() -> std::process::ExitCode {
             Command::Map(args) => cli::map::run(&args),
             Command::Study(args) => cli::study::run(&args),
             Command::Router(args) => cli::router::run(args).await,
+            Command::Lidar(args) => cli::lidar::run(&args),
         }
     });
     match result {

@@ -417,3 +417,65 @@ fn a_second_chair_with_an_id_already_alive_refuses_to_start() {
         .expect("conav runs");
     assert!(out.status.success(), "{}", stderr(&out));
 }
+
+#[test]
+fn lidar_dump_and_info_decode_a_real_capture() {
+    let capture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/drivers/tests/fixtures/vlp16-excerpt.pcap"
+    );
+    let out = conav(&["lidar", "info", capture]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for want in [
+        "170 data, 32 position",
+        "0 refused",
+        "2 whole, 2 partial",
+        "return mode: strongest",
+        "0x22 (VLP-16)",
+        "gaps:        0",
+    ] {
+        assert!(text.contains(want), "{want:?} in {text}");
+    }
+    let out = conav(&["lidar", "dump", capture, "--format", "csv"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("revolution,x,y,z,intensity,ring,time,return")
+    );
+    let first: Vec<&str> = lines.next().unwrap().split(',').collect();
+    // The capture's first return: ring 0 (−15°) at 1.216 m, just left of straight ahead.
+    assert_eq!(
+        (first[0], first[4], first[5], first[7]),
+        ("0", "13", "0", "strongest")
+    );
+    let xyz: Vec<f64> = first[1..4].iter().map(|v| v.parse().unwrap()).collect();
+    let range = xyz.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!(
+        (range - 1.216).abs() < 0.012 && xyz[0] > 1.1 && xyz[2] < 0.0,
+        "{xyz:?}"
+    );
+    let points = text.lines().count() - 1;
+    let revolutions: std::collections::BTreeSet<&str> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(revolutions.len(), 4);
+    assert!(points > 30_000, "{points}");
+    // Not a capture: said, with nothing on stdout.
+    let out = conav(&[
+        "lidar",
+        "dump",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"),
+    ]);
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    assert!(
+        stderr(&out).contains("not a capture file"),
+        "{}",
+        stderr(&out)
+    );
+}

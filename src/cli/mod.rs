@@ -2,6 +2,7 @@
 
 pub mod accuracy;
 pub mod echo;
+pub mod lidar;
 pub mod map;
 pub mod publish;
 pub mod record;
