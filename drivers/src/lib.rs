@@ -4,10 +4,12 @@
 //!
 //! - [`velodyne`]: the VLP-16's data and position packets, its clock, revolutions.
 //! - [`pcap`]: UDP datagrams from a capture file (libpcap or pcapng).
+//! - [`udp`]: the sensor's UDP ports, live.
 //! - [`Vlp16`]: the LiDAR driver: datagrams in (from a socket or a capture), the node's
 //!   clouds out, with what was refused or lost counted.
 
 pub mod pcap;
+pub mod udp;
 pub mod velodyne;
 
 use std::collections::VecDeque;

@@ -172,6 +172,54 @@ fn the_whole_capture_decodes_and_the_odometry_follows_it() {
     }
 }
 
+#[test]
+fn the_capture_sent_over_loopback_arrives_whole() {
+    use conav_drivers::udp::UdpSource;
+    let mut source = UdpSource::bind("127.0.0.1".parse().unwrap(), 0, Some(0)).unwrap();
+    let ports = source.ports();
+    let mut driver = Vlp16::new(LidarSetup {
+        data_port: ports[0],
+        position_port: ports[1],
+        ..LidarSetup::default()
+    });
+    let sender = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut reader = Reader::open(&excerpt()).unwrap();
+    let mut sent = 0;
+    let start = std::time::Instant::now();
+    let now = || start.elapsed().as_secs_f64();
+    while let Some(d) = reader.next_datagram().unwrap() {
+        let port = if d.dst_port == DATA_PORT {
+            ports[0]
+        } else {
+            ports[1]
+        };
+        sender.send_to(&d.payload, ("127.0.0.1", port)).unwrap();
+        sent += 1;
+        if sent % 20 == 0 {
+            source.poll(&mut driver, now).unwrap();
+        }
+    }
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while driver.stats.data_packets + driver.stats.position_packets < sent
+        && std::time::Instant::now() < deadline
+    {
+        source.poll(&mut driver, now).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert_eq!(
+        (driver.stats.data_packets, driver.stats.position_packets),
+        (170, 32)
+    );
+    assert_eq!(
+        (driver.stats.lost, driver.stats.refused, source.odd_sizes),
+        (0, 0, 0)
+    );
+    let whole = std::iter::from_fn(|| driver.take_revolution())
+        .filter(|r| r.complete)
+        .count();
+    assert_eq!(whole, 2);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig {
         cases: 512,
