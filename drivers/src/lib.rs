@@ -1,16 +1,19 @@
 //! CoNav's drivers: the robot's HAL ([`conav_robot::hal`]) for real devices, on their own
-//! wire formats. An edge crate, like the Zenoh edge: the robot's core stays pure, and every
+//! wire formats (the VLP-16 and the Witmotion IMU so far; the motor board's rosserial and
+//! the serial ports themselves are to come, docs/drivers.md). An edge crate, like the Zenoh edge: the robot's core stays pure, and every
 //! byte a device sends is checked here, never trusted, never a panic.
 //!
 //! - [`velodyne`]: the VLP-16's data and position packets, its clock, revolutions.
 //! - [`pcap`]: UDP datagrams from a capture file (libpcap or pcapng).
 //! - [`udp`]: the sensor's UDP ports, live.
+//! - [`witmotion`]: the Witmotion IMU's serial frames, and its configuration writes.
 //! - [`Vlp16`]: the LiDAR driver: datagrams in (from a socket or a capture), the node's
 //!   clouds out, with what was refused or lost counted.
 
 pub mod pcap;
 pub mod udp;
 pub mod velodyne;
+pub mod witmotion;
 
 use std::collections::VecDeque;
 
