@@ -1,7 +1,8 @@
 //! Ground truth stays in the simulator: the robot's crates cannot reach it. Read from
-//! Cargo.lock, the robot's core (`conav-robot`) and its Zenoh edge (`conav-bus`) do not
-//! depend on the simulator (`conav-sim`), directly or through anything else, so no code
-//! the robot runs can name the scenario's geometry or the true pose.
+//! Cargo.lock, the robot's core (`conav-robot`), its Zenoh edge (`conav-bus`) and its device
+//! drivers (`conav-drivers`) do not depend on the simulator (`conav-sim`), directly or
+//! through anything else, so no code the robot runs can name the scenario's geometry or the
+//! true pose.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -49,7 +50,12 @@ fn the_robot_cannot_reach_the_simulator() {
         reachable(&graph, "conav").contains("conav-sim"),
         "the lock file was read: the command line uses the simulator"
     );
-    for robot in ["conav-robot", "conav-bus", "conav-protocol"] {
+    for robot in [
+        "conav-robot",
+        "conav-bus",
+        "conav-protocol",
+        "conav-drivers",
+    ] {
         assert!(graph.contains_key(robot), "{robot} is locked");
         let deps = reachable(&graph, robot);
         assert!(
