@@ -355,6 +355,10 @@ fn no_password_reaches_any_output_at_trace_level() {
         "the UI ran: {}",
         tail(&ui)
     );
+    assert!(
+        !ui.contains("token="),
+        "no token on a stdout that is not a terminal"
+    );
     outputs.push(("ui", ui));
     outputs.push(("router", router.kill()));
 

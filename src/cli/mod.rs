@@ -63,6 +63,10 @@ pub async fn start_ui(session: zenoh::Session, args: &HttpArgs) -> Result<conav_
     }
     let tokens =
         conav_ui::Tokens::generate().map_err(|e| anyhow::anyhow!("cannot make UI tokens: {e}"))?;
+    // A token in a request's URL (an HTTP crate's trace line) never reaches a log either.
+    for role in conav_ui::Role::ALL {
+        crate::log::hide(tokens.token(role));
+    }
     let limits = conav_ui::Limits {
         origins: args.allow_origin.clone(),
         ..conav_ui::Limits::default()

@@ -297,6 +297,14 @@ test("a lost chair is set back on its map by the rider: press where it is, drag 
   // Armed, a press where the chair really is and a drag the way it really faces: one
   // cmd/initial_pose there (and no goal), and the toggle is off again.
   const seen = await rider.evaluate(() => window.conav.events.length);
+  // Every text the alert line shows from here on: it holds the latest event only, and on a
+  // loaded machine the next one (a re-plan, say) may replace it between two looks.
+  await rider.evaluate(() => {
+    window.alertTexts = [];
+    const line = document.getElementById("alert");
+    new MutationObserver(() => window.alertTexts.push(line.textContent))
+      .observe(line, { childList: true, characterData: true, subtree: true });
+  });
   await rider.click("#setpos");
   assert.equal(await rider.getAttribute("#setpos", "aria-pressed"), "true");
   await rider.evaluate(() => { window.sent = []; });
@@ -320,7 +328,7 @@ test("a lost chair is set back on its map by the rider: press where it is, drag 
   const label = await rider.evaluate(() => import("/static/vocabulary.js").then((m) => m.EVENT_KINDS.relocalised.label));
   await until(rider, () => document.getElementById("setpos-note").textContent === "position set", undefined, 5000);
   await until(rider, ([n, label]) => window.conav.events.slice(n).some((e) => e.kind === "relocalised")
-    && document.getElementById("alert").textContent.startsWith(`${label}: position set to`), [seen, label]);
+    && window.alertTexts.some((t) => t.startsWith(`${label}: position set to`)), [seen, label]);
   await until(rider, ([x, y, theta]) => {
     const p = window.conav.pose;
     const turn = Math.abs(Math.atan2(Math.sin(p.pose.theta - theta), Math.cos(p.pose.theta - theta)));
