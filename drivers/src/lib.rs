@@ -58,6 +58,9 @@ pub struct Vlp16Stats {
     /// Datagrams on other ports.
     pub other: u64,
     pub revolutions: u64,
+    /// The latest data packet's return mode and product byte.
+    pub mode: Option<velodyne::ReturnMode>,
+    pub product: Option<u8>,
     /// The latest position packet.
     pub position: Option<PositionPacket>,
 }
@@ -122,6 +125,8 @@ impl Vlp16 {
             }
         };
         self.stats.data_packets += 1;
+        self.stats.mode = Some(packet.mode);
+        self.stats.product = Some(packet.product);
         let sensor = self.clock.unwrap(packet.stamp_us);
         let span = packet_span_s(packet.mode);
         if let Some((last, last_span)) = self.last_stamp {

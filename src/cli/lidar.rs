@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use conav_drivers::pcap::Reader;
-use conav_drivers::velodyne::{product_name, DataPacket, Model};
+use conav_drivers::velodyne::{product_name, Model};
 use conav_drivers::{LidarSetup, Vlp16};
 
 #[derive(Args)]
@@ -91,12 +91,9 @@ struct Replayed {
     span: Option<(f64, f64)>,
 }
 
-/// Feeds every datagram of the capture to a driver; `each` sees each data packet that
-/// decoded. The first refusal is reported on stderr, once.
-fn replay(
-    args: &CaptureArgs,
-    mut each: impl FnMut(&mut Vlp16, &DataPacket<'_>) -> Result<()>,
-) -> Result<Replayed> {
+/// Feeds every datagram of the capture to a driver; `each` sees the driver after each
+/// datagram. The first refusal is reported on stderr, once.
+fn replay(args: &CaptureArgs, mut each: impl FnMut(&mut Vlp16) -> Result<()>) -> Result<Replayed> {
     let setup = setup(args)?;
     let mut reader = Reader::open(&args.file)?;
     let mut driver = Vlp16::new(setup);
@@ -106,18 +103,15 @@ fn replay(
         span = Some(span.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
         let t0 = span.map_or(0.0, |(a, _)| a);
         let arrival = if t.is_finite() { t - t0 } else { 0.0 };
-        if driver.datagram(d.dst_port, &d.payload, arrival).is_ok() && d.dst_port == setup.data_port
-        {
-            if let Ok(p) = DataPacket::parse(&d.payload, setup.model) {
-                each(&mut driver, &p)?;
-            }
-        }
+        // A refusal is counted by the driver and reported below, once.
+        let _ = driver.datagram(d.dst_port, &d.payload, arrival);
         if let Some(e) = driver.take_first_refusal() {
             eprintln!(
                 "conav lidar: {}: a packet refused (counted, and the rest read on): {e}",
                 args.file.display()
             );
         }
+        each(&mut driver)?;
     }
     driver.finish();
     Ok(Replayed {
@@ -167,7 +161,7 @@ fn write_dump(args: &DumpArgs) -> Result<()> {
         }
         Ok(())
     };
-    let mut done = replay(&args.capture, |driver, _| write_ready(driver, &mut out))?;
+    let mut done = replay(&args.capture, |driver| write_ready(driver, &mut out))?;
     write_ready(&mut done.driver, &mut out)?;
     out.flush()?;
     Ok(())
@@ -180,9 +174,9 @@ fn info(args: &CaptureArgs) -> Result<()> {
         mut driver,
         skipped,
         span,
-    } = replay(args, |_, p| {
-        modes.insert(p.mode.name());
-        products.insert(p.product);
+    } = replay(args, |driver| {
+        modes.extend(driver.stats.mode.map(|m| m.name()));
+        products.extend(driver.stats.product);
         Ok(())
     })?;
     let (mut whole, mut partial, mut points) = (0, 0, 0);
