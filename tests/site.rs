@@ -93,6 +93,20 @@ fn cmd(id: &str, topic: &str, payload: Value) -> Message {
     )
 }
 
+/// The keys of every reply to a query, sorted.
+async fn replied_keys(
+    replies: zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>,
+) -> Vec<String> {
+    let mut keys = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            keys.push(sample.key_expr().to_string());
+        }
+    }
+    keys.sort();
+    keys
+}
+
 /// Streams the rider's joystick at 20 Hz on the socket's sender until dropped.
 fn stream_joystick(
     mut tx: futures_util::stream::SplitSink<Socket, Message>,
@@ -223,14 +237,7 @@ print(" ".join(sorted(seen)))
         .expect("the declaration itself is local");
     let viewer = session_as("viewer", Path::new(config)).await;
     tokio::time::sleep(Duration::from_secs(1)).await;
-    let mut alive = Vec::new();
-    let replies = viewer.liveliness().get("conav/*/alive").await.unwrap();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            alive.push(sample.key_expr().to_string());
-        }
-    }
-    alive.sort();
+    let alive = replied_keys(viewer.liveliness().get("conav/*/alive").await.unwrap()).await;
     assert_eq!(
         alive,
         ["conav/chair1/alive", "conav/chair2/alive"],
@@ -238,14 +245,7 @@ print(" ".join(sorted(seen)))
     );
 
     // A caregiver's tool asks every chair for its map at once, and each answers for itself.
-    let mut maps = Vec::new();
-    let replies = viewer.get("conav/*/map/grid").await.unwrap();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            maps.push(sample.key_expr().to_string());
-        }
-    }
-    maps.sort();
+    let maps = replied_keys(viewer.get("conav/*/map/grid").await.unwrap()).await;
     assert_eq!(
         maps,
         ["conav/chair1/map/grid", "conav/chair2/map/grid"],
