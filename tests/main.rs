@@ -9,6 +9,7 @@ mod python_client;
 mod recording;
 mod site;
 mod study;
+mod ui_limits;
 mod ui_server;
 mod versions;
 mod zenoh_e2e;
