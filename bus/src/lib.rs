@@ -325,8 +325,9 @@ fn why_refused(endpoints: &[String], root_ca: Option<&str>, authenticates: bool)
     }
     Some(if authenticates {
         format!(
-            "the router at {address} took the connection{} but refused the session: it did not \
-             accept this user and password ({USER_ENV}, {PASSWORD_ENV} or {PASSWORD_FILE_ENV})",
+            "the router at {address} took the connection{} but refused the session: most likely \
+             it did not accept this user and password ({USER_ENV}, {PASSWORD_ENV} or \
+             {PASSWORD_FILE_ENV})",
             if tls { " and trusted TLS" } else { "" }
         )
     } else {
