@@ -198,26 +198,26 @@ fn info(args: &CaptureArgs) -> Result<()> {
         s.data_packets, s.position_packets, s.other, skipped, s.refused
     );
     println!("revolutions: {whole} whole, {partial} partial (the capture's ends), {points} points");
-    let modes: Vec<_> = modes.into_iter().collect();
-    let products: Vec<String> = products
-        .into_iter()
-        .map(|b| format!("{b:#04x} ({})", product_name(b)))
-        .collect();
+    // A list, or a dash when the capture held no data packet.
+    let listed = |items: Vec<String>| {
+        if items.is_empty() {
+            "—".to_owned()
+        } else {
+            items.join(", ")
+        }
+    };
     println!(
         "return mode: {}",
-        if modes.is_empty() {
-            "—".into()
-        } else {
-            modes.join(", ")
-        }
+        listed(modes.into_iter().map(str::to_owned).collect())
     );
     println!(
         "product:     {}",
-        if products.is_empty() {
-            "—".into()
-        } else {
-            products.join(", ")
-        }
+        listed(
+            products
+                .into_iter()
+                .map(|b| format!("{b:#04x} ({})", product_name(b)))
+                .collect()
+        )
     );
     if seconds > 0.0 {
         let rate = if stamps.len() > 1 {
