@@ -41,6 +41,9 @@ enum Command {
     Map(cli::map::MapArgs),
     /// Decode a VLP-16 capture file with the chair's driver: every point, or a summary.
     Lidar(cli::lidar::LidarArgs),
+    /// Run the chair itself: its devices (chair.toml), the node on the wall clock, Zenoh,
+    /// and optionally the web UI.
+    Robot(cli::robot::RobotArgs),
     /// Run a Zenoh router for several chairs (authentication and access control from
     /// its configuration file).
     Router(cli::router::RouterArgs),
@@ -76,6 +79,7 @@ fn main() -> std::process::ExitCode {
             Command::Study(args) => cli::study::run(&args),
             Command::Router(args) => cli::router::run(args).await,
             Command::Lidar(args) => cli::lidar::run(&args),
+            Command::Robot(args) => cli::robot::run(args).await,
         }
     });
     match result {

@@ -4,6 +4,7 @@
 mod support;
 
 mod cli;
+mod hardware;
 mod layering;
 mod python_client;
 mod recording;

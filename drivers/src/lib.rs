@@ -1,19 +1,45 @@
 //! CoNav's drivers: the robot's HAL ([`conav_robot::hal`]) for real devices, on their own
-//! wire formats (the VLP-16 and the Witmotion IMU so far; the motor board's rosserial and
-//! the serial ports themselves are to come, docs/drivers.md). An edge crate, like the Zenoh edge: the robot's core stays pure, and every
-//! byte a device sends is checked here, never trusted, never a panic.
+//! wire formats (docs/drivers.md). An edge crate, like the Zenoh edge: the robot's core
+//! stays pure, and every byte a device sends is checked here, never trusted, never a panic.
 //!
 //! - [`velodyne`]: the VLP-16's data and position packets, its clock, revolutions.
 //! - [`pcap`]: UDP datagrams from a capture file (libpcap or pcapng).
 //! - [`udp`]: the sensor's UDP ports, live.
 //! - [`witmotion`]: the Witmotion IMU's serial frames, and its configuration writes.
+//! - [`rosserial`]: the motor board's rosserial link, from the chair's end and the board's.
+//! - [`serial`]: serial ports, and a thread per serial device that reopens a lost port.
+//! - [`devices`]: each device on its thread, and [`devices::ChairHal`], the HAL they make.
+//! - [`config`]: the chair's file (`chair.toml`).
 //! - [`Vlp16`]: the LiDAR driver: datagrams in (from a socket or a capture), the node's
 //!   clouds out, with what was refused or lost counted.
 
+pub mod config;
+pub mod devices;
 pub mod pcap;
+pub mod rosserial;
+pub mod serial;
 pub mod udp;
 pub mod velodyne;
 pub mod witmotion;
+
+/// The chair's clock: seconds since the process started, the same for every device's
+/// thread (their arrival stamps) and for the main loop.
+#[derive(Debug, Clone, Copy)]
+pub struct ChairClock {
+    start: std::time::Instant,
+}
+
+impl ChairClock {
+    pub fn start() -> Self {
+        Self {
+            start: std::time::Instant::now(),
+        }
+    }
+
+    pub fn now_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+}
 
 use std::collections::VecDeque;
 

@@ -31,21 +31,10 @@ pub const POSITION_PORT: u16 = 8308;
 const BLOCKS: usize = 12;
 const BLOCK_BYTES: usize = 100;
 const BLOCK_FLAG: [u8; 2] = [0xFF, 0xEE];
-const LASERS: usize = 16;
-/// The time between two lasers' firings, and between two firing sequences (s).
-const FIRING_S: f64 = 2.304e-6;
-const SEQUENCE_S: f64 = 55.296e-6;
-/// A distance unit (m).
-const DISTANCE_UNIT_M: f64 = 0.002;
-
-/// Each laser's vertical angle (degrees), by laser index in the packet.
-const VERTICAL_DEG: [f64; LASERS] = [
-    -15.0, 1.0, -13.0, 3.0, -11.0, 5.0, -9.0, 7.0, -7.0, 9.0, -5.0, 11.0, -3.0, 13.0, -1.0, 15.0,
-];
-/// Each laser's vertical offset from the sensor's origin (mm), by laser index.
-const VERTICAL_OFFSET_MM: [f64; LASERS] = [
-    11.2, -0.7, 9.7, -2.2, 8.1, -3.7, 6.6, -5.1, 5.1, -6.6, 3.7, -8.1, 2.2, -9.7, 0.7, -11.2,
-];
+pub use conav_protocol::vlp16::ring_of;
+use conav_protocol::vlp16::{
+    DISTANCE_UNIT_M, FIRING_S, LASERS, SEQUENCE_S, VERTICAL_DEG, VERTICAL_OFFSET_MM,
+};
 
 /// The product byte of a VLP-16 (and the Puck LITE, which shares its geometry).
 pub const VLP16_PRODUCT: u8 = 0x22;
@@ -311,13 +300,99 @@ fn point(raw: u16, reflectivity: u8, laser: usize, azimuth: u16, dt: f64, kind: 
     }
 }
 
-/// The ring of a laser: its rank from the lowest beam up.
-pub fn ring_of(laser: usize) -> u8 {
-    (if laser.is_multiple_of(2) {
-        laser / 2
+/// One firing sequence as the sensor measured it, for writing a packet: its azimuth
+/// (0.01°, clockwise from forward) and each laser's return (distance in 2 mm units, 0 = none;
+/// reflectivity), by laser index.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sequence {
+    pub azimuth: u16,
+    pub returns: [(u16, u8); LASERS],
+}
+
+/// A distance (m) in the wire's 2 mm units, rounded; beyond the field's range or not a
+/// distance, no return.
+pub fn distance_units(m: f64) -> u16 {
+    let u = (m / DISTANCE_UNIT_M).round();
+    if u.is_finite() && (1.0..=65535.0).contains(&u) {
+        u as u16
     } else {
-        8 + laser / 2
-    }) as u8
+        0
+    }
+}
+
+/// A strongest-return data packet of 24 sequences (two per block, the block's azimuth the
+/// first one's) whose first firing is at `stamp_us` past the hour: what a VLP-16 sends.
+pub fn encode_data_packet(sequences: &[Sequence; 2 * BLOCKS], stamp_us: u32) -> Vec<u8> {
+    let mut out = Vec::with_capacity(DATA_PACKET_BYTES);
+    for block in sequences.chunks_exact(2) {
+        out.extend_from_slice(&BLOCK_FLAG);
+        out.extend_from_slice(&block[0].azimuth.to_le_bytes());
+        for seq in block {
+            for (d, r) in seq.returns {
+                out.extend_from_slice(&d.to_le_bytes());
+                out.push(r);
+            }
+        }
+    }
+    out.extend_from_slice(&stamp_us.to_le_bytes());
+    out.extend_from_slice(&[0x37, VLP16_PRODUCT]);
+    out
+}
+
+/// A position packet stamped `stamp_us`, with no GPS (PPS absent, no sentence).
+pub fn encode_position_packet(stamp_us: u32) -> Vec<u8> {
+    let mut out = vec![0u8; POSITION_PACKET_BYTES];
+    out[198..202].copy_from_slice(&stamp_us.to_le_bytes());
+    out
+}
+
+/// The sensor's stamp of a time (s): µs past the top of the hour.
+pub fn stamp_us(t: f64) -> u32 {
+    ((t * 1e6).floor() as u64 % 3_600_000_000) as u32
+}
+
+/// Packs a spinning sensor's columns into data packets as a VLP-16 sends them: a simulated
+/// sensor's, a test's. A column is its index in the revolution (azimuth = index × 360° /
+/// columns, clockwise from forward) and each laser's (distance m, reflectivity).
+#[derive(Debug, Clone)]
+pub struct PacketWriter {
+    columns_per_rev: usize,
+    column_s: f64,
+    pending: Vec<Sequence>,
+    first_t: f64,
+}
+
+impl PacketWriter {
+    /// `column_s`: the time from one column to the next.
+    pub fn new(columns_per_rev: usize, column_s: f64) -> Self {
+        Self {
+            columns_per_rev: columns_per_rev.max(1),
+            column_s,
+            pending: Vec::with_capacity(2 * BLOCKS),
+            first_t: 0.0,
+        }
+    }
+
+    /// Takes the next column of the revolution that began at `revolution_start_s`; a
+    /// packet when 24 are in.
+    pub fn push(
+        &mut self,
+        revolution_start_s: f64,
+        column: usize,
+        returns: &[(f32, u8); LASERS],
+    ) -> Option<Vec<u8>> {
+        if self.pending.is_empty() {
+            self.first_t = revolution_start_s + column as f64 * self.column_s;
+        }
+        let azimuth = ((column * 36_000 / self.columns_per_rev) % 36_000) as u16;
+        self.pending.push(Sequence {
+            azimuth,
+            returns: returns.map(|(d, r)| (distance_units(f64::from(d)), r)),
+        });
+        let whole = <[Sequence; 2 * BLOCKS]>::try_from(&self.pending[..]).ok()?;
+        self.pending.clear();
+        Some(encode_data_packet(&whole, stamp_us(self.first_t)))
+    }
 }
 
 /// A position packet: the time, the PPS state and the GPS's NMEA sentence, if any.
@@ -567,6 +642,35 @@ mod tests {
         p.push(mode);
         p.push(product);
         p
+    }
+
+    #[test]
+    fn a_written_packet_reads_back_each_return_at_its_firings_azimuth() {
+        let seqs: [Sequence; 24] = std::array::from_fn(|i| Sequence {
+            azimuth: (35_600 + 20 * i as u32 % 36_000) as u16 % 36_000,
+            returns: std::array::from_fn(|l| (1000 + l as u16, l as u8)),
+        });
+        let bytes = encode_data_packet(&seqs, 123);
+        let p = DataPacket::parse(&bytes, Model::Vlp16).unwrap();
+        assert_eq!((p.stamp_us, p.mode), (123, ReturnMode::Strongest));
+        let mut pts = Vec::new();
+        p.points(&mut pts);
+        assert_eq!(pts.len(), 24 * 16);
+        for (k, pt) in pts.iter().enumerate() {
+            let (i, l) = (k / 16, k % 16);
+            let az = 35_600.0 + 20.0 * i as f64 + 20.0 * l as f64 * FIRING_S / SEQUENCE_S;
+            let off = (f64::from(pt.azimuth) - az).rem_euclid(36_000.0);
+            assert!(
+                off.min(36_000.0 - off) <= 0.5 + 1e-6,
+                "{i} {l}: {} for {az}",
+                pt.azimuth
+            );
+            assert_eq!(pt.ring, ring_of(l));
+        }
+        assert_eq!(distance_units(2.0), 1000);
+        assert_eq!(distance_units(200.0), 0, "beyond the field: no return");
+        let pos = PositionPacket::parse(&encode_position_packet(9)).unwrap();
+        assert_eq!((pos.stamp_us, pos.pps, pos.nmea), (9, Pps::Absent, None));
     }
 
     #[test]

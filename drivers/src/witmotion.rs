@@ -135,6 +135,30 @@ impl WitParser {
     }
 }
 
+/// One frame of `kind` with the values `v`, its checksum made: what the sensor sends.
+pub fn frame(kind: u8, v: [i16; 4]) -> [u8; FRAME] {
+    let mut f = [0u8; FRAME];
+    f[0] = HEADER;
+    f[1] = kind;
+    for (i, x) in v.iter().enumerate() {
+        f[2 + 2 * i..4 + 2 * i].copy_from_slice(&x.to_le_bytes());
+    }
+    f[10] = f[..10].iter().fold(0u8, |s, b| s.wrapping_add(*b));
+    f
+}
+
+/// The frames a WT901 sends for one sample in its own axes (acceleration, then angular
+/// rate), scaled and saturated as the sensor does: what a simulated IMU writes.
+pub fn sample_frames(sample: &ImuSample) -> [u8; 2 * FRAME] {
+    let scale = |v: f64, full: f64| (v / full * 32768.0).round().clamp(-32768.0, 32767.0) as i16;
+    let a = sample.accel.map(|v| scale(v, 16.0 * G));
+    let w = sample.gyro.map(|v| scale(v.to_degrees(), 2000.0));
+    let mut out = [0u8; 2 * FRAME];
+    out[..FRAME].copy_from_slice(&frame(0x51, [a[0], a[1], a[2], 0]));
+    out[FRAME..].copy_from_slice(&frame(0x52, [w[0], w[1], w[2], 0]));
+    out
+}
+
 /// Why a configuration write cannot be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WitConfigError {
@@ -208,13 +232,24 @@ mod tests {
 
     /// A frame of `kind` with values `v`, its checksum right.
     fn frame(kind: u8, v: [i16; 4]) -> Vec<u8> {
-        let mut f = vec![HEADER, kind];
-        for x in v {
-            f.extend_from_slice(&x.to_le_bytes());
+        super::frame(kind, v).to_vec()
+    }
+
+    #[test]
+    fn a_sample_written_as_frames_reads_back_within_the_wire_resolution() {
+        let s = ImuSample {
+            stamp: 0.0,
+            gyro: [0.01, -0.02, 0.7],
+            accel: [0.3, -0.1, G],
+        };
+        let mut p = WitParser::new(ImuMount::default());
+        let mut out = Vec::new();
+        p.feed(&sample_frames(&s), 2.0, &mut out);
+        assert_eq!(out.len(), 1);
+        for i in 0..3 {
+            assert!((out[0].accel[i] - s.accel[i]).abs() <= 16.0 * G / 65536.0 + 1e-12);
+            assert!((out[0].gyro[i] - s.gyro[i]).abs() <= 2000f64.to_radians() / 65536.0 + 1e-12);
         }
-        let sum = f.iter().fold(0u8, |s, b| s.wrapping_add(*b));
-        f.push(sum);
-        f
     }
 
     #[test]

@@ -12,6 +12,7 @@ pub mod grid;
 pub mod json;
 pub mod keys;
 pub mod messages;
+pub mod vlp16;
 
 use thiserror::Error;
 
@@ -22,10 +23,10 @@ pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
-    Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose, JoyCommand,
-    Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2, PoseEstimate, PoseSource,
-    Preferences, SafetyState, Scan, Severity, SlamMode, SolverReport, Status, Twist2, Zone,
-    UNNAMED_SOURCE,
+    CycleTiming, DeviceStatus, Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus,
+    InitialPose, JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2,
+    PoseEstimate, PoseSource, Preferences, SafetyState, Scan, Severity, SlamMode, SolverReport,
+    Status, Twist2, Zone, UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.

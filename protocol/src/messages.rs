@@ -302,6 +302,40 @@ pub struct Status {
     /// absent when it perceives none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clearance_m: Option<f64>,
+    /// A real chair's devices, as its process sees them (absent in the simulator, whose
+    /// sensors are in-process).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub devices: Vec<DeviceStatus>,
+    /// A real chair's control cycle on the wall clock over the last minute: a chair that
+    /// falls behind shows here.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle: Option<CycleTiming>,
+}
+
+/// One device of a real chair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct DeviceStatus {
+    /// `lidar`, `imu`, `board`.
+    pub name: String,
+    /// Where its data comes from, as the chair's file says (`udp:0.0.0.0`, `serial:/dev/…`).
+    pub source: String,
+    /// Delivering now.
+    pub ok: bool,
+    /// What it delivers per second over the last second (revolutions, samples, count
+    /// messages).
+    pub rate_hz: f64,
+    /// In plain words: what is wrong, or what it has counted (lost, refused, skipped).
+    pub detail: String,
+}
+
+/// The control cycle's wall-clock time (ms).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CycleTiming {
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    /// Cycles that took longer than the period.
+    pub overruns: u64,
 }
 
 /// A named destination and its pose in `map`.

@@ -161,6 +161,9 @@ impl Node {
         if inputs.depth.is_some() {
             self.health.camera_heard(now, &mut events);
         }
+        if !inputs.imu.is_empty() {
+            self.health.imu_heard(now, &mut events);
+        }
         let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
         if health.rider_link_lost && self.arbiter.mode() == Mode::Autonomous {
             // The rider's device stopped streaming: the rider may no longer reach its
@@ -456,6 +459,8 @@ impl Node {
                 .unwrap_or_default(),
             footprint_m: Some([self.cfg.geometry.length_m, self.cfg.geometry.width_m]),
             clearance_m: clearance(self.perception.points_in_base(), &self.cfg.geometry),
+            devices: Vec::new(),
+            cycle: None,
         };
         report::outputs(
             &self.cfg,

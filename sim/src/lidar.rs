@@ -11,12 +11,10 @@ use conav_protocol::{CloudPoint, Mount, PointCloud, Pose2};
 use crate::geometry::{Column, Solid, World};
 use crate::rng::Rng;
 
-/// Laser elevations (deg) in firing order (laser id 0..15), from the VLP-16 manual.
-pub const VLP16_ELEVATIONS_DEG: [f64; 16] = [
-    -15.0, 1.0, -13.0, 3.0, -11.0, 5.0, -9.0, 7.0, -7.0, 9.0, -5.0, 11.0, -3.0, 13.0, -1.0, 15.0,
-];
 /// Time between two lasers' firings (s).
-pub const FIRING_INTERVAL_S: f64 = 2.304e-6;
+pub use conav_protocol::vlp16::FIRING_S as FIRING_INTERVAL_S;
+/// Laser elevations (deg) in firing order (laser id 0..15), from the VLP-16 manual.
+pub use conav_protocol::vlp16::VERTICAL_DEG as VLP16_ELEVATIONS_DEG;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LidarModel {
@@ -28,6 +26,22 @@ pub struct LidarModel {
     pub min_range_m: f64,
     pub max_range_m: f64,
     pub noise_std_m: f64,
+    /// Model the real sensor's firing exactly: each laser at its own azimuth (the head
+    /// turns while the 16 fire) and from its own vertical offset (the manual's), as a driver
+    /// decoding its packets assumes. It costs a column cast per laser, 16 times the ray
+    /// casting; off, the 16 lasers of a column share one azimuth and the sensor's origin.
+    #[serde(default)]
+    pub exact_firing: bool,
+}
+
+/// One column as the sensor measured it, for a simulated sensor that sends packets: each
+/// laser's distance along its beam (m, 0 = no return) and reflectivity, by laser index.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawColumn {
+    /// The revolution's start (simulated s) and the column's index in it.
+    pub revolution_start_s: f64,
+    pub column: usize,
+    pub returns: [(f32, u8); 16],
 }
 
 impl Default for LidarModel {
@@ -44,6 +58,7 @@ impl Default for LidarModel {
             min_range_m: 0.4,
             max_range_m: 100.0,
             noise_std_m: 0.03,
+            exact_firing: false,
         }
     }
 }
@@ -65,6 +80,8 @@ pub struct Lasers {
     cos_e: [f64; 16],
     sin_e: [f64; 16],
     tan_e: [f64; 16],
+    /// The manual's vertical offset of each laser (m).
+    offset: [f64; 16],
     ring: [u8; 16],
 }
 
@@ -75,6 +92,7 @@ impl Default for Lasers {
             cos_e: e.map(f64::cos),
             sin_e: e.map(f64::sin),
             tan_e: e.map(f64::tan),
+            offset: conav_protocol::vlp16::VERTICAL_OFFSET_MM.map(|o| o * 1e-3),
             ring: ring_of_laser(),
         }
     }
@@ -110,7 +128,8 @@ impl LidarModel {
     }
 
     /// Casts column `c` from `base`, appending its returns (in the sensor frame, stamped
-    /// `t_offset` after the revolution's start) to `out`.
+    /// `t_offset` after the revolution's start) to `out`; returns each laser's distance along
+    /// its beam (0 = none) and reflectivity, as the sensor would send them.
     #[allow(clippy::too_many_arguments)]
     pub fn cast_column(
         &self,
@@ -123,31 +142,52 @@ impl LidarModel {
         rng: &mut Rng,
         col: &mut Column,
         out: &mut Vec<CloudPoint>,
-    ) {
+    ) -> [(f32, u8); 16] {
         let (origin, heading) = self.pose_in_world(base);
         let az = self.azimuth(c);
-        let (s, co) = (heading + az).sin_cos();
-        world.column([origin[0], origin[1]], [co, s], extra, col);
-        let (saz, caz) = az.sin_cos();
-        for id in 0..16 {
-            let max_h = self.max_range_m * lasers.cos_e[id];
-            let Some(hit) = world.first_hit(col, origin[2], lasers.tan_e[id], max_h) else {
+        let cast = |az: f64, col: &mut Column| {
+            let (s, co) = (heading + az).sin_cos();
+            world.column([origin[0], origin[1]], [co, s], extra, col);
+        };
+        if !self.exact_firing {
+            cast(az, col);
+        }
+        // The head turns clockwise while the lasers fire.
+        let turn_per_laser = FIRING_INTERVAL_S / self.column_interval_s() * std::f64::consts::TAU
+            / self.columns as f64;
+        let mut raw = [(0f32, 0u8); 16];
+        for (id, slot) in raw.iter_mut().enumerate() {
+            let (az, offset) = if self.exact_firing {
+                let az = az - id as f64 * turn_per_laser;
+                cast(az, col);
+                (az, lasers.offset[id])
+            } else {
+                (az, 0.0)
+            };
+            let (sin_e, cos_e) = (lasers.sin_e[id], lasers.cos_e[id]);
+            let max_h = self.max_range_m * cos_e;
+            // A beam from its offset origin reaches height o/cos ω + s·tan ω at s out.
+            let z0 = origin[2] + offset / cos_e;
+            let Some(hit) = world.first_hit(col, z0, lasers.tan_e[id], max_h) else {
                 continue;
             };
-            let range = hit.horizontal_m / lasers.cos_e[id] + rng.gauss(self.noise_std_m);
+            let range = (hit.horizontal_m + offset * sin_e) / cos_e + rng.gauss(self.noise_std_m);
             if !(self.min_range_m..=self.max_range_m).contains(&range) {
                 continue;
             }
-            let h = range * lasers.cos_e[id];
+            *slot = (range as f32, hit.reflectivity);
+            let (saz, caz) = az.sin_cos();
+            let h = range * cos_e - offset * sin_e;
             out.push(CloudPoint {
                 x: (h * caz) as f32,
                 y: (h * saz) as f32,
-                z: (range * lasers.sin_e[id]) as f32,
+                z: (range * sin_e + offset * cos_e) as f32,
                 t: (t_offset + id as f64 * FIRING_INTERVAL_S) as f32,
                 ring: lasers.ring[id],
                 intensity: hit.reflectivity,
             });
         }
+        raw
     }
 
     /// One whole revolution from a chair standing still at `base`.

@@ -17,7 +17,7 @@ use crate::camera::{Camera, CameraModel};
 use crate::chair::{Chair, ChairModel};
 use crate::contacts::{overlapping, Contacts, RELEASE_MARGIN_M};
 use crate::geometry::{Column, Outline, Rect, Solid, World};
-use crate::lidar::{Lasers, LidarModel};
+use crate::lidar::{Lasers, LidarModel, RawColumn};
 use crate::rng::Rng;
 use crate::scenario::{Object, Scenario, DROP_OFF};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
@@ -74,6 +74,8 @@ struct LidarState {
     next_column: usize,
     points: Vec<CloudPoint>,
     done: Option<PointCloud>,
+    /// Each column as measured, while a simulated sensor streams them as packets.
+    stream: Option<Vec<RawColumn>>,
 }
 
 struct CameraState {
@@ -125,6 +127,7 @@ impl Sim {
                 next_column: 0,
                 points: Vec::with_capacity(cfg.lidar.columns * 16),
                 done: None,
+                stream: None,
             },
             camera: cfg.camera.enabled.then(|| CameraState {
                 camera: Camera::new(cfg.camera, rng_camera),
@@ -282,7 +285,7 @@ impl Sim {
             }
             let f = ((t_col - t0) / (t1 - t0)).clamp(0.0, 1.0);
             let pose = conav_robot::geometry::interpolate(before, after, f);
-            lm.cast_column(
+            let returns = lm.cast_column(
                 &self.world,
                 &extra,
                 pose,
@@ -293,6 +296,13 @@ impl Sim {
                 &mut lidar.column,
                 &mut lidar.points,
             );
+            if let Some(stream) = &mut lidar.stream {
+                stream.push(RawColumn {
+                    revolution_start_s: lidar.revolution_start_s,
+                    column: lidar.next_column,
+                    returns,
+                });
+            }
             lidar.next_column += 1;
             if lidar.next_column == lm.columns {
                 let points =
@@ -322,6 +332,19 @@ impl Sim {
             return;
         }
         c.done = Some(c.camera.capture(&self.world, self.chair.pose, stamp));
+    }
+
+    /// From now on, keeps each LiDAR column as measured for [`Sim::take_lidar_columns`]
+    /// (a simulated sensor that sends them as packets).
+    pub fn stream_lidar(&mut self) {
+        self.lidar.stream.get_or_insert_with(Vec::new);
+    }
+
+    /// The LiDAR columns measured since the last call (see [`Sim::stream_lidar`]).
+    pub fn take_lidar_columns(&mut self, out: &mut Vec<RawColumn>) {
+        if let Some(stream) = &mut self.lidar.stream {
+            out.append(stream);
+        }
     }
 
     /// The world as built from the scenario.

@@ -1,12 +1,14 @@
 //! The subcommands, and the Zenoh options they share.
 
 pub mod accuracy;
+pub mod devices;
 pub mod echo;
 pub mod lidar;
 pub mod map;
 pub mod publish;
 pub mod record;
 pub mod replay;
+pub mod robot;
 pub mod router;
 pub mod sim;
 pub mod study;

@@ -54,6 +54,17 @@ pub struct SimArgs {
     /// `conav replay` and Foxglove Studio; any other name is a cycle file.
     #[arg(long, value_name = "FILE")]
     record: Option<std::path::PathBuf>,
+    /// Speak the real chair's wires instead of running a node: VLP-16 packets on loopback
+    /// UDP, the IMU and the motor board on pseudo-terminals, and DIR/chair.toml for
+    /// `conav robot --config DIR/chair.toml` to drive them.
+    #[arg(long, value_name = "DIR")]
+    devices: Option<std::path::PathBuf>,
+    /// With --devices: the LiDAR stops sending at this simulated second (a fault to test).
+    #[arg(long, value_name = "SECS", requires = "devices")]
+    stop_lidar_at: Option<f64>,
+    /// With --devices: the motor board falls silent at this simulated second.
+    #[arg(long, value_name = "SECS", requires = "devices")]
+    stop_board_at: Option<f64>,
 }
 
 /// Where `--record` goes: a cycle file, or an MCAP file with the chair's samples beside.
@@ -76,6 +87,14 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
     let scenario = resolve(&args.scenario)?;
+    if args.devices.is_some() {
+        super::devices::check(
+            speed,
+            args.record.is_some(),
+            args.mapping,
+            args.map.is_some(),
+        )?;
+    }
     let session = open_session(&args.zenoh.options()).await?;
     let locators = conav_bus::locators(&session).await;
     let ui = if args.headless {
@@ -83,6 +102,25 @@ pub async fn run(args: SimArgs) -> Result<()> {
     } else {
         Some(start_ui(session.clone(), &args.http).await?)
     };
+    if let Some(dir) = &args.devices {
+        let faults = super::devices::Faults {
+            lidar_stops_at: args.stop_lidar_at,
+            board_stops_at: args.stop_board_at,
+        };
+        return super::devices::run(
+            dir,
+            &scenario,
+            chair,
+            args.seed,
+            session,
+            &locators,
+            duration_s,
+            faults,
+            ui.as_ref(),
+            &args.http,
+        )
+        .await;
+    }
     // Ground truth is the simulator's, published beside the robot's keys, never through them.
     let truth_key = key(&chair, &Topic::Truth);
     let truth_publisher = session

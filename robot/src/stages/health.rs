@@ -28,6 +28,14 @@ pub struct HealthConfig {
     /// whiteboard's feet only from 2.8 m and more, so the chair must be able to stop within
     /// what it remembers of them.
     pub camera_lost_speed_mps: f64,
+    /// An IMU that delivered samples and is silent this long → stop, as for the encoders
+    /// (s). A chair without an IMU (none ever heard) is not watched.
+    #[serde(default = "default_imu_timeout_s")]
+    pub imu_timeout_s: f64,
+}
+
+fn default_imu_timeout_s() -> f64 {
+    0.2
 }
 
 impl Default for HealthConfig {
@@ -39,6 +47,7 @@ impl Default for HealthConfig {
             rider_link_timeout_s: 1.5,
             camera_timeout_s: 0.5,
             camera_lost_speed_mps: 0.5,
+            imu_timeout_s: default_imu_timeout_s(),
         }
     }
 }
@@ -93,6 +102,7 @@ pub struct Health {
     /// The same stream, watched with the rider link's longer timeout.
     rider_link: Watch,
     camera: Watch,
+    imu: Watch,
     last_joystick: Joystick,
 }
 
@@ -106,6 +116,7 @@ impl Health {
             joystick: Watch::new(true),
             rider_link: Watch::new(true),
             camera: Watch::new(false),
+            imu: Watch::new(false),
             last_joystick: Joystick::default(),
         }
     }
@@ -121,6 +132,19 @@ impl Health {
         }
         self.camera.last_s = Some(now);
         self.camera.silent = false;
+    }
+
+    /// IMU samples arrived at `now`; an event if they end a silence.
+    pub fn imu_heard(&mut self, now: f64, events: &mut Vec<Event>) {
+        if self.imu.silent && self.imu.last_s.is_some() {
+            events.push(
+                EventKind::SensorTimeout
+                    .at(now, "IMU delivering again")
+                    .with_severity(Severity::Info),
+            );
+        }
+        self.imu.last_s = Some(now);
+        self.imu.silent = false;
     }
 
     /// A joystick sample arrived at `now`.
@@ -174,6 +198,15 @@ impl Health {
                 ),
             ));
         }
+        let imu_known = self.imu.last_s.is_some();
+        let (imu_fresh, imu_lost) = self.imu.check(now, cfg.imu_timeout_s);
+        if imu_lost {
+            events.push(EventKind::SensorTimeout.at(
+                now,
+                format!("IMU silent for {} s: stopping", cfg.imu_timeout_s),
+            ));
+        }
+        let encoders_ok = encoders_ok && (imu_fresh || !imu_known);
         let lidar_ok = if needs.lidar {
             let (ok, lost) = self.lidar.check(now, cfg.lidar_timeout_s);
             if lost {
@@ -247,6 +280,25 @@ mod tests {
         lidar: true,
         joystick: true,
     };
+
+    #[test]
+    fn an_imu_that_was_heard_and_falls_silent_stops_the_chair_until_it_is_back() {
+        let mut h = Health::new(HealthConfig::default());
+        let mut events = Vec::new();
+        assert!(
+            h.check(1.0, true, true, ALL, &mut events).encoders_ok,
+            "never heard: not watched"
+        );
+        h.imu_heard(1.0, &mut events);
+        assert!(h.check(1.1, true, true, ALL, &mut events).encoders_ok);
+        assert!(!h.check(1.3, true, true, ALL, &mut events).encoders_ok);
+        assert!(!h.check(1.4, true, true, ALL, &mut events).encoders_ok);
+        assert_eq!(events.len(), 1);
+        assert!(events[0].message.contains("IMU silent"), "{:?}", events[0]);
+        h.imu_heard(1.5, &mut events);
+        assert!(h.check(1.5, true, true, ALL, &mut events).encoders_ok);
+        assert_eq!(events.len(), 2, "and one when it is back");
+    }
 
     #[test]
     fn joystick_silence_stops_once_with_one_event() {
