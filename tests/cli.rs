@@ -479,3 +479,28 @@ fn lidar_dump_and_info_decode_a_real_capture() {
         stderr(&out)
     );
 }
+
+#[test]
+fn conav_robot_refuses_a_chair_file_with_a_wrong_field_naming_its_line() {
+    let dir = std::env::temp_dir().join(format!("conav-robot-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("chair.toml");
+    std::fs::write(
+        &file,
+        "[chair]\nid = \"c1\"\n\n[board]\nsource = \"serial:/dev/ttyACM0\"\n",
+    )
+    .unwrap();
+    let out = conav(&["robot", "--config", file.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("line 5: board.source") && err.contains("no baud rate"),
+        "{err}"
+    );
+    std::fs::write(&file, "[chair]\nid = \"c1\"\nwheelz = 3\n").unwrap();
+    let err = stderr(&conav(&["robot", "--config", file.to_str().unwrap()]));
+    assert!(err.contains("line 3") && err.contains("wheelz"), "{err}");
+    let err = stderr(&conav(&["robot", "--config", "/nonexistent/chair.toml"]));
+    assert!(err.contains("cannot read /nonexistent/chair.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
