@@ -56,6 +56,11 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1 || ! ldconfig -p 
     apt_install mesa-vulkan-drivers libvulkan1
 fi
 
+# The gamepad driver (gilrs) links libudev, found by pkg-config.
+if ! pkg-config --exists libudev 2>/dev/null; then
+    apt_install libudev-dev pkg-config
+fi
+
 # OpenSSL makes the test certificates for Zenoh's TLS.
 command -v openssl >/dev/null 2>&1 || apt_install openssl
 
@@ -84,7 +89,7 @@ fi
 export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 phase "the build, with lints"
-cargo build --release --workspace --all-targets
+cargo build --release --workspace --all-targets --features conav-drivers/gamepad
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # the build, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
@@ -95,7 +100,7 @@ export CONAV_CACHE_DIR="$target/conav-cache"
 phase "the corridor's survey"
 "$target/release/conav" map survey --scenario corridor
 phase "the workspace's tests"
-cargo test --release --workspace
+cargo test --release --workspace --features conav-drivers/gamepad
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
 phase "done"

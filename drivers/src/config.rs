@@ -341,6 +341,30 @@ pub struct MapSection {
     pub initial_pose: Option<[f64; 3]>,
 }
 
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GamepadSection {
+    /// Read a gamepad plugged into the chair's computer (`gilrs`).
+    #[serde(default)]
+    pub enabled: bool,
+    /// Stick deflections below this are at rest.
+    #[serde(default = "default_pad_deadzone")]
+    pub deadzone: Spanned<f64>,
+}
+
+fn default_pad_deadzone() -> Spanned<f64> {
+    Spanned::new(0..0, 0.1)
+}
+
+impl Default for GamepadSection {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            deadzone: default_pad_deadzone(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ZenohSection {
@@ -366,6 +390,8 @@ pub struct ChairFile {
     pub board: BoardSection,
     #[serde(default)]
     pub camera: CameraSection,
+    #[serde(default)]
+    pub gamepad: GamepadSection,
     #[serde(default)]
     pub wheels: WheelsSection,
     #[serde(default)]
@@ -403,6 +429,8 @@ pub struct Chair {
     pub board: Source,
     pub board_topics: BoardTopics,
     pub board_timeout_s: f64,
+    /// The gamepad's deadzone, when one is read.
+    pub gamepad: Option<f64>,
     pub map: Option<PathBuf>,
     pub initial_pose: Pose2,
     pub zenoh: ZenohSection,
@@ -511,6 +539,14 @@ impl Chair {
             ));
         }
 
+        let pad_deadzone = *file.gamepad.deadzone.get_ref();
+        if !(0.0..1.0).contains(&pad_deadzone) {
+            return Err(field(
+                "gamepad.deadzone",
+                file.gamepad.deadzone.span(),
+                format!("must be in [0, 1), got {pad_deadzone}"),
+            ));
+        }
         let mut node = NodeConfig {
             period_s: 1.0 / rate,
             ..NodeConfig::default()
@@ -583,6 +619,7 @@ impl Chair {
                 right_ticks: file.board.right_ticks_topic,
             },
             board_timeout_s: board_timeout,
+            gamepad: file.gamepad.enabled.then_some(pad_deadzone),
             map: file.map.file.as_ref().map(relative),
             initial_pose: Pose2 { x, y, theta },
             zenoh: file.zenoh,

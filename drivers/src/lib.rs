@@ -9,12 +9,14 @@
 //! - [`rosserial`]: the motor board's rosserial link, from the chair's end and the board's.
 //! - [`serial`]: serial ports, and a thread per serial device that reopens a lost port.
 //! - [`devices`]: each device on its thread, and [`devices::ChairHal`], the HAL they make.
+//! - [`gamepad`]: a gamepad on the chair as a joystick source.
 //! - [`config`]: the chair's file (`chair.toml`).
 //! - [`Vlp16`]: the LiDAR driver: datagrams in (from a socket or a capture), the node's
 //!   clouds out, with what was refused or lost counted.
 
 pub mod config;
 pub mod devices;
+pub mod gamepad;
 pub mod pcap;
 pub mod rosserial;
 pub mod serial;

@@ -144,6 +144,9 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     };
     let clock = ChairClock::start();
     let mut hal = chair.start_devices(clock);
+    let gamepad = chair
+        .gamepad
+        .map(|deadzone| conav_drivers::gamepad::Gamepad::start(deadzone, clock));
     let sources = [&chair.lidar, &chair.imu, &chair.board].map(|s| s.describe());
     let mut monitor = Monitor::new(
         chair.node.health.lidar_timeout_s,
@@ -181,6 +184,15 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     for r in monitor.report(&hal, clock.now_s(), 0.0, &mut changes) {
         println!("{}", device_line(&r));
     }
+    if let Some(pad) = &gamepad {
+        match (&pad.problem, pad.connected()) {
+            (Some(p), _) => println!("conav robot: gamepad: NOT READY: {p}"),
+            (None, Some(name)) => println!("conav robot: gamepad: {name} connected"),
+            (None, None) => {
+                println!("conav robot: gamepad: none connected (one can be plugged in at any time)")
+            }
+        }
+    }
     if let Some(ui) = &ui {
         super::print_urls(ui, &args.http)?;
     }
@@ -209,8 +221,10 @@ pub async fn run(args: RobotArgs) -> Result<()> {
             handover.extend(l.take_handover_s());
         }
         let cycle_timing = timing.summary;
+        let pad = gamepad.as_ref().and_then(|p| p.poll(now));
         runner
-            .tick(&mut bus, now, |commands| {
+            .tick(&mut bus, now, |mut commands| {
+                commands.extend(pad.map(conav_protocol::Command::Joy));
                 let mut out = conav_robot::cycle(&mut node, &mut hal, commands);
                 out.events
                     .extend(device_events(now, &changes, &notes, &refusals));
