@@ -236,3 +236,78 @@ pub fn deadline(duration_s: Option<f64>) -> Result<Option<tokio::time::Instant>>
         })
         .transpose()
 }
+
+/// `--goal DEST`: a run that drives to a destination on its own, for a figure or a script.
+/// The mode and the goal are given once the run has settled (the gyro's bias is learnt at
+/// rest); the run ends when the goal is reached or given up.
+pub struct GoalRun {
+    destination: String,
+    settle_s: f64,
+    start_s: Option<f64>,
+    given_at: Option<f64>,
+    /// How it ended (the event) and when (s on the run's clock).
+    pub outcome: Option<(conav_protocol::Event, f64)>,
+}
+
+impl GoalRun {
+    pub fn new(destination: &str) -> Self {
+        Self {
+            destination: destination.to_owned(),
+            settle_s: 2.0,
+            start_s: None,
+            given_at: None,
+            outcome: None,
+        }
+    }
+
+    /// The commands to add to this cycle's.
+    pub fn commands(&mut self, now: f64) -> Vec<conav_protocol::Command> {
+        let start = *self.start_s.get_or_insert(now);
+        if self.given_at.is_some() || now - start < self.settle_s {
+            return Vec::new();
+        }
+        self.given_at = Some(now);
+        vec![
+            conav_protocol::Command::Mode(conav_protocol::Mode::Autonomous),
+            conav_protocol::Command::Goal(conav_protocol::GoalCommand {
+                pose: None,
+                destination: Some(self.destination.clone()),
+                cancel: false,
+                resume: false,
+            }),
+        ]
+    }
+
+    /// Watches a cycle's events; true once the goal is reached or given up.
+    pub fn done(&mut self, out: &conav_robot::Outputs, now: f64) -> bool {
+        use conav_protocol::EventKind;
+        if self.given_at.is_some() && self.outcome.is_none() {
+            if let Some(e) = out
+                .events
+                .iter()
+                .find(|e| matches!(e.kind, EventKind::GoalReached | EventKind::GoalFailed))
+            {
+                self.outcome = Some((e.clone(), now));
+            }
+        }
+        self.outcome.is_some()
+    }
+
+    /// One line: the destination, the outcome and the time it took.
+    pub fn report(&self, program: &str) -> String {
+        match (&self.outcome, self.given_at) {
+            (Some((e, at)), Some(given)) => format!(
+                "{program}: goal {} {} after {:.2} s ({})",
+                self.destination,
+                if e.kind == conav_protocol::EventKind::GoalReached {
+                    "reached"
+                } else {
+                    "given up"
+                },
+                at - given,
+                e.message
+            ),
+            _ => format!("{program}: goal {} not reached", self.destination),
+        }
+    }
+}

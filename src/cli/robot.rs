@@ -38,6 +38,10 @@ pub struct RobotArgs {
     /// Stop after this many seconds.
     #[arg(long, value_name = "SECS")]
     duration: Option<f64>,
+    /// Drive to this destination autonomously once the chair has settled, print how long
+    /// it took, and stop.
+    #[arg(long, value_name = "DEST")]
+    goal: Option<String>,
 }
 
 /// The cycle's wall-clock time over the last minute.
@@ -204,6 +208,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     tokio::pin!(shutdown);
     let start = clock.now_s();
     let mut handover: Vec<f64> = Vec::new();
+    let mut goal = args.goal.as_deref().map(super::GoalRun::new);
     loop {
         let now = clock.now_s();
         if duration_s.is_some_and(|d| now - start >= d) {
@@ -222,9 +227,11 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         }
         let cycle_timing = timing.summary;
         let pad = gamepad.as_ref().and_then(|p| p.poll(now));
-        runner
+        let asked = goal.as_mut().map(|g| g.commands(now)).unwrap_or_default();
+        let out = runner
             .tick(&mut bus, now, |mut commands| {
                 commands.extend(pad.map(conav_protocol::Command::Joy));
+                commands.extend(asked);
                 let mut out = conav_robot::cycle(&mut node, &mut hal, commands);
                 out.events
                     .extend(device_events(now, &changes, &notes, &refusals));
@@ -241,6 +248,9 @@ pub async fn run(args: RobotArgs) -> Result<()> {
             }
         }
         timing.push(began.elapsed().as_secs_f64());
+        if goal.as_mut().is_some_and(|g| g.done(&out, now)) {
+            break;
+        }
         tokio::select! {
             _ = sleep_until(runner.next_deadline()) => {}
             _ = &mut shutdown => break,
@@ -249,6 +259,9 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     // The last word to the drive is a stop, given time to reach the wire.
     hal.send(Twist2::default());
     tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    if let Some(g) = &goal {
+        println!("{}", g.report("conav robot"));
+    }
     handover.sort_by(f64::total_cmp);
     let summary = timing.summary.unwrap_or(CycleTiming {
         p50_ms: 0.0,

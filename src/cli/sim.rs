@@ -62,6 +62,10 @@ pub struct SimArgs {
     /// With --devices: the LiDAR stops sending at this simulated second (a fault to test).
     #[arg(long, value_name = "SECS", requires = "devices")]
     stop_lidar_at: Option<f64>,
+    /// Drive to this destination autonomously once the chair has settled, print how long
+    /// it took, and stop (without --devices).
+    #[arg(long, value_name = "DEST", conflicts_with = "devices")]
+    goal: Option<String>,
     /// With --devices: the motor board falls silent at this simulated second.
     #[arg(long, value_name = "SECS", requires = "devices")]
     stop_board_at: Option<f64>,
@@ -217,14 +221,22 @@ pub async fn run(args: SimArgs) -> Result<()> {
     let mut runner = Runner::new(period, speed);
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
+    let mut goal = args.goal.as_deref().map(super::GoalRun::new);
     loop {
         let now = harness.sim.time_s();
         if duration_s.is_some_and(|d| now >= d - 1e-9) {
             break;
         }
-        runner
-            .tick(&mut bus, now, |commands| harness.step(commands))
+        let asked = goal.as_mut().map(|g| g.commands(now)).unwrap_or_default();
+        let out = runner
+            .tick(&mut bus, now, |mut commands| {
+                commands.extend(asked);
+                harness.step(commands)
+            })
             .await?;
+        if goal.as_mut().is_some_and(|g| g.done(&out, now)) {
+            break;
+        }
         match &mut recorder {
             Some(Recorder::Cycles(path, writer)) => {
                 for (inputs, outputs) in harness.drain_recorded() {
@@ -265,6 +277,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
             log.finish().context("--record")?;
         }
         None => {}
+    }
+    if let Some(g) = &goal {
+        println!("{}", g.report("conav sim"));
     }
     let truth = harness.truth();
     println!(
