@@ -100,21 +100,9 @@ export CONAV_CACHE_DIR="$target/conav-cache"
 phase "the corridor's survey"
 "$target/release/conav" map survey --scenario corridor
 phase "the workspace's tests"
-# The simulator's closed-loop drives (sim/tests/, CPU-bound) run beside the rest, whose
-# tests mostly wait on real-time processes (Zenoh, the web server, the chair's process on
-# the simulated hardware): every test of `cargo test --workspace`, the two longest binaries
-# overlapped (the libraries' unit tests, a few seconds, run in both). The same package set
-# and features in both, so nothing is rebuilt.
-features=(--features conav-drivers/gamepad)
-( cargo test --release --workspace "${features[@]}" --lib --test closed_loop 2>&1 | sed -u 's/^/[sim] /' ) &
-sim_tests=$!
-status=0
-cargo test --release --workspace --exclude conav-sim "${features[@]}" || status=$?
-wait "$sim_tests" || status=$?
-if [ "$status" != 0 ]; then
-    echo "test.sh: the workspace's tests failed" >&2
-    exit "$status"
-fi
+# One binary after another: the chair's process on the simulated hardware (tests/hardware.rs)
+# runs in real time, and beside the simulator's CPU-bound drives it fell behind and collided.
+cargo test --release --workspace --features conav-drivers/gamepad
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
 phase "done"

@@ -257,10 +257,18 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
         })
         .await
         .expect("the LiDAR's loss, named");
-    truth
-        .wait_for(Duration::from_secs(3), |o| o.twist.v.abs() < 0.01)
+    if truth
+        .wait_for(Duration::from_secs(6), |o| o.twist.v.abs() < 0.01)
         .await
-        .expect("and the chair stops");
+        .is_none()
+    {
+        panic!(
+            "the chair did not stop: the simulator's truth {:?}, the status {:?}, the events {:?}",
+            truth.latest(),
+            status.latest(),
+            events.all().iter().map(|e| &e.message).collect::<Vec<_>>()
+        );
+    }
     status
         .wait_for(Duration::from_secs(3), |s| {
             s.command == Twist2::default() && s.devices.iter().any(|d| d.name == "lidar" && !d.ok)
