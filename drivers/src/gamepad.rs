@@ -11,7 +11,6 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use conav_protocol::JoyCommand;
 
@@ -143,6 +142,7 @@ impl Gamepad {
 
     #[cfg(feature = "gamepad")]
     pub fn start(deadzone: f64, clock: crate::ChairClock) -> Self {
+        use std::time::Duration;
         let mapper = Arc::new(Mutex::new(PadMapper::new(deadzone)));
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = std::sync::mpsc::channel();
