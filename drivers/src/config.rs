@@ -552,6 +552,8 @@ impl Chair {
             ..NodeConfig::default()
         };
         node.health.lidar_timeout_s = lidar_timeout;
+        // No camera this build can read: the LiDAR-only limits from the start.
+        node.health.camera_fitted = false;
         node.health.encoder_timeout_s = board_timeout;
         let w = &file.wheels;
         let g = &mut node.geometry;
@@ -686,6 +688,7 @@ mod tests {
             }
         );
         assert_eq!(c.node.health.lidar_timeout_s, 0.3);
+        assert!(!c.node.health.camera_fitted, "the LiDAR-only limits");
         assert!(c.map.is_none());
     }
 

@@ -32,6 +32,14 @@ pub struct HealthConfig {
     /// (s). A chair without an IMU (none ever heard) is not watched.
     #[serde(default = "default_imu_timeout_s")]
     pub imu_timeout_s: f64,
+    /// The chair has a camera. Without one (a real chair whose camera this build cannot
+    /// read) it drives on the LiDAR-only limits from the start: `camera_lost_speed_mps`.
+    #[serde(default = "camera_fitted_default")]
+    pub camera_fitted: bool,
+}
+
+fn camera_fitted_default() -> bool {
+    true
 }
 
 fn default_imu_timeout_s() -> f64 {
@@ -48,6 +56,7 @@ impl Default for HealthConfig {
             camera_timeout_s: 0.5,
             camera_lost_speed_mps: 0.5,
             imu_timeout_s: default_imu_timeout_s(),
+            camera_fitted: camera_fitted_default(),
         }
     }
 }
@@ -256,7 +265,8 @@ impl Health {
             joystick: joystick_fresh.then_some(self.last_joystick),
             localised: true,
             rider_link_lost,
-            speed_cap: (camera_known && !camera_fresh).then_some(cfg.camera_lost_speed_mps),
+            speed_cap: ((camera_known && !camera_fresh) || !cfg.camera_fitted)
+                .then_some(cfg.camera_lost_speed_mps),
         }
     }
 }
@@ -298,6 +308,22 @@ mod tests {
         h.imu_heard(1.5, &mut events);
         assert!(h.check(1.5, true, true, ALL, &mut events).encoders_ok);
         assert_eq!(events.len(), 2, "and one when it is back");
+    }
+
+    #[test]
+    fn a_chair_without_a_camera_drives_on_the_lidar_only_limit_from_the_start() {
+        let cfg = HealthConfig {
+            camera_fitted: false,
+            ..HealthConfig::default()
+        };
+        let mut h = Health::new(cfg);
+        let v = h.check(0.0, true, true, ALL, &mut Vec::new());
+        assert_eq!(v.speed_cap, Some(cfg.camera_lost_speed_mps));
+        let mut h = Health::new(HealthConfig::default());
+        assert_eq!(
+            h.check(0.0, true, true, ALL, &mut Vec::new()).speed_cap,
+            None
+        );
     }
 
     #[test]
