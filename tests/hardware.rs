@@ -153,6 +153,16 @@ impl Chair {
     }
 }
 
+/// Sends the chair to `end` on its own, as a rider's tablet would.
+async fn autonomous_to_end(session: &zenoh::Session) {
+    for (key, payload) in [
+        ("conav/chair1/cmd/mode", r#"{"mode": "autonomous"}"#),
+        ("conav/chair1/cmd/goal", r#"{"destination": "end"}"#),
+    ] {
+        session.put(key, payload.as_bytes().to_vec()).await.unwrap();
+    }
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn the_chair_process_drives_the_simulated_chair_through_its_wires_to_the_end() {
     let chair = Chair::start("hil-drive", &["--seed", "2", "--duration", "150"]);
@@ -176,20 +186,7 @@ async fn the_chair_process_drives_the_simulated_chair_through_its_wires_to_the_e
         })
         .await
         .expect("the status shows every device delivering, and the cycle's timing");
-    session
-        .put(
-            "conav/chair1/cmd/mode",
-            br#"{"mode": "autonomous"}"#.to_vec(),
-        )
-        .await
-        .unwrap();
-    session
-        .put(
-            "conav/chair1/cmd/goal",
-            br#"{"destination": "end"}"#.to_vec(),
-        )
-        .await
-        .unwrap();
+    autonomous_to_end(&session).await;
     status
         .wait_for(Duration::from_secs(100), |s| {
             s.mode == Mode::Autonomous
@@ -233,20 +230,7 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
         .wait_for(Duration::from_secs(10), |s| s.devices.iter().all(|d| d.ok))
         .await
         .expect("devices delivering");
-    session
-        .put(
-            "conav/chair1/cmd/mode",
-            br#"{"mode": "autonomous"}"#.to_vec(),
-        )
-        .await
-        .unwrap();
-    session
-        .put(
-            "conav/chair1/cmd/goal",
-            br#"{"destination": "end"}"#.to_vec(),
-        )
-        .await
-        .unwrap();
+    autonomous_to_end(&session).await;
     truth
         .wait_for(Duration::from_secs(8), |o| o.twist.v > 0.3)
         .await

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use conav_protocol::{DepthImage, PointCloud, Twist2};
+use conav_protocol::{DepthImage, DeviceStatus, PointCloud, Twist2};
 use conav_robot::hal::{Camera, Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar};
 
 use crate::rosserial::{BoardTopics, HostLink, LinkNote};
@@ -46,7 +46,6 @@ struct LidarShared {
     refusals: Vec<String>,
     /// The kinds of refusal reported so far.
     refused_kinds: Vec<std::mem::Discriminant<crate::velodyne::PacketError>>,
-    ended: bool,
 }
 
 /// The VLP-16 on its thread.
@@ -76,10 +75,8 @@ impl LidarDevice {
                             recorded_pace,
                         } => run_pcap(path, *recorded_pace, setup, &shared, &stop, clock),
                     };
-                    let mut g = lock(&shared);
-                    g.ended = true;
                     if let Some(why) = why {
-                        g.problem = Some(why);
+                        lock(&shared).problem = Some(why);
                     }
                 })
                 .ok()
@@ -110,11 +107,6 @@ impl LidarDevice {
     /// The packets refused since the last call, each kind once, in words.
     pub fn take_refusals(&mut self) -> Vec<String> {
         std::mem::take(&mut lock(&self.shared).refusals)
-    }
-
-    /// Whether a capture file has been read to its end.
-    pub fn ended(&self) -> bool {
-        lock(&self.shared).ended
     }
 
     /// Packet arrival → revolution handed to the node, for each revolution since the last
@@ -241,7 +233,6 @@ pub struct ImuProtocol {
     /// The configuration writes the chair's config asks for, made once per opening.
     writes: Vec<[u8; 5]>,
     pub last_sample: Option<f64>,
-    pub stats_at_loss: Option<String>,
 }
 
 impl ImuProtocol {
@@ -251,7 +242,6 @@ impl ImuProtocol {
             samples: Vec::new(),
             writes,
             last_sample: None,
-            stats_at_loss: None,
         }
     }
 
@@ -275,9 +265,8 @@ impl Protocol for ImuProtocol {
 
     fn tick(&mut self, _now: f64, _out: &mut Vec<u8>) {}
 
-    fn port_lost(&mut self, why: &str) {
-        self.stats_at_loss = Some(why.to_owned());
-    }
+    /// The port's state says why; the samples simply stop.
+    fn port_lost(&mut self, _why: &str) {}
 
     fn port_opened(&mut self, out: &mut Vec<u8>) {
         for w in &self.writes {
@@ -385,19 +374,6 @@ impl Drive for ChairHal {
     }
 }
 
-/// One device's state as the monitor reports it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DeviceReport {
-    /// `lidar`, `imu`, `board`.
-    pub name: &'static str,
-    pub source: String,
-    pub ok: bool,
-    /// Revolutions, samples or count messages per second, over the last report's interval.
-    pub rate_hz: f64,
-    /// What is wrong and what to do, or what it has counted.
-    pub detail: String,
-}
-
 /// A change the people watching must hear of: a device lost or back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeviceChange {
@@ -431,7 +407,8 @@ impl Monitor {
         }
     }
 
-    /// Each fitted device's state at `now`; the changes since the last call into `changes`
+    /// Each fitted device's state at `now` (its rate: revolutions, samples or count
+    /// messages a second over the last half second or more); the changes since the last call into `changes`
     /// (a device's first state is a change only when it is not ok after `grace_s`).
     pub fn report(
         &mut self,
@@ -439,7 +416,7 @@ impl Monitor {
         now: f64,
         grace_s: f64,
         changes: &mut Vec<DeviceChange>,
-    ) -> Vec<DeviceReport> {
+    ) -> Vec<DeviceStatus> {
         let mut reports = Vec::new();
         let mut counts = [0u64; 3];
         let fresh = |t: Option<f64>, timeout: f64| t.is_some_and(|t| now - t <= timeout);
@@ -537,8 +514,8 @@ impl Monitor {
                 if settled {
                     self.ok[i] = Some(ok);
                 }
-                DeviceReport {
-                    name: NAMES[i],
+                DeviceStatus {
+                    name: NAMES[i].to_owned(),
                     source: self.sources[i].clone(),
                     ok,
                     rate_hz: self.rates[i],

@@ -471,15 +471,13 @@ impl HostLink {
             topic => {
                 let wheel = [self.left, self.right]
                     .iter()
-                    .position(|w| w.is_some_and(|(id, _)| id == topic));
+                    .enumerate()
+                    .find_map(|(i, w)| w.filter(|(id, _)| *id == topic).map(|(_, c)| (i, c)));
                 match wheel {
-                    Some(i) => {
-                        let count = [self.left, self.right][i].map_or(Count::I32, |(_, c)| c);
-                        match count.parse(&frame.body) {
-                            Ok(raw) => self.wheels[i].update(count, raw, now),
-                            Err(e) => self.notes.push(LinkNote::Problem(e.to_string())),
-                        }
-                    }
+                    Some((i, count)) => match count.parse(&frame.body) {
+                        Ok(raw) => self.wheels[i].update(count, raw, now),
+                        Err(e) => self.notes.push(LinkNote::Problem(e.to_string())),
+                    },
                     // A topic the board never announced to this link: it restarted (its
                     // ids may have changed) or an earlier announcement was lost.
                     None => self.renegotiate(now),

@@ -90,17 +90,16 @@ fn pty_at(link: &Path) -> Result<serialport::TTYPort> {
 }
 
 /// The chair's file for the simulated devices.
-#[allow(clippy::too_many_arguments)]
 fn chair_toml(
     chair: &ChairId,
     cfg: &SimConfig,
     ports: (u16, u16),
     dir: &Path,
     map: &Path,
-    start: conav_protocol::Pose2,
     connect: &[String],
     scenario: &Scenario,
 ) -> String {
+    let start = scenario.start;
     let m = cfg.lidar.mount;
     let quote = |s: &str| format!("{s:?}");
     format!(
@@ -139,20 +138,33 @@ fn chair_toml(
     )
 }
 
-/// Runs the simulated chair as hardware until `duration_s` or a shutdown signal.
-#[allow(clippy::too_many_arguments)]
+/// What the simulated hardware runs: the scenario, the chair, the folder of its devices.
+pub struct Setup<'a> {
+    pub dir: &'a Path,
+    pub scenario: &'a Scenario,
+    pub chair: ChairId,
+    pub seed: u64,
+    /// Stop after this many simulated seconds.
+    pub duration_s: Option<f64>,
+    pub faults: Faults,
+}
+
+/// Runs the simulated chair as hardware until its duration or a shutdown signal.
 pub async fn run(
-    dir: &Path,
-    scenario: &Scenario,
-    chair: ChairId,
-    seed: u64,
+    setup: Setup<'_>,
     session: zenoh::Session,
     locators: &[String],
-    duration_s: Option<f64>,
-    faults: Faults,
     ui: Option<&conav_ui::UiServer>,
     http: &super::HttpArgs,
 ) -> Result<()> {
+    let Setup {
+        dir,
+        scenario,
+        chair,
+        seed,
+        duration_s,
+        faults,
+    } = setup;
     std::fs::create_dir_all(dir).with_context(|| format!("--devices {}", dir.display()))?;
     let dir: PathBuf = dir
         .canonicalize()
@@ -168,16 +180,7 @@ pub async fn run(
     let ports = (free_udp_port()?, free_udp_port()?);
     let mut imu = pty_at(&dir.join("imu"))?;
     let mut board_port = pty_at(&dir.join("board"))?;
-    let toml = chair_toml(
-        &chair,
-        &cfg,
-        ports,
-        &dir,
-        &map_path,
-        scenario.start,
-        locators,
-        scenario,
-    );
+    let toml = chair_toml(&chair, &cfg, ports, &dir, &map_path, locators, scenario);
     let toml_path = dir.join("chair.toml");
     std::fs::write(&toml_path, toml).with_context(|| format!("writing {}", toml_path.display()))?;
 

@@ -10,7 +10,7 @@ use clap::Args;
 use conav_bus::runner::Runner;
 use conav_bus::{open_session, Bus, SessionOptions};
 use conav_drivers::config::Chair;
-use conav_drivers::devices::{DeviceChange, DeviceReport, Monitor};
+use conav_drivers::devices::{DeviceChange, Monitor};
 use conav_drivers::rosserial::LinkNote;
 use conav_drivers::ChairClock;
 use conav_protocol::{CycleTiming, DeviceStatus, EventKind, Severity, Twist2};
@@ -89,19 +89,9 @@ impl Timing {
     }
 }
 
-fn status_of(r: &DeviceReport) -> DeviceStatus {
-    DeviceStatus {
-        name: r.name.to_owned(),
-        source: r.source.clone(),
-        ok: r.ok,
-        rate_hz: r.rate_hz,
-        detail: r.detail.clone(),
-    }
-}
-
 /// One line per device, as printed at start.
-fn device_line(r: &DeviceReport) -> String {
-    let unit = match r.name {
+fn device_line(r: &DeviceStatus) -> String {
+    let unit = match r.name.as_str() {
         "lidar" => "revolutions/s",
         "imu" => "samples/s",
         _ => "messages/s",
@@ -235,7 +225,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
                 let mut out = conav_robot::cycle(&mut node, &mut hal, commands);
                 out.events
                     .extend(device_events(now, &changes, &notes, &refusals));
-                out.status.devices = reports.iter().map(status_of).collect();
+                out.status.devices = reports;
                 out.status.cycle = cycle_timing;
                 out
             })

@@ -111,19 +111,15 @@ pub async fn run(args: SimArgs) -> Result<()> {
             lidar_stops_at: args.stop_lidar_at,
             board_stops_at: args.stop_board_at,
         };
-        return super::devices::run(
+        let setup = super::devices::Setup {
             dir,
-            &scenario,
+            scenario: &scenario,
             chair,
-            args.seed,
-            session,
-            &locators,
+            seed: args.seed,
             duration_s,
             faults,
-            ui.as_ref(),
-            &args.http,
-        )
-        .await;
+        };
+        return super::devices::run(setup, session, &locators, ui.as_ref(), &args.http).await;
     }
     // Ground truth is the simulator's, published beside the robot's keys, never through them.
     let truth_key = key(&chair, &Topic::Truth);
