@@ -10,6 +10,16 @@ use std::collections::VecDeque;
 
 use conav_protocol::Pose2;
 
+/// ⌊v / size⌋: the index of the cell of `size` that holds `v`, cells counted from 0 (NaN
+/// gives 0, and what is beyond `i64` saturates, as `floor() as i64` does). Every grid key is
+/// made by it: without SSE4.1, `f64::floor` is a call into libm, and this is inline.
+#[inline]
+pub fn cell(v: f64, size: f64) -> i64 {
+    let q = v / size;
+    let i = q as i64;
+    i.saturating_sub(i64::from((i as f64) > q))
+}
+
 /// Wraps an angle to (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let w = a.rem_euclid(std::f64::consts::TAU);
@@ -119,6 +129,18 @@ impl PoseHistory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cell_index_is_the_floor_of_the_quotient() {
+        for v in [
+            -2.5, -1.0, -0.999, -1e-12, -0.0, 0.0, 0.3, 0.5, 1.0, 7.77, 1e300, -1e300,
+        ] {
+            for size in [0.05, 0.1, 0.4, 1.0] {
+                assert_eq!(cell(v, size), (v / size).floor() as i64, "{v} / {size}");
+            }
+        }
+        assert_eq!(cell(f64::NAN, 0.1), 0);
+    }
 
     fn close(a: Pose2, b: Pose2) -> bool {
         (a.x - b.x).abs() < 1e-12 && (a.y - b.y).abs() < 1e-12 && (a.theta - b.theta).abs() < 1e-12

@@ -32,6 +32,9 @@ impl Hasher for KeyHasher {
     fn write_i64(&mut self, v: i64) {
         self.0 = (self.0.rotate_left(21) ^ v as u64).wrapping_mul(MIX);
     }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(21) ^ v).wrapping_mul(MIX);
+    }
     fn write_usize(&mut self, v: usize) {
         self.0 = (self.0 ^ v as u64).wrapping_mul(MIX);
     }

@@ -45,6 +45,7 @@ fn bench(c: &mut Criterion) {
     let mut loc = localiser(&cfg, start);
     let mut times = Vec::new();
     let mut points = 0usize;
+    let mut iterations = 0usize;
     let mut before_mid = None;
     for (k, inputs) in cycles.iter().enumerate() {
         loc.update(inputs.now, inputs.encoders, &inputs.imu);
@@ -57,15 +58,17 @@ fn bench(c: &mut Criterion) {
                 .register(inputs.now, cloud, body, &mut Vec::new())
                 .cloned();
             times.push(t0.elapsed().as_secs_f64() * 1e3);
-            points += report.map_or(0, |r| r.points);
+            points += report.as_ref().map_or(0, |r| r.points);
+            iterations += report.map_or(0, |r| r.iterations);
         }
     }
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
     eprintln!(
-        "LiDAR odometry, {} revolutions of the corridor ({} points each after thinning): median {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        "LiDAR odometry, {} revolutions of the corridor ({} points each after thinning, {:.1} ICP iterations): median {:.2} ms, p99 {:.2} ms, max {:.2} ms",
         times.len(),
         points / times.len().max(1),
+        iterations as f64 / times.len().max(1) as f64,
         pick(0.5),
         pick(0.99),
         times.last().copied().unwrap_or(0.0)

@@ -149,9 +149,11 @@ impl LidarModel {
             let (s, co) = (heading + az).sin_cos();
             world.column([origin[0], origin[1]], [co, s], extra, col);
         };
-        if !self.exact_firing {
+        // Without per-laser timing every laser of the column fires along one azimuth.
+        let column_dir = (!self.exact_firing).then(|| {
             cast(az, col);
-        }
+            az.sin_cos()
+        });
         // The head turns clockwise while the lasers fire.
         let turn_per_laser = FIRING_INTERVAL_S / self.column_interval_s() * std::f64::consts::TAU
             / self.columns as f64;
@@ -176,7 +178,7 @@ impl LidarModel {
                 continue;
             }
             *slot = (range as f32, hit.reflectivity);
-            let (saz, caz) = az.sin_cos();
+            let (saz, caz) = column_dir.unwrap_or_else(|| az.sin_cos());
             let h = range * cos_e - offset * sin_e;
             out.push(CloudPoint {
                 x: (h * caz) as f32,

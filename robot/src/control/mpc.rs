@@ -345,7 +345,7 @@ impl Mpc {
                     match ob {
                         Some(o) => {
                             let d = [p.x - o.x, p.y - o.y];
-                            let dist = d[0].hypot(d[1]).max(1e-6);
+                            let dist = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-6);
                             ([d[0] / dist, d[1] / dist], dist - r - o.radius)
                         }
                         None => ([0.0, 0.0], 0.0),

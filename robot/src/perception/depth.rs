@@ -259,8 +259,8 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
     let mut seen = CellSet::default();
     let mut thin = |p: [f64; 2], kind: u8, out: &mut Vec<[f64; 2]>| {
         let key = (
-            (p[0] / cfg.voxel_m).floor() as i64,
-            (p[1] / cfg.voxel_m).floor() as i64,
+            crate::geometry::cell(p[0], cfg.voxel_m),
+            crate::geometry::cell(p[1], cfg.voxel_m),
             kind,
         );
         if seen.insert(key) {
@@ -276,7 +276,7 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
         let sigma = cfg.noise_at_1m_m * d * d;
         let h = floor.height(&p);
         let noise_h = 3.0 * sigma * floor.normal.dot(&ray).abs();
-        if p.x.hypot(p.y) <= cfg.max_range_m
+        if p.x * p.x + p.y * p.y <= cfg.max_range_m * cfg.max_range_m
             && h >= cfg.min_height_m + noise_h
             && h <= cfg.max_height_m
             && !own(&p)
@@ -290,7 +290,7 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
             continue;
         }
         let f = origin + ray * (origin_height / -down);
-        if f.x.hypot(f.y) <= cfg.drop_range_m && !own(&f) {
+        if f.x * f.x + f.y * f.y <= cfg.drop_range_m * cfg.drop_range_m && !own(&f) {
             thin([f.x, f.y], 1, &mut drops);
         }
     }

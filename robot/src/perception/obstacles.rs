@@ -61,8 +61,8 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
             continue;
         }
         let key = (
-            (q[0] / cfg.voxel_m).floor() as i64,
-            (q[1] / cfg.voxel_m).floor() as i64,
+            crate::geometry::cell(q[0], cfg.voxel_m),
+            crate::geometry::cell(q[1], cfg.voxel_m),
         );
         if seen.insert(key) {
             out.push([q[0], q[1], cloud.stamp + f64::from(p.t)]);

@@ -41,7 +41,7 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
         if !(cfg.min_height_m..=cfg.max_height_m).contains(&q[2]) {
             continue;
         }
-        let r = q[0].hypot(q[1]);
+        let r = (q[0] * q[0] + q[1] * q[1]).sqrt();
         if !(cfg.range_min_m..=cfg.range_max_m).contains(&r) {
             continue;
         }

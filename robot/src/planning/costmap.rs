@@ -113,8 +113,8 @@ impl Costmap {
     }
 
     pub fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
-        let cx = ((p[0] - self.origin[0]) / self.resolution_m).floor() as i64;
-        let cy = ((p[1] - self.origin[1]) / self.resolution_m).floor() as i64;
+        let cx = crate::geometry::cell(p[0] - self.origin[0], self.resolution_m);
+        let cy = crate::geometry::cell(p[1] - self.origin[1], self.resolution_m);
         self.index(cx, cy)
     }
 

@@ -58,7 +58,7 @@ impl Default for LioConfig {
             map_radius_m: 30.0,
             planarity: 0.3,
             max_iterations: 12,
-            convergence: 1e-4,
+            convergence: 5e-4,
             initial_threshold_m: 1.0,
             min_motion_m: 0.02,
             min_information: 40.0,

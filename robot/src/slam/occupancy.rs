@@ -101,7 +101,7 @@ impl OccupancyMap {
 
     fn cell(&self, x: f64, y: f64) -> (i64, i64) {
         let r = self.cfg.resolution_m;
-        ((x / r).floor() as i64, (y / r).floor() as i64)
+        (crate::geometry::cell(x, r), crate::geometry::cell(y, r))
     }
 
     fn add(&mut self, c: (i64, i64), delta: f64) {

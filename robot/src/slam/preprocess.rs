@@ -9,9 +9,10 @@
 use crate::hashing::CellSet;
 
 use conav_protocol::{PointCloud, Pose2};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 
 use super::config::LioConfig;
+use crate::geometry::{cell, compose, inverse};
 use crate::perception::transform::Rigid3;
 
 /// A planar pose as a 3D rigid transform (yaw about z).
@@ -43,47 +44,51 @@ pub fn preprocess(
 ) -> Scan {
     let base_from_lidar = Rigid3::from_mount(&cloud.base_from_lidar);
     let end_s = cloud.stamp + f64::from(cloud.scan_duration_s);
-    let base_end_from_odom = odom_at(end_s).map(|p| lift(p).inverse());
+    let end_from_odom = odom_at(end_s).map(inverse);
     let [bx0, bx1, by0, by1] = self_body;
-    let mut seen = CellSet::default();
-    let mut seen_fine = CellSet::default();
-    let mut seen_plan = CellSet::default();
+    let (min2, max2) = (cfg.min_range_m.powi(2), cfg.max_range_m.powi(2));
+    // One cell set per thinning, sized for the whole revolution (no rehash on the way);
+    // the registration's cells are pairs of the map's (a point new to a coarse cell is new
+    // to its fine one), so only a fine cell's first point is looked up twice.
+    let n = cloud.points.len();
+    let mut seen = CellSet::with_capacity_and_hasher(n / 4, Default::default());
+    let mut seen_fine = CellSet::with_capacity_and_hasher(n / 2, Default::default());
+    let mut seen_plan = CellSet::with_capacity_and_hasher(
+        if grid_m.is_some() { n / 2 } else { 0 },
+        Default::default(),
+    );
     let mut plan_points = Vec::new();
     let mut points = Vec::new();
     let mut map_points = Vec::new();
+    let fine_m = 0.5 * cfg.scan_voxel_m;
+    let mut deskew = Deskew::new(cloud.stamp, end_from_odom, &odom_at);
     for p in &cloud.points {
         let local = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
-        let range = (local[0] * local[0] + local[1] * local[1] + local[2] * local[2]).sqrt();
-        if !(cfg.min_range_m..=cfg.max_range_m).contains(&range) || !range.is_finite() {
+        let range2 = local[0] * local[0] + local[1] * local[1] + local[2] * local[2];
+        if !(min2..=max2).contains(&range2) || !range2.is_finite() {
             continue;
         }
         let q = base_from_lidar.apply(local);
         if (bx0..=bx1).contains(&q[0]) && (by0..=by1).contains(&q[1]) {
             continue;
         }
-        let fired = Point3::new(q[0], q[1], q[2]);
-        let at_end = match (&base_end_from_odom, odom_at(cloud.stamp + f64::from(p.t))) {
-            (Some(end_from_odom), Some(odom_from_fired)) => {
-                (end_from_odom * lift(odom_from_fired)) * fired
+        let at_end = deskew.carry(f64::from(p.t), q);
+        let k = cell;
+        let fine = [
+            k(at_end.x, fine_m),
+            k(at_end.y, fine_m),
+            k(at_end.z, fine_m),
+        ];
+        if seen_fine.insert(pack(fine)) {
+            map_points.push(at_end);
+            if seen.insert(pack(fine.map(|v| v.div_euclid(2)))) {
+                points.push(at_end);
             }
-            _ => fired,
-        };
-        let k = |v: f64, size: f64| (v / size).floor() as i64;
-        let (coarse, fine) = (cfg.scan_voxel_m, 0.5 * cfg.scan_voxel_m);
-        if seen.insert((
-            k(at_end.x, coarse),
-            k(at_end.y, coarse),
-            k(at_end.z, coarse),
-        )) {
-            points.push(at_end.coords);
-        }
-        if seen_fine.insert((k(at_end.x, fine), k(at_end.y, fine), k(at_end.z, fine))) {
-            map_points.push(at_end.coords);
         }
         if let Some(grid_m) = grid_m {
             let band = (at_end.z / 0.5).floor().clamp(-1.0, 4.0) as i64;
-            if seen_plan.insert((k(at_end.x, grid_m), k(at_end.y, grid_m), band)) {
-                plan_points.push(at_end.coords);
+            if seen_plan.insert(pack([k(at_end.x, grid_m), k(at_end.y, grid_m), band])) {
+                plan_points.push(at_end);
             }
         }
     }
@@ -92,6 +97,64 @@ pub fn preprocess(
         points,
         map_points,
         plan_points,
+    }
+}
+
+/// A cell's three indices in one word, 21 bits each: distinct for every cell within a
+/// million cells of the sensor (50 km at 5 cm), far beyond any range it returns.
+fn pack(k: [i64; 3]) -> u64 {
+    const MASK: u64 = (1 << 21) - 1;
+    ((k[0] as u64 & MASK) << 42) | ((k[1] as u64 & MASK) << 21) | (k[2] as u64 & MASK)
+}
+
+/// Carries points fired during the sweep to the chair's pose at its end. The chair's
+/// motion is planar, so each firing time's correction is a 2D rigid transform; it is
+/// worked out once per 0.1 ms of the sweep (a column of the VLP-16 fires in 55 µs), at
+/// the slot's middle: a chair turning at 1 rad/s is then placed within 0.05 mrad, 1.5 mm at
+/// 30 m, far below the sensor's 3 cm.
+struct Deskew<'a, F: Fn(f64) -> Option<Pose2>> {
+    stamp_s: f64,
+    end_from_odom: Option<Pose2>,
+    odom_at: &'a F,
+    /// The slot last worked out, and its correction as (sin, cos, x, y); None: unknown,
+    /// the point is kept as fired.
+    slot: Option<(i64, Option<[f64; 4]>)>,
+}
+
+/// The de-skew's time slot (s).
+const DESKEW_SLOT_S: f64 = 1e-4;
+
+impl<'a, F: Fn(f64) -> Option<Pose2>> Deskew<'a, F> {
+    fn new(stamp_s: f64, end_from_odom: Option<Pose2>, odom_at: &'a F) -> Self {
+        Self {
+            stamp_s,
+            end_from_odom,
+            odom_at,
+            slot: None,
+        }
+    }
+
+    fn carry(&mut self, t: f64, q: [f64; 3]) -> Vector3<f64> {
+        let slot = cell(t, DESKEW_SLOT_S);
+        let correction = match self.slot {
+            Some((s, c)) if s == slot => c,
+            _ => {
+                let mid = self.stamp_s + (slot as f64 + 0.5) * DESKEW_SLOT_S;
+                let c = self.end_from_odom.zip((self.odom_at)(mid)).map(|(e, f)| {
+                    let end_from_fired = compose(e, f);
+                    let (s, c) = end_from_fired.theta.sin_cos();
+                    [s, c, end_from_fired.x, end_from_fired.y]
+                });
+                self.slot = Some((slot, c));
+                c
+            }
+        };
+        match correction {
+            Some([s, c, x, y]) => {
+                Vector3::new(c * q[0] - s * q[1] + x, s * q[0] + c * q[1] + y, q[2])
+            }
+            None => Vector3::new(q[0], q[1], q[2]),
+        }
     }
 }
 

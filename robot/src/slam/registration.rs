@@ -17,6 +17,7 @@ use nalgebra::{
 
 use super::config::LioConfig;
 use super::voxel_map::VoxelMap;
+use crate::hashing::CellMap;
 
 /// The outcome of one registration.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +57,7 @@ pub fn register(
     let reach_m = points_in_base.iter().map(|p| p.norm()).fold(0.0, f64::max);
     let mut candidates = Vec::new();
     let mut spans = Vec::with_capacity(points_in_base.len());
+    let mut by_voxel = CellMap::<[i32; 3], std::ops::Range<usize>>::default();
     let mut gathered_at: Option<Isometry3<f64>> = None;
     let kappa2 = (threshold_m / 3.0).powi(2);
     let mut pose = initial;
@@ -70,13 +72,18 @@ pub fn register(
             d.translation.vector.norm() + d.rotation.angle() * reach_m > 0.5 * cfg.map_voxel_m
         });
         if moved_far {
+            // Points in one voxel share its neighbourhood's planes: gathered once per voxel.
             candidates.clear();
             spans.clear();
+            by_voxel.clear();
             for p in points_in_base {
                 let q = (pose * nalgebra::Point3::from(*p)).coords;
-                let from = candidates.len();
-                map.planes_near(&q, &mut candidates);
-                spans.push(from..candidates.len());
+                let span = by_voxel.entry(map.key(&q)).or_insert_with_key(|key| {
+                    let from = candidates.len();
+                    map.planes_around(*key, &mut candidates);
+                    from..candidates.len()
+                });
+                spans.push(span.clone());
             }
             gathered_at = Some(pose);
         }

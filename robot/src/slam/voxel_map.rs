@@ -41,8 +41,9 @@ impl VoxelMap {
         }
     }
 
-    fn key(&self, p: &Vector3<f64>) -> [i32; 3] {
-        let k = |v: f64| (v / self.voxel_m).floor() as i32;
+    /// The voxel holding `p`.
+    pub fn key(&self, p: &Vector3<f64>) -> [i32; 3] {
+        let k = |v: f64| crate::geometry::cell(v, self.voxel_m) as i32;
         [k(p.x), k(p.y), k(p.z)]
     }
 
@@ -96,7 +97,12 @@ impl VoxelMap {
     /// The planes of `q`'s voxel and its 26 neighbours, appended to `out`: the candidates
     /// a point near `q` may be paired with (gathered once per scan, not per iteration).
     pub fn planes_near(&self, q: &Vector3<f64>, out: &mut Vec<Plane>) {
-        let [kx, ky, kz] = self.key(q);
+        self.planes_around(self.key(q), out);
+    }
+
+    /// The planes of voxel `key` and its 26 neighbours, appended to `out`.
+    pub fn planes_around(&self, key: [i32; 3], out: &mut Vec<Plane>) {
+        let [kx, ky, kz] = key;
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {

@@ -164,7 +164,10 @@ impl Perception {
     fn remember(&mut self, fresh: Vec<([f64; 2], u8)>, map_from_base: Pose2, now: f64) {
         let cell = self.cfg.memory_cell_m;
         for (p, by) in fresh {
-            let key = ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+            let key = (
+                crate::geometry::cell(p[0], cell),
+                crate::geometry::cell(p[1], cell),
+            );
             // Who saw a cell accumulates: one the camera saw as missing floor stays a
             // drop-off until it is forgotten.
             let entry = self.memory.entry(key).or_insert((now, p, 0));
@@ -179,7 +182,8 @@ impl Perception {
         let radius = self.cfg.memory_radius_m;
         let here = [map_from_base.x, map_from_base.y];
         self.memory.retain(|_, (seen, p, _)| {
-            now - *seen <= keep_s && (p[0] - here[0]).hypot(p[1] - here[1]) <= radius
+            now - *seen <= keep_s
+                && (p[0] - here[0]).powi(2) + (p[1] - here[1]).powi(2) <= radius * radius
         });
         self.remembered = self.memory.values().map(|(_, p, _)| *p).collect();
         self.seen_by = self.memory.values().map(|(_, _, by)| *by).collect();

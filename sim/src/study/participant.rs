@@ -277,7 +277,7 @@ impl Participant {
         self.seen
             .iter()
             .map(|(_, p)| [p[0] - pose.x, p[1] - pose.y])
-            .filter(|d| d[0].hypot(d[1]) < radius)
+            .filter(|d| d[0] * d[0] + d[1] * d[1] < radius * radius)
             .collect()
     }
 
