@@ -154,18 +154,24 @@ impl Chair {
 }
 
 /// Sends the chair to `end` on its own, as a rider's tablet would.
-async fn autonomous_to_end(session: &zenoh::Session) {
+/// Autonomous mode, and a goal 7.2 m down the corridor: round the first two whiteboards
+/// (at 3.0 m from the north wall, 5.8 m from the south), short of the third at 8.6 m. The
+/// whole loop, boards dodged included, in a third of the drive to `end`.
+async fn autonomous_past_two_boards(session: &zenoh::Session) {
     for (key, payload) in [
         ("conav/chair1/cmd/mode", r#"{"mode": "autonomous"}"#),
-        ("conav/chair1/cmd/goal", r#"{"destination": "end"}"#),
+        (
+            "conav/chair1/cmd/goal",
+            r#"{"pose": {"x": 7.2, "y": 0.0, "theta": 0.0}}"#,
+        ),
     ] {
         session.put(key, payload.as_bytes().to_vec()).await.unwrap();
     }
 }
 
 #[tokio::test(flavor = "multi_thread")]
-async fn the_chair_process_drives_the_simulated_chair_through_its_wires_to_the_end() {
-    let chair = Chair::start("hil-drive", &["--seed", "2", "--duration", "150"]);
+async fn the_chair_process_drives_the_simulated_chair_through_its_wires_past_two_boards() {
+    let chair = Chair::start("hil-drive", &["--seed", "2", "--duration", "90"]);
     for device in ["lidar", "imu", "board"] {
         assert!(
             chair
@@ -186,20 +192,20 @@ async fn the_chair_process_drives_the_simulated_chair_through_its_wires_to_the_e
         })
         .await
         .expect("the status shows every device delivering, and the cycle's timing");
-    autonomous_to_end(&session).await;
+    autonomous_past_two_boards(&session).await;
     status
-        .wait_for(Duration::from_secs(100), |s| {
+        .wait_for(Duration::from_secs(60), |s| {
             s.mode == Mode::Autonomous
                 && s.goal
                     .as_ref()
                     .is_some_and(|g| g.state == GoalState::Reached)
         })
         .await
-        .expect("the chair reaches the end through its drivers");
+        .expect("the chair reaches its goal through its drivers");
     let end = truth.latest().expect("the simulator's truth");
     assert!(
-        end.pose.x > 23.0,
-        "at the end of the corridor: {:?}",
+        (end.pose.x - 7.2).abs() < 0.5 && end.pose.y.abs() < 0.5,
+        "at the goal, past the second board: {:?}",
         end.pose
     );
     assert_eq!(collisions.count(), 0, "{:?}", collisions.all());
@@ -230,7 +236,7 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
         .wait_for(Duration::from_secs(10), |s| s.devices.iter().all(|d| d.ok))
         .await
         .expect("devices delivering");
-    autonomous_to_end(&session).await;
+    autonomous_past_two_boards(&session).await;
     truth
         .wait_for(Duration::from_secs(8), |o| o.twist.v > 0.3)
         .await

@@ -9,6 +9,7 @@
 
 pub mod config;
 pub mod control;
+pub mod fingerprint;
 pub mod geometry;
 pub mod hal;
 pub mod hashing;

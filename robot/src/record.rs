@@ -8,7 +8,7 @@
 //! real chair, replays exactly as long as no solve ran out of time; the replay says where
 //! it first differs.)
 //!
-//! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (1), then frames of a
+//! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (2), then frames of a
 //! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`
 //! the map (`conav.grid.v1`, optional), then per cycle `I` its inputs (JSON, without the
 //! cloud and the depth), when a revolution completed `C` its cloud (`conav.cloud.v1`), when
@@ -17,7 +17,6 @@
 //! every cycle), so a replay can be checked against the run. A reader refuses anything else
 //! with an error naming the frame and the offset.
 
-use std::hash::Hasher;
 use std::io::{self, Read, Write};
 
 use conav_protocol::{
@@ -32,7 +31,9 @@ use crate::node::{Inputs, Node, Outputs};
 use crate::stages::plan::MapData;
 
 const MAGIC: &[u8; 8] = b"CONAVCYC";
-const VERSION: u16 = 1;
+/// 2: the outputs' fingerprint is `crate::fingerprint`'s (1 hashed their `Debug` text with
+/// std's hasher, which may change between Rust releases).
+const VERSION: u16 = 2;
 /// No frame is larger than this (a cloud of 3 million points).
 const MAX_FRAME_BYTES: u32 = 64 << 20;
 
@@ -396,21 +397,11 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
     frames.finish(&format!("byte {at}"))
 }
 
-/// A hash of everything in one cycle's outputs. Floats enter through their shortest
-/// round-trip decimal form, so two fingerprints agree exactly when the outputs are the same
-/// bit for bit (NaN payloads aside).
+/// A hash of everything in one cycle's outputs, the same on every machine and toolchain
+/// (`crate::fingerprint`): two agree exactly when the outputs are the same bit for bit
+/// (NaN payloads aside).
 pub fn fingerprint(outputs: &Outputs) -> u64 {
-    struct Hashing(std::collections::hash_map::DefaultHasher);
-    impl std::fmt::Write for Hashing {
-        fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            self.0.write(s.as_bytes());
-            Ok(())
-        }
-    }
-    let mut h = Hashing(std::collections::hash_map::DefaultHasher::new());
-    // Writing into a hasher cannot fail.
-    let _ = std::fmt::write(&mut h, format_args!("{outputs:?}"));
-    h.0.finish()
+    crate::fingerprint::fingerprint(outputs)
 }
 
 #[cfg(test)]

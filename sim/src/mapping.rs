@@ -7,7 +7,6 @@
 //! scenario's named destinations go with the map as the operator's marks.
 
 use std::collections::HashMap;
-use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
@@ -336,13 +335,10 @@ fn survey_path(scenario: &Scenario, key: u64) -> PathBuf {
 /// A fingerprint of the scenario's geometry and destinations: maps built of it are kept
 /// under it.
 pub fn scenario_key(scenario: &Scenario) -> u64 {
-    let mut hasher = std::collections::hash_map::DefaultHasher::new();
-    format!(
+    conav_robot::fingerprint::fingerprint(&format!(
         "{SURVEY_REVISION}{:?}{:?}{:?}",
         scenario.world, scenario.destinations, scenario.start
-    )
-    .hash(&mut hasher);
-    hasher.finish()
+    ))
 }
 
 fn unknown_grid(at: Pose2) -> OccupancyGrid {
