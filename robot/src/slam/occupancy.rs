@@ -4,7 +4,7 @@
 //! them and the floor's returns are free, the rest unknown. Log-odds per 5 cm cell, in
 //! 64 × 64 chunks so the map grows where the chair goes.
 
-use std::collections::HashMap;
+use crate::hashing::CellMap;
 
 use conav_protocol::grid::{OccupancyGrid, FREE, OCCUPIED, UNKNOWN};
 use nalgebra::Vector3;
@@ -50,14 +50,22 @@ const CHUNK: i64 = 64;
 #[derive(Debug, Clone)]
 pub struct OccupancyMap {
     cfg: OccupancyConfig,
-    chunks: HashMap<(i64, i64), Vec<f32>>,
+    chunks: CellMap<(i64, i64), Vec<f32>>,
+    /// One scan's marks on a window around the sensor (see `integrate`), all 0 between
+    /// scans.
+    marks: Vec<u8>,
 }
+
+/// A cell's mark while a scan is folded in: crossed by a ray, or hit.
+const CROSSED: u8 = 1;
+const HIT: u8 = 2;
 
 impl OccupancyMap {
     pub fn new(cfg: OccupancyConfig) -> Self {
         Self {
             cfg,
-            chunks: HashMap::new(),
+            chunks: CellMap::default(),
+            marks: Vec::new(),
         }
     }
 
@@ -131,11 +139,28 @@ impl OccupancyMap {
     pub fn integrate(&mut self, sensor_in_map: Vector3<f64>, points_in_map: &[Vector3<f64>]) {
         let cfg = self.cfg;
         let from = self.cell(sensor_in_map.x, sensor_in_map.y);
-        let mut hits = Vec::new();
-        let mut misses = Vec::new();
+        // Each cell counts once per scan, a hit over a miss: every cell a ray reaches lies
+        // within `max_ray_m` of the sensor, so a square window around it holds the scan's
+        // marks, and the cells are listed as they are first marked.
+        let half = (cfg.max_ray_m / cfg.resolution_m).ceil() as i64 + 2;
+        let side = 2 * half + 1;
+        let mut marks = std::mem::take(&mut self.marks);
+        marks.resize((side * side) as usize, 0);
+        let mut touched = Vec::new();
+        let mut mark = |c: (i64, i64), m: u8| {
+            let (x, y) = (c.0 - from.0 + half, c.1 - from.1 + half);
+            if !(0..side).contains(&x) || !(0..side).contains(&y) {
+                return;
+            }
+            let slot = &mut marks[(y * side + x) as usize];
+            if *slot == 0 {
+                touched.push(c);
+            }
+            *slot = (*slot).max(m);
+        };
         for p in points_in_map {
             let (dx, dy) = (p.x - sensor_in_map.x, p.y - sensor_in_map.y);
-            let planar = dx.hypot(dy);
+            let planar = (dx * dx + dy * dy).sqrt();
             if !planar.is_finite() {
                 continue;
             }
@@ -153,28 +178,22 @@ impl OccupancyMap {
             );
             trace(from, end, |c| {
                 if c != to {
-                    misses.push(c);
+                    mark(c, CROSSED);
                 }
             });
             if obstacle && reach >= 1.0 {
-                hits.push(to);
+                mark(to, HIT);
             } else if floor && reach >= 1.0 {
-                misses.push(to);
+                mark(to, CROSSED);
             }
         }
-        // Each cell counts once per scan, a hit over a miss.
-        hits.sort_unstable();
-        hits.dedup();
-        misses.sort_unstable();
-        misses.dedup();
-        for c in &misses {
-            if hits.binary_search(c).is_err() {
-                self.add(*c, cfg.miss);
-            }
+        for c in touched {
+            let slot = &mut marks[((c.1 - from.1 + half) * side + (c.0 - from.0 + half)) as usize];
+            let delta = if *slot == HIT { cfg.hit } else { cfg.miss };
+            *slot = 0;
+            self.add(c, delta);
         }
-        for c in hits {
-            self.add(c, cfg.hit);
-        }
+        self.marks = marks;
     }
 
     /// The grid of every cell seen so far (free, occupied, or the probability in percent in
