@@ -73,11 +73,10 @@ pub fn preprocess(
             continue;
         }
         let at_end = deskew.carry(f64::from(p.t), q);
-        let k = cell;
         let fine = [
-            k(at_end.x, fine_m),
-            k(at_end.y, fine_m),
-            k(at_end.z, fine_m),
+            cell(at_end.x, fine_m),
+            cell(at_end.y, fine_m),
+            cell(at_end.z, fine_m),
         ];
         if seen_fine.insert(pack(fine)) {
             map_points.push(at_end);
@@ -87,7 +86,7 @@ pub fn preprocess(
         }
         if let Some(grid_m) = grid_m {
             let band = (at_end.z / 0.5).floor().clamp(-1.0, 4.0) as i64;
-            if seen_plan.insert(pack([k(at_end.x, grid_m), k(at_end.y, grid_m), band])) {
+            if seen_plan.insert(pack([cell(at_end.x, grid_m), cell(at_end.y, grid_m), band])) {
                 plan_points.push(at_end);
             }
         }
