@@ -88,21 +88,59 @@ if [ ! -x "$clippy_driver" ]; then
 fi
 export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
-phase "the build, with lints"
-cargo build --release --workspace --all-targets --features conav-drivers/gamepad
+features=(--features conav-drivers/gamepad)
+phase "the build of the binaries, with lints"
+cargo build --release --workspace --bins "${features[@]}"
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+export CONAV_CACHE_DIR="$target/conav-cache"
+
+# From here two things run at once. In the background, at the lowest priority: the build
+# of everything else (the tests, the benches, the examples) and then the simulator's
+# closed-loop drives, which run in simulated time and give the same result however slowly
+# they go. In the foreground, at normal priority: the survey and the browser tests, whose
+# chair runs in real time. On two cores the background takes only what the foreground
+# leaves (about 1.2 cores beside the browser tests).
+background_log="$target/test-background.log"
+phase "in the background: the build of the tests, then the simulator's closed-loop drives (log: $background_log)"
+(
+    nice -n 19 cargo build --release --workspace --all-targets "${features[@]}" &&
+        nice -n 19 cargo test --release --workspace "${features[@]}" --test closed_loop
+) >"$background_log" 2>&1 &
+background=$!
+# A foreground failure stops the background too.
+trap 'pkill -P "$background" 2>/dev/null; kill "$background" 2>/dev/null || true' EXIT
+
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # the build, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
 # The robot's map of the corridor, surveyed once into a cache of this checkout (the tests'
 # chairs drive on it, as `conav sim` does), by the binary the build made.
-target="${CARGO_TARGET_DIR:-$PWD/target}"
-export CONAV_CACHE_DIR="$target/conav-cache"
 phase "the corridor's survey"
 "$target/release/conav" map survey --scenario corridor
-phase "the workspace's tests"
-# One binary after another: the chair's process on the simulated hardware (tests/hardware.rs)
-# runs in real time, and beside the simulator's CPU-bound drives it fell behind and collided.
-cargo test --release --workspace --features conav-drivers/gamepad
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
+
+phase "waiting for the background"
+if ! wait "$background"; then
+    cat "$background_log"
+    echo "test.sh: the background build or the closed-loop drives failed (above)" >&2
+    exit 1
+fi
+trap - EXIT
+cat "$background_log"
+
+# The rest of the workspace's tests, one binary after another: the chair's process on the
+# simulated hardware (in `end_to_end`) runs in real time, and beside CPU-bound drives it
+# fell behind and collided. Every test target but the one run above, named from the
+# manifest so that a new one is never left out.
+phase "the workspace's other tests"
+mapfile -t others < <(cargo metadata --format-version 1 --no-deps | python3 -c '
+import json, sys
+for p in json.load(sys.stdin)["packages"]:
+    for t in p["targets"]:
+        if t["kind"] == ["test"] and t["name"] != "closed_loop":
+            print("--test"); print(t["name"])
+')
+cargo test --release --workspace "${features[@]}" --lib --bins "${others[@]}"
+cargo test --release --workspace "${features[@]}" --doc
 phase "done"

@@ -20,6 +20,45 @@ pub fn cell(v: f64, size: f64) -> i64 {
     i.saturating_sub(i64::from((i as f64) > q))
 }
 
+/// `y.atan2(x)` within 2·10⁻⁸ rad, inline: for binning many points by bearing, where
+/// libm's correctly rounded `atan2` cost as much as the rest of the work. The octant is
+/// folded onto [0, 1] and arctan taken there by Abramowitz and Stegun's 4.4.49 polynomial.
+/// Exact on the axes; (0, 0) gives 0.
+#[inline]
+pub fn bearing(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    const A: [f64; 8] = [
+        -0.333_331_452_8,
+        0.199_935_508_5,
+        -0.142_088_994_4,
+        0.106_562_639_3,
+        -0.075_289_640_0,
+        0.042_909_613_8,
+        -0.016_165_736_7,
+        0.002_866_225_7,
+    ];
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let t = lo / hi;
+    let t2 = t * t;
+    let p = A.iter().rev().fold(0.0, |p, a| p * t2 + a);
+    let mut a = t + t * t2 * p;
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
+}
+
 /// Wraps an angle to (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let w = a.rem_euclid(std::f64::consts::TAU);
@@ -129,6 +168,22 @@ impl PoseHistory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bearing_is_atan2_within_its_bound() {
+        let mut worst: f64 = 0.0;
+        for i in 0..20_000 {
+            let a = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 20_000.0;
+            for r in [1e-3, 0.7, 3.0, 120.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                worst = worst.max((bearing(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 2e-8, "{worst}");
+        for (y, x) in [(0.0, 2.0), (2.0, 0.0), (0.0, -2.0), (-2.0, 0.0), (0.0, 0.0)] {
+            assert_eq!(bearing(y, x), y.atan2(x), "({y}, {x})");
+        }
+    }
 
     #[test]
     fn a_cell_index_is_the_floor_of_the_quotient() {

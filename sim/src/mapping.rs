@@ -12,6 +12,7 @@ use std::sync::{Mutex, OnceLock};
 
 use conav_mapstore::{StoredEdge, StoredKeyframe, StoredMap};
 use conav_protocol::{ChairId, Command, JoyCommand, Mode, OccupancyGrid, Pose2};
+use conav_robot::geometry::{compose, relative};
 use conav_robot::slam::keyframes::KeyframeMap;
 use conav_robot::{MapData, NodeConfig};
 
@@ -47,9 +48,27 @@ pub struct BuiltMap {
     /// How far the robot's pose estimate was from the truth at the end (m), as scored by
     /// the simulator.
     pub end_error_m: f64,
+    /// The robot's pose estimate at the end, and the truth there.
+    pub end_estimate: Pose2,
+    pub end_truth: Pose2,
 }
 
 impl BuiltMap {
+    /// How far from the truth the end would be on the odometry alone (m): the keyframes'
+    /// sequential edges (what the LiDAR odometry measured from one to the next) chained
+    /// from the first keyframe, with no loop closure, and the last stretch after the
+    /// newest keyframe as the estimate moved over it. None without keyframes.
+    pub fn odometry_end_error_m(&self) -> Option<f64> {
+        let (first, last) = (self.keyframes.first()?, self.keyframes.last()?);
+        let chained = self
+            .edges
+            .iter()
+            .filter(|e| !e.is_loop)
+            .fold(first.pose, |p, e| compose(p, e.measured));
+        let end = compose(chained, relative(last.pose, self.end_estimate));
+        Some((end.x - self.end_truth.x).hypot(end.y - self.end_truth.y))
+    }
+
     pub fn map_data(&self) -> MapData {
         MapData {
             grid: self.grid.clone(),
@@ -231,6 +250,8 @@ pub fn build_map_with(
         edges,
         loop_closures,
         end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
+        end_estimate: est,
+        end_truth: truth,
     })
 }
 

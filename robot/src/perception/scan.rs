@@ -7,6 +7,7 @@
 use conav_protocol::{PointCloud, Scan};
 
 use super::transform::Rigid3;
+use crate::geometry::bearing;
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ScanConfig {
@@ -45,7 +46,7 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
         if !(cfg.range_min_m..=cfg.range_max_m).contains(&r) {
             continue;
         }
-        let bin = ((q[1].atan2(q[0]) - angle_min) / increment) as usize % beams;
+        let bin = ((bearing(q[1], q[0]) - angle_min) / increment) as usize % beams;
         // Millimetres are plenty for a display, and keep the JSON short.
         let r = (r * 1000.0).round() / 1000.0;
         if let Some(slot) = ranges.get_mut(bin) {

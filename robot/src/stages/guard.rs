@@ -202,7 +202,9 @@ fn offender(
     let (hl, hw) = (0.5 * geometry.length_m, 0.5 * geometry.width_m);
     let poses = sweep(cmd, cfg, geometry);
     let far = poses.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max) + hl.hypot(hw);
-    let near = |p: &&[f64; 2], m: f64| p[0].hypot(p[1]) <= far + m;
+    // A prefilter for the exact check below, on squares (a millimetre over, so rounding
+    // never drops a point the check would find).
+    let near = |p: &&[f64; 2], m: f64| p[0] * p[0] + p[1] * p[1] <= (far + m + 1e-3).powi(2);
     // The wide margin is for driving at an edge (the braking is what is uncertain); a turn
     // in place sweeps exactly where it sweeps.
     let drop_margin = if cmd.v == 0.0 {
