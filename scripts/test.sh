@@ -90,7 +90,11 @@ export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 features=(--features conav-drivers/gamepad)
 phase "the build of the binaries, with lints"
-cargo build --release --workspace --bins "${features[@]}"
+# With one test target selected (the drivers', small) cargo resolves the dependencies'
+# features as for the tests, so the binaries are built with the features every later
+# build uses and no dependency is compiled twice (`--bins` alone would leave the
+# dev-dependencies' features out: three minutes more).
+cargo build --release --workspace --bins --test drivers "${features[@]}"
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 export CONAV_CACHE_DIR="$target/conav-cache"
 
