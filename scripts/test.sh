@@ -50,10 +50,17 @@ export CONAV_PYTHON="$PWD/$venv/bin/python"
 [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || apt_install fonts-dejavu-core
 
 # The simulated RGB-D camera renders with wgpu on Vulkan: Mesa's CPU device (lavapipe) where
-# there is no GPU. (Without any adapter the camera casts on the CPU and the tests still pass,
-# more slowly.)
+# there is no GPU. (Without any adapter the camera casts on the CPU, more slowly, and
+# `cargo test` alone skips the test of the GPU's depth.)
 if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1 || ! ldconfig -p | grep -q libvulkan.so.1; then
     apt_install mesa-vulkan-drivers libvulkan1
+fi
+# With it installed, the camera's tests must find an adapter (not skip the GPU half).
+export CONAV_REQUIRE_GPU=1
+# Mesa's Vulkan loader wants a runtime directory (without one every process says so).
+if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "$XDG_RUNTIME_DIR" ]; then
+    XDG_RUNTIME_DIR="$(mktemp -d)"
+    export XDG_RUNTIME_DIR
 fi
 
 # The gamepad driver (gilrs) links libudev, found by pkg-config.

@@ -1,7 +1,7 @@
-//! The event vocabulary: every `event/<kind>` CoNav raises, with its usual severity and the
-//! plain words a person reads for it.
+//! Events: the `event/<kind>` message and its severity, and the vocabulary of every kind
+//! CoNav raises, with its usual severity and the plain words a person reads for it.
 //!
-//! This enum is the one list. The robot and the simulator raise events by variant, the UI
+//! [`EventKind`] is the one list. The robot and the simulator raise events by variant, the UI
 //! bridge serves the same table to the browser app (`/static/vocabulary.js`), and a test
 //! keeps docs/protocol.md in step with it.
 
@@ -10,7 +10,44 @@ use std::fmt;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::messages::{Event, Pose2, Severity};
+use crate::json::{finite, JsonMessage};
+use crate::messages::Pose2;
+use crate::DecodeError;
+
+/// How much an event matters to the people watching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    Info,
+    Warning,
+    Critical,
+}
+
+/// `event/<kind>`: something happened that a person should know about.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Event {
+    pub stamp: f64,
+    /// The same as the key's last chunk, e.g. `collision`.
+    pub kind: EventKind,
+    pub severity: Severity,
+    /// In plain words.
+    pub message: String,
+    /// Where it happened, when known (frame named by the event; `map` for the simulator's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<Pose2>,
+}
+
+impl JsonMessage for Event {
+    const SCHEMA: &'static str = "conav.event";
+    const VERSION_REQUIRED: bool = true;
+    fn validate(&self) -> Result<(), DecodeError> {
+        finite("stamp", self.stamp)?;
+        match &self.pose {
+            Some(p) => p.validate("pose"),
+            None => Ok(()),
+        }
+    }
+}
 
 /// What an event is about; on the wire its snake_case name, the key's last chunk.
 #[derive(

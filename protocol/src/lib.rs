@@ -18,15 +18,15 @@ use thiserror::Error;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
 pub use depth::{decode_depth, encode_depth, DepthImage, Intrinsics};
-pub use events::EventKind;
+pub use events::{Event, EventKind, Severity};
 pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
-    CycleTiming, DeviceStatus, Estop, Event, GlobalPlan, GoalCommand, GoalState, GoalStatus,
-    InitialPose, JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2,
-    PoseEstimate, PoseSource, Preferences, SafetyState, Scan, Severity, SlamMode, SolverReport,
-    Status, Twist2, Zone, UNNAMED_SOURCE,
+    CycleTiming, DeviceStatus, Estop, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose,
+    JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2, PoseEstimate,
+    PoseSource, Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, Twist2, Zone,
+    UNNAMED_SOURCE,
 };
 
 /// Why a payload was refused.

@@ -7,7 +7,6 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::events::EventKind;
 use crate::json::{finite, in_range, JsonMessage};
 use crate::DecodeError;
 
@@ -25,7 +24,7 @@ impl Pose2 {
         Self { x, y, theta }
     }
 
-    fn validate(&self, field: &str) -> Result<(), DecodeError> {
+    pub(crate) fn validate(&self, field: &str) -> Result<(), DecodeError> {
         finite(&format!("{field}.x"), self.x)?;
         finite(&format!("{field}.y"), self.y)?;
         finite(&format!("{field}.theta"), self.theta)
@@ -351,41 +350,6 @@ impl JsonMessage for Status {
     fn validate(&self) -> Result<(), DecodeError> {
         finite("stamp", self.stamp)?;
         self.command.validate("command")
-    }
-}
-
-/// How much an event matters to the people watching.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum Severity {
-    Info,
-    Warning,
-    Critical,
-}
-
-/// `event/<kind>`: something happened that a person should know about.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-pub struct Event {
-    pub stamp: f64,
-    /// The same as the key's last chunk, e.g. `collision`.
-    pub kind: EventKind,
-    pub severity: Severity,
-    /// In plain words.
-    pub message: String,
-    /// Where it happened, when known (frame named by the event; `map` for the simulator's).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pose: Option<Pose2>,
-}
-
-impl JsonMessage for Event {
-    const SCHEMA: &'static str = "conav.event";
-    const VERSION_REQUIRED: bool = true;
-    fn validate(&self) -> Result<(), DecodeError> {
-        finite("stamp", self.stamp)?;
-        match &self.pose {
-            Some(p) => p.validate("pose"),
-            None => Ok(()),
-        }
     }
 }
 

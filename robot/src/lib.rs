@@ -7,6 +7,7 @@
 //! them bit for bit. No async, no Zenoh, no clock: the Zenoh edge is the `conav-bus` crate,
 //! and the simulator (`conav-sim`) implements [`hal`].
 
+pub mod chair;
 pub mod config;
 pub mod control;
 pub mod fingerprint;
@@ -14,14 +15,15 @@ pub mod geometry;
 pub mod hal;
 pub mod hashing;
 pub mod node;
-pub mod odometry;
 pub mod perception;
 pub mod planning;
 pub mod record;
 pub mod slam;
 pub mod stages;
 pub mod teleop;
+pub mod wheel_odometry;
 
-pub use config::{ChairGeometry, DriveLimits, NodeConfig};
+pub use chair::{ChairGeometry, DriveLimits};
+pub use config::NodeConfig;
 pub use node::{cycle, read_inputs, Inputs, Node, Outputs};
 pub use stages::plan::MapData;

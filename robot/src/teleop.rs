@@ -2,7 +2,7 @@
 
 use conav_protocol::{Joystick, Twist2};
 
-use crate::config::DriveLimits;
+use crate::chair::DriveLimits;
 
 /// Maps deflections to velocities: deadzone, rescale, speed limits.
 pub fn joystick_to_twist(joy: Joystick, cfg: &DriveLimits) -> Twist2 {

@@ -11,12 +11,13 @@ use std::time::Instant;
 use conav_protocol::{ChairId, Command, GoalCommand, Mode};
 use conav_robot::stages::localise::Localiser;
 use conav_robot::{Inputs, NodeConfig};
-use conav_sim::{resolve, Harness};
+use conav_sim::mapping::on_survey;
+use conav_sim::resolve;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 
 fn recorded_run() -> (NodeConfig, conav_protocol::Pose2, Vec<Inputs>) {
     let corridor = resolve("corridor").expect("the built-in corridor");
-    let mut h = Harness::new(&corridor, ChairId::new("bench").unwrap(), 7).recording();
+    let mut h = on_survey(&corridor, ChairId::new("bench").unwrap(), 7).recording();
     let goal = Command::Goal(GoalCommand {
         destination: Some("end".into()),
         ..GoalCommand::default()

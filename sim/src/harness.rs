@@ -9,9 +9,6 @@ use conav_robot::{read_inputs, Inputs, MapData, Node, NodeConfig, Outputs};
 use crate::scenario::Scenario;
 use crate::sim::{Sim, SimConfig};
 
-/// Cell size of the map handed to the node (m).
-pub const MAP_RESOLUTION_M: f64 = 0.05;
-
 pub struct Harness {
     pub sim: Sim,
     pub node: Node,
@@ -23,43 +20,19 @@ pub struct Harness {
     map: Option<MapData>,
 }
 
-/// How the node learns its building: never from the scenario itself.
+/// How the node learns its building: never from the scenario itself. (The map a survey
+/// drive of the scenario built, cached on disk, comes from [`crate::mapping::surveyed`]:
+/// building a harness reads no file and drives no survey.)
 #[derive(Debug, Clone)]
 pub enum MapSource {
-    /// The map a mapping drive of this scenario built (made once per process and kept).
-    Surveyed,
-    /// A map the robot built earlier (from `conav map build` or a map file).
+    /// A map the robot built earlier (a survey, `conav map build`, a map file).
     Given(MapData),
     /// None: the node builds its map as it drives, knowing only the named destinations.
     Mapping,
 }
 
 impl Harness {
-    /// The corridor chair with default settings, on the map a mapping drive built.
-    pub fn new(scenario: &Scenario, chair: ChairId, seed: u64) -> Self {
-        Self::with_config(
-            scenario,
-            chair,
-            seed,
-            SimConfig::default(),
-            NodeConfig::default(),
-        )
-    }
-
-    /// The same with settings, on the map a mapping drive of the scenario built (see
-    /// [`crate::mapping::surveyed`]); the chair's start is its initial pose, as an operator
-    /// would set it.
-    pub fn with_config(
-        scenario: &Scenario,
-        chair: ChairId,
-        seed: u64,
-        sim: SimConfig,
-        node: NodeConfig,
-    ) -> Self {
-        Self::build(scenario, chair, seed, sim, node, MapSource::Surveyed)
-    }
-
-    /// The same, with the node given `map` (one it built, loaded from a map file).
+    /// A harness whose node is given `map` (one it built: a survey, a map file).
     pub fn with_map(
         scenario: &Scenario,
         chair: ChairId,
@@ -88,7 +61,6 @@ impl Harness {
             ..node
         };
         let map = match source {
-            MapSource::Surveyed => Some(crate::mapping::surveyed(scenario)),
             MapSource::Given(map) => Some(map),
             MapSource::Mapping => None,
         };

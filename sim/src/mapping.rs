@@ -255,6 +255,30 @@ pub fn build_map_with(
     })
 }
 
+/// A harness on the map a survey drive of `scenario` built ([`surveyed`]: driven once per
+/// machine, then read from the cache), with default settings.
+pub fn on_survey(scenario: &Scenario, chair: ChairId, seed: u64) -> Harness {
+    on_survey_with(
+        scenario,
+        chair,
+        seed,
+        SimConfig::default(),
+        NodeConfig::default(),
+    )
+}
+
+/// The same with settings; the chair's start is its initial pose, as an operator would
+/// set it.
+pub fn on_survey_with(
+    scenario: &Scenario,
+    chair: ChairId,
+    seed: u64,
+    sim: SimConfig,
+    node: NodeConfig,
+) -> Harness {
+    Harness::with_map(scenario, chair, seed, sim, node, surveyed(scenario))
+}
+
 /// The map a survey drive of `scenario` builds (every destination, [`SURVEY_SEED`]): what
 /// a node starts with when it is given no map. Kept in memory for the process and on disk
 /// in [`cache_dir`] (keyed by the scenario's content), so it is driven once per machine.
@@ -362,8 +386,16 @@ pub fn scenario_key(scenario: &Scenario) -> u64 {
     ))
 }
 
+/// A 10 m square of unknown cells around `at`, at the cell size the robot's own maps have.
 fn unknown_grid(at: Pose2) -> OccupancyGrid {
-    let mut grid = OccupancyGrid::new(0.05, 200, 200, [at.x as f32 - 5.0, at.y as f32 - 5.0, 0.0]);
+    let cell_m = NodeConfig::default().localise.occupancy.resolution_m;
+    let n = (10.0 / cell_m).round() as u32;
+    let mut grid = OccupancyGrid::new(
+        cell_m as f32,
+        n,
+        n,
+        [at.x as f32 - 5.0, at.y as f32 - 5.0, 0.0],
+    );
     grid.cells.fill(conav_protocol::grid::UNKNOWN);
     grid
 }

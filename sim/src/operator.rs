@@ -11,9 +11,11 @@ use conav_robot::geometry::wrap_angle;
 use conav_robot::planning::{plan, Costmap, PlanError};
 use conav_robot::{ChairGeometry, DriveLimits};
 
-use crate::harness::MAP_RESOLUTION_M;
 use crate::raster::rasterize;
 use crate::scenario::Scenario;
+
+/// Cell size of the operator's plan over the true solids (m).
+const PLAN_RESOLUTION_M: f64 = 0.05;
 
 /// How the operator drives.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,7 +63,7 @@ impl Operator {
         limits: DriveLimits,
         cfg: OperatorConfig,
     ) -> Self {
-        let grid = rasterize(&scenario.world, MAP_RESOLUTION_M, 0.02, 1.5, 0.5);
+        let grid = rasterize(&scenario.world, PLAN_RESOLUTION_M, 0.02, 1.5, 0.5);
         Self {
             costmap: Costmap::new(&grid, geometry.length_m, geometry.width_m, cfg.margin_m),
             cfg,

@@ -8,8 +8,9 @@ use conav_protocol::{EventKind, Mode, Pose2};
 use conav_robot::NodeConfig;
 use conav_sim::camera::{cast_depth, Backend, Camera, CameraModel, View};
 use conav_sim::geometry::{Solid, World};
+use conav_sim::mapping::on_survey_with;
 use conav_sim::scenario::parse;
-use conav_sim::{Harness, SimConfig};
+use conav_sim::SimConfig;
 use support::{chair, goto, mode, reached, run, Script};
 
 /// A 12 m × 6 m hall with nothing in it but its walls, its end 9 m ahead of its start;
@@ -97,6 +98,17 @@ fn a_box_at_a_known_distance_reads_true_on_both_backends() {
     );
     let renderer = gpu.renderer().to_owned();
     println!("camera renderer: {renderer}");
+    // Without an adapter the camera casts on the CPU: the GPU half is skipped, and says so,
+    // unless the machine must have one (scripts/test.sh sets CONAV_REQUIRE_GPU where it
+    // installed Mesa's CPU Vulkan device).
+    if renderer.starts_with("CPU ray cast (") {
+        assert!(
+            std::env::var_os("CONAV_REQUIRE_GPU").is_none(),
+            "CONAV_REQUIRE_GPU is set, and the camera has no adapter: {renderer}"
+        );
+        eprintln!("the GPU half skipped: {renderer}");
+        return;
+    }
     let (_, depth) = gpu.render(&world, pose);
     assert!(
         (centre(depth) - 2.7).abs() < 1e-3,
@@ -131,7 +143,7 @@ fn wgpu_none() -> conav_sim::camera::Adapters {
 /// high, where the LiDAR cannot see them.
 fn past_a_board(m: Mode, camera: bool, seed: u64) -> (support::Run, u32) {
     let scenario = hall("");
-    let mut h = Harness::with_config(
+    let mut h = on_survey_with(
         &scenario,
         chair("board"),
         seed,
@@ -181,7 +193,7 @@ fn a_whiteboard_foot_below_the_lidar_is_seen_by_the_camera_and_avoided() {
 /// LiDAR's beams are.
 fn past_a_foot(camera: bool) -> (support::Run, u32) {
     let scenario = hall("");
-    let mut h = Harness::with_config(
+    let mut h = on_survey_with(
         &scenario,
         chair("foot"),
         22,
@@ -233,7 +245,7 @@ depth = 2.0
 #[test]
 fn full_speed_at_a_drop_off_in_manual_stops_short_and_turning_away_is_allowed() {
     let scenario = hall_to(STAIRS, 5.0);
-    let mut h = Harness::with_config(
+    let mut h = on_survey_with(
         &scenario,
         chair("stairs"),
         31,
@@ -267,7 +279,7 @@ fn full_speed_at_a_drop_off_in_manual_stops_short_and_turning_away_is_allowed() 
 
 #[test]
 fn turning_in_place_next_to_a_board_never_touches_it() {
-    let mut h = Harness::with_config(
+    let mut h = on_survey_with(
         &hall(""),
         chair("turn"),
         41,
@@ -286,7 +298,7 @@ fn turning_in_place_next_to_a_board_never_touches_it() {
 
 #[test]
 fn a_camera_that_stops_delivering_frames_is_reported_and_the_chair_slows() {
-    let mut h = Harness::with_config(
+    let mut h = on_survey_with(
         &hall(""),
         chair("blind"),
         51,

@@ -5,6 +5,7 @@
 use crate::support;
 
 use conav_robot::NodeConfig;
+use conav_sim::mapping::on_survey_with;
 use conav_sim::{Harness, SimConfig};
 use support::{chair, Script};
 
@@ -41,7 +42,7 @@ fn drive(lidar: bool, seconds: f64) -> (f64, f64, usize, usize) {
     let bare = conav_sim::scenario::parse(BARE, "bare.toml").unwrap();
     let mut cfg = NodeConfig::default();
     cfg.localise.lidar_odometry = lidar;
-    let mut h = Harness::with_config(&bare, chair("bare"), 41, SimConfig::default(), cfg);
+    let mut h = on_survey_with(&bare, chair("bare"), 41, SimConfig::default(), cfg);
     let script = Script::new().joy(2.0, seconds, 0.5, 0.0);
     let (mut degenerate, mut revolutions, mut last_end) = (0, 0, f64::NAN);
     while h.sim.time_s() < seconds + 2.0 {

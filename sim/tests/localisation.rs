@@ -4,6 +4,7 @@
 use crate::support;
 
 use conav_protocol::{Command, EventKind, InitialPose, Mode, Pose2};
+use conav_sim::mapping::on_survey;
 use conav_sim::Harness;
 use support::{chair, goto, mode, reached, run, Script};
 
@@ -14,7 +15,7 @@ fn set_pose(x: f64, y: f64, theta: f64) -> Command {
 }
 
 fn corridor(name: &str, seed: u64) -> Harness {
-    Harness::new(&conav_sim::resolve("corridor").unwrap(), chair(name), seed)
+    on_survey(&conav_sim::resolve("corridor").unwrap(), chair(name), seed)
 }
 
 #[test]

@@ -5,7 +5,8 @@ use crate::support;
 
 use conav_protocol::EventKind;
 use conav_sim::geometry::Outline;
-use conav_sim::{resolve, Harness};
+use conav_sim::mapping::on_survey;
+use conav_sim::resolve;
 use support::{chair, run, Script};
 
 /// Forward at 0.8, a left bend from 2 s to 3.2 s, then the stick let go at 5 s (the
@@ -19,7 +20,7 @@ fn bend() -> Script {
 
 /// The true and the estimated trajectory of the bend.
 fn trajectories(seed: u64) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("t"), seed);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("t"), seed);
     let script = bend();
     (0..400)
         .map(|_| {
@@ -51,7 +52,7 @@ fn same_seed_same_trajectory() {
 
 #[test]
 fn odometry_tracks_truth_without_seeing_it() {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("t"), 1);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("t"), 1);
     let script = bend();
     let mut odom = None;
     for _ in 0..300 {
@@ -67,7 +68,7 @@ fn odometry_tracks_truth_without_seeing_it() {
 
 #[test]
 fn manual_follows_the_joystick() {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("m"), 13);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("m"), 13);
     let script = Script::new()
         .joy(0.0, 3.0, 0.5, 0.0)
         .joy(3.0, 6.0, 0.0, 0.6);
@@ -87,7 +88,7 @@ fn manual_follows_the_joystick() {
 
 #[test]
 fn the_collision_monitor_stops_a_manual_rider_short_of_the_post() {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("t"), 5);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("t"), 5);
     h.sim.add_obstacle(
         "post",
         Outline::Circle {

@@ -10,11 +10,12 @@ use crate::support;
 use conav_protocol::{EventKind, Mode};
 use conav_robot::control::mpc::Budget;
 use conav_sim::geometry::Outline;
+use conav_sim::mapping::on_survey;
 use conav_sim::{resolve, Harness};
 use support::{chair, goto, mode, offset_from, reached, run, Script};
 
 fn corridor(seed: u64) -> Harness {
-    Harness::new(&resolve("corridor").unwrap(), chair("nav"), seed)
+    on_survey(&resolve("corridor").unwrap(), chair("nav"), seed)
 }
 
 /// Two seconds at rest first (the gyro's bias is learned while the wheels stand still),
@@ -227,7 +228,7 @@ z = [0.0, 3.0]
 #[test]
 fn in_the_open_with_nothing_new_the_chair_goes_on_one_plan() {
     let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
-    let mut h = Harness::new(&hall, chair("hall"), 16);
+    let mut h = on_survey(&hall, chair("hall"), 16);
     let r = run(&mut h, &start(Mode::Autonomous), 40.0, reached);
     assert!(r.done_at.is_some(), "reached the end: {:?}", r.kinds());
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
@@ -238,7 +239,7 @@ fn in_the_open_with_nothing_new_the_chair_goes_on_one_plan() {
 #[test]
 fn in_the_open_a_board_wheeled_onto_the_path_is_planned_around_once() {
     let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
-    let mut h = Harness::new(&hall, chair("hall"), 16);
+    let mut h = on_survey(&hall, chair("hall"), 16);
     // A board is wheeled across the straight path 2.5 m ahead once the chair is under way.
     let (r, reached) = with_obstacle(&mut h, 60.0, 2.5, board, |h| h.truth().pose.x >= 3.0);
     assert!(reached, "reached the end: {:?}", r.kinds());

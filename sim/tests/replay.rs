@@ -5,13 +5,14 @@ use crate::support;
 
 use conav_protocol::Mode;
 use conav_robot::record::Recording;
-use conav_sim::{resolve, Harness};
+use conav_sim::mapping::on_survey;
+use conav_sim::resolve;
 use support::{chair, goto, mode, Script};
 
 /// Runs `script` for `seconds` on the corridor with recording on; the recording and the
 /// fingerprint of every output the node made.
 fn recorded(seed: u64, script: &Script, seconds: f64) -> (Recording, Vec<u64>) {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("rec"), seed).recording();
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("rec"), seed).recording();
     while h.sim.time_s() < seconds - 1e-9 {
         let t = h.sim.time_s();
         h.step(script.due(t, h.period_s()));

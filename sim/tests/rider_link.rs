@@ -5,11 +5,12 @@
 use crate::support;
 
 use conav_protocol::{EventKind, Mode};
+use conav_sim::mapping::on_survey;
 use conav_sim::{resolve, Harness};
 use support::{chair, goto, mode, resume, speeds, top_speed, Script};
 
 fn corridor(seed: u64) -> Harness {
-    Harness::new(&resolve("corridor").unwrap(), chair("link"), seed)
+    on_survey(&resolve("corridor").unwrap(), chair("link"), seed)
 }
 
 /// The waiting reason the status gave at each cycle, sampled to `until_s`.
@@ -120,11 +121,18 @@ fn autonomous_with_no_rider_device_at_all_drives() {
     let script = Script::new()
         .at(2.0, mode(Mode::Autonomous))
         .at(2.0, goto("end"));
+    let start = h.truth().pose;
     let said = reasons(&mut h, &script, 10.0);
     assert!(
         said.iter()
             .filter(|(t, _)| *t > 3.0)
             .all(|(_, w)| w.is_none()),
         "{said:?}"
+    );
+    // And it drives: under way towards `end` (more than 2 m in the 8 s since the goal).
+    let now = h.truth().pose;
+    assert!(
+        (now.x - start.x).hypot(now.y - start.y) > 2.0,
+        "from {start:?} to {now:?}"
     );
 }

@@ -4,11 +4,12 @@
 use crate::support;
 
 use conav_protocol::{EventKind, Mode};
-use conav_sim::{resolve, Harness};
+use conav_sim::mapping::on_survey;
+use conav_sim::resolve;
 use support::{chair, estop, goto, mode, resume, speeds, top_speed, Script};
 
 fn released_then_resumed(m: Mode, script: Script) {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("safe"), 31);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("safe"), 31);
     let script = script
         .at(2.0, mode(m))
         .at(2.0, goto("end"))
@@ -42,7 +43,7 @@ fn shared_after_an_estop_release_stays_stopped_until_resumed_with_the_stick_at_r
 
 #[test]
 fn a_second_joystick_source_is_refused_and_the_first_keeps_driving() {
-    let mut h = Harness::new(&resolve("corridor").unwrap(), chair("two"), 32);
+    let mut h = on_survey(&resolve("corridor").unwrap(), chair("two"), 32);
     let script = Script::new()
         .joy_from("tablet", 0.0, 4.0, 0.45, 0.0)
         .joy_from("laptop", 0.5, 4.0, 0.0, 0.0);

@@ -98,7 +98,9 @@ fn run(
     let chair = ChairId::new("eval")?;
     let mut h = match map {
         Some(m) => Harness::with_map(scenario, chair, seed, SimConfig::default(), cfg, m.clone()),
-        None => Harness::with_config(scenario, chair, seed, SimConfig::default(), cfg),
+        None => {
+            conav_sim::mapping::on_survey_with(scenario, chair, seed, SimConfig::default(), cfg)
+        }
     };
     let goal = Command::Goal(GoalCommand {
         destination: Some("end".into()),

@@ -121,36 +121,65 @@ fn write_private(path: &std::path::Path, text: &str) -> std::io::Result<()> {
     options.open(path)?.write_all(text.as_bytes())
 }
 
-/// How a tool joins the Zenoh network: the flags every client command shares.
+/// The Zenoh flags every command that joins the network shares.
 #[derive(clap::Args)]
-pub struct ClientArgs {
-    /// Zenoh endpoint of a chair or a router to connect to (repeatable; default
-    /// tcp/127.0.0.1:7447, unless --zenoh-config says where).
+pub struct ZenohArgs {
+    /// Zenoh endpoint to connect to: a chair, a router or another peer (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     connect: Vec<String>,
-    /// Enable multicast scouting.
+    /// Enable multicast scouting (off: only named endpoints are reached).
     #[arg(long)]
     scout: bool,
-    /// A standard Zenoh JSON5 configuration file (every Zenoh feature: a router's
-    /// endpoints, TLS, …). Credentials come from CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD
-    /// (or CONAV_ZENOH_PASSWORD_FILE), never from the command line.
+    /// A standard Zenoh JSON5 configuration file to start from (every Zenoh feature: a
+    /// router's endpoints, TLS, …); the endpoints given as flags apply on top. Credentials
+    /// come from CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD (or CONAV_ZENOH_PASSWORD_FILE),
+    /// never from the command line.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<std::path::PathBuf>,
 }
 
-pub fn client_options(args: &ClientArgs) -> SessionOptions {
-    let connect = if args.connect.is_empty() && args.zenoh_config.is_none() {
-        vec![DEFAULT_ENDPOINT.to_owned()]
-    } else {
-        args.connect.clone()
-    };
-    SessionOptions {
-        mode: "peer",
-        listen: Vec::new(),
-        connect,
-        scout: args.scout,
-        config_file: args.zenoh_config.clone(),
+impl ZenohArgs {
+    /// A peer's options, listening on `listen`: the side `default_side` names gets
+    /// tcp/127.0.0.1:7447 when neither the flags nor a configuration file say where.
+    fn options(&self, listen: &[String], default_side: Side) -> SessionOptions {
+        let default = |given: &[String]| {
+            if given.is_empty() && self.zenoh_config.is_none() {
+                vec![DEFAULT_ENDPOINT.to_owned()]
+            } else {
+                given.to_vec()
+            }
+        };
+        let (listen, connect) = match default_side {
+            Side::Connect => (listen.to_vec(), default(&self.connect)),
+            Side::Listen => (default(listen), self.connect.clone()),
+        };
+        SessionOptions {
+            mode: "peer",
+            listen,
+            connect,
+            scout: self.scout,
+            config_file: self.zenoh_config.clone(),
+        }
     }
+}
+
+/// Which endpoint list gets tcp/127.0.0.1:7447 when none is given.
+#[derive(Clone, Copy)]
+enum Side {
+    Connect,
+    Listen,
+}
+
+/// How a tool joins the Zenoh network: it connects (by default to tcp/127.0.0.1:7447, a
+/// chair or router on this machine).
+#[derive(clap::Args)]
+pub struct ClientArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+pub fn client_options(args: &ClientArgs) -> SessionOptions {
+    args.zenoh.options(&[], Side::Connect)
 }
 
 /// How a process that others reach (a simulated chair, a replay) joins the Zenoh network.
@@ -160,33 +189,13 @@ pub struct PeerArgs {
     /// Default tcp/127.0.0.1:7447, unless --zenoh-config says where.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
-    /// Zenoh endpoint (a router or another peer) to connect to (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// Enable multicast scouting (off: only named endpoints are reached).
-    #[arg(long)]
-    scout: bool,
-    /// A standard Zenoh JSON5 configuration file to start from (a router to join as a
-    /// client, TLS, …); --listen and --connect apply on top. Credentials come from
-    /// CONAV_ZENOH_USER and CONAV_ZENOH_PASSWORD (or CONAV_ZENOH_PASSWORD_FILE).
-    #[arg(long, value_name = "FILE")]
-    zenoh_config: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
 }
 
 impl PeerArgs {
     pub fn options(&self) -> SessionOptions {
-        let listen = if self.listen.is_empty() && self.zenoh_config.is_none() {
-            vec![DEFAULT_ENDPOINT.to_owned()]
-        } else {
-            self.listen.clone()
-        };
-        SessionOptions {
-            mode: "peer",
-            listen,
-            connect: self.connect.clone(),
-            scout: self.scout,
-            config_file: self.zenoh_config.clone(),
-        }
+        self.zenoh.options(&self.listen, Side::Listen)
     }
 }
 

@@ -9,7 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use conav_protocol::Mode;
 use conav_sim::resolve;
-use conav_sim::study::measures::{measure, read_csv, write_csv};
+use conav_sim::study::measures::{measure, read_csv, write_csv, Measures};
 use conav_sim::study::summary::{markdown_table, rows, summary_csv, tests_markdown, trials_csv};
 use conav_sim::study::{arms::parse_arm, mode_name, run_all, Arm, Plan, MODES};
 
@@ -277,7 +277,7 @@ fn score(args: &ScoreArgs) -> Result<()> {
     if !(0.0..1.0).contains(&args.deadzone) {
         bail!("--deadzone must lie in [0, 1), got {}", args.deadzone);
     }
-    println!("file,reached,completion_s,length_m,angle_rad,control_pct,collisions,min_clearance_m");
+    println!("file,{}", Measures::CSV_HEADER);
     for file in &args.files {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("{}: cannot read it", file.display()))?;
@@ -287,18 +287,7 @@ fn score(args: &ScoreArgs) -> Result<()> {
         };
         let reached = end.is_none_or(|e| (last.x - e[0]).hypot(last.y - e[1]) < 0.5);
         let m = measure(&samples, args.deadzone, reached);
-        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.3}"));
-        println!(
-            "{},{},{},{},{:.3},{:.2},{},{}",
-            file.display(),
-            u8::from(m.reached),
-            opt(m.completion_s),
-            opt(m.length_m),
-            m.angle_rad,
-            m.control_pct,
-            m.collisions,
-            opt(m.min_clearance_m)
-        );
+        println!("{},{}", file.display(), m.csv());
     }
     Ok(())
 }

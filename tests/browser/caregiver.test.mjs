@@ -12,61 +12,23 @@
 
 import { test, after } from "node:test";
 import assert from "node:assert/strict";
-import { spawn } from "node:child_process";
-import { mkdirSync } from "node:fs";
-import { dirname, join } from "node:path";
-import { fileURLToPath } from "node:url";
-import { chromium } from "playwright-core";
-import { uiUrls } from "./urls.mjs";
+import { join } from "node:path";
+import { artifacts, launchBrowser, startSim as start, stopSim } from "./support.mjs";
 
-const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
-const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
-const artifacts = join(root, "target", "browser-artifacts");
-mkdirSync(artifacts, { recursive: true });
-
+// Every sim started here, stopped at the end whatever happened.
 const sims = new Set();
+function startSim(args) {
+  const started = start(args);
+  started.then((sim) => { sims.add(sim); sim.proc.on("exit", () => sims.delete(sim)); }, () => {});
+  return started;
+}
 let browserPromise = null;
 
-// Starts `conav sim` with `args`; resolves with its Zenoh endpoint and, unless headless, the
-// UI's URLs by role, read from the owner-only file its stdout names.
-function startSim(args) {
-  const headless = args.includes("--headless");
-  const proc = spawn(bin, ["sim", ...args], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
-  sims.add(proc);
-  proc.on("exit", () => sims.delete(proc));
-  return new Promise((resolve, reject) => {
-    let out = "";
-    const urls = {};
-    let endpoint = null;
-    const timer = setTimeout(() => reject(new Error(`conav sim ${args.join(" ")} printed no endpoint/URLs: ${out}`)), 30000);
-    proc.stdout.on("data", (d) => {
-      out += d;
-      endpoint ??= /conav sim: chair \S+ in .* listening on (\S+)/.exec(out)?.[1] ?? null;
-      Object.assign(urls, uiUrls(out) ?? {});
-      if (endpoint && (headless || (urls.rider && urls.caregiver && urls.viewer))) {
-        clearTimeout(timer);
-        resolve({ proc, endpoint, urls });
-      }
-    });
-    proc.on("exit", (code) => reject(new Error(`conav sim exited with ${code}: ${out}`)));
-    proc.on("error", (e) => reject(new Error(`cannot start ${bin}: ${e.message} (build it with cargo build --release, or set CONAV_BIN)`)));
-  });
-}
-
-function stopSim(sim) {
-  if (!sim || sim.proc.exitCode !== null || sim.proc.signalCode !== null) return Promise.resolve();
-  return new Promise((resolve) => { sim.proc.once("exit", resolve); sim.proc.kill(); });
-}
-
-const browser = () => (browserPromise ??= chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--autoplay-policy=no-user-gesture-required"],
-}));
+const browser = () => (browserPromise ??= launchBrowser(["--autoplay-policy=no-user-gesture-required"]));
 
 after(async () => {
   if (browserPromise) await (await browserPromise).close();
-  for (const p of sims) p.kill();
+  for (const sim of sims) await stopSim(sim);
 });
 
 // Waits for `fn` in the page; on a timeout, says what was awaited and what the page knew.

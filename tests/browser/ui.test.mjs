@@ -14,44 +14,21 @@
 
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
-import { spawn } from "node:child_process";
-import { mkdirSync } from "node:fs";
-import { dirname, join } from "node:path";
-import { fileURLToPath } from "node:url";
-import { chromium } from "playwright-core";
-import { uiUrls } from "./urls.mjs";
-
-const root = join(dirname(fileURLToPath(import.meta.url)), "..", "..");
-const bin = process.env.CONAV_BIN || join(root, "target", "release", "conav");
-const artifacts = join(root, "target", "browser-artifacts");
-mkdirSync(artifacts, { recursive: true });
+import { join } from "node:path";
+import { artifacts, launchBrowser, startSim, stopSim } from "./support.mjs";
 
 let sim, browser;
 const urls = {};
 
 before(async () => {
-  sim = spawn(bin, ["sim", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "web"], { stdio: ["ignore", "pipe", "inherit"], env: { ...process.env, RUST_LOG: "error" } });
-  await new Promise((resolve, reject) => {
-    let out = "";
-    const timer = setTimeout(() => reject(new Error(`no UI URLs from conav sim: ${out}`)), 20000);
-    sim.stdout.on("data", (d) => {
-      out += d;
-      Object.assign(urls, uiUrls(out) ?? {});
-      if (urls.rider && urls.caregiver && urls.viewer) { clearTimeout(timer); resolve(); }
-    });
-    sim.on("exit", (code) => reject(new Error(`conav sim exited with ${code}`)));
-    sim.on("error", (e) => reject(new Error(`cannot start ${bin}: ${e.message} (build it with cargo build --release, or set CONAV_BIN)`)));
-  });
-  browser = await chromium.launch({
-    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-      "--disable-component-update", "--disable-sync"],
-  });
+  sim = await startSim(["--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0", "--chair", "web"], 20000);
+  Object.assign(urls, sim.urls);
+  browser = await launchBrowser();
 });
 
 after(async () => {
   if (browser) await browser.close();
-  if (sim) sim.kill();
+  await stopSim(sim);
 });
 
 const until = (page, fn, arg, timeout = 10000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
@@ -399,10 +376,10 @@ test("the page notices a lost link within a second", async () => {
   await until(page, () => window.conav.connected);
   assert.equal(await page.locator("#estop").count(), 0, "a viewer has no E-STOP");
   assert.equal(await page.locator("#estop-release, #estop-confirm, #resume").count(), 0, "a viewer releases nothing");
-  sim.kill("SIGSTOP"); // the server freezes: no close frame, just silence
+  sim.proc.kill("SIGSTOP"); // the server freezes: no close frame, just silence
   const t0 = Date.now();
   await until(page, () => !window.conav.connected, undefined, 3000);
-  sim.kill("SIGCONT");
+  sim.proc.kill("SIGCONT");
   assert.ok(Date.now() - t0 <= 1500, `noticed after ${Date.now() - t0} ms`);
   await until(page, () => window.conav.connected, undefined, 5000);
 });

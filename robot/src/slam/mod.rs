@@ -2,7 +2,7 @@
 //!
 //! Per revolution: [`preprocess`] moves the cloud into `base_link`, drops the chair's own
 //! body and what is out of range, de-skews every point to the revolution's end with the
-//! wheel + gyro odometry's motion over the sweep, and thins it; [`odometry`] predicts the
+//! wheel + gyro odometry's motion over the sweep, and thins it; [`lidar_odometry`] predicts the
 //! pose from the same odometry, registers the scan against the local [`voxel_map`]
 //! (point-to-plane ICP in [`registration`], robust kernel, correspondence distance from the
 //! [`threshold`]), keeps the wheels' word along any direction the scan cannot see (a bare
@@ -12,10 +12,10 @@
 pub mod config;
 pub mod envelope;
 pub mod keyframes;
+pub mod lidar_odometry;
 pub mod map_check;
 pub mod map_match;
 pub mod occupancy;
-pub mod odometry;
 pub mod pose_graph;
 pub mod preprocess;
 pub mod registration;
@@ -23,4 +23,4 @@ pub mod threshold;
 pub mod voxel_map;
 
 pub use config::LioConfig;
-pub use odometry::{LidarOdometry, ScanReport};
+pub use lidar_odometry::{LidarOdometry, ScanReport};

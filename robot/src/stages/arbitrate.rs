@@ -8,7 +8,7 @@
 
 use conav_protocol::{Event, EventKind, Joystick, Mode, Twist2};
 
-use crate::config::DriveLimits;
+use crate::chair::DriveLimits;
 use crate::control::blend::{Blend, BlendConfig};
 use crate::stages::guard::EstopLatch;
 use crate::stages::health::{Needs, Verdict};

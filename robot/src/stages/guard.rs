@@ -22,7 +22,7 @@
 use conav_protocol::{Event, EventKind, Joystick, SafetyState, Severity, Twist2};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ChairGeometry, DriveLimits};
+use crate::chair::{ChairGeometry, DriveLimits};
 use crate::teleop::is_neutral;
 
 /// The collision monitor: a slow zone around the footprint and the swept footprint's

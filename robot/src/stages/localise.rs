@@ -10,16 +10,16 @@
 use conav_protocol::{Event, EventKind, PointCloud, Pose2, Twist2};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ChairGeometry;
+use crate::chair::ChairGeometry;
 use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
-use crate::odometry::Odometry;
 use crate::slam::keyframes::KeyframeConfig;
 use crate::slam::map_check::CheckConfig;
 use crate::slam::map_match::MatchConfig;
 use crate::slam::occupancy::OccupancyConfig;
 use crate::slam::{LidarOdometry, LioConfig, ScanReport};
+use crate::wheel_odometry::Odometry;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LocaliseConfig {

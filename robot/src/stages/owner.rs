@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use conav_protocol::{Event, EventKind, JoyCommand, Joystick};
 use serde::{Deserialize, Serialize};
 
-use crate::config::DriveLimits;
+use crate::chair::DriveLimits;
 use crate::teleop::is_neutral;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -34,7 +34,7 @@ use conav_protocol::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::config::ChairGeometry;
+use crate::chair::ChairGeometry;
 use crate::control::reference::PathTracker;
 use crate::planning::{plan, Costmap};
 

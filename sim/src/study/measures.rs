@@ -49,6 +49,28 @@ pub struct Measures {
     pub min_clearance_m: Option<f64>,
 }
 
+impl Measures {
+    /// The CSV columns of [`Measures::csv`], comma-separated.
+    pub const CSV_HEADER: &'static str =
+        "reached,completion_s,length_m,angle_rad,control_pct,collisions,min_clearance_m";
+
+    /// The measures as CSV fields (what is not known left empty), for every table that
+    /// lists trials: the study's trials.csv and `conav study score`.
+    pub fn csv(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.4}"));
+        format!(
+            "{},{},{},{:.4},{:.4},{},{}",
+            u8::from(self.reached),
+            opt(self.completion_s),
+            opt(self.length_m),
+            self.angle_rad,
+            self.control_pct,
+            self.collisions,
+            opt(self.min_clearance_m),
+        )
+    }
+}
+
 /// The measures of `samples`; `deadzone` is the stick's (a fraction of full deflection).
 pub fn measure(samples: &[Sample], deadzone: f64, reached: bool) -> Measures {
     let pairs = || samples.windows(2).map(|w| (w[0], w[1]));

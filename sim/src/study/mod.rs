@@ -144,7 +144,7 @@ pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
         seed,
         arm.sim,
         arm.node,
-        MapSource::Surveyed,
+        MapSource::Given(crate::mapping::surveyed(scenario)),
     );
     let goal = scenario
         .destination("end")

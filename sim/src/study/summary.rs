@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 
 use conav_protocol::Mode;
 
+use super::measures::Measures;
 use super::{mode_name, Trial};
 
 /// Mean, sample standard deviation, minimum and maximum; None for no values.
@@ -180,27 +181,17 @@ pub fn markdown_table(rows: &[Row]) -> String {
 
 /// One line per trial.
 pub fn trials_csv(trials: &[Trial], arms: &[String]) -> String {
-    let mut out = String::from(
-        "arm,participant,mode,rep,order,reached,completion_s,length_m,angle_rad,control_pct,collisions,min_clearance_m\n",
-    );
-    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.4}"));
+    let mut out = format!("arm,participant,mode,rep,order,{}\n", Measures::CSV_HEADER);
     for t in trials {
-        let m = &t.measures;
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{:.4},{:.4},{},{}",
+            "{},{},{},{},{},{}",
             arms.get(t.id.arm).map_or("?", String::as_str),
             t.id.participant + 1,
             mode_name(t.id.mode),
             t.id.rep + 1,
             t.id.order + 1,
-            u8::from(m.reached),
-            opt(m.completion_s),
-            opt(m.length_m),
-            m.angle_rad,
-            m.control_pct,
-            m.collisions,
-            opt(m.min_clearance_m),
+            t.measures.csv(),
         );
     }
     out

@@ -6,7 +6,7 @@
 
 use conav_protocol::{Pose2, Twist2};
 
-use crate::config::ChairGeometry;
+use crate::chair::ChairGeometry;
 use crate::geometry::wrap_angle;
 use crate::hal::{EncoderReading, ImuSample};
 
