@@ -257,16 +257,13 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
     let [bx0, bx1, by0, by1] = self_body;
     let own = |p: &Point3<f64>| (bx0..=bx1).contains(&p.x) && (by0..=by1).contains(&p.y);
     let mut seen = CellSet::default();
-    // The last cell thinned to: a row's next sample mostly lands in it, and its lookup is
-    // skipped (the same points are kept).
-    let mut last = None;
     let mut thin = |p: [f64; 2], kind: u8, out: &mut Vec<[f64; 2]>| {
         let key = (
             crate::geometry::cell(p[0], cfg.voxel_m),
             crate::geometry::cell(p[1], cfg.voxel_m),
             kind,
         );
-        if last.replace(key) != Some(key) && seen.insert(key) {
+        if seen.insert(key) {
             out.push(p);
         }
     };

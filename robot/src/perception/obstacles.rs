@@ -46,11 +46,6 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
     let base_from_lidar = Rigid3::from_mount(&cloud.base_from_lidar);
     let mut seen = CellSet::default();
     let mut out = Vec::new();
-    // The cell of the return before and of each laser's last one: a wall's column of
-    // returns, and a laser's next return 0.2° round, mostly fall in a cell already in
-    // the set, whose lookup is then skipped (the same points are kept).
-    let mut last = None;
-    let mut last_of_ring = [None; 32];
     let [bx0, bx1, by0, by1] = cfg.self_body;
     for p in &cloud.points {
         let local = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
@@ -69,10 +64,7 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
             crate::geometry::cell(q[0], cfg.voxel_m),
             crate::geometry::cell(q[1], cfg.voxel_m),
         );
-        let ring = &mut last_of_ring[usize::from(p.ring) % 32];
-        let known = last == Some(key) || *ring == Some(key);
-        (last, *ring) = (Some(key), Some(key));
-        if !known && seen.insert(key) {
+        if seen.insert(key) {
             out.push([q[0], q[1], cloud.stamp + f64::from(p.t)]);
         }
     }

@@ -62,12 +62,6 @@ pub fn preprocess(
     let mut map_points = Vec::new();
     let fine_m = 0.5 * cfg.scan_voxel_m;
     let mut deskew = Deskew::new(cloud.stamp, end_from_odom, &odom_at);
-    // Each laser's last fine and floor-plan cell: a laser's next return, 0.2° further
-    // round, mostly falls in the same cell, which is then in its set already, so the
-    // lookup is skipped (the same points are kept; a hash probe per return was a third
-    // of this function).
-    let mut last_fine = [u64::MAX; RINGS];
-    let mut last_plan = [u64::MAX; RINGS];
     for p in &cloud.points {
         let local = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
         let range2 = local[0] * local[0] + local[1] * local[1] + local[2] * local[2];
@@ -84,9 +78,7 @@ pub fn preprocess(
             cell(at_end.y, fine_m),
             cell(at_end.z, fine_m),
         ];
-        let ring = usize::from(p.ring) % RINGS;
-        let key = pack(fine);
-        if std::mem::replace(&mut last_fine[ring], key) != key && seen_fine.insert(key) {
+        if seen_fine.insert(pack(fine)) {
             map_points.push(at_end);
             if seen.insert(pack(fine.map(|v| v.div_euclid(2)))) {
                 points.push(at_end);
@@ -94,8 +86,7 @@ pub fn preprocess(
         }
         if let Some(grid_m) = grid_m {
             let band = (at_end.z / 0.5).floor().clamp(-1.0, 4.0) as i64;
-            let key = pack([cell(at_end.x, grid_m), cell(at_end.y, grid_m), band]);
-            if std::mem::replace(&mut last_plan[ring], key) != key && seen_plan.insert(key) {
+            if seen_plan.insert(pack([cell(at_end.x, grid_m), cell(at_end.y, grid_m), band])) {
                 plan_points.push(at_end);
             }
         }
@@ -107,10 +98,6 @@ pub fn preprocess(
         plan_points,
     }
 }
-
-/// How many lasers' last cells are remembered (a VLP-16 has 16; a ring beyond shares a
-/// slot, which only makes the shortcut rarer).
-const RINGS: usize = 32;
 
 /// A cell's three indices in one word, 21 bits each: distinct for every cell within a
 /// million cells of the sensor (50 km at 5 cm), far beyond any range it returns.

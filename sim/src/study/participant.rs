@@ -439,29 +439,13 @@ impl Participant {
 /// (relative to it) is in the way, up to `reach`.
 fn free_among(points: &[[f64; 2]], heading: f64, half: f64, reach: f64) -> f64 {
     let (s, c) = heading.sin_cos();
-    let blocking = |d: &[f64; 2]| {
+    let mut free = reach;
+    for d in points {
         let along = c * d[0] + s * d[1];
         let across = -s * d[0] + c * d[1];
-        if along > 0.0 && across.abs() < half {
-            along
-        } else {
-            f64::INFINITY
-        }
-    };
-    // The nearest blocking point, as four independent minima (the same minimum, without
-    // each point waiting on the one before): choosing a way tries 363 headings ten times
-    // a second over the thousand points a person remembers.
-    let mut chunks = points.chunks_exact(4);
-    let mut free = [reach; 4];
-    for q in &mut chunks {
-        for (f, d) in free.iter_mut().zip(q) {
-            *f = f.min(blocking(d));
+        if along > 0.0 && along < free && across.abs() < half {
+            free = along;
         }
     }
-    let tail = chunks
-        .remainder()
-        .iter()
-        .map(blocking)
-        .fold(reach, f64::min);
-    free.into_iter().fold(tail, f64::min)
+    free
 }
