@@ -124,7 +124,9 @@ fn write_private(path: &std::path::Path, text: &str) -> std::io::Result<()> {
 /// The Zenoh flags every command that joins the network shares.
 #[derive(clap::Args)]
 pub struct ZenohArgs {
-    /// Zenoh endpoint to connect to: a chair, a router or another peer (repeatable).
+    /// Zenoh endpoint to connect to: a chair, a router or another peer (repeatable). The
+    /// tools that only connect (echo, pub, record, ui) use tcp/127.0.0.1:7447 when neither
+    /// this nor --zenoh-config says where.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Vec<String>,
     /// Enable multicast scouting (off: only named endpoints are reached).
