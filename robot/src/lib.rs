@@ -10,6 +10,7 @@
 pub mod chair;
 pub mod config;
 pub mod control;
+pub mod cycle;
 pub mod fingerprint;
 pub mod geometry;
 pub mod hal;
@@ -25,5 +26,6 @@ pub mod wheel_odometry;
 
 pub use chair::{ChairGeometry, DriveLimits};
 pub use config::NodeConfig;
-pub use node::{cycle, read_inputs, Inputs, Node, Outputs};
+pub use cycle::{read_inputs, Inputs, Outputs};
+pub use node::{cycle, Node};
 pub use stages::plan::MapData;

@@ -10,15 +10,14 @@
 //! report. The guard runs last and on every path.
 
 use conav_protocol::{
-    ChairId, Command, DepthImage, Event, EventKind, GlobalPlan, LocalPlan, Mode, OccupancyGrid,
-    Odometry as OdomMsg, Place, PointCloud, Pose2, PoseEstimate, PoseSource, SafetyState, Scan,
-    SlamMode, Status, Twist2,
+    ChairId, Command, Event, EventKind, LocalPlan, Mode, OccupancyGrid, Place, Pose2, PoseEstimate,
+    PoseSource, SafetyState, SlamMode, Status, Twist2,
 };
-use serde::{Deserialize, Serialize};
 
 use crate::config::NodeConfig;
+use crate::cycle::{read_inputs, Inputs, Outputs};
 use crate::geometry::point_relative;
-use crate::hal::{EncoderReading, Hal, ImuSample};
+use crate::hal::Hal;
 use crate::stages::arbitrate::{Arbiter, Intent};
 use crate::stages::guard::{clearance, Guard, Watch};
 use crate::stages::health::{Health, Verdict};
@@ -31,42 +30,6 @@ use crate::stages::report::{self, BelowLidar};
 use crate::stages::solve::Controller;
 use crate::teleop::RateLimiter;
 use conav_protocol::messages::SCAN_MAX_POINTS;
-
-/// What the node receives in one cycle.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Inputs {
-    /// The robot's clock (s).
-    pub now: f64,
-    pub encoders: Option<EncoderReading>,
-    pub imu: Vec<ImuSample>,
-    /// A completed LiDAR revolution, if one completed.
-    pub cloud: Option<PointCloud>,
-    /// A depth frame of the RGB-D camera, if one arrived.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub depth: Option<DepthImage>,
-    pub commands: Vec<Command>,
-}
-
-/// What the node produces in one cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Outputs {
-    /// The command the drive must execute now.
-    pub command: Twist2,
-    pub odom: OdomMsg,
-    pub status: Status,
-    pub events: Vec<Event>,
-    /// The cloud received this cycle, passed on for publishing.
-    pub cloud: Option<PointCloud>,
-    /// The camera's depth frame received this cycle, passed on for publishing.
-    pub depth: Option<DepthImage>,
-    pub scan: Option<Scan>,
-    /// The map, on the first cycle (and whenever it changes).
-    pub map: Option<OccupancyGrid>,
-    pub global_plan: Option<GlobalPlan>,
-    pub local_plan: Option<LocalPlan>,
-    /// The pose in `map` and how it was found, at each LiDAR revolution.
-    pub pose: Option<PoseEstimate>,
-}
 
 pub struct Node {
     cfg: NodeConfig,
@@ -533,20 +496,6 @@ impl Node {
     /// The controller, for tools and fault-injection tests.
     pub fn controller_mut(&mut self) -> &mut Controller {
         &mut self.controller
-    }
-}
-
-/// This cycle's inputs from real or simulated hardware: every sensor read once.
-pub fn read_inputs(hal: &mut impl Hal, commands: Vec<Command>) -> Inputs {
-    let mut imu = Vec::new();
-    hal.take_samples(&mut imu);
-    Inputs {
-        now: hal.now_s(),
-        encoders: hal.read(),
-        imu,
-        cloud: hal.take_cloud(),
-        depth: hal.take_depth(),
-        commands,
     }
 }
 

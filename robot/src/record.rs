@@ -27,7 +27,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::config::NodeConfig;
-use crate::node::{Inputs, Node, Outputs};
+use crate::cycle::{Inputs, Outputs};
+use crate::node::Node;
 use crate::stages::plan::MapData;
 
 const MAGIC: &[u8; 8] = b"CONAVCYC";

@@ -6,7 +6,7 @@ use conav_protocol::{
 };
 
 use crate::config::NodeConfig;
-use crate::node::{Inputs, Outputs};
+use crate::cycle::{Inputs, Outputs};
 use crate::perception::scan::project;
 
 /// What the camera alone sees, in `base_link`, for the scan's user interfaces.
