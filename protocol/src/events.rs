@@ -11,7 +11,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::json::{finite, JsonMessage};
-use crate::messages::Pose2;
+use crate::pose::Pose2;
 use crate::DecodeError;
 
 /// How much an event matters to the people watching.

@@ -7,52 +7,28 @@
 
 pub mod cloud;
 pub mod depth;
+pub mod error;
 pub mod events;
 pub mod grid;
 pub mod json;
 pub mod keys;
 pub mod messages;
+pub mod pose;
 pub mod vlp16;
-
-use thiserror::Error;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};
 pub use depth::{decode_depth, encode_depth, DepthImage, Intrinsics};
+pub use error::DecodeError;
 pub use events::{Event, EventKind, Severity};
 pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     CycleTiming, DeviceStatus, Estop, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose,
-    JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, Pose2, PoseEstimate,
-    PoseSource, Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, Twist2, Zone,
-    UNNAMED_SOURCE,
+    JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, PoseEstimate, PoseSource,
+    Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, Zone, UNNAMED_SOURCE,
 };
-
-/// Why a payload was refused.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
-pub enum DecodeError {
-    #[error("{schema}: not valid JSON: {detail}")]
-    Json { schema: String, detail: String },
-    #[error("field `{field}`: {problem}")]
-    Field { field: String, problem: String },
-    #[error("{schema} version {found} is not supported (this build reads version {supported})")]
-    Version {
-        schema: &'static str,
-        found: u64,
-        supported: u32,
-    },
-    #[error("{schema}: field `{field}`: {problem}")]
-    Binary {
-        schema: &'static str,
-        field: String,
-        problem: String,
-    },
-    #[error("{0} is not accepted by this build of the robot")]
-    Unsupported(String),
-    #[error("{bytes} bytes is larger than a command may be ({max} bytes)")]
-    TooLarge { bytes: usize, max: usize },
-}
+pub use pose::{Pose2, Twist2};
 
 /// A command payload larger than this is refused before it is parsed (bytes).
 pub const MAX_COMMAND_BYTES: usize = 64 * 1024;
@@ -63,15 +39,6 @@ impl Command {
     /// A `cmd/joy` with this deflection from an unnamed source.
     pub fn joy(forward: f64, turn: f64) -> Self {
         Command::Joy(Joystick { forward, turn }.into())
-    }
-}
-
-impl DecodeError {
-    fn missing(field: &str) -> Self {
-        DecodeError::Field {
-            field: field.into(),
-            problem: "missing".into(),
-        }
     }
 }
 

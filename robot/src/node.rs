@@ -5,50 +5,30 @@
 //! and takes back the drive command, the state to publish and the events. Same inputs,
 //! same outputs, on any machine at any load: [`crate::record`] checks it bit for bit.
 //!
-//! The cycle is a pipeline of stages (`stages/`), each with its own state and file, in the
-//! order the data flows: health → localise → perceive → plan → arbitrate → solve → guard →
-//! report. The guard runs last and on every path.
+//! The cycle is a pipeline of stages (`stages/`), each with its own state and file, each
+//! taking the typed results of the stages before it, in the order the data flows: health →
+//! latch → localise → perceive → arbitrate → plan → solve → guard → report. The guard runs
+//! last and on every path.
 
-use conav_protocol::{
-    ChairId, Command, Event, EventKind, LocalPlan, Mode, OccupancyGrid, Place, Pose2, PoseEstimate,
-    PoseSource, SafetyState, SlamMode, Status, Twist2,
-};
+use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Pose2};
 
 use crate::config::NodeConfig;
 use crate::cycle::{read_inputs, Inputs, Outputs};
-use crate::geometry::point_relative;
 use crate::hal::Hal;
-use crate::stages::arbitrate::{Arbiter, Intent};
-use crate::stages::guard::{clearance, Guard, Watch};
-use crate::stages::health::{Health, Verdict};
+use crate::stages::guard::Watch;
+use crate::stages::health::Needs;
 use crate::stages::localise::Localiser;
-use crate::stages::owner::JoystickOwner;
-use crate::stages::perceive::Perception;
-use crate::stages::perceive::SEEN_BY_CAMERA;
-use crate::stages::plan::{MapData, Motion, Phase, Planner};
-use crate::stages::report::{self, BelowLidar};
+use crate::stages::plan::{MapData, Planner};
+use crate::stages::report::{self, Reporter, Results};
 use crate::stages::solve::Controller;
-use crate::teleop::RateLimiter;
-use conav_protocol::messages::SCAN_MAX_POINTS;
+use crate::stages::Stages;
 
 pub struct Node {
     cfg: NodeConfig,
-    chair: ChairId,
-    cycles: u64,
-    map: Option<MapData>,
-    map_pending: bool,
-    /// While mapping: the operator's marks, and when the built grid is next adopted.
-    mapping: Option<(Vec<(String, Pose2)>, f64)>,
-    owner: JoystickOwner,
-    health: Health,
-    localiser: Localiser,
-    perception: Perception,
-    planner: Option<Planner>,
-    arbiter: Arbiter,
-    controller: Controller,
-    guard: Guard,
-    /// The command in force: what the drive was last told.
-    command: RateLimiter,
+    stages: Stages,
+    reporter: Reporter,
+    /// While mapping: the operator's marks, the destinations of the map the chair builds.
+    marks: Vec<(String, Pose2)>,
 }
 
 impl Node {
@@ -75,393 +55,102 @@ impl Node {
         cfg.localise.lidar_odometry = true;
         cfg.localise.build_grid = true;
         let mut node = Self::build(chair, cfg, None, initial_pose);
-        node.mapping = Some((marks, f64::NEG_INFINITY));
+        node.stages.localiser.map_as_it_drives();
+        node.marks = marks;
         node
     }
 
     fn build(chair: ChairId, cfg: NodeConfig, map: Option<MapData>, map_from_odom: Pose2) -> Self {
-        let mut localiser = Localiser::new(cfg.geometry, map_from_odom, cfg.localise);
-        if let Some(m) = &map {
-            // The grid holds what stands in the chair's height band.
-            let o = &cfg.perception.obstacles;
-            localiser.localise_in(&m.grid, [o.floor_clearance_m, o.max_height_m]);
+        let stages = Stages::new(&cfg, map.as_ref(), map_from_odom);
+        let mut reporter = Reporter::new(chair, &cfg);
+        if let Some(m) = map {
+            reporter.publish_map(m.grid);
         }
         Self {
-            chair,
-            cycles: 0,
-            map_pending: map.is_some(),
-            mapping: None,
-            owner: JoystickOwner::new(cfg.owner),
-            health: Health::new(cfg.health),
-            localiser,
-            perception: Perception::new(cfg.perception, map.as_ref().map(|m| m.grid.clone())),
-            planner: map
-                .as_ref()
-                .map(|m| Planner::new(cfg.goal, cfg.geometry, m)),
-            map,
-            arbiter: Arbiter::new(cfg.drive, cfg.blend),
-            controller: Controller::new(cfg.control),
-            guard: Guard::default(),
-            command: RateLimiter::default(),
             cfg,
+            stages,
+            reporter,
+            marks: Vec::new(),
         }
     }
 
-    /// Runs one cycle.
+    /// Runs one cycle: each stage takes what the stages before it handed on.
     pub fn step(&mut self, inputs: Inputs) -> Outputs {
         let now = inputs.now;
         let mut events = Vec::new();
-        self.owner.expire(now);
+        self.stages.owner.expire(now);
         for command in inputs.commands.iter().cloned() {
             self.take(command, now, &mut events);
         }
-        let mut needs = self.arbiter.needs();
-        // A silent stick is news when its silence stops something: the chair moving or a
-        // goal under way. A resting rider's stalled tablet at a standstill raises nothing.
-        let goal_active = self.planner.as_ref().is_some_and(Planner::has_active_goal);
-        needs.joystick &= goal_active || self.command.current() != Twist2::default();
-        let heard = (inputs.encoders.is_some(), inputs.cloud.is_some());
-        if inputs.depth.is_some() {
-            self.health.camera_heard(now, &mut events);
-        }
-        if !inputs.imu.is_empty() {
-            self.health.imu_heard(now, &mut events);
-        }
-        let mut health = self.health.check(now, heard.0, heard.1, needs, &mut events);
-        if health.rider_link_lost && self.arbiter.mode() == Mode::Autonomous {
-            // The rider's device stopped streaming: the rider may no longer reach its
-            // E-STOP, so the chair stops and waits for the goal to be resumed.
-            self.guard.latch.hold();
-            events.push(EventKind::JoystickTimeout.at(
-                now,
-                "the rider's input link was lost in autonomous mode: stopped; resume the goal to go on",
-            ));
-        }
-        let (pose, pose_estimate) = self.localise(now, &inputs, &mut events);
-        health.localised = !self.localiser.lost();
-        if self.localiser.take_jump() {
-            self.perception.forget();
-            if let Some(p) = self.planner.as_mut() {
-                p.forget_sensed();
-            }
-        }
-        let sensed = (inputs.cloud.as_ref(), inputs.depth.as_ref());
-        self.perception.update(sensed, &self.localiser, pose, now);
-        let held = self.held(&health);
-        self.plan(now, pose, held.is_some(), &mut events);
-        let intent = self.arbiter.decide(now, &health, &self.guard.latch);
-        let solved = self.controller.run(
-            now,
-            intent,
-            pose,
-            self.command.current(),
-            self.planner.as_mut(),
-            self.perception.remembered(),
-            &mut events,
-        );
-        let proposed = match (intent, solved.command) {
-            (Intent::Manual(target), _) => {
-                self.command
-                    .step(target, &self.cfg.drive, self.cfg.period_s)
-            }
-            (Intent::Track { .. }, Some(c)) => self.command.set(c),
-            _ => self.command.halt(),
+        let (cfg, s) = (&self.cfg, &mut self.stages);
+        let mode = s.arbiter.mode();
+        let needs = Needs::of(mode, s.busy());
+        let verdict = s.health.observe(&inputs, needs, &mut events);
+        let latched = s.latch.check(now, &verdict, mode, &mut events);
+        let body = cfg.perception.obstacles.self_body;
+        let located = s.localiser.step(&inputs, body, &mut events);
+        s.perception.update(&inputs, &s.localiser, &located);
+        s.adopt(located.built.as_ref(), &self.marks, cfg);
+        let intent = s.arbiter.decide(now, &verdict, latched, located.localised);
+        let held = report::held(mode, &verdict, latched, located.localised);
+        let planned = s.plan(now, &located, held.is_some(), intent, &mut events);
+        let obstacles = s.perception.remembered();
+        let solved =
+            (s.controller).run(now, intent, located.pose, &planned, obstacles, &mut events);
+        let watch = Watch::of(&s.perception, &verdict, latched);
+        let guarded = s.guard.check(now, solved.command, watch, &mut events);
+        s.guarded(now, intent, guarded);
+        let results = Results {
+            inputs,
+            verdict,
+            latched,
+            located,
+            held,
+            planned,
+            solved,
+            guarded,
+            events,
         };
-        let watch = Watch {
-            encoders_ok: health.encoders_ok,
-            obstacles: self.perception.points_in_base(),
-            drops: self.perception.drops_in_base(),
-            speed_cap: health.speed_cap,
-        };
-        let (command, safety) = self.guard.check(
-            now,
-            proposed,
-            watch,
-            &self.cfg.geometry,
-            &self.cfg.zones,
-            &mut events,
-        );
-        if safety != SafetyState::Clear {
-            self.command.set(command);
-        }
-        if let Some(p) = self.planner.as_mut() {
-            let driven_by_plan = matches!(intent, Intent::Track { .. });
-            p.guard_stopped(now, driven_by_plan && safety == SafetyState::Stop);
-        }
-        let waiting = held.or_else(|| self.blocked(safety)).map(str::to_owned);
-        let mut out = self.report(inputs, command, safety, solved.local_plan, events, waiting);
-        out.pose = pose_estimate;
-        out
-    }
-
-    /// The localise stage: odometry every cycle; at each revolution, the LiDAR odometry and
-    /// the `state/pose` it gives.
-    fn localise(
-        &mut self,
-        now: f64,
-        inputs: &Inputs,
-        events: &mut Vec<Event>,
-    ) -> (Pose2, Option<PoseEstimate>) {
-        self.localiser.update(now, inputs.encoders, &inputs.imu);
-        let estimate = inputs.cloud.as_ref().map(|cloud| {
-            let body = self.cfg.perception.obstacles.self_body;
-            let report = self.localiser.register(now, cloud, body, events).cloned();
-            PoseEstimate {
-                stamp: now,
-                frame: "map".into(),
-                pose: self.localiser.map_from_base(),
-                source: match &report {
-                    None => PoseSource::Odometry,
-                    Some(r) if r.map_matched => PoseSource::Map,
-                    Some(r) if r.trusted => PoseSource::LidarOdometry,
-                    Some(_) => PoseSource::OdometryFallback,
-                },
-                matches: report.as_ref().map_or(0, |r| r.matches as u32),
-                degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
-                map_fit: report.as_ref().and_then(|r| r.map_fit),
-                lost: self.localiser.lost(),
-                slam: match (&self.mapping, &self.map) {
-                    (Some(_), _) => SlamMode::Mapping,
-                    (None, Some(_)) => SlamMode::Localisation,
-                    (None, None) => SlamMode::Odometry,
-                },
-            }
-        });
-        (self.localiser.map_from_base(), estimate)
+        self.reporter.outputs(&self.stages, results)
     }
 
     /// Routes one command to the stage that owns it.
     fn take(&mut self, command: Command, now: f64, events: &mut Vec<Event>) {
+        let s = &mut self.stages;
         match command {
             Command::Joy(cmd) => {
-                let Some(j) = self.owner.admit(&cmd, now, &self.cfg.drive, events) else {
+                let Some(j) = s.owner.admit(&cmd, now, &self.cfg.drive, events) else {
                     return;
                 };
-                self.health.joystick_heard(j, now);
-                self.arbiter.joystick(j, now);
-                self.guard.latch.joystick(j, &self.cfg.drive);
+                s.health.joystick_heard(j, now);
+                s.arbiter.joystick(j, now);
+                s.latch.joystick(j, &self.cfg.drive);
             }
-            Command::Estop(e) => events.extend(self.guard.latch.command(e.engaged, now)),
+            Command::Estop(e) => events.extend(s.latch.command(e.engaged, now)),
             Command::Mode(m) => {
-                if self
-                    .arbiter
-                    .set_mode(m, self.planner.is_some(), now, events)
-                {
-                    self.controller.drop_held();
+                if s.arbiter.set_mode(m, s.planner.is_some(), now, events) {
+                    s.controller.drop_held();
                     if m == Mode::Autonomous {
-                        self.health.autonomous_from(now);
+                        s.health.autonomous_from(now);
                     }
                 }
             }
-            Command::Goal(g) => match &mut self.planner {
+            Command::Goal(g) => match &mut s.planner {
                 Some(p) => {
                     // Renewing or resuming a goal is the deliberate command that lets the
                     // plan drive again after an e-stop release; cancelling is not.
                     if !g.cancel {
-                        self.guard.latch.resume();
+                        s.latch.resume();
                     }
                     p.command(g, now, events);
                 }
                 None => events.push(EventKind::ModeRefused.at(now, "goals need a map")),
             },
-            Command::InitialPose(p) => self.localiser.set_pose(now, p.pose, events),
-            Command::Preferences(prefs) => match &mut self.planner {
+            Command::InitialPose(p) => s.localiser.set_pose(now, p.pose, events),
+            Command::Preferences(prefs) => match &mut s.planner {
                 Some(p) => p.set_preferences(prefs),
                 None => events.push(EventKind::ModeRefused.at(now, "preferences need a map")),
             },
-        }
-    }
-
-    /// The plan stage: the goal lifecycle on this cycle's pose and local grid.
-    /// `held`: something outside the planner holds the chair, so a goal's lack of
-    /// progress is no news.
-    fn plan(&mut self, now: f64, pose: Pose2, held: bool, events: &mut Vec<Event>) {
-        self.adopt_built_map(now);
-        let Some(planner) = &mut self.planner else {
-            return;
-        };
-        let news = self.perception.news();
-        let motion = Motion {
-            speed_mps: self.command.current().v,
-            held,
-        };
-        planner.update(now, pose, motion, news, events);
-        if planner.take_controller_reset() {
-            self.controller.reset();
-        }
-    }
-
-    /// Why the chair is held still this cycle by something outside the planner, in the
-    /// words a rider reads: the first of the holds that applies, or None.
-    fn held(&self, health: &Verdict) -> Option<&'static str> {
-        let mode = self.arbiter.mode();
-        let latch = &self.guard.latch;
-        let reason = if latch.engaged() {
-            "e-stop engaged"
-        } else if !health.encoders_ok {
-            "the wheel encoders are silent"
-        } else if latch.awaiting_neutral() {
-            "awaiting neutral after the e-stop: let go of the joystick"
-        } else if mode != Mode::Autonomous && health.joystick.is_none() {
-            "waiting for the rider's joystick"
-        } else if mode == Mode::Manual {
-            return None;
-        } else if !health.lidar_ok {
-            "the LiDAR is silent"
-        } else if !health.localised {
-            "position lost: set the chair's position on the map"
-        } else if latch.awaiting_resume() {
-            "stopped: press Resume to go on"
-        } else {
-            return None;
-        };
-        Some(reason)
-    }
-
-    /// Why plan-driven motion is stopped by what lies ahead, when nothing else holds it.
-    fn blocked(&self, safety: SafetyState) -> Option<&'static str> {
-        if safety == SafetyState::Stop {
-            return Some("stopped: something is very close");
-        }
-        if self.arbiter.mode() == Mode::Manual {
-            return None;
-        }
-        match self.planner.as_ref().and_then(Planner::phase) {
-            Some(Phase::Blocked { .. }) => Some("blocked by an obstacle: looking for a way round"),
-            Some(Phase::Failed(_)) => Some("no path to the goal"),
-            _ => None,
-        }
-    }
-
-    /// While mapping, makes the grid built so far the node's map, every
-    /// `localise.adopt_grid_s`.
-    fn adopt_built_map(&mut self, now: f64) {
-        let Some((marks, next)) = &mut self.mapping else {
-            return;
-        };
-        if now < *next {
-            return;
-        }
-        let Some(grid) = self.localiser.built_grid(now) else {
-            return;
-        };
-        *next = now + self.cfg.localise.adopt_grid_s;
-        let map = MapData {
-            grid,
-            destinations: marks.clone(),
-        };
-        match &mut self.planner {
-            Some(p) => p.replace_map(self.cfg.geometry, &map),
-            None => self.planner = Some(Planner::new(self.cfg.goal, self.cfg.geometry, &map)),
-        }
-        self.perception.set_map(map.grid.clone());
-        self.map = Some(map);
-        self.map_pending = true;
-    }
-
-    fn report(
-        &mut self,
-        inputs: Inputs,
-        command: Twist2,
-        safety: SafetyState,
-        local_plan: Option<LocalPlan>,
-        events: Vec<Event>,
-        waiting: Option<String>,
-    ) -> Outputs {
-        self.cycles += 1;
-        let eta = if self.arbiter.mode() == Mode::Shared {
-            self.controller.eta()
-        } else {
-            0.0
-        };
-        self.arbiter.account(eta, self.cfg.period_s);
-        let map = std::mem::take(&mut self.map_pending)
-            .then(|| {
-                self.map.as_ref().map(|m| OccupancyGrid {
-                    stamp: inputs.now,
-                    ..m.grid.clone()
-                })
-            })
-            .flatten();
-        let pose = self.localiser.map_from_base();
-        let status = Status {
-            stamp: inputs.now,
-            chair: self.chair.to_string(),
-            mode: self.arbiter.mode(),
-            estop: self.guard.latch.engaged(),
-            joystick_timeout: self.health.joystick_timed_out(),
-            awaiting_neutral: self.guard.latch.awaiting_neutral(),
-            awaiting_resume: self.guard.latch.awaiting_resume(),
-            joystick_owner: self.owner.holder().map(str::to_owned),
-            command,
-            cycles: self.cycles,
-            pose,
-            eta,
-            rider_share: self.arbiter.rider_share(),
-            goal: self.planner.as_ref().and_then(|p| p.status(pose)),
-            solver: self.controller.report().cloned(),
-            safety,
-            destinations: self
-                .planner
-                .as_ref()
-                .map(|p| p.destinations().iter().map(|(n, _)| n.clone()).collect())
-                .unwrap_or_default(),
-            waiting,
-            places: self
-                .planner
-                .as_ref()
-                .map(|p| {
-                    p.destinations()
-                        .iter()
-                        .map(|(name, pose)| Place {
-                            name: name.clone(),
-                            pose: *pose,
-                        })
-                        .collect()
-                })
-                .unwrap_or_default(),
-            footprint_m: Some([self.cfg.geometry.length_m, self.cfg.geometry.width_m]),
-            clearance_m: clearance(self.perception.points_in_base(), &self.cfg.geometry),
-            devices: Vec::new(),
-            cycle: None,
-        };
-        report::outputs(
-            &self.cfg,
-            inputs,
-            command,
-            self.localiser.odom_from_base(),
-            self.localiser.twist(),
-            status,
-            events,
-            map,
-            self.planner.as_mut().and_then(Planner::take_plan),
-            local_plan,
-            self.below_lidar(),
-        )
-    }
-
-    /// What only the camera sees, around the chair now: for the scan (built only when a
-    /// revolution completed).
-    fn below_lidar(&self) -> BelowLidar {
-        let pose = self.localiser.map_from_base();
-        let camera_only = self
-            .perception
-            .remembered()
-            .iter()
-            .zip(self.perception.seen_by())
-            .filter(|(_, by)| **by == SEEN_BY_CAMERA)
-            .map(|(p, _)| point_relative(pose, *p))
-            .take(SCAN_MAX_POINTS)
-            .collect();
-        BelowLidar {
-            camera: camera_only,
-            drops: self
-                .perception
-                .drops_in_base()
-                .iter()
-                .copied()
-                .take(SCAN_MAX_POINTS)
-                .collect(),
         }
     }
 
@@ -470,32 +159,32 @@ impl Node {
     }
 
     pub fn mode(&self) -> Mode {
-        self.arbiter.mode()
+        self.stages.arbiter.mode()
     }
 
     /// The pose estimate in `map`.
     pub fn pose(&self) -> Pose2 {
-        self.localiser.map_from_base()
+        self.stages.localiser.map_from_base()
     }
 
     /// The obstacle points the collision monitor watches, in `base_link`.
     pub fn watched_obstacles(&self) -> &[[f64; 2]] {
-        self.perception.points_in_base()
+        self.stages.perception.points_in_base()
     }
 
     /// The localisation stage, for tools and tests.
     pub fn localiser(&self) -> &Localiser {
-        &self.localiser
+        &self.stages.localiser
     }
 
     /// The planner, when the node has a map.
     pub fn planner(&self) -> Option<&Planner> {
-        self.planner.as_ref()
+        self.stages.planner.as_ref()
     }
 
     /// The controller, for tools and fault-injection tests.
     pub fn controller_mut(&mut self) -> &mut Controller {
-        &mut self.controller
+        &mut self.stages.controller
     }
 }
 
@@ -508,7 +197,7 @@ pub fn cycle(node: &mut Node, hal: &mut impl Hal, commands: Vec<Command>) -> Out
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::Estop;
+    use conav_protocol::{Estop, Twist2};
 
     use super::*;
     use crate::hal::EncoderReading;

@@ -10,8 +10,8 @@ use conav_protocol::{Event, EventKind, Joystick, Mode, Twist2};
 
 use crate::chair::DriveLimits;
 use crate::control::blend::{Blend, BlendConfig};
-use crate::stages::guard::EstopLatch;
-use crate::stages::health::{Needs, Verdict};
+use crate::stages::health::Verdict;
+use crate::stages::latch::Latched;
 use crate::teleop::joystick_to_twist;
 
 /// What this cycle's driving should be, before the solver and the guard.
@@ -25,14 +25,18 @@ pub enum Intent {
     Track { user: Option<Twist2>, eta: f64 },
 }
 
+impl Intent {
+    /// The plan drives (shared or autonomous, through the MPC).
+    pub fn tracks(&self) -> bool {
+        matches!(self, Intent::Track { .. })
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Arbiter {
     mode: Mode,
     drive: DriveLimits,
     blend: Blend,
-    /// ∫η dt and ∫dt over the time spent in shared mode.
-    shared_eta_s: f64,
-    shared_s: f64,
 }
 
 impl Arbiter {
@@ -41,21 +45,11 @@ impl Arbiter {
             mode: Mode::Manual,
             drive,
             blend: Blend::new(blend),
-            shared_eta_s: 0.0,
-            shared_s: 0.0,
         }
     }
 
     pub fn mode(&self) -> Mode {
         self.mode
-    }
-
-    /// Which inputs the mode depends on.
-    pub fn needs(&self) -> Needs {
-        Needs {
-            lidar: self.mode != Mode::Manual,
-            joystick: self.mode != Mode::Autonomous,
-        }
     }
 
     /// Takes `cmd/mode`; shared and autonomous driving need a map. True when it changed.
@@ -86,18 +80,26 @@ impl Arbiter {
         self.blend.record(joy, now);
     }
 
-    pub fn decide(&mut self, now: f64, health: &Verdict, latch: &EstopLatch) -> Intent {
+    /// Stage 5: who drives, from the watchdogs' verdict, the latch, and whether the chair
+    /// knows where it is on its map.
+    pub fn decide(
+        &mut self,
+        now: f64,
+        health: &Verdict,
+        latched: Latched,
+        localised: bool,
+    ) -> Intent {
         // The rider's stick may drive only while fresh, with no e-stop and after neutral.
         let rider = health
             .joystick
-            .filter(|_| !latch.engaged() && !latch.awaiting_neutral());
-        if !health.encoders_ok || latch.engaged() {
+            .filter(|_| !latched.engaged && !latched.awaiting_neutral);
+        if !health.encoders_ok || latched.engaged {
             return Intent::Stop;
         }
         match (self.mode, rider) {
             (Mode::Manual, Some(j)) => Intent::Manual(joystick_to_twist(j, &self.drive)),
             (Mode::Manual | Mode::Shared, None) => Intent::Stop,
-            _ if !health.lidar_ok || !health.localised || latch.awaiting_resume() => Intent::Stop,
+            _ if !health.lidar_ok || !localised || latched.awaiting_resume => Intent::Stop,
             (Mode::Shared, Some(j)) => Intent::Track {
                 user: Some(joystick_to_twist(j, &self.drive)),
                 eta: self.blend.eta(now),
@@ -106,23 +108,6 @@ impl Arbiter {
                 user: None,
                 eta: 0.0,
             },
-        }
-    }
-
-    /// Accounts one cycle of `period_s` driven at blend `eta`, for the rider's share.
-    pub fn account(&mut self, eta: f64, period_s: f64) {
-        if self.mode == Mode::Shared {
-            self.shared_eta_s += eta * period_s;
-            self.shared_s += period_s;
-        }
-    }
-
-    /// η averaged over the time spent in shared mode (0 before any).
-    pub fn rider_share(&self) -> f64 {
-        if self.shared_s > 0.0 {
-            self.shared_eta_s / self.shared_s
-        } else {
-            0.0
         }
     }
 }

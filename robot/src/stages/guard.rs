@@ -1,11 +1,8 @@
-//! Stage 7, guard: the last word on every command, independent of the MPC.
+//! Stage 8, guard: the last word on every command, independent of the MPC.
 //!
-//! The e-stop latch wins over everything and stays latched until released. A release
-//! starts no motion (ISO 13850): the joystick must come back to neutral before the rider's
-//! stick drives again, so a stuck or held stick cannot lurch the chair, and plan-driven
-//! motion (shared, autonomous) waits for the rider to renew or resume the goal. Silent encoders stop the chair. Then a
-//! collision monitor limits motion toward any watched point, so the chair can always back
-//! away or turn away:
+//! An engaged e-stop ([`super::latch`]) or silent encoders stop the chair. Then a collision
+//! monitor limits motion toward any watched point, so the chair can always back away or
+//! turn away:
 //!
 //! - a slow zone around the footprint caps the speed toward points within it;
 //! - the footprint swept by the command over the time the chair needs to stop (its reaction
@@ -19,11 +16,13 @@
 //! A stop asks the drive for zero at once; the chair's own controller brakes at its
 //! programmed deceleration, as the R-Net does when the stick is released.
 
-use conav_protocol::{Event, EventKind, Joystick, SafetyState, Severity, Twist2};
+use conav_protocol::{Event, EventKind, SafetyState, Severity, Twist2};
 use serde::{Deserialize, Serialize};
 
-use crate::chair::{ChairGeometry, DriveLimits};
-use crate::teleop::is_neutral;
+use crate::chair::ChairGeometry;
+use crate::stages::health::Verdict;
+use crate::stages::latch::Latched;
+use crate::stages::perceive::Perception;
 
 /// The collision monitor: a slow zone around the footprint and the swept footprint's
 /// margins.
@@ -54,70 +53,6 @@ impl Default for ZoneConfig {
             reaction_s: 0.25,
             brake_mps2: 1.2,
             brake_rps2: 2.0,
-        }
-    }
-}
-
-/// The emergency stop: engaged until released, then waiting for the stick at neutral and
-/// for a renewed goal or a resume.
-#[derive(Debug, Clone, Default)]
-pub struct EstopLatch {
-    engaged: bool,
-    awaiting_neutral: bool,
-    awaiting_resume: bool,
-}
-
-impl EstopLatch {
-    pub fn engaged(&self) -> bool {
-        self.engaged
-    }
-
-    pub fn awaiting_neutral(&self) -> bool {
-        self.awaiting_neutral
-    }
-
-    pub fn awaiting_resume(&self) -> bool {
-        self.awaiting_resume
-    }
-
-    /// Holds plan-driven motion until a resume, as after an e-stop release (the rider's
-    /// input link was lost in autonomous mode).
-    pub fn hold(&mut self) {
-        self.awaiting_resume = true;
-    }
-
-    /// A renewed goal or a resume: plan-driven motion may start again (not while engaged).
-    pub fn resume(&mut self) {
-        if !self.engaged {
-            self.awaiting_resume = false;
-        }
-    }
-
-    /// Takes `cmd/estop`; an event when the latch changes.
-    pub fn command(&mut self, engaged: bool, now: f64) -> Option<Event> {
-        if engaged == self.engaged {
-            return None;
-        }
-        self.engaged = engaged;
-        Some(if engaged {
-            EventKind::Estop.at(now, "emergency stop engaged: chair held stopped")
-        } else {
-            self.awaiting_neutral = true;
-            self.awaiting_resume = true;
-            EventKind::Estop
-                .at(
-                    now,
-                    "emergency stop released: the chair stays stopped; centre the joystick, \
-                     or resume the goal, to drive again",
-                )
-                .with_severity(Severity::Warning)
-        })
-    }
-
-    /// A joystick sample: neutral after a release re-arms the stick.
-    pub fn joystick(&mut self, joy: Joystick, drive: &DriveLimits) {
-        if self.awaiting_neutral && !self.engaged && is_neutral(joy, drive) {
-            self.awaiting_neutral = false;
         }
     }
 }
@@ -303,16 +238,26 @@ pub fn clearance(points_in_base: &[[f64; 2]], geometry: &ChairGeometry) -> Optio
         .reduce(f64::min)
 }
 
-/// The guard's state: the latch, and what stopped motion last cycle.
-#[derive(Debug, Clone, Default)]
+/// The guard: the chair's footprint, its zones, and what stopped motion last cycle.
+#[derive(Debug, Clone)]
 pub struct Guard {
-    pub latch: EstopLatch,
+    geometry: ChairGeometry,
+    zones: ZoneConfig,
     stopping: Option<Limit>,
+}
+
+/// What the drive is told this cycle, and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guarded {
+    pub command: Twist2,
+    pub safety: SafetyState,
 }
 
 /// What the guard watches this cycle.
 #[derive(Debug, Clone, Copy)]
 pub struct Watch<'a> {
+    /// The e-stop is engaged.
+    pub estop: bool,
     pub encoders_ok: bool,
     /// Obstacle and drop-off points in `base_link`.
     pub obstacles: &'a [[f64; 2]],
@@ -321,7 +266,29 @@ pub struct Watch<'a> {
     pub speed_cap: Option<f64>,
 }
 
+impl<'a> Watch<'a> {
+    /// What the guard watches this cycle: perception's points around the chair now, the
+    /// e-stop, the encoders and the camera's speed cap.
+    pub fn of(perception: &'a Perception, health: &Verdict, latched: Latched) -> Self {
+        Self {
+            estop: latched.engaged,
+            encoders_ok: health.encoders_ok,
+            obstacles: perception.points_in_base(),
+            drops: perception.drops_in_base(),
+            speed_cap: health.speed_cap,
+        }
+    }
+}
+
 impl Guard {
+    pub fn new(geometry: ChairGeometry, zones: ZoneConfig) -> Self {
+        Self {
+            geometry,
+            zones,
+            stopping: None,
+        }
+    }
+
     /// The command the drive gets: zero under the e-stop or without encoders, else `cmd`
     /// under the speed cap, limited by the zones. Raises `safety_stop` when motion is
     /// stopped, saying whether by an obstacle or by a drop-off.
@@ -330,11 +297,9 @@ impl Guard {
         now: f64,
         cmd: Twist2,
         watch: Watch<'_>,
-        geometry: &ChairGeometry,
-        cfg: &ZoneConfig,
         events: &mut Vec<Event>,
-    ) -> (Twist2, SafetyState) {
-        let mut cmd = if self.latch.engaged() || !watch.encoders_ok {
+    ) -> Guarded {
+        let mut cmd = if watch.estop || !watch.encoders_ok {
             Twist2::default()
         } else {
             cmd
@@ -347,7 +312,13 @@ impl Guard {
                 capped = true;
             }
         }
-        let (out, mut safety, limit) = zones(watch.obstacles, watch.drops, geometry, cfg, cmd);
+        let (out, mut safety, limit) = zones(
+            watch.obstacles,
+            watch.drops,
+            &self.geometry,
+            &self.zones,
+            cmd,
+        );
         if capped && safety == SafetyState::Clear {
             safety = SafetyState::Slow;
         }
@@ -371,43 +342,16 @@ impl Guard {
             });
         }
         self.stopping = stopping;
-        (out, safety)
+        Guarded {
+            command: out,
+            safety,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const FWD: Joystick = Joystick {
-        forward: 1.0,
-        turn: 0.0,
-    };
-
-    #[test]
-    fn the_latch_holds_and_a_release_waits_for_neutral() {
-        let drive = DriveLimits::default();
-        let mut l = EstopLatch::default();
-        assert!(l.command(true, 0.0).is_some());
-        assert!(l.command(true, 0.1).is_none(), "one event per change");
-        l.joystick(Joystick::default(), &drive);
-        assert!(l.engaged() && !l.awaiting_neutral());
-        let released = l.command(false, 0.3).unwrap();
-        assert_eq!(released.severity, Severity::Warning);
-        l.joystick(FWD, &drive);
-        assert!(l.awaiting_neutral(), "a held stick must not re-arm");
-        l.joystick(Joystick::default(), &drive);
-        assert!(!l.awaiting_neutral());
-        assert!(
-            l.awaiting_resume(),
-            "the stick at neutral does not resume a goal"
-        );
-        l.resume();
-        assert!(!l.awaiting_resume());
-        l.command(true, 0.5);
-        l.resume();
-        assert!(l.engaged(), "a resume does not release the e-stop");
-    }
 
     fn check(points: &[[f64; 2]], cmd: Twist2) -> (Twist2, SafetyState) {
         let (out, s, _) = zones(
@@ -500,25 +444,21 @@ mod tests {
 
     #[test]
     fn drop_offs_keep_a_wider_margin_and_say_so() {
-        let mut guard = Guard::default();
+        let mut guard = Guard::new(ChairGeometry::default(), ZoneConfig::default());
         let mut events = Vec::new();
-        let g = ChairGeometry::default();
         // Inside the drop margin (0.25 m) of the front.
         let drops = [[0.435 + 0.2, 0.0], [0.435 + 0.2, 0.1]];
         let watch = Watch {
+            estop: false,
             encoders_ok: true,
             obstacles: &[],
             drops: &drops,
             speed_cap: None,
         };
-        let (cmd, s) = guard.check(
-            0.0,
-            Twist2::new(1.0, 0.0),
-            watch,
-            &g,
-            &ZoneConfig::default(),
-            &mut events,
-        );
+        let Guarded {
+            command: cmd,
+            safety: s,
+        } = guard.check(0.0, Twist2::new(1.0, 0.0), watch, &mut events);
         assert_eq!((cmd, s), (Twist2::default(), SafetyState::Stop));
         assert!(events[0].message.contains("drop-off"), "{events:?}");
         // An obstacle there would only slow the chair.
@@ -526,52 +466,42 @@ mod tests {
         assert!(cmd.v > 0.0 && s == SafetyState::Slow, "{cmd:?}");
         // Turning away, or backing up, is allowed.
         let back = Twist2::new(-0.3, 0.0);
-        let (cmd, _) = guard.check(1.0, back, watch, &g, &ZoneConfig::default(), &mut events);
+        let cmd = guard.check(1.0, back, watch, &mut events).command;
         assert_eq!(cmd, back);
         let turn = Twist2::new(0.0, 0.8);
-        let (cmd, _) = guard.check(1.1, turn, watch, &g, &ZoneConfig::default(), &mut events);
+        let cmd = guard.check(1.1, turn, watch, &mut events).command;
         assert_eq!(cmd, turn);
     }
 
     #[test]
     fn the_speed_cap_slows_and_is_reported() {
-        let mut guard = Guard::default();
+        let mut guard = Guard::new(ChairGeometry::default(), ZoneConfig::default());
         let watch = Watch {
+            estop: false,
             encoders_ok: true,
             obstacles: &[],
             drops: &[],
             speed_cap: Some(0.5),
         };
-        let (cmd, s) = guard.check(
-            0.0,
-            Twist2::new(1.0, 0.4),
-            watch,
-            &ChairGeometry::default(),
-            &ZoneConfig::default(),
-            &mut Vec::new(),
-        );
+        let Guarded {
+            command: cmd,
+            safety: s,
+        } = guard.check(0.0, Twist2::new(1.0, 0.4), watch, &mut Vec::new());
         assert_eq!((cmd, s), (Twist2::new(0.5, 0.2), SafetyState::Slow));
     }
 
     #[test]
     fn the_guard_stops_under_the_estop_whatever_it_is_given() {
-        let mut g = Guard::default();
+        let mut g = Guard::new(ChairGeometry::default(), ZoneConfig::default());
         let mut events = Vec::new();
-        g.latch.command(true, 0.0);
         let watch = Watch {
+            estop: true,
             encoders_ok: true,
             obstacles: &[],
             drops: &[],
             speed_cap: None,
         };
-        let (cmd, _) = g.check(
-            0.0,
-            Twist2::new(0.8, 0.5),
-            watch,
-            &ChairGeometry::default(),
-            &ZoneConfig::default(),
-            &mut events,
-        );
-        assert_eq!(cmd, Twist2::default());
+        let out = g.check(0.0, Twist2::new(0.8, 0.5), watch, &mut events);
+        assert_eq!(out.command, Twist2::default());
     }
 }

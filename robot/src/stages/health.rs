@@ -7,8 +7,10 @@
 //! driving, a silent joystick stops manual and shared driving, and a camera that delivered
 //! frames and stopped caps the speed at what the LiDAR alone can watch over.
 
-use conav_protocol::{Event, EventKind, Joystick, Severity};
+use conav_protocol::{Event, EventKind, Joystick, Mode, Severity};
 use serde::{Deserialize, Serialize};
+
+use crate::cycle::Inputs;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HealthConfig {
@@ -62,14 +64,12 @@ impl Default for HealthConfig {
 }
 
 /// What the watchdogs found this cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Verdict {
     pub encoders_ok: bool,
     pub lidar_ok: bool,
     /// The rider's latest joystick, while it is fresh.
     pub joystick: Option<Joystick>,
-    /// The localisation knows where the chair is on its map (set by the localise stage).
-    pub localised: bool,
     /// The rider's stream has been silent `rider_link_timeout_s` as of this cycle
     /// (whatever the mode).
     pub rider_link_lost: bool,
@@ -180,6 +180,19 @@ impl Health {
         self.joystick.silent
     }
 
+    /// Stage 1: this cycle's verdict on what `inputs` brought, watching what `needs` says.
+    pub fn observe(&mut self, inputs: &Inputs, needs: Needs, events: &mut Vec<Event>) -> Verdict {
+        let now = inputs.now;
+        if inputs.depth.is_some() {
+            self.camera_heard(now, events);
+        }
+        if !inputs.imu.is_empty() {
+            self.imu_heard(now, events);
+        }
+        let (encoders, lidar) = (inputs.encoders.is_some(), inputs.cloud.is_some());
+        self.check(now, encoders, lidar, needs, events)
+    }
+
     /// This cycle's verdict. `lidar_needed`: a silent LiDAR matters in this mode (the event
     /// is raised only then); `joystick_needed`: likewise for the joystick.
     pub fn check(
@@ -263,7 +276,6 @@ impl Health {
             encoders_ok,
             lidar_ok,
             joystick: joystick_fresh.then_some(self.last_joystick),
-            localised: true,
             rider_link_lost,
             speed_cap: ((camera_known && !camera_fresh) || !cfg.camera_fitted)
                 .then_some(cfg.camera_lost_speed_mps),
@@ -276,6 +288,18 @@ impl Health {
 pub struct Needs {
     pub lidar: bool,
     pub joystick: bool,
+}
+
+impl Needs {
+    /// What `mode` depends on: the LiDAR unless manual; the rider's stick unless
+    /// autonomous, and only while its silence stops something (`busy`: the chair moving or
+    /// a goal under way). A resting rider's stalled tablet at a standstill raises nothing.
+    pub fn of(mode: Mode, busy: bool) -> Self {
+        Self {
+            lidar: mode != Mode::Manual,
+            joystick: mode != Mode::Autonomous && busy,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -7,10 +7,13 @@
 //! Everything downstream works in `map`. Short histories of both poses let the odometry
 //! de-skew a revolution and perception place each point where the chair was when it fired.
 
-use conav_protocol::{Event, EventKind, PointCloud, Pose2, Twist2};
+use conav_protocol::{
+    Event, EventKind, OccupancyGrid, PointCloud, Pose2, PoseEstimate, PoseSource, SlamMode, Twist2,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::chair::ChairGeometry;
+use crate::cycle::Inputs;
 use crate::geometry::{compose, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
@@ -66,6 +69,22 @@ impl Default for LocaliseConfig {
     }
 }
 
+/// What the localise stage hands on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    /// The pose in `map` now.
+    pub pose: Pose2,
+    /// At a LiDAR revolution: the pose and how it was found, for `state/pose`.
+    pub estimate: Option<PoseEstimate>,
+    /// The chair knows where it is on its map.
+    pub localised: bool,
+    /// The placement jumped (found again, set by a person, a loop closed): what was placed
+    /// in `map` by the old pose is to be forgotten.
+    pub relocated: bool,
+    /// While mapping, every `adopt_grid_s`: the grid built so far, to become the map.
+    pub built: Option<OccupancyGrid>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Localiser {
     odometry: Odometry,
@@ -80,6 +99,10 @@ pub struct Localiser {
     lost: bool,
     /// The placement jumped (found again, or set by a person) since last asked.
     jumped: bool,
+    /// Localising in a map it was given ([`Localiser::localise_in`]).
+    on_map: bool,
+    /// While mapping: when the built grid is next handed on as the map.
+    next_adoption: Option<f64>,
     cfg: LocaliseConfig,
 }
 
@@ -98,15 +121,80 @@ impl Localiser {
             doubtful: 0,
             lost: false,
             jumped: false,
+            on_map: false,
+            next_adoption: None,
             cfg,
         }
+    }
+
+    /// Maps as the chair drives: the grid its scans build is handed on as the map every
+    /// `adopt_grid_s` ([`Located::built`]). Needs the LiDAR odometry and `build_grid`.
+    pub fn map_as_it_drives(&mut self) {
+        self.next_adoption = Some(f64::NEG_INFINITY);
+    }
+
+    /// Stage 3: this cycle's odometry; at a revolution, its registration and the pose it
+    /// gives. `self_body`: the chair's own box in `base_link`, dropped from the cloud.
+    pub fn step(
+        &mut self,
+        inputs: &Inputs,
+        self_body: [f64; 4],
+        events: &mut Vec<Event>,
+    ) -> Located {
+        let now = inputs.now;
+        self.update(now, inputs.encoders, &inputs.imu);
+        let estimate = inputs.cloud.as_ref().map(|cloud| {
+            let report = self.register(now, cloud, self_body, events).cloned();
+            PoseEstimate {
+                stamp: now,
+                frame: "map".into(),
+                pose: self.map_from_base(),
+                source: match &report {
+                    None => PoseSource::Odometry,
+                    Some(r) if r.map_matched => PoseSource::Map,
+                    Some(r) if r.trusted => PoseSource::LidarOdometry,
+                    Some(_) => PoseSource::OdometryFallback,
+                },
+                matches: report.as_ref().map_or(0, |r| r.matches as u32),
+                degenerate: report.as_ref().map_or(0, |r| r.degenerate as u32),
+                map_fit: report.as_ref().and_then(|r| r.map_fit),
+                lost: self.lost,
+                slam: self.slam_mode(),
+            }
+        });
+        Located {
+            pose: self.map_from_base(),
+            estimate,
+            localised: !self.lost,
+            relocated: std::mem::take(&mut self.jumped),
+            built: self.adoption_due(now),
+        }
+    }
+
+    fn slam_mode(&self) -> SlamMode {
+        if self.next_adoption.is_some() {
+            SlamMode::Mapping
+        } else if self.on_map {
+            SlamMode::Localisation
+        } else {
+            SlamMode::Odometry
+        }
+    }
+
+    /// While mapping, the grid built so far once `adopt_grid_s` has passed since the last.
+    fn adoption_due(&mut self, now: f64) -> Option<OccupancyGrid> {
+        let next = self.next_adoption.as_mut().filter(|next| now >= **next)?;
+        let grid = self.lio.as_ref()?.occupancy()?.to_grid(now)?;
+        *next = now + self.cfg.adopt_grid_s;
+        Some(grid)
     }
 
     /// Localises in `grid` (the chair's map): with the LiDAR odometry on, each revolution's
     /// returns in `band` (m above the floor) are checked against it, and matched against it
     /// when map matching is switched on.
-    pub fn localise_in(&mut self, grid: &conav_protocol::OccupancyGrid, band: [f64; 2]) {
+    pub fn localise_in(&mut self, grid: &OccupancyGrid, band: [f64; 2]) {
         let cfg = self.cfg;
+        self.on_map = true;
         if let Some(lio) = self.lio.as_mut() {
             let matching = cfg.map_matching.then_some(cfg.matching);
             lio.localise_in(grid, matching, cfg.check, band);
@@ -237,12 +325,6 @@ impl Localiser {
         ));
     }
 
-    /// True once after the placement jumped: what was placed in `map` by the old pose is
-    /// to be forgotten.
-    pub fn take_jump(&mut self) -> bool {
-        std::mem::take(&mut self.jumped)
-    }
-
     /// The localisation does not know where the chair is on its map.
     pub fn lost(&self) -> bool {
         self.lost
@@ -254,7 +336,7 @@ impl Localiser {
     }
 
     /// The occupancy grid built from the scans so far, when one is built.
-    pub fn built_grid(&self, stamp: f64) -> Option<conav_protocol::OccupancyGrid> {
+    pub fn built_grid(&self, stamp: f64) -> Option<OccupancyGrid> {
         self.lio.as_ref()?.occupancy()?.to_grid(stamp)
     }
 

@@ -19,13 +19,14 @@
 use std::collections::BTreeMap;
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
-use conav_protocol::{DepthImage, PointCloud, Pose2};
+use conav_protocol::Pose2;
 use serde::{Deserialize, Serialize};
 
+use crate::cycle::Inputs;
 use crate::geometry::{point_relative, transform_point};
 use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{obstacle_points, ObstacleConfig};
-use crate::stages::localise::Localiser;
+use crate::stages::localise::{Localiser, Located};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PerceptionConfig {
@@ -105,7 +106,7 @@ impl Perception {
     /// Forgets the remembered obstacles: they were placed in `map` by a pose that was wrong
     /// (the localisation has just found the chair again). What the guard watches, in
     /// `base_link`, stays until the next revolution replaces it.
-    pub fn forget(&mut self) {
+    fn forget(&mut self) {
         self.memory.clear();
         self.remembered.clear();
         self.seen_by.clear();
@@ -117,18 +118,16 @@ impl Perception {
         self.map = Some(grid);
     }
 
-    /// Folds in a revolution and a camera frame (each if one arrived) seen from
-    /// `map_from_base`.
-    /// Every cycle, the remembered points are placed around the chair's pose now, for the
-    /// guard.
-    pub fn update(
-        &mut self,
-        sensed: (Option<&PointCloud>, Option<&DepthImage>),
-        localiser: &Localiser,
-        map_from_base: Pose2,
-        now: f64,
-    ) {
-        let (cloud, depth) = sensed;
+    /// Stage 4: folds in this cycle's revolution and camera frame (each if one arrived),
+    /// each point placed where the chair was when it was seen (`localiser`'s history).
+    /// Every cycle, the remembered points are placed around the chair's pose now
+    /// (`located`), for the guard; a relocation forgets them first.
+    pub fn update(&mut self, inputs: &Inputs, localiser: &Localiser, located: &Located) {
+        if located.relocated {
+            self.forget();
+        }
+        let (now, map_from_base) = (inputs.now, located.pose);
+        let (cloud, depth) = (inputs.cloud.as_ref(), inputs.depth.as_ref());
         if cloud.is_some() || depth.is_some() {
             let mut fresh: Vec<([f64; 2], u8)> = Vec::new();
             if let Some(cloud) = cloud {

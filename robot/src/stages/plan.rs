@@ -97,13 +97,36 @@ pub struct MapData {
     pub destinations: Vec<(String, Pose2)>,
 }
 
-/// The chair's motion as the planner's lifecycle needs it.
+/// Where the chair is and how it moves, as the planner's lifecycle needs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Motion {
+    /// The pose in `map`.
+    pub pose: Pose2,
+    /// The placement jumped this cycle: what the scans added was placed by a wrong pose.
+    pub relocated: bool,
     /// The speed of the command in force (m/s).
     pub speed_mps: f64,
     /// Something outside the planner holds the chair (e-stop, watchdogs, a Resume awaited).
     pub held: bool,
+}
+
+/// The horizon the solve stage wants s_global over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Horizon {
+    pub steps: usize,
+    pub dt_s: f64,
+    pub speed_mps: f64,
+}
+
+/// What the plan stage hands on.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Planned {
+    /// s_global over the horizon asked for, while a path is followed.
+    pub reference: Option<Vec<Pose2>>,
+    /// A path made this cycle, to publish.
+    pub path: Option<GlobalPlan>,
+    /// The controller's warm start is stale (a new goal, a new path, a cancel).
+    pub fresh: bool,
 }
 
 /// Where a goal is in its lifecycle.
@@ -207,7 +230,7 @@ impl Planner {
 
     /// Drops what the scans added to the costmap (placed by a pose now known wrong), and
     /// plans an active goal again.
-    pub fn forget_sensed(&mut self) {
+    fn forget_sensed(&mut self) {
         self.costmap.set_sensed(&[]);
         self.plan_again("the position was corrected");
     }
@@ -317,16 +340,30 @@ impl Planner {
         self.plan_again("the preferences changed");
     }
 
-    /// One cycle of the lifecycle at `pose`, the chair as `motion` says, with what
-    /// perception sees that the map lacks (`news`, map points).
+    /// Stage 6: one cycle of the goal's lifecycle, the chair as `motion` says, with what
+    /// perception sees that the map lacks (`news`, map points); s_global when `want` asks.
     pub fn update(
         &mut self,
         now: f64,
-        pose: Pose2,
         motion: Motion,
         news: &[[f64; 2]],
+        want: Option<Horizon>,
         events: &mut Vec<Event>,
-    ) {
+    ) -> Planned {
+        if motion.relocated {
+            self.forget_sensed();
+        }
+        self.lifecycle(now, motion, news, events);
+        let pose = motion.pose;
+        Planned {
+            reference: want.and_then(|h| self.reference(pose, h.speed_mps, h.steps, h.dt_s)),
+            path: self.new_plan.take(),
+            fresh: std::mem::take(&mut self.controller_reset),
+        }
+    }
+
+    fn lifecycle(&mut self, now: f64, motion: Motion, news: &[[f64; 2]], events: &mut Vec<Event>) {
+        let pose = motion.pose;
         let cfg = self.cfg;
         let Some(goal) = self.goal.as_mut().filter(|g| g.phase.active()) else {
             return;
@@ -538,21 +575,11 @@ impl Planner {
 
     /// s_global: the path from the chair's projection on it, `n` steps of `dt` at `speed`;
     /// None unless a path is being followed.
-    pub fn reference(&mut self, pose: Pose2, speed: f64, n: usize, dt: f64) -> Option<Vec<Pose2>> {
+    fn reference(&mut self, pose: Pose2, speed: f64, n: usize, dt: f64) -> Option<Vec<Pose2>> {
         match self.goal.as_mut().map(|g| &mut g.phase) {
             Some(Phase::Following(path)) => Some(path.sample(pose, speed, n, dt)),
             _ => None,
         }
-    }
-
-    /// A path made this cycle, to publish.
-    pub fn take_plan(&mut self) -> Option<GlobalPlan> {
-        self.new_plan.take()
-    }
-
-    /// True once after the controller's warm start became stale.
-    pub fn take_controller_reset(&mut self) -> bool {
-        std::mem::take(&mut self.controller_reset)
     }
 
     pub fn status(&self, pose: Pose2) -> Option<GoalStatus> {

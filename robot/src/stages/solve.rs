@@ -1,19 +1,25 @@
-//! Stage 6, solve: the shared MPC, once every `mpc.dt_s`, its command held in between.
+//! Stage 7, solve: the command proposed to the guard, and the command in force.
 //!
-//! Each solve tracks the reference the arbiter asked for (the rider's rollout, the plan's,
-//! or their blend by η), avoids the nearest remembered obstacle points as barriers, and
-//! starts from where the command already in flight will have taken the chair (the drive's
-//! latency). A failed solve stops the chair and raises one `solver_fallback` per episode;
-//! the held command is always the current plan's, never a stale one.
+//! In manual mode it is the rider's stick, rate-limited within the drive's limits; a stop
+//! drops it to zero at once. Tracking, it is the shared MPC's, solved once every
+//! `mpc.dt_s` and held in between. Each solve tracks the reference the arbiter asked for
+//! (the rider's rollout, the plan's s_global from the plan stage, or their blend by η),
+//! avoids the nearest remembered obstacle points as barriers, and starts from where the
+//! command already in flight will have taken the chair (the drive's latency). A failed
+//! solve stops the chair and raises one `solver_fallback` per episode; the held command is
+//! always the current plan's, never a stale one.
 
-use conav_protocol::{Event, EventKind, LocalPlan, Pose2, SolverReport, Twist2};
+use conav_protocol::{Event, EventKind, LocalPlan, Pose2, SafetyState, SolverReport, Twist2};
 use serde::{Deserialize, Serialize};
 
+use crate::chair::DriveLimits;
 use crate::control::mpc::{self, Mpc, MpcConfig, MpcReport, Obstacle};
 use crate::control::reference::{blend, user_rollout};
 use crate::geometry::wrap_angle;
 use crate::stages::arbitrate::Intent;
-use crate::stages::plan::Planner;
+use crate::stages::guard::Guarded;
+use crate::stages::plan::{Horizon, Planned};
+use crate::teleop::RateLimiter;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControlConfig {
@@ -48,14 +54,25 @@ impl Default for ControlConfig {
 /// What the controller did this cycle.
 #[derive(Debug, Clone, Default)]
 pub struct Solved {
-    /// The command proposed (None: stop).
-    pub command: Option<Twist2>,
+    /// The command proposed to the guard.
+    pub command: Twist2,
     /// The horizon, when a solve ran this cycle and succeeded.
     pub local_plan: Option<LocalPlan>,
 }
 
+/// What one solve tracks: the rider's rollout, the plan's, and the blend between them.
+struct Sources {
+    user: Option<Vec<Pose2>>,
+    global: Option<Vec<Pose2>>,
+    eta: f64,
+}
+
 pub struct Controller {
     cfg: ControlConfig,
+    drive: DriveLimits,
+    period_s: f64,
+    /// The command in force: what the drive was last told.
+    command: RateLimiter,
     mpc: Mpc,
     /// The last solve's command and when it was made, held until the next.
     held: Option<(f64, Twist2)>,
@@ -66,9 +83,13 @@ pub struct Controller {
 }
 
 impl Controller {
-    pub fn new(cfg: ControlConfig) -> Self {
+    /// A controller for a drive with `drive`'s limits, run every `period_s`.
+    pub fn new(cfg: ControlConfig, drive: DriveLimits, period_s: f64) -> Self {
         Self {
             cfg,
+            drive,
+            period_s,
+            command: RateLimiter::default(),
             mpc: Mpc::new(cfg.mpc),
             held: None,
             report: None,
@@ -100,61 +121,88 @@ impl Controller {
         self.eta
     }
 
-    /// Runs the MPC when `intent` asks for tracking and a solve is due.
-    #[allow(clippy::too_many_arguments)]
+    /// The command in force: what the drive was last told.
+    pub fn in_force(&self) -> Twist2 {
+        self.command.current()
+    }
+
+    /// A solve is due at `now`: none is held, or the held one is `mpc.dt_s` old.
+    fn due(&self, now: f64) -> bool {
+        let dt = self.cfg.mpc.dt_s;
+        self.held.is_none_or(|(t, _)| now - t >= dt - 1e-9)
+    }
+
+    /// What the plan stage is to sample s_global over, when `intent` tracks and a solve is
+    /// due at `now`.
+    pub fn wants(&self, now: f64, intent: Intent) -> Option<Horizon> {
+        (intent.tracks() && self.due(now)).then_some(Horizon {
+            steps: self.cfg.mpc.horizon,
+            dt_s: self.cfg.mpc.dt_s,
+            speed_mps: self.cfg.reference_speed_mps,
+        })
+    }
+
+    /// The command `intent` asks for: the rider's stick rate-limited, a stop, or the MPC's
+    /// on the plan's reference (solved when due, held in between).
     pub fn run(
         &mut self,
         now: f64,
         intent: Intent,
         map_from_base: Pose2,
-        in_force: Twist2,
-        planner: Option<&mut Planner>,
+        planned: &Planned,
         obstacles_in_map: &[[f64; 2]],
         events: &mut Vec<Event>,
     ) -> Solved {
-        let (Intent::Track { user, eta }, Some(planner)) = (intent, planner) else {
-            return Solved::default();
-        };
-        let dt = self.cfg.mpc.dt_s;
-        let due = self.held.is_none_or(|(t, _)| now - t >= dt - 1e-9);
-        let mut local_plan = None;
-        if due {
-            let n = self.cfg.mpc.horizon;
-            let user_states = user.map(|u| user_rollout(map_from_base, u, n, dt));
-            let global_states =
-                planner.reference(map_from_base, self.cfg.reference_speed_mps, n, dt);
-            let (command, plan) = self.solve(
-                now,
-                map_from_base,
-                in_force,
-                user_states,
-                global_states,
-                eta,
-                obstacles_in_map,
-                events,
-            );
-            local_plan = plan;
-            self.held = command.map(|c| (now, c));
+        if planned.fresh {
+            self.mpc.reset();
         }
+        let mut local_plan = None;
+        let command = match intent {
+            Intent::Manual(target) => self.command.step(target, &self.drive, self.period_s),
+            Intent::Stop => self.command.halt(),
+            Intent::Track { user, eta } => {
+                if self.due(now) {
+                    let (n, dt) = (self.cfg.mpc.horizon, self.cfg.mpc.dt_s);
+                    let sources = Sources {
+                        user: user.map(|u| user_rollout(map_from_base, u, n, dt)),
+                        global: planned.reference.clone(),
+                        eta,
+                    };
+                    let (command, plan) =
+                        self.solve(now, map_from_base, sources, obstacles_in_map, events);
+                    local_plan = plan;
+                    self.held = command.map(|c| (now, c));
+                }
+                match self.held {
+                    Some((_, c)) => self.command.set(c),
+                    None => self.command.halt(),
+                }
+            }
+        };
         Solved {
-            command: self.held.map(|(_, c)| c),
+            command,
             local_plan,
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// The guard's verdict: when it changed the command, what it let through is the command
+    /// in force.
+    pub fn guarded(&mut self, guarded: Guarded) {
+        if guarded.safety != SafetyState::Clear {
+            self.command.set(guarded.command);
+        }
+    }
+
     fn solve(
         &mut self,
         now: f64,
         pose: Pose2,
-        in_force: Twist2,
-        user_states: Option<Vec<Pose2>>,
-        global_states: Option<Vec<Pose2>>,
-        eta: f64,
+        sources: Sources,
         obstacles_in_map: &[[f64; 2]],
         events: &mut Vec<Event>,
     ) -> (Option<Twist2>, Option<LocalPlan>) {
-        let (reference, eta) = match (&user_states, &global_states) {
+        let Sources { user, global, eta } = sources;
+        let (reference, eta) = match (&user, &global) {
             (Some(u), Some(g)) => (blend(u, g, eta), eta),
             (Some(u), None) => (u.clone(), 1.0),
             (None, Some(g)) => (g.clone(), 0.0),
@@ -166,6 +214,7 @@ impl Controller {
             }
         };
         self.eta = eta;
+        let in_force = self.command.current();
         // Plan from where the chair will be once the command in flight has acted.
         let start = mpc::step(pose, in_force, self.cfg.actuation_delay_s);
         let start = Pose2::new(start.x, start.y, wrap_angle(start.theta));
@@ -181,8 +230,8 @@ impl Controller {
                     eta,
                     predicted: sol.states,
                     reference,
-                    user: user_states.unwrap_or_default(),
-                    global: global_states.unwrap_or_default(),
+                    user: user.unwrap_or_default(),
+                    global: global.unwrap_or_default(),
                     solver: report,
                 };
                 (Some(sol.command), Some(plan))

@@ -54,7 +54,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Matrix4, Translation3};
 use wgpu::util::DeviceExt;
 
-use super::View;
+use super::view::View;
 use crate::geometry::{Outline, World, P2};
 
 /// The near clip plane (m): anything nearer is cut away by the rasteriser. Well under any
