@@ -22,13 +22,15 @@ use anyhow::{Context, Result};
 use base64::Engine as _;
 use conav_protocol::cloud::{CLOUD_HEADER_BYTES, CLOUD_POINT_BYTES};
 use conav_protocol::{json_schema_for, parse_key, Topic};
-use conav_robot::record::{Assembler, Frame, Recording};
+use conav_robot::record::{self, Assembler, Frame, Recording};
 use serde_json::json;
 
 /// The longest a sample waits in an open chunk.
 pub const FLUSH_EVERY: Duration = Duration::from_secs(1);
 pub const SOURCE: &str = "conav.source";
 pub const ENCODING: &str = "zenoh.encoding";
+/// On the cycle channels: the version of their frames' format (`conav_robot::record`).
+pub const CYCLE_VERSION: &str = "conav.cycle_version";
 const VIEW_OF: &str = "conav.view_of";
 
 /// The channel of each cycle frame tag.
@@ -154,7 +156,10 @@ impl McapLog {
                     } else {
                         "conav.cycle"
                     };
-                    let meta = BTreeMap::from([(SOURCE.to_owned(), "cycle".to_owned())]);
+                    let meta = BTreeMap::from([
+                        (SOURCE.to_owned(), "cycle".to_owned()),
+                        (CYCLE_VERSION.to_owned(), record::VERSION.to_string()),
+                    ]);
                     self.channel(topic, "cycle", 0, encoding, &meta)?
                 }
             };
@@ -327,6 +332,8 @@ pub struct Entry {
     pub source: String,
     /// The Zenoh encoding of a `zenoh` message.
     pub encoding: String,
+    /// The frames' format version of a `cycle` message's channel, when it names one.
+    pub cycle_version: Option<String>,
     pub log_ns: u64,
     pub data: Vec<u8>,
 }
@@ -362,6 +369,7 @@ pub fn read_bytes(bytes: &[u8]) -> Result<Readback> {
                     topic: m.channel.topic.clone(),
                     source: meta.get(SOURCE).cloned().unwrap_or_default(),
                     encoding: meta.get(ENCODING).cloned().unwrap_or_default(),
+                    cycle_version: meta.get(CYCLE_VERSION).cloned(),
                     log_ns: m.log_time,
                     data: m.data.into_owned(),
                 });
@@ -391,6 +399,18 @@ impl Readback {
                 .find(|(_, name)| *name == e.topic)
                 .map(|(t, _)| *t)
                 .with_context(|| format!("message {k}: {} is not a cycle channel", e.topic))?;
+            if !any {
+                // Files from before the channels named their version hold version 2 or older.
+                let version = e.cycle_version.as_deref().map_or(Ok(2), str::parse::<u16>);
+                let version = version.map_err(|_| {
+                    anyhow::anyhow!(
+                        "message {k} ({}): its {CYCLE_VERSION} is not a number",
+                        e.topic
+                    )
+                })?;
+                record::version_readable(version)
+                    .map_err(|why| anyhow::anyhow!("the cycle channels are of {why}"))?;
+            }
             frames.push(tag, &e.data, &|| format!("message {k} ({})", e.topic))?;
             any = true;
         }
@@ -418,6 +438,30 @@ mod tests {
             pose: Pose2::new(f64::from(k), 0.0, 0.0),
             twist: Twist2 { v: 0.5, w: 0.0 },
         })
+    }
+
+    #[test]
+    fn cycle_channels_of_another_version_are_refused_by_it() {
+        let header = |version: Option<&str>| Readback {
+            entries: vec![Entry {
+                topic: "cycle/header".into(),
+                source: "cycle".into(),
+                encoding: String::new(),
+                cycle_version: version.map(str::to_owned),
+                log_ns: 0,
+                data: b"{}".to_vec(),
+            }],
+            damage: None,
+        };
+        let old = header(None).recording().unwrap_err().to_string();
+        assert!(old.contains("version 2 (this build reads 3)"), "{old}");
+        let current = header(Some("3")).recording().unwrap_err().to_string();
+        assert!(
+            !current.contains("version"),
+            "read as this build's: {current}"
+        );
+        let odd = header(Some("three")).recording().unwrap_err().to_string();
+        assert!(odd.contains("is not a number"), "{odd}");
     }
 
     #[test]

@@ -221,7 +221,7 @@ function setupVoice() {
 /** Carries out one command, typed or spoken, and answers it in words. */
 export function act(text) {
   const s = state.status;
-  const r = parse(text, s?.destinations ?? []);
+  const r = parse(text, (s?.places ?? []).map((p) => p.name));
   let sent = true;
   if (r.action === "estop") sent = send("cmd/estop", { engaged: true });
   else if (r.action === "goal") sent = send("cmd/goal", { destination: r.destination });

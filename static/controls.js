@@ -74,8 +74,9 @@ export function showControls(s) {
   if ($("resume")) $("resume").hidden = !(s.awaiting_resume && s.goal && s.goal.state === "active");
   document.querySelectorAll("[data-mode]").forEach((b) => b.setAttribute("aria-pressed", String(b.dataset.mode === s.mode)));
   const dests = $("dests");
-  if (dests && s.destinations && dests.childElementCount !== s.destinations.length) {
-    dests.replaceChildren(...s.destinations.map((name) => {
+  const names = (s.places ?? []).map((p) => p.name);
+  if (dests && names.length && dests.childElementCount !== names.length) {
+    dests.replaceChildren(...names.map((name) => {
       const b = document.createElement("button");
       b.type = "button"; b.textContent = name; b.dataset.destination = name;
       b.onclick = () => send("cmd/goal", { destination: name });

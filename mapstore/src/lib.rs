@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use conav_protocol::{decode_grid, encode_grid, OccupancyGrid, Pose2};
+use conav_protocol::{decode_grid, encode_grid, OccupancyGrid, Place, Pose2};
 use rusqlite::{params, Connection, OpenFlags};
 use thiserror::Error;
 
@@ -69,7 +69,7 @@ fn unpack_cloud(bytes: &[u8]) -> Option<Vec<[f32; 3]>> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StoredMap {
     pub grid: OccupancyGrid,
-    pub destinations: Vec<(String, Pose2)>,
+    pub destinations: Vec<Place>,
     /// How it was made, for people (e.g. "built by conav map build on corridor, seed 1").
     pub source: String,
     /// The keyframes the grid was projected from, and their pose graph (empty in maps of
@@ -140,7 +140,7 @@ pub fn save(path: &Path, map: &StoredMap) -> Result<(), MapStoreError> {
             params![encode_grid(&map.grid)],
         )
         .map_err(sql)?;
-        for (name, p) in &map.destinations {
+        for Place { name, pose: p } in &map.destinations {
             tx.execute(
                 "INSERT INTO destination (name, x, y, theta) VALUES (?1, ?2, ?3, ?4)",
                 params![name, p.x, p.y, p.theta],
@@ -237,10 +237,10 @@ pub fn load(path: &Path) -> Result<StoredMap, MapStoreError> {
         .map_err(not_ours)?;
     let destinations = stmt
         .query_map([], |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                Pose2::new(r.get(1)?, r.get(2)?, r.get(3)?),
-            ))
+            Ok(Place {
+                name: r.get(0)?,
+                pose: Pose2::new(r.get(1)?, r.get(2)?, r.get(3)?),
+            })
         })
         .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
         .map_err(|e| refused(path, format!("its destinations are damaged: {e}")))?;
@@ -344,8 +344,14 @@ mod tests {
         StoredMap {
             grid,
             destinations: vec![
-                ("end".into(), Pose2::new(25.0, 0.0, 0.0)),
-                ("start".into(), Pose2::new(0.0, 0.0, 0.0)),
+                Place {
+                    name: "end".into(),
+                    pose: Pose2::new(25.0, 0.0, 0.0),
+                },
+                Place {
+                    name: "start".into(),
+                    pose: Pose2::new(0.0, 0.0, 0.0),
+                },
             ],
             source: "test".into(),
             keyframes: vec![

@@ -245,14 +245,12 @@ pub struct Status {
     pub solver: Option<SolverReport>,
     #[serde(default)]
     pub safety: SafetyState,
-    /// Named destinations of the map, for goal pickers.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub destinations: Vec<String>,
     /// Why the chair is held still when it would otherwise move, in plain words (e.g.
     /// "waiting for the rider's joystick"); absent while nothing holds it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub waiting: Option<String>,
-    /// The destinations where they are on the map, for drawing them (same names).
+    /// The map's named destinations where they are on it: for goal pickers and for drawing
+    /// them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub places: Vec<Place>,
     /// The chair's footprint, length and width (m), centred on `pose`, for drawing it.
@@ -307,6 +305,8 @@ pub struct Place {
 
 impl JsonMessage for Status {
     const SCHEMA: &'static str = "conav.status";
+    /// 2: `destinations` (the names alone) dropped; `places` has them with their poses.
+    const VERSION: u32 = 2;
     const VERSION_REQUIRED: bool = true;
     fn validate(&self) -> Result<(), DecodeError> {
         finite("stamp", self.stamp)?;

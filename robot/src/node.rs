@@ -10,7 +10,7 @@
 //! latch → localise → perceive → arbitrate → plan → solve → guard → report. The guard runs
 //! last and on every path.
 
-use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Pose2};
+use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Place, Pose2};
 
 use crate::config::NodeConfig;
 use crate::cycle::{read_inputs, Inputs, Outputs};
@@ -28,7 +28,7 @@ pub struct Node {
     stages: Stages,
     reporter: Reporter,
     /// While mapping: the operator's marks, the destinations of the map the chair builds.
-    marks: Vec<(String, Pose2)>,
+    marks: Vec<Place>,
 }
 
 impl Node {
@@ -49,7 +49,7 @@ impl Node {
     pub fn mapping(
         chair: ChairId,
         mut cfg: NodeConfig,
-        marks: Vec<(String, Pose2)>,
+        marks: Vec<Place>,
         initial_pose: Pose2,
     ) -> Self {
         cfg.localise.lidar_odometry = true;

@@ -8,7 +8,7 @@
 //! real chair, replays exactly as long as no solve ran out of time; the replay says where
 //! it first differs.)
 //!
-//! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (2), then frames of a
+//! The file form (`.cycles`): the magic `CONAVCYC`, a u16 version (3), then frames of a
 //! one-byte tag, a u32 little-endian length and the payload: `H` the header (JSON), `M`
 //! the map (`conav.grid.v1`, optional), then per cycle `I` its inputs (JSON, without the
 //! cloud and the depth), when a revolution completed `C` its cloud (`conav.cloud.v1`), when
@@ -21,7 +21,7 @@ use std::io::{self, Read, Write};
 
 use conav_protocol::{
     decode_cloud, decode_depth, decode_grid, encode_cloud, encode_depth, encode_grid, ChairId,
-    OccupancyGrid, Pose2,
+    OccupancyGrid, Place, Pose2,
 };
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -33,8 +33,10 @@ use crate::stages::plan::MapData;
 
 const MAGIC: &[u8; 8] = b"CONAVCYC";
 /// 2: the outputs' fingerprint is `crate::fingerprint`'s (1 hashed their `Debug` text with
-/// std's hasher, which may change between Rust releases).
-const VERSION: u16 = 2;
+/// std's hasher, which may change between Rust releases). 3: the header's destinations are
+/// places (`{"name", "pose"}`), and the status the outputs hold is `conav.status.v2`, so a
+/// version 2 file's fingerprints are of outputs this build no longer makes.
+pub const VERSION: u16 = 3;
 /// No frame is larger than this (a cloud of 3 million points).
 const MAX_FRAME_BYTES: u32 = 64 << 20;
 
@@ -46,7 +48,7 @@ pub struct Header {
     /// Where the chair started in the map (None: no map; with no map recorded, a
     /// node that builds its map as it goes).
     pub initial_pose: Option<Pose2>,
-    pub destinations: Vec<(String, Pose2)>,
+    pub destinations: Vec<Place>,
     /// Where the run came from, for people: scenario, seed, command line.
     pub source: String,
 }
@@ -352,6 +354,20 @@ fn to_json(value: &impl Serialize) -> Result<Vec<u8>, RecordError> {
     serde_json::to_vec(value).map_err(|e| RecordError::Io(io::Error::other(e)))
 }
 
+/// Whether this build reads cycle frames of format `version`; why not, in words.
+pub fn version_readable(version: u16) -> Result<(), String> {
+    let why = match version.cmp(&VERSION) {
+        std::cmp::Ordering::Equal => return Ok(()),
+        std::cmp::Ordering::Less => {
+            "an older build recorded it, and this one makes other outputs; record the run again"
+        }
+        std::cmp::Ordering::Greater => "a newer build recorded it",
+    };
+    Err(format!(
+        "version {version} (this build reads {VERSION}): {why}"
+    ))
+}
+
 fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
     let format = |offset: usize, problem: &str| RecordError::Format {
         offset: offset as u64,
@@ -364,12 +380,7 @@ fn parse(bytes: &[u8]) -> Result<Recording, RecordError> {
         .get(8..10)
         .map(|b| u16::from_le_bytes([b[0], b[1]]))
         .ok_or_else(|| format(8, "the version is missing"))?;
-    if version != VERSION {
-        return Err(format(
-            8,
-            &format!("version {version} (this build reads {VERSION})"),
-        ));
-    }
+    version_readable(version).map_err(|problem| format(8, &problem))?;
     let mut at = 10usize;
     let mut frames = Assembler::default();
     while at < bytes.len() {
@@ -418,7 +429,10 @@ mod tests {
                 chair: "rec".into(),
                 config: NodeConfig::default(),
                 initial_pose: Some(Pose2::new(1.0, 2.0, 0.5)),
-                destinations: vec![("end".into(), Pose2::new(5.0, 2.0, 0.0))],
+                destinations: vec![Place {
+                    name: "end".into(),
+                    pose: Pose2::new(5.0, 2.0, 0.0),
+                }],
                 source: "test".into(),
             },
             Some(OccupancyGrid::new(0.05, 4, 3, [0.0, 0.0, 0.0])),
@@ -503,5 +517,17 @@ mod tests {
             flipped[n] ^= 0xff;
             let _ = Recording::read_from(flipped.as_slice());
         }
+    }
+
+    #[test]
+    fn a_file_of_another_version_is_refused_naming_its_version() {
+        let mut bytes = Vec::new();
+        sample().write_to(&mut bytes).unwrap();
+        bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
+        let err = Recording::read_from(bytes.as_slice())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("version 2 (this build reads 3)"), "{err}");
+        assert!(err.contains("record the run again"), "{err}");
     }
 }

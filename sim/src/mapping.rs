@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
 use conav_mapstore::{StoredEdge, StoredKeyframe, StoredMap};
-use conav_protocol::{ChairId, Command, JoyCommand, Mode, OccupancyGrid, Pose2};
+use conav_protocol::{ChairId, Command, JoyCommand, Mode, OccupancyGrid, Place, Pose2};
 use conav_robot::geometry::{compose, relative};
 use conav_robot::slam::keyframes::KeyframeMap;
 use conav_robot::{MapData, NodeConfig};
@@ -35,7 +35,7 @@ pub struct Progress {
 #[derive(Debug, Clone)]
 pub struct BuiltMap {
     pub grid: OccupancyGrid,
-    pub destinations: Vec<(String, Pose2)>,
+    pub destinations: Vec<Place>,
     pub distance_m: f64,
     pub time_s: f64,
     /// Destinations of the route reached (the rest were given up).
@@ -155,17 +155,17 @@ pub fn build_map_with(
     cfg: NodeConfig,
     mut progress: impl FnMut(Progress),
 ) -> Option<BuiltMap> {
-    let route: Vec<(String, Pose2)> = if route.is_empty() {
+    let route: Vec<Place> = if route.is_empty() {
         scenario
             .destinations
             .iter()
-            .filter(|(n, _)| n != "start")
+            .filter(|d| d.name != "start")
             .cloned()
             .collect()
     } else {
         route
             .iter()
-            .filter_map(|n| scenario.destinations.iter().find(|(d, _)| d == n).cloned())
+            .filter_map(|n| scenario.destinations.iter().find(|d| d.name == *n).cloned())
             .collect()
     };
     let chair = ChairId::new("mapper").ok()?;
@@ -187,7 +187,7 @@ pub fn build_map_with(
         h.step(std::mem::take(&mut commands));
     }
     let (mut next_report, mut next_stick) = (0.0, 0.0);
-    for (leg, (_, to)) in route.iter().enumerate() {
+    for (leg, Place { pose: to, .. }) in route.iter().enumerate() {
         if operator.head_for(h.truth().pose, *to).is_err() {
             continue;
         }

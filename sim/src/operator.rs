@@ -127,12 +127,7 @@ mod tests {
         let corridor = resolve("corridor").unwrap();
         let (geometry, limits) = (ChairGeometry::default(), DriveLimits::default());
         let mut op = Operator::new(&corridor, geometry, limits, OperatorConfig::default());
-        let end = corridor
-            .destinations
-            .iter()
-            .find(|(n, _)| n == "end")
-            .unwrap()
-            .1;
+        let end = corridor.destination("end").unwrap();
         op.head_for(corridor.start, end).unwrap();
         let stick = op.stick(corridor.start).expect("a leg to drive");
         let twist = joystick_to_twist(stick, &limits);

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use conav_protocol::Pose2;
+use conav_protocol::{Place, Pose2};
 use serde::Deserialize;
 use thiserror::Error;
 use toml::Spanned;
@@ -118,6 +118,12 @@ struct PoseSpec {
     theta: f64,
 }
 
+impl PoseSpec {
+    fn pose(&self) -> Pose2 {
+        Pose2::new(self.x, self.y, self.theta)
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ChairSpec {
@@ -212,7 +218,7 @@ pub struct Scenario {
     pub world: World,
     pub objects: Vec<Object>,
     pub start: Pose2,
-    pub destinations: Vec<(String, Pose2)>,
+    pub destinations: Vec<Place>,
     pub training_area: Option<Area>,
     /// Objects (indices into `objects`) moved in since the building was surveyed.
     pub moved_in: Vec<usize>,
@@ -231,10 +237,9 @@ impl Scenario {
     }
 
     pub fn destination(&self, name: &str) -> Option<Pose2> {
-        self.destinations
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, p)| *p)
+        (self.destinations.iter())
+            .find(|d| d.name == name)
+            .map(|d| d.pose)
     }
 }
 
@@ -265,68 +270,112 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         source_name: source_name.to_owned(),
         message: e.to_string().trim_end().to_owned(),
     })?;
-    let line_of = |span: std::ops::Range<usize>| {
-        text.get(..span.start)
-            .map_or(1, |t| t.matches('\n').count() + 1)
+    let check = Check { text, source_name };
+    let mut world = World {
+        solids: Vec::new(),
+        floor: spec.world.floor,
+        ceiling_m: check.ceiling(spec.world.ceiling_m)?,
+        drops: Vec::new(),
     };
-    let invalid =
-        |span: std::ops::Range<usize>, field: &str, problem: String| ScenarioError::Invalid {
-            source_name: source_name.to_owned(),
-            line: line_of(span),
+    let mut objects: Vec<Object> = Vec::new();
+    let mut extent = Extent::default();
+    for (i, ob) in spec.obstacles.iter().enumerate() {
+        let object = check.obstacle(i, objects.len(), ob, &mut world)?;
+        check.extent(&mut extent, objects.len(), ob, &object, &world)?;
+        objects.push(object);
+    }
+    let start = check.start(&spec.chair.start, &world, &objects)?;
+    let destinations = check.destinations(&spec.destinations, &world, &objects)?;
+    let training_area = (spec.training_area.as_ref())
+        .map(|a| check.area(a))
+        .transpose()?;
+    let moved_in = check.moved_in(&spec.moved_in, &objects)?;
+    Ok(Scenario {
+        name: spec.name,
+        description: spec.description,
+        source: source_name.to_owned(),
+        world,
+        objects,
+        start,
+        destinations,
+        training_area,
+        moved_in,
+    })
+}
+
+/// The text being parsed, for errors that name its file, line and field.
+struct Check<'a> {
+    text: &'a str,
+    source_name: &'a str,
+}
+
+/// The world's bounds so far.
+struct Extent {
+    lo: P2,
+    hi: P2,
+}
+
+impl Default for Extent {
+    fn default() -> Self {
+        Self {
+            lo: [f64::INFINITY; 2],
+            hi: [f64::NEG_INFINITY; 2],
+        }
+    }
+}
+
+type Span = std::ops::Range<usize>;
+
+impl Check<'_> {
+    fn invalid(&self, span: &Span, field: &str, problem: String) -> ScenarioError {
+        let line = (self.text.get(..span.start)).map_or(1, |t| t.matches('\n').count() + 1);
+        self.at_line(line, field, problem)
+    }
+
+    fn at_line(&self, line: usize, field: &str, problem: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            source_name: self.source_name.to_owned(),
+            line,
             field: field.to_owned(),
             problem,
-        };
-    let finite = |span: &std::ops::Range<usize>, field: &str, vals: &[f64]| {
+        }
+    }
+
+    fn finite(&self, span: &Span, field: &str, vals: &[f64]) -> Result<(), ScenarioError> {
         if vals.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
-            Err(invalid(
-                span.clone(),
-                field,
-                "must be finite numbers".into(),
-            ))
+            Err(self.invalid(span, field, "must be finite numbers".into()))
         }
-    };
-    let heights = |span: &std::ops::Range<usize>, z: [f64; 2]| {
-        finite(span, "z", &z)?;
-        if z[0] < z[1] && z[0] >= 0.0 {
-            Ok(())
-        } else {
-            Err(invalid(
-                span.clone(),
-                "z",
-                format!("needs 0 <= bottom < top, got {z:?}"),
-            ))
-        }
-    };
-    let positive = |span: &std::ops::Range<usize>, field: &str, v: f64| {
+    }
+
+    fn positive(&self, span: &Span, field: &str, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
-            Err(invalid(
-                span.clone(),
-                field,
-                format!("must be > 0, got {v}"),
-            ))
+            Err(self.invalid(span, field, format!("must be > 0, got {v}")))
         }
-    };
+    }
 
-    let polygon = |span: &std::ops::Range<usize>, points: &[P2]| {
-        if points.len() < 3 {
-            return Err(invalid(
-                span.clone(),
-                "points",
-                format!("needs at least 3 points, got {}", points.len()),
-            ));
+    fn heights(&self, span: &Span, z: [f64; 2]) -> Result<(), ScenarioError> {
+        self.finite(span, "z", &z)?;
+        if z[0] < z[1] && z[0] >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(span, "z", format!("needs 0 <= bottom < top, got {z:?}")))
         }
-        finite(
-            span,
-            "points",
-            &points.iter().flatten().copied().collect::<Vec<_>>(),
-        )?;
+    }
+
+    fn polygon(&self, span: &Span, points: &[P2]) -> Result<(), ScenarioError> {
+        if points.len() < 3 {
+            let problem = format!("needs at least 3 points, got {}", points.len());
+            return Err(self.invalid(span, "points", problem));
+        }
+        let flat: Vec<f64> = points.iter().flatten().copied().collect();
+        self.finite(span, "points", &flat)?;
         match self_crossing(points) {
-            Some((a, b)) => Err(invalid(
-                span.clone(),
+            Some((a, b)) => Err(self.invalid(
+                span,
                 "points",
                 format!(
                     "the polygon crosses itself (edge {} from point {} and edge {} from \
@@ -339,16 +388,28 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
             )),
             None => Ok(()),
         }
-    };
+    }
 
-    let mut solids = Vec::new();
-    let mut drops = Vec::new();
-    let mut objects: Vec<Object> = Vec::new();
-    let mut extent_lo = [f64::INFINITY; 2];
-    let mut extent_hi = [f64::NEG_INFINITY; 2];
-    for (i, ob) in spec.obstacles.iter().enumerate() {
+    fn ceiling(&self, ceiling_m: Option<f64>) -> Result<Option<f64>, ScenarioError> {
+        match ceiling_m {
+            Some(c) if !(c.is_finite() && c > 0.0) => Err(self.at_line(
+                line_of_key(self.text, "ceiling_m"),
+                "world.ceiling_m",
+                format!("must be > 0, got {c}"),
+            )),
+            _ => Ok(ceiling_m),
+        }
+    }
+
+    /// The `i`th obstacle, checked, its solids (object `id`) added to `world`.
+    fn obstacle(
+        &self,
+        i: usize,
+        id: usize,
+        ob: &Spanned<ObstacleSpec>,
+        world: &mut World,
+    ) -> Result<Object, ScenarioError> {
         let span = ob.span();
-        let id = objects.len();
         let label = |name: &Option<String>, kind: &str| {
             name.clone().unwrap_or_else(|| format!("{kind} #{}", i + 1))
         };
@@ -360,17 +421,12 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 yaw,
                 z,
             } => {
-                finite(&span, "center", center)?;
-                finite(&span, "yaw", &[*yaw])?;
-                positive(&span, "size", size[0].min(size[1]))?;
-                heights(&span, *z)?;
-                solids.push(Solid::new(
-                    id,
-                    Solid::rectangle(*center, size[0], size[1], *yaw),
-                    z[0],
-                    z[1],
-                    120,
-                ));
+                self.finite(&span, "center", center)?;
+                self.finite(&span, "yaw", &[*yaw])?;
+                self.positive(&span, "size", size[0].min(size[1]))?;
+                self.heights(&span, *z)?;
+                let outline = Solid::rectangle(*center, size[0], size[1], *yaw);
+                world.solids.push(Solid::new(id, outline, z[0], z[1], 120));
                 (label(name, "box"), "box")
             }
             ObstacleSpec::Cylinder {
@@ -379,26 +435,21 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 radius,
                 z,
             } => {
-                finite(&span, "center", center)?;
-                positive(&span, "radius", *radius)?;
-                heights(&span, *z)?;
+                self.finite(&span, "center", center)?;
+                self.positive(&span, "radius", *radius)?;
+                self.heights(&span, *z)?;
                 let outline = Outline::Circle {
                     center: *center,
                     radius: *radius,
                 };
-                solids.push(Solid::new(id, outline, z[0], z[1], 150));
+                world.solids.push(Solid::new(id, outline, z[0], z[1], 150));
                 (label(name, "cylinder"), "cylinder")
             }
             ObstacleSpec::Polygon { name, points, z } => {
-                polygon(&span, points)?;
-                heights(&span, *z)?;
-                solids.push(Solid::new(
-                    id,
-                    Outline::Polygon(points.clone()),
-                    z[0],
-                    z[1],
-                    120,
-                ));
+                self.polygon(&span, points)?;
+                self.heights(&span, *z)?;
+                let outline = Outline::Polygon(points.clone());
+                world.solids.push(Solid::new(id, outline, z[0], z[1], 120));
                 (label(name, "polygon"), "polygon")
             }
             ObstacleSpec::DropOff {
@@ -406,15 +457,10 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 points,
                 depth,
             } => {
-                polygon(&span, points)?;
-                positive(&span, "depth", *depth)?;
-                drops.push(Solid::new(
-                    id,
-                    Outline::Polygon(points.clone()),
-                    -depth,
-                    0.0,
-                    40,
-                ));
+                self.polygon(&span, points)?;
+                self.positive(&span, "depth", *depth)?;
+                let outline = Outline::Polygon(points.clone());
+                world.drops.push(Solid::new(id, outline, -depth, 0.0, 40));
                 (label(name, "drop-off"), DROP_OFF)
             }
             ObstacleSpec::Whiteboard {
@@ -423,162 +469,150 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
                 yaw,
                 width,
             } => {
-                finite(&span, "center", center)?;
-                finite(&span, "yaw", &[*yaw])?;
-                positive(&span, "width", *width)?;
-                solids.extend(whiteboard(id, *center, *yaw, *width));
+                self.finite(&span, "center", center)?;
+                self.finite(&span, "yaw", &[*yaw])?;
+                self.positive(&span, "width", *width)?;
+                world.solids.extend(whiteboard(id, *center, *yaw, *width));
                 (label(name, "whiteboard"), "whiteboard")
             }
         };
-        // The world must stay small enough for its 5 cm map (and for the sensors' rays).
-        for s in solids.iter().chain(&drops).filter(|s| s.object == id) {
-            let (l, h) = s.outline.bounds();
-            extent_lo = [extent_lo[0].min(l[0]), extent_lo[1].min(l[1])];
-            extent_hi = [extent_hi[0].max(h[0]), extent_hi[1].max(h[1])];
-        }
-        let span_m = [extent_hi[0] - extent_lo[0], extent_hi[1] - extent_lo[1]];
-        if span_m[0] > MAX_EXTENT_M || span_m[1] > MAX_EXTENT_M {
-            let field = match ob.get_ref() {
-                ObstacleSpec::Box { size, .. } if size[0].max(size[1]) > MAX_EXTENT_M => "size",
-                ObstacleSpec::Polygon { .. } | ObstacleSpec::DropOff { .. } => "points",
-                _ => "center",
-            };
-            return Err(invalid(
-                span,
-                field,
-                format!(
-                    "with {name} the world spans {:.0} m × {:.0} m; at most {MAX_EXTENT_M} m on \
-                     a side",
-                    span_m[0], span_m[1]
-                ),
-            ));
-        }
-        objects.push(Object { name, kind });
+        Ok(Object { name, kind })
     }
 
-    if let Some(c) = spec.world.ceiling_m {
-        if !(c.is_finite() && c > 0.0) {
-            return Err(ScenarioError::Invalid {
-                source_name: source_name.to_owned(),
-                line: line_of_key(text, "ceiling_m"),
-                field: "world.ceiling_m".into(),
-                problem: format!("must be > 0, got {c}"),
-            });
-        }
-    }
-    let pose = |p: &PoseSpec| Pose2::new(p.x, p.y, p.theta);
-    let start_span = spec.chair.start.span();
-    let start = *spec.chair.start.get_ref();
-    finite(&start_span, "chair.start", &[start.x, start.y, start.theta])?;
-    // What the chair could stand in: a solid in its height band that holds the point.
-    let inside = |x: f64, y: f64| {
-        solids
+    /// Grows `extent` by object `id` (`ob`, `object`); the world must stay small enough for
+    /// its 5 cm map (and for the sensors' rays).
+    fn extent(
+        &self,
+        extent: &mut Extent,
+        id: usize,
+        ob: &Spanned<ObstacleSpec>,
+        object: &Object,
+        world: &World,
+    ) -> Result<(), ScenarioError> {
+        for s in world
+            .solids
             .iter()
-            .filter(|s| s.z_min < CHAIR_HEIGHT_M && s.z_max > 0.0)
-            .chain(&drops)
-            .find(|s| s.outline.contains([x, y]))
-            .and_then(|s| objects.get(s.object))
-            .map(|o| o.name.clone())
-    };
-    if let Some(obstacle) = inside(start.x, start.y) {
-        return Err(invalid(
-            start_span,
-            "chair.start",
+            .chain(&world.drops)
+            .filter(|s| s.object == id)
+        {
+            let (l, h) = s.outline.bounds();
+            extent.lo = [extent.lo[0].min(l[0]), extent.lo[1].min(l[1])];
+            extent.hi = [extent.hi[0].max(h[0]), extent.hi[1].max(h[1])];
+        }
+        let span_m = [extent.hi[0] - extent.lo[0], extent.hi[1] - extent.lo[1]];
+        if span_m[0] <= MAX_EXTENT_M && span_m[1] <= MAX_EXTENT_M {
+            return Ok(());
+        }
+        let field = match ob.get_ref() {
+            ObstacleSpec::Box { size, .. } if size[0].max(size[1]) > MAX_EXTENT_M => "size",
+            ObstacleSpec::Polygon { .. } | ObstacleSpec::DropOff { .. } => "points",
+            _ => "center",
+        };
+        Err(self.invalid(
+            &ob.span(),
+            field,
             format!(
-                "the start ({:.2}, {:.2}) is inside {obstacle}",
-                start.x, start.y
+                "with {} the world spans {:.0} m × {:.0} m; at most {MAX_EXTENT_M} m on a side",
+                object.name, span_m[0], span_m[1]
             ),
-        ));
+        ))
     }
 
-    let mut destinations: Vec<(String, Pose2)> = Vec::new();
-    for d in &spec.destinations {
-        let span = d.span();
-        let d = d.get_ref();
-        finite(&span, "pose", &[d.pose.x, d.pose.y, d.pose.theta])?;
-        if let Some(obstacle) = inside(d.pose.x, d.pose.y) {
-            return Err(invalid(
-                span,
-                "pose",
-                format!(
-                    "destination {:?} at ({:.2}, {:.2}) is inside {obstacle}",
-                    d.name, d.pose.x, d.pose.y
-                ),
-            ));
+    fn start(
+        &self,
+        start: &Spanned<PoseSpec>,
+        world: &World,
+        objects: &[Object],
+    ) -> Result<Pose2, ScenarioError> {
+        let span = start.span();
+        let p = start.get_ref().pose();
+        self.finite(&span, "chair.start", &[p.x, p.y, p.theta])?;
+        match inside(world, objects, p.x, p.y) {
+            Some(obstacle) => Err(self.invalid(
+                &span,
+                "chair.start",
+                format!("the start ({:.2}, {:.2}) is inside {obstacle}", p.x, p.y),
+            )),
+            None => Ok(p),
         }
-        if destinations.iter().any(|(n, _)| *n == d.name) {
-            return Err(invalid(
-                span,
-                "name",
-                format!("destination {:?} is defined twice", d.name),
-            ));
-        }
-        destinations.push((d.name.clone(), pose(&d.pose)));
     }
-    for required in ["start", "end"] {
-        if !destinations.iter().any(|(n, _)| n == required) {
-            return Err(ScenarioError::Invalid {
-                source_name: source_name.to_owned(),
-                line: 1,
-                field: "destination".into(),
-                problem: format!("a destination named {required:?} is required"),
+
+    fn destinations(
+        &self,
+        specs: &[Spanned<DestinationSpec>],
+        world: &World,
+        objects: &[Object],
+    ) -> Result<Vec<Place>, ScenarioError> {
+        let mut out: Vec<Place> = Vec::new();
+        for d in specs {
+            let span = d.span();
+            let d = d.get_ref();
+            let p = d.pose.pose();
+            self.finite(&span, "pose", &[p.x, p.y, p.theta])?;
+            if let Some(obstacle) = inside(world, objects, p.x, p.y) {
+                let problem = format!(
+                    "destination {:?} at ({:.2}, {:.2}) is inside {obstacle}",
+                    d.name, p.x, p.y
+                );
+                return Err(self.invalid(&span, "pose", problem));
+            }
+            if out.iter().any(|o| o.name == d.name) {
+                let problem = format!("destination {:?} is defined twice", d.name);
+                return Err(self.invalid(&span, "name", problem));
+            }
+            out.push(Place {
+                name: d.name.clone(),
+                pose: p,
             });
         }
-    }
-    let training_area = match &spec.training_area {
-        Some(a) => {
-            let span = a.span();
-            let a = a.get_ref();
-            finite(
-                &span,
-                "training_area",
-                &[a.min[0], a.min[1], a.max[0], a.max[1]],
-            )?;
-            if a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
-                return Err(invalid(
-                    span,
-                    "training_area",
-                    "min must be below max on both axes".into(),
-                ));
+        for required in ["start", "end"] {
+            if !out.iter().any(|o| o.name == required) {
+                let problem = format!("a destination named {required:?} is required");
+                return Err(self.at_line(1, "destination", problem));
             }
-            Some(Area {
-                min: a.min,
-                max: a.max,
-            })
         }
-        None => None,
-    };
+        Ok(out)
+    }
 
-    let mut moved_in = Vec::new();
-    for name in &spec.moved_in {
-        match objects.iter().position(|o| o.name == *name) {
-            Some(i) => moved_in.push(i),
-            None => {
-                return Err(ScenarioError::Invalid {
-                    source_name: source_name.to_owned(),
-                    line: line_of_key(text, "moved_in"),
-                    field: "moved_in".into(),
-                    problem: format!("no obstacle is named {name:?}"),
-                })
-            }
+    fn area(&self, a: &Spanned<AreaSpec>) -> Result<Area, ScenarioError> {
+        let span = a.span();
+        let a = a.get_ref();
+        let field = "training_area";
+        self.finite(&span, field, &[a.min[0], a.min[1], a.max[0], a.max[1]])?;
+        if a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
+            let problem = "min must be below max on both axes".into();
+            return Err(self.invalid(&span, field, problem));
         }
+        Ok(Area {
+            min: a.min,
+            max: a.max,
+        })
     }
-    Ok(Scenario {
-        name: spec.name,
-        description: spec.description,
-        source: source_name.to_owned(),
-        world: World {
-            solids,
-            floor: spec.world.floor,
-            ceiling_m: spec.world.ceiling_m,
-            drops,
-        },
-        objects,
-        start: pose(&start),
-        destinations,
-        training_area,
-        moved_in,
-    })
+
+    fn moved_in(&self, names: &[String], objects: &[Object]) -> Result<Vec<usize>, ScenarioError> {
+        (names.iter())
+            .map(|name| {
+                objects.iter().position(|o| o.name == *name).ok_or_else(|| {
+                    self.at_line(
+                        line_of_key(self.text, "moved_in"),
+                        "moved_in",
+                        format!("no obstacle is named {name:?}"),
+                    )
+                })
+            })
+            .collect()
+    }
+}
+
+/// What the chair could stand in at (x, y): a solid in its height band, or a drop-off, that
+/// holds the point; its name.
+fn inside(world: &World, objects: &[Object], x: f64, y: f64) -> Option<String> {
+    (world.solids.iter())
+        .filter(|s| s.z_min < CHAIR_HEIGHT_M && s.z_max > 0.0)
+        .chain(&world.drops)
+        .find(|s| s.outline.contains([x, y]))
+        .and_then(|s| objects.get(s.object))
+        .map(|o| o.name.clone())
 }
 
 /// The solids of a whiteboard on legs; `yaw` is the direction along the board's face.

@@ -8,6 +8,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use conav_mapstore::{load, save, StoredMap};
 use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
+use conav_protocol::Place;
 use conav_robot::MapData;
 use conav_robot::NodeConfig;
 use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress};
@@ -91,7 +92,7 @@ fn build(args: &BuildArgs) -> Result<()> {
             let known: Vec<&str> = scenario
                 .destinations
                 .iter()
-                .map(|(n, _)| n.as_str())
+                .map(|d| d.name.as_str())
                 .collect();
             bail!(
                 "--via {name}: no such destination in {} (known: {})",
@@ -228,7 +229,7 @@ fn info(file: &std::path::Path) -> Result<()> {
         map.keyframes.last().map_or(0.0, |k| k.travelled_m),
         map.edges.len()
     );
-    for (name, p) in &map.destinations {
+    for Place { name, pose: p } in &map.destinations {
         println!(
             "  destination {name}: ({:.2}, {:.2}, {:.2} rad)",
             p.x, p.y, p.theta

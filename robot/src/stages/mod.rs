@@ -35,7 +35,7 @@ pub mod plan;
 pub mod report;
 pub mod solve;
 
-use conav_protocol::{Event, OccupancyGrid, Pose2, SafetyState, Twist2};
+use conav_protocol::{Event, OccupancyGrid, Place, Pose2, SafetyState, Twist2};
 
 use crate::config::NodeConfig;
 use arbitrate::{Arbiter, Intent};
@@ -116,12 +116,7 @@ impl Stages {
 
     /// While mapping, makes `built` (the grid the chair built so far, when one came) the map
     /// it plans and perceives on, with the operator's `marks` as its destinations.
-    pub fn adopt(
-        &mut self,
-        built: Option<&OccupancyGrid>,
-        marks: &[(String, Pose2)],
-        cfg: &NodeConfig,
-    ) {
+    pub fn adopt(&mut self, built: Option<&OccupancyGrid>, marks: &[Place], cfg: &NodeConfig) {
         let Some(grid) = built else {
             return;
         };

@@ -30,7 +30,7 @@
 
 use conav_protocol::grid::OccupancyGrid;
 use conav_protocol::{
-    Event, EventKind, GlobalPlan, GoalCommand, GoalState, GoalStatus, Pose2, Preferences,
+    Event, EventKind, GlobalPlan, GoalCommand, GoalState, GoalStatus, Place, Pose2, Preferences,
 };
 use serde::{Deserialize, Serialize};
 
@@ -94,7 +94,7 @@ const HELD_SHORT: &str = "the chair was held short of its path";
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapData {
     pub grid: OccupancyGrid,
-    pub destinations: Vec<(String, Pose2)>,
+    pub destinations: Vec<Place>,
 }
 
 /// Where the chair is and how it moves, as the planner's lifecycle needs it.
@@ -192,7 +192,7 @@ pub struct Planner {
     cfg: GoalConfig,
     geometry: ChairGeometry,
     costmap: Costmap,
-    destinations: Vec<(String, Pose2)>,
+    destinations: Vec<Place>,
     goal: Option<Goal>,
     new_plan: Option<GlobalPlan>,
     /// The controller must forget its warm start (a new goal, a new path, a cancel).
@@ -224,7 +224,7 @@ impl Planner {
         }
     }
 
-    pub fn destinations(&self) -> &[(String, Pose2)] {
+    pub fn destinations(&self) -> &[Place] {
         &self.destinations
     }
 
@@ -290,11 +290,11 @@ impl Planner {
             return;
         }
         let (target, name) = match (cmd.destination, cmd.pose) {
-            (Some(d), _) => match self.destinations.iter().find(|(n, _)| *n == d) {
-                Some((_, p)) => (*p, Some(d)),
+            (Some(d), _) => match self.destinations.iter().find(|p| p.name == d) {
+                Some(p) => (p.pose, Some(d)),
                 None => {
                     let known: Vec<&str> =
-                        self.destinations.iter().map(|(n, _)| n.as_str()).collect();
+                        self.destinations.iter().map(|p| p.name.as_str()).collect();
                     let reason = format!("unknown destination {d:?} (known: {})", known.join(", "));
                     events.push(
                         EventKind::GoalFailed.at(now, format!("goal not accepted: {reason}")),

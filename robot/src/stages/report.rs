@@ -3,9 +3,7 @@
 //! on ([`Results`]) and what they keep: odometry, the status, the scan for user interfaces,
 //! the map when it changed, the plans, the pose estimate and the events.
 
-use conav_protocol::{
-    ChairId, Event, Mode, OccupancyGrid, Odometry, Place, SafetyState, Scan, Status,
-};
+use conav_protocol::{ChairId, Event, Mode, OccupancyGrid, Odometry, SafetyState, Scan, Status};
 
 use crate::chair::ChairGeometry;
 use crate::config::NodeConfig;
@@ -126,14 +124,7 @@ impl Reporter {
         }
         let pose = results.located.pose;
         let planner = stages.planner.as_ref();
-        let places: Vec<Place> = planner.map_or_else(Vec::new, |p| {
-            (p.destinations().iter())
-                .map(|(name, pose)| Place {
-                    name: name.clone(),
-                    pose: *pose,
-                })
-                .collect()
-        });
+        let places = planner.map_or_else(Vec::new, |p| p.destinations().to_vec());
         let safety = results.guarded.safety;
         Status {
             stamp: results.inputs.now,
@@ -156,7 +147,6 @@ impl Reporter {
             goal: planner.and_then(|p| p.status(pose)),
             solver: stages.controller.report().cloned(),
             safety,
-            destinations: places.iter().map(|p| p.name.clone()).collect(),
             waiting: (results.held)
                 .or_else(|| blocked(safety, mode, planner))
                 .map(str::to_owned),

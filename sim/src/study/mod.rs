@@ -148,7 +148,7 @@ pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
     );
     let goal = scenario
         .destination("end")
-        .or_else(|| scenario.destinations.last().map(|(_, p)| *p))
+        .or_else(|| scenario.destinations.last().map(|d| d.pose))
         .unwrap_or(scenario.start);
     let role = match id.mode {
         Mode::Manual => Role::Drive,
