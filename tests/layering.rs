@@ -2,7 +2,8 @@
 //! Cargo.lock, the robot's core (`conav-robot`), its Zenoh edge (`conav-bus`) and its device
 //! drivers (`conav-drivers`) do not depend on the simulator (`conav-sim`), directly or
 //! through anything else, so no code the robot runs can name the scenario's geometry or the
-//! true pose.
+//! true pose. And within every crate, no file imports a file that imports it, directly or
+//! round a loop: read from each file's `use` items and inline paths.
 
 use std::collections::{BTreeMap, BTreeSet};
 

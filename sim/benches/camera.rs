@@ -13,7 +13,7 @@ use std::time::Instant;
 use conav_protocol::Pose2;
 use conav_robot::perception::depth::{depth_points, DepthConfig};
 use conav_robot::perception::obstacles::ObstacleConfig;
-use conav_sim::camera::{cast_depth, Camera, CameraModel, View};
+use conav_sim::camera::{cast_depth, stereo_noise, Camera, CameraModel, View};
 use conav_sim::resolve;
 use conav_sim::rng::Rng;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -47,19 +47,30 @@ fn bench(c: &mut Criterion) {
     let cfg = DepthConfig::default();
     let body = ObstacleConfig::default().self_body;
     let (mut render, mut cpu, mut noise, mut points) = (vec![], vec![], vec![], vec![]);
+    let mut noise_alone = vec![];
+    let mut rng = Rng::new(2);
     let mut scratch = Vec::new();
     let mut obstacles = 0usize;
+    // Every point of every frame, folded: a faster depth → points must print the same.
+    let mut checksum = 0xcbf2_9ce4_8422_2325u64;
     for (i, &pose) in poses.iter().enumerate() {
         render.push(timed(|| gpu.render(world, pose).1.len()).1);
+        let (view, depth) = gpu.render(world, pose);
+        let depth = depth.to_vec();
+        noise_alone.push(timed(|| stereo_noise(&model, &view, &depth, &mut rng).len()).1);
         cpu.push(timed(|| cast_depth(world, &View::of(&model, pose), &mut scratch)).1);
         let (image, ms) = timed(|| gpu.capture(world, pose, 0.1 * i as f64));
         noise.push(ms);
         let (seen, ms) = timed(|| depth_points(&image, &cfg, body));
         points.push(ms);
         obstacles += seen.obstacles.len();
+        for p in seen.obstacles.iter().chain(&seen.drops).flatten() {
+            checksum = (checksum ^ p.to_bits()).wrapping_mul(0x0100_0000_01b3);
+        }
     }
     summary(&format!("render + read-back ({})", gpu.renderer()), render);
     summary("CPU ray cast", cpu);
+    summary("stereo noise alone", noise_alone);
     summary("capture (render + stereo noise)", noise);
     summary(
         &format!(
@@ -69,6 +80,7 @@ fn bench(c: &mut Criterion) {
         ),
         points,
     );
+    eprintln!("depth → points checksum over the frames: {checksum:016x}");
 
     let mid = poses[50];
     let mut group = c.benchmark_group("camera");

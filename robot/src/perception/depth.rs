@@ -15,8 +15,6 @@
 //! planner, the MPC and the guard. Thresholds grow with the stereo noise, σ_z = k·z² per
 //! metre of depth, so far floor is not read as a kerb.
 
-use crate::hashing::CellSet;
-
 use conav_protocol::{DepthImage, Mount};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -214,6 +212,47 @@ fn find_floor(candidates: &[Point3<f64>], cfg: &DepthConfig) -> Floor {
     }
 }
 
+/// Thins points to one per square of `cell` metres within `reach` of `base_link`: a dense
+/// bitmap of the squares, so the first point in each is kept as a set would keep it.
+struct Thinning {
+    cell: f64,
+    /// Squares from the centre to the edge, and the side in squares.
+    half: i64,
+    side: i64,
+    taken: Vec<u64>,
+}
+
+impl Thinning {
+    fn new(cell: f64, reach: f64) -> Self {
+        let half = (reach / cell).ceil() as i64 + 1;
+        let side = 2 * half;
+        let words = (side * side) as usize;
+        Self {
+            cell,
+            half,
+            side,
+            taken: vec![0; words.div_ceil(64)],
+        }
+    }
+
+    /// True the first time a point of `p`'s square is offered (and never for one beyond the
+    /// reach).
+    fn first(&mut self, p: [f64; 2]) -> bool {
+        let (x, y) = (
+            crate::geometry::cell(p[0], self.cell) + self.half,
+            crate::geometry::cell(p[1], self.cell) + self.half,
+        );
+        if !(0..self.side).contains(&x) || !(0..self.side).contains(&y) {
+            return false;
+        }
+        let bit = (x * self.side + y) as usize;
+        let (word, mask) = (bit / 64, 1u64 << (bit % 64));
+        let fresh = self.taken[word] & mask == 0;
+        self.taken[word] |= mask;
+        fresh
+    }
+}
+
 /// The obstacles, drop-offs and floor one depth frame shows, in `base_link`. Points inside
 /// `self_body` (x from, x to, y from, y to) are the chair's own.
 pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) -> DepthPoints {
@@ -229,50 +268,44 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
         drops: Vec::new(),
         floor: Floor::nominal(),
     };
-    let expected = image.width as usize * image.height as usize;
-    if image.depth_mm.len() != expected || fx <= 0.0 || fy <= 0.0 {
+    let (width, height) = (image.width as usize, image.height as usize);
+    if image.depth_mm.len() != width * height || fx <= 0.0 || fy <= 0.0 {
         return empty;
     }
     let base_from_optical = base_from_optical(&image.base_from_camera);
     let origin = base_from_optical * Point3::origin();
-    let stride = image.width.div_ceil(cfg.columns.max(1)).max(1);
-    // Every sampled pixel: its ray (optical z = 1) in base_link, and its point if it has depth.
-    let mut rays = Vec::new();
+    // As a matrix: a fifth faster than the quaternion per ray, equal to rounding.
+    let rotation = base_from_optical.rotation.to_rotation_matrix();
+    let stride = image.width.div_ceil(cfg.columns.max(1)).max(1) as usize;
+    // Every sampled pixel with depth: its ray (optical z = 1) in base_link, its depth and
+    // its point.
+    let mut seen = Vec::new();
     let mut candidates = Vec::new();
-    for v in (0..image.height).step_by(stride as usize) {
-        for u in (0..image.width).step_by(stride as usize) {
-            let ray = base_from_optical.rotation
-                * Vector3::new((f64::from(u) - cx) / fx, (f64::from(v) - cy) / fy, 1.0);
-            let d = image.depth_m(u, v);
-            if let Some(d) = d {
-                let p = origin + ray * d;
-                if p.z.abs() <= cfg.floor_band_m {
-                    candidates.push(p);
-                }
+    for v in (0..height).step_by(stride) {
+        let row = &image.depth_mm[v * width..(v + 1) * width];
+        let y = (v as f64 - cy) / fy;
+        for (u, &mm) in row.iter().enumerate().step_by(stride) {
+            if mm == 0 {
+                continue;
             }
-            rays.push((ray, d));
+            let ray = rotation * Vector3::new((u as f64 - cx) / fx, y, 1.0);
+            let d = f64::from(mm) * 1e-3;
+            let p = origin + ray * d;
+            if p.z.abs() <= cfg.floor_band_m {
+                candidates.push(p);
+            }
+            seen.push((ray, d, p));
         }
     }
     let floor = find_floor(&candidates, cfg);
     let [bx0, bx1, by0, by1] = self_body;
     let own = |p: &Point3<f64>| (bx0..=bx1).contains(&p.x) && (by0..=by1).contains(&p.y);
-    let mut seen = CellSet::default();
-    let mut thin = |p: [f64; 2], kind: u8, out: &mut Vec<[f64; 2]>| {
-        let key = (
-            crate::geometry::cell(p[0], cfg.voxel_m),
-            crate::geometry::cell(p[1], cfg.voxel_m),
-            kind,
-        );
-        if seen.insert(key) {
-            out.push(p);
-        }
-    };
+    let mut thin_obstacles = Thinning::new(cfg.voxel_m, cfg.max_range_m);
+    let mut thin_drops = Thinning::new(cfg.voxel_m, cfg.drop_range_m);
     let mut obstacles = Vec::new();
     let mut drops = Vec::new();
     let origin_height = floor.height(&origin);
-    for (ray, d) in rays {
-        let Some(d) = d else { continue };
-        let p = origin + ray * d;
+    for (ray, d, p) in seen {
         let sigma = cfg.noise_at_1m_m * d * d;
         let h = floor.height(&p);
         let noise_h = 3.0 * sigma * floor.normal.dot(&ray).abs();
@@ -281,7 +314,9 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
             && h <= cfg.max_height_m
             && !own(&p)
         {
-            thin([p.x, p.y], 0, &mut obstacles);
+            if thin_obstacles.first([p.x, p.y]) {
+                obstacles.push([p.x, p.y]);
+            }
             continue;
         }
         // Where should this ray have met the floor? Lower than a step there: no floor.
@@ -290,8 +325,11 @@ pub fn depth_points(image: &DepthImage, cfg: &DepthConfig, self_body: [f64; 4]) 
             continue;
         }
         let f = origin + ray * (origin_height / -down);
-        if f.x * f.x + f.y * f.y <= cfg.drop_range_m * cfg.drop_range_m && !own(&f) {
-            thin([f.x, f.y], 1, &mut drops);
+        if f.x * f.x + f.y * f.y <= cfg.drop_range_m * cfg.drop_range_m
+            && !own(&f)
+            && thin_drops.first([f.x, f.y])
+        {
+            drops.push([f.x, f.y]);
         }
     }
     DepthPoints {

@@ -1,4 +1,4 @@
-//! Stage 2, localise: where the chair is in `map`.
+//! Stage 3, localise: where the chair is in `map`.
 //!
 //! Wheel + gyro odometry (`odom_from_base`) at every cycle, placed in the map by
 //! `map_from_odom`: first the initial pose, as an operator sets it, then, at each LiDAR

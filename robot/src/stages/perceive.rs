@@ -1,4 +1,4 @@
-//! Stage 3, perceive: obstacle points from the LiDAR and the camera, remembered, and what
+//! Stage 4, perceive: obstacle points from the LiDAR and the camera, remembered, and what
 //! is new in them.
 //!
 //! Each revolution's obstacle points are placed in `map` by the pose at their firing time

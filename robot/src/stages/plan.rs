@@ -1,4 +1,4 @@
-//! Stage 4, plan: the goal lifecycle and the global path.
+//! Stage 6, plan: the goal lifecycle and the global path.
 //!
 //! A goal is an explicit state machine that runs every cycle in every mode:
 //!
