@@ -31,9 +31,13 @@ fn lock_graph() -> BTreeMap<String, Vec<String>> {
     graph
 }
 
-fn reachable(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<String> {
+/// Everything `from` reaches in `graph` (itself only round a loop).
+fn reachable<K: Ord + Clone, C>(graph: &BTreeMap<K, C>, from: &K) -> BTreeSet<K>
+where
+    for<'a> &'a C: IntoIterator<Item = &'a K>,
+{
     let mut seen = BTreeSet::new();
-    let mut todo = vec![from.to_owned()];
+    let mut todo = vec![from.clone()];
     while let Some(p) = todo.pop() {
         for d in graph.get(&p).into_iter().flatten() {
             if seen.insert(d.clone()) {
@@ -48,7 +52,7 @@ fn reachable(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<Stri
 fn the_robot_cannot_reach_the_simulator() {
     let graph = lock_graph();
     assert!(
-        reachable(&graph, "conav").contains("conav-sim"),
+        reachable(&graph, &"conav".to_owned()).contains("conav-sim"),
         "the lock file was read: the command line uses the simulator"
     );
     for robot in [
@@ -58,7 +62,7 @@ fn the_robot_cannot_reach_the_simulator() {
         "conav-drivers",
     ] {
         assert!(graph.contains_key(robot), "{robot} is locked");
-        let deps = reachable(&graph, robot);
+        let deps = reachable(&graph, &robot.to_owned());
         assert!(
             !deps.contains("conav-sim"),
             "{robot} reaches conav-sim: {deps:?}"
@@ -321,19 +325,9 @@ fn circles(graph: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>) -> Vec<Vec<Stri
             m.join("/")
         }
     };
-    let reach = |from: &Vec<String>| {
-        let mut seen = BTreeSet::new();
-        let mut todo = vec![from.clone()];
-        while let Some(m) = todo.pop() {
-            for d in graph.get(&m).into_iter().flatten() {
-                if seen.insert(d.clone()) {
-                    todo.push(d.clone());
-                }
-            }
-        }
-        seen
-    };
-    let reached: BTreeMap<_, _> = graph.keys().map(|m| (m.clone(), reach(m))).collect();
+    let reached: BTreeMap<_, _> = (graph.keys())
+        .map(|m| (m.clone(), reachable(graph, m)))
+        .collect();
     let mut done = BTreeSet::new();
     let mut out = Vec::new();
     for m in graph.keys() {
