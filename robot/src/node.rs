@@ -102,7 +102,6 @@ impl Node {
         s.guarded(now, intent, guarded);
         let results = Results {
             inputs,
-            verdict,
             latched,
             located,
             held,

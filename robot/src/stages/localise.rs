@@ -325,11 +325,6 @@ impl Localiser {
         ));
     }
 
-    /// The localisation does not know where the chair is on its map.
-    pub fn lost(&self) -> bool {
-        self.lost
-    }
-
     /// The keyframes and their pose graph, while mapping.
     pub fn keyframes(&self) -> Option<&crate::slam::keyframes::KeyframeMap> {
         self.lio.as_ref()?.keyframes()

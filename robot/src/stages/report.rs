@@ -24,7 +24,6 @@ use conav_protocol::messages::SCAN_MAX_POINTS;
 #[derive(Debug, Clone)]
 pub struct Results {
     pub inputs: Inputs,
-    pub verdict: Verdict,
     pub latched: Latched,
     pub located: Located,
     /// Why something outside the planner holds the chair ([`held`]).
