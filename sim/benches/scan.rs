@@ -1,25 +1,28 @@
 //! One full simulated VLP-16 revolution (16 × 1800 rays) in the study corridor, from the
 //! course start and from the middle of the whiteboard zigzag, with the chair's own body
-//! in view as in the simulator.
+//! in view as in the simulator, cast through the grid of the corridor's solids.
 
 use conav_protocol::Pose2;
 use conav_sim::lidar::LidarModel;
 use conav_sim::rng::Rng;
 use conav_sim::scenario::resolve;
 use conav_sim::sim::self_body_at;
+use conav_sim::solid_grid::{Scene, SolidGrid};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn full_scan(c: &mut Criterion) {
     let corridor = resolve("corridor").expect("built-in corridor");
     let lidar = LidarModel::default();
     let mut rng = Rng::new(7);
+    let grid = SolidGrid::of(&corridor.world);
+    let scene = Scene::new(&corridor.world, &grid);
     for (label, pose) in [
         ("start", corridor.start),
         ("zigzag", Pose2::new(12.0, 0.0, 0.3)),
     ] {
         let body = [self_body_at(pose)];
         c.bench_function(&format!("vlp16_full_scan_corridor_{label}"), |b| {
-            b.iter(|| lidar.full_scan(&corridor.world, &body, pose, 0.0, &mut rng))
+            b.iter(|| lidar.full_scan(scene, &body, pose, 0.0, &mut rng))
         });
     }
 }

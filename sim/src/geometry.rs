@@ -339,10 +339,65 @@ pub struct World {
 /// The shape intervals crossed by one horizontal ray, reused across the rings of a column.
 #[derive(Debug, Default)]
 pub struct Column {
-    spans: Vec<(f64, f64, f64, f64, u8)>,
+    pub(crate) spans: Vec<(f64, f64, f64, f64, u8)>,
     /// Where the ray is over a drop-off: (t_in, t_out, lower floor's height).
     drops: Vec<(f64, f64, f64)>,
     scratch: Vec<(f64, f64)>,
+    pub(crate) marks: Marks,
+}
+
+impl Column {
+    pub(crate) fn push(&mut self, s: &Solid, origin: P2, dir: P2) {
+        self.scratch.clear();
+        s.ray_intervals(origin, dir, &mut self.scratch);
+        for &(a, b) in &self.scratch {
+            self.spans.push((a, b, s.z_min, s.z_max, s.reflectivity));
+        }
+    }
+}
+
+/// Which solids a walk has visited already (a solid spans several cells).
+#[derive(Debug, Default, Clone)]
+pub struct Marks {
+    stamp: Vec<u32>,
+    now: u32,
+}
+
+impl Marks {
+    /// Starts a new walk over `n` solids.
+    pub(crate) fn begin(&mut self, n: usize) {
+        if self.stamp.len() != n || self.now == u32::MAX {
+            self.stamp.clear();
+            self.stamp.resize(n, 0);
+            self.now = 0;
+        }
+        self.now += 1;
+    }
+
+    /// True the first time solid `i` is met in this walk.
+    pub(crate) fn first(&mut self, i: usize) -> bool {
+        let seen = self.stamp[i] == self.now;
+        self.stamp[i] = self.now;
+        !seen
+    }
+}
+
+/// The beams one column serves: they leave the column's axis between two heights, rise
+/// between two slopes, and end at a horizontal distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fan {
+    /// The lowest and highest height a beam leaves from (m).
+    pub z0: [f64; 2],
+    /// The lowest and highest slope (rise per horizontal metre).
+    pub tan: [f64; 2],
+    pub max_horizontal_m: f64,
+}
+
+impl Fan {
+    /// The lowest and highest of the beams at horizontal distance `t`.
+    pub(crate) fn heights(&self, t: f64) -> (f64, f64) {
+        (self.z0[0] + t * self.tan[0], self.z0[1] + t * self.tan[1])
+    }
 }
 
 impl World {
@@ -366,12 +421,12 @@ impl World {
     pub fn column(&self, origin: P2, dir: P2, extra: &[Solid], col: &mut Column) {
         col.spans.clear();
         for s in self.solids.iter().chain(extra) {
-            col.scratch.clear();
-            s.ray_intervals(origin, dir, &mut col.scratch);
-            for &(a, b) in &col.scratch {
-                col.spans.push((a, b, s.z_min, s.z_max, s.reflectivity));
-            }
+            col.push(s, origin, dir);
         }
+        self.column_drops(origin, dir, col);
+    }
+
+    pub(crate) fn column_drops(&self, origin: P2, dir: P2, col: &mut Column) {
         col.drops.clear();
         for d in &self.drops {
             col.scratch.clear();

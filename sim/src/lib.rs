@@ -19,6 +19,7 @@ pub mod rng;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod solid_grid;
 pub mod study;
 
 pub use harness::Harness;

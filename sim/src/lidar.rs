@@ -8,8 +8,9 @@
 
 use conav_protocol::{CloudPoint, Mount, PointCloud, Pose2};
 
-use crate::geometry::{Column, Solid, World};
+use crate::geometry::{Column, Fan, Solid};
 use crate::rng::Rng;
+use crate::solid_grid::Scene;
 
 /// Time between two lasers' firings (s).
 pub use conav_protocol::vlp16::FIRING_S as FIRING_INTERVAL_S;
@@ -98,6 +99,27 @@ impl Default for Lasers {
     }
 }
 
+impl Lasers {
+    /// The beams of lasers `ids`, each leaving from height `z0(id)`, out to `max_range_m`.
+    fn fan(&self, max_range_m: f64, ids: std::ops::Range<usize>, z0: impl Fn(usize) -> f64) -> Fan {
+        let mut fan = Fan {
+            z0: [f64::INFINITY, f64::NEG_INFINITY],
+            tan: [f64::INFINITY, f64::NEG_INFINITY],
+            max_horizontal_m: 0.0,
+        };
+        for id in ids {
+            let z = z0(id);
+            fan.z0 = [fan.z0[0].min(z), fan.z0[1].max(z)];
+            fan.tan = [
+                fan.tan[0].min(self.tan_e[id]),
+                fan.tan[1].max(self.tan_e[id]),
+            ];
+            fan.max_horizontal_m = fan.max_horizontal_m.max(max_range_m * self.cos_e[id]);
+        }
+        fan
+    }
+}
+
 impl LidarModel {
     pub fn period_s(&self) -> f64 {
         1.0 / self.rate_hz
@@ -133,7 +155,7 @@ impl LidarModel {
     #[allow(clippy::too_many_arguments)]
     pub fn cast_column(
         &self,
-        world: &World,
+        scene: Scene<'_>,
         extra: &[Solid],
         base: Pose2,
         c: usize,
@@ -145,13 +167,16 @@ impl LidarModel {
     ) -> [(f32, u8); 16] {
         let (origin, heading) = self.pose_in_world(base);
         let az = self.azimuth(c);
-        let cast = |az: f64, col: &mut Column| {
+        // A beam from its offset origin reaches height o/cos ω + s·tan ω at s out.
+        let z0 = |id: usize, offset: f64| origin[2] + offset / lasers.cos_e[id];
+        let cast = |az: f64, fan: &Fan, col: &mut Column| {
             let (s, co) = (heading + az).sin_cos();
-            world.column([origin[0], origin[1]], [co, s], extra, col);
+            let at = [origin[0], origin[1]];
+            scene.grid.column(scene.world, fan, at, [co, s], extra, col);
         };
         // Without per-laser timing every laser of the column fires along one azimuth.
         let column_dir = (!self.exact_firing).then(|| {
-            cast(az, col);
+            cast(az, &lasers.fan(self.max_range_m, 0..16, |_| origin[2]), col);
             az.sin_cos()
         });
         // The head turns clockwise while the lasers fire.
@@ -161,16 +186,22 @@ impl LidarModel {
         for (id, slot) in raw.iter_mut().enumerate() {
             let (az, offset) = if self.exact_firing {
                 let az = az - id as f64 * turn_per_laser;
-                cast(az, col);
-                (az, lasers.offset[id])
+                let offset = lasers.offset[id];
+                cast(
+                    az,
+                    &lasers.fan(self.max_range_m, id..id + 1, |_| z0(id, offset)),
+                    col,
+                );
+                (az, offset)
             } else {
                 (az, 0.0)
             };
             let (sin_e, cos_e) = (lasers.sin_e[id], lasers.cos_e[id]);
             let max_h = self.max_range_m * cos_e;
-            // A beam from its offset origin reaches height o/cos ω + s·tan ω at s out.
-            let z0 = origin[2] + offset / cos_e;
-            let Some(hit) = world.first_hit(col, z0, lasers.tan_e[id], max_h) else {
+            let Some(hit) = scene
+                .world
+                .first_hit(col, z0(id, offset), lasers.tan_e[id], max_h)
+            else {
                 continue;
             };
             let range = (hit.horizontal_m + offset * sin_e) / cos_e + rng.gauss(self.noise_std_m);
@@ -195,7 +226,7 @@ impl LidarModel {
     /// One whole revolution from a chair standing still at `base`.
     pub fn full_scan(
         &self,
-        world: &World,
+        scene: Scene<'_>,
         extra: &[Solid],
         base: Pose2,
         stamp: f64,
@@ -207,7 +238,7 @@ impl LidarModel {
         let dt = self.column_interval_s();
         for c in 0..self.columns {
             self.cast_column(
-                world,
+                scene,
                 extra,
                 base,
                 c,
@@ -235,7 +266,8 @@ impl LidarModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Solid;
+    use crate::geometry::{Solid, World};
+    use crate::solid_grid::SolidGrid;
 
     /// A tall wall, 400 m wide, whose face is at `x` (no floor, no ceiling).
     fn wall_ahead(x: f64) -> World {
@@ -279,7 +311,14 @@ mod tests {
             ..LidarModel::default()
         };
         let world = wall_ahead(3.0);
-        let cloud = lidar.full_scan(&world, &[], Pose2::default(), 0.0, &mut Rng::new(0));
+        let grid = SolidGrid::of(&world);
+        let cloud = lidar.full_scan(
+            Scene::new(&world, &grid),
+            &[],
+            Pose2::default(),
+            0.0,
+            &mut Rng::new(0),
+        );
         let ahead: Vec<_> = cloud
             .points
             .iter()
@@ -315,7 +354,8 @@ mod tests {
         let lidar = LidarModel::default();
         let world = wall_ahead(5.0);
         let base = Pose2::new(-0.25, 0.36, 0.0); // sensor at the origin
-        let cloud = lidar.full_scan(&world, &[], base, 0.0, &mut Rng::new(3));
+        let grid = SolidGrid::of(&world);
+        let cloud = lidar.full_scan(Scene::new(&world, &grid), &[], base, 0.0, &mut Rng::new(3));
         let errs: Vec<f64> = cloud
             .points
             .iter()

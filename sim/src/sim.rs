@@ -21,6 +21,7 @@ use crate::lidar::{Lasers, LidarModel, RawColumn};
 use crate::rng::Rng;
 use crate::scenario::{Object, Scenario, DROP_OFF};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
+use crate::solid_grid::{Scene, SolidGrid};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimConfig {
@@ -89,6 +90,8 @@ struct CameraState {
 pub struct Sim {
     cfg: SimConfig,
     world: World,
+    /// The world's solids by cell, rebuilt whenever a solid is added.
+    grid: SolidGrid,
     objects: Vec<Object>,
     chair: Chair,
     steps: u64,
@@ -117,6 +120,7 @@ impl Sim {
         Self {
             cfg,
             world: scenario.world.clone(),
+            grid: SolidGrid::of(&scenario.world),
             objects: scenario.objects.clone(),
             chair: Chair::new(cfg.chair, scenario.start),
             steps: 0,
@@ -286,7 +290,7 @@ impl Sim {
             let f = ((t_col - t0) / (t1 - t0)).clamp(0.0, 1.0);
             let pose = conav_robot::geometry::interpolate(before, after, f);
             let returns = lm.cast_column(
-                &self.world,
+                Scene::new(&self.world, &self.grid),
                 &extra,
                 pose,
                 lidar.next_column,
@@ -352,6 +356,11 @@ impl Sim {
         &self.world
     }
 
+    /// The world with its grid, for casting rays in it.
+    pub fn scene(&self) -> Scene<'_> {
+        Scene::new(&self.world, &self.grid)
+    }
+
     /// Places a new obstacle while the simulation runs (a pedestrian stepping in).
     pub fn add_obstacle(&mut self, name: &str, outline: Outline, z: [f64; 2]) {
         let id = self.objects.len();
@@ -362,6 +371,7 @@ impl Sim {
         self.world
             .solids
             .push(Solid::new(id, outline, z[0], z[1], 150));
+        self.grid = SolidGrid::of(&self.world);
         self.contacts.track(self.objects.len());
     }
 
@@ -375,6 +385,7 @@ impl Sim {
         self.world
             .solids
             .extend(crate::scenario::whiteboard(id, center, yaw, width));
+        self.grid = SolidGrid::of(&self.world);
         self.contacts.track(self.objects.len());
     }
 

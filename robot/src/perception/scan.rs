@@ -36,7 +36,10 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
     let beams = cfg.beams.max(1);
     let increment = std::f64::consts::TAU / beams as f64;
     let angle_min = -std::f64::consts::PI;
-    let mut ranges: Vec<Option<f64>> = vec![None; beams];
+    // The nearest range per bin (infinite: none); rounded once per bin at the end, which
+    // gives what rounding every point would (rounding keeps order).
+    let mut nearest = vec![f64::INFINITY; beams];
+    let per_radian = beams as f64 / std::f64::consts::TAU;
     for p in &cloud.points {
         let q = base_from_lidar.apply([f64::from(p.x), f64::from(p.y), f64::from(p.z)]);
         if !(cfg.min_height_m..=cfg.max_height_m).contains(&q[2]) {
@@ -46,15 +49,20 @@ pub fn project(cloud: &PointCloud, cfg: &ScanConfig) -> Scan {
         if !(cfg.range_min_m..=cfg.range_max_m).contains(&r) {
             continue;
         }
-        let bin = ((bearing(q[1], q[0]) - angle_min) / increment) as usize % beams;
-        // Millimetres are plenty for a display, and keep the JSON short.
-        let r = (r * 1000.0).round() / 1000.0;
-        if let Some(slot) = ranges.get_mut(bin) {
-            if slot.is_none_or(|old| r < old) {
-                *slot = Some(r);
-            }
+        let mut bin = ((bearing(q[1], q[0]) - angle_min) * per_radian) as usize;
+        if bin >= beams {
+            bin %= beams;
+        }
+        let slot = &mut nearest[bin];
+        if r < *slot {
+            *slot = r;
         }
     }
+    // Millimetres are plenty for a display, and keep the JSON short.
+    let ranges = nearest
+        .into_iter()
+        .map(|r| r.is_finite().then(|| (r * 1000.0).round() / 1000.0))
+        .collect();
     Scan {
         stamp: cloud.stamp,
         frame: "base_link".into(),
