@@ -21,7 +21,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the simulated CoNav chair on an embedded Zenoh peer.
-    Sim(cli::sim::SimArgs),
+    Sim(Box<cli::sim::SimArgs>),
     /// Print every sample on a key expression as one JSON line.
     Echo(cli::echo::EchoArgs),
     /// Publish a JSON message on a key (once, or at a rate).
@@ -68,7 +68,7 @@ fn main() -> std::process::ExitCode {
     };
     let result = runtime.block_on(async {
         match cli.command {
-            Command::Sim(args) => cli::sim::run(args).await,
+            Command::Sim(args) => cli::sim::run(*args).await,
             Command::Echo(args) => cli::echo::run(args).await,
             Command::Pub(args) => cli::publish::run(args).await,
             Command::Ui(args) => cli::ui::run(args).await,

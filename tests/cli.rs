@@ -372,6 +372,150 @@ fn a_map_is_built_described_and_driven_on_and_a_bad_one_is_refused() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A floor plan as a ROS map would have it, at 5 cm: a 16 m × 10 m building with a 2 m
+/// corridor along y = 5 and a room either side, each through a 1.4 m door; `start` in
+/// the south room, `end` in the north one.
+fn floor_plan(dir: &std::path::Path) -> (String, String) {
+    let (w, h) = (320usize, 200usize);
+    let mut px = vec![254u8; w * h];
+    let mut wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        let c = |v: f64| (v / 0.05).round() as usize;
+        for y in c(y0)..c(y1) {
+            for x in c(x0)..c(x1) {
+                px[(h - 1 - y) * w + x] = 0; // the image's top row is the map's last
+            }
+        }
+    };
+    wall(0.0, 0.0, 16.0, 0.15);
+    wall(0.0, 9.85, 16.0, 10.0);
+    wall(0.0, 0.0, 0.15, 10.0);
+    wall(15.85, 0.0, 16.0, 10.0);
+    for (y, door) in [(4.0, 4.0), (6.0, 11.0)] {
+        wall(0.0, y - 0.075, door - 0.7, y + 0.075);
+        wall(door + 0.7, y - 0.075, 16.0, y + 0.075);
+    }
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    pgm.extend(&px);
+    std::fs::write(dir.join("plan.pgm"), pgm).unwrap();
+    let yaml = dir.join("plan.yaml");
+    std::fs::write(
+        &yaml,
+        "image: plan.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    let places = dir.join("places.toml");
+    std::fs::write(
+        &places,
+        "[[destination]]\nname = \"start\"\npose = { x = 3.0, y = 2.0, theta = 0.0 }\n\
+         [[destination]]\nname = \"end\"\npose = { x = 12.0, y = 8.0, theta = 1.57 }\n",
+    )
+    .unwrap();
+    let s = |p: std::path::PathBuf| p.to_str().unwrap().to_owned();
+    (s(yaml), s(places))
+}
+
+#[test]
+fn a_ros_floor_plan_is_imported_exported_and_driven_through() {
+    let dir = std::env::temp_dir().join(format!("conav-plan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (yaml, places) = floor_plan(&dir);
+    let db = dir.join("plan.db");
+    let db = db.to_str().unwrap();
+    let out = conav(&[
+        "map",
+        "import",
+        &yaml,
+        "--out",
+        db,
+        "--destinations",
+        &places,
+    ]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        said.contains("320 × 200 cells at 0.05 m") && said.contains("2 destination(s)"),
+        "{said}"
+    );
+    // Exported, the image is the one imported, pixel for pixel (map_saver's shades).
+    let exported = dir.join("out");
+    let out = conav(&[
+        "map",
+        "export",
+        db,
+        "--out",
+        exported.to_str().unwrap(),
+        "--name",
+        "floor",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let pixels = |p: std::path::PathBuf| {
+        let b = std::fs::read(p).unwrap();
+        b[b.len() - 320 * 200..].to_vec()
+    };
+    assert_eq!(
+        pixels(exported.join("floor.pgm")),
+        pixels(dir.join("plan.pgm"))
+    );
+    let written = std::fs::read_to_string(exported.join("floor.yaml")).unwrap();
+    assert!(
+        written.contains("image: floor.pgm") && written.contains("free_thresh: 0.196"),
+        "{written}"
+    );
+    // The plan as the simulated building: surveyed (the robot learns it by driving), then
+    // driven autonomously from one room to the other.
+    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args([
+            "sim",
+            "--headless",
+            "--listen",
+            "tcp/127.0.0.1:0",
+            "--speed",
+            "1000",
+        ])
+        .args(["--world", &yaml, "--destinations", &places, "--goal", "end"])
+        .env("CONAV_CACHE_DIR", dir.join("cache"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{said}{}", stderr(&out));
+    assert!(
+        said.contains("goal end reached") && said.contains(" 0 collision(s)"),
+        "{said}"
+    );
+    // A plan with a field missing, and a place on a wall: each named.
+    let broken = dir.join("broken.yaml");
+    std::fs::write(&broken, "image: plan.pgm\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n").unwrap();
+    let out = conav(&["sim", "--headless", "--world", broken.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("broken.yaml: field `resolution`: missing"),
+        "{}",
+        stderr(&out)
+    );
+    let on_wall = dir.join("wall.toml");
+    std::fs::write(
+        &on_wall,
+        "[[destination]]\nname = \"sofa\"\npose = { x = 8.0, y = 4.0 }\n",
+    )
+    .unwrap();
+    let out = conav(&[
+        "sim",
+        "--headless",
+        "--world",
+        &yaml,
+        "--destinations",
+        on_wall.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("destination \"sofa\"")
+            && stderr(&out).contains("not on the plan's open floor"),
+        "{}",
+        stderr(&out)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn a_second_chair_with_an_id_already_alive_refuses_to_start() {
     let first = SimProcess::start(&["--chair", "twin"]);

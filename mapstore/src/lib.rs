@@ -6,6 +6,9 @@
 //! its scan, compressed to millimetres in 16 bits, with the pose graph's edges. [`save`] is atomic: it writes a new file beside the old and renames it over, so a
 //! crash midway leaves the previous map as it was. [`load`] refuses, naming the file, what
 //! is not a CoNav map, a map from a newer version, and a damaged or truncated file.
+//! [`ros`] reads and writes the ROS map_server format (YAML with a PGM or PNG).
+
+pub mod ros;
 
 use std::path::{Path, PathBuf};
 

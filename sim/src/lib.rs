@@ -8,6 +8,7 @@
 pub mod camera;
 pub mod chair;
 pub mod contacts;
+pub mod floor_plan;
 pub mod geometry;
 pub mod harness;
 pub mod lidar;

@@ -47,6 +47,13 @@ pub enum ScenarioError {
     },
     #[error("unknown scenario {0:?}: give a built-in name ({names}) or the path of a .toml file", names = builtin_names())]
     Unknown(String),
+    /// A floor plan's world, or a start or place on it, that cannot be.
+    #[error("{source_name}: {what}: {problem}")]
+    FloorPlan {
+        source_name: String,
+        what: String,
+        problem: String,
+    },
 }
 
 /// The world may span at most this on each axis (m): its map at 5 cm stays under 16 M
@@ -265,6 +272,25 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
 }
 
 /// Parses scenario text; `source_name` names it in errors.
+/// A places file: `[[destination]]` tables (`name`, `pose = { x, y, theta }`) as a
+/// scenario lists them, for a floor plan or a map that has none of its own.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlacesSpec {
+    #[serde(default, rename = "destination")]
+    destinations: Vec<Spanned<DestinationSpec>>,
+}
+
+/// Reads a places file (its name in errors: `source_name`).
+pub fn parse_places(text: &str, source_name: &str) -> Result<Vec<Place>, ScenarioError> {
+    let spec: PlacesSpec = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        source_name: source_name.to_owned(),
+        message: e.to_string().trim_end().to_owned(),
+    })?;
+    let check = Check { text, source_name };
+    check.places(&spec.destinations, &World::default(), &[])
+}
+
 pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
     let spec: FileSpec = toml::from_str(text).map_err(|e| ScenarioError::Parse {
         source_name: source_name.to_owned(),
@@ -543,6 +569,23 @@ impl Check<'_> {
         world: &World,
         objects: &[Object],
     ) -> Result<Vec<Place>, ScenarioError> {
+        let out = self.places(specs, world, objects)?;
+        for required in ["start", "end"] {
+            if !out.iter().any(|o| o.name == required) {
+                let problem = format!("a destination named {required:?} is required");
+                return Err(self.at_line(1, "destination", problem));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Named places, each with finite numbers, outside every solid, named once.
+    fn places(
+        &self,
+        specs: &[Spanned<DestinationSpec>],
+        world: &World,
+        objects: &[Object],
+    ) -> Result<Vec<Place>, ScenarioError> {
         let mut out: Vec<Place> = Vec::new();
         for d in specs {
             let span = d.span();
@@ -564,12 +607,6 @@ impl Check<'_> {
                 name: d.name.clone(),
                 pose: p,
             });
-        }
-        for required in ["start", "end"] {
-            if !out.iter().any(|o| o.name == required) {
-                let problem = format!("a destination named {required:?} is required");
-                return Err(self.at_line(1, "destination", problem));
-            }
         }
         Ok(out)
     }
@@ -606,7 +643,8 @@ impl Check<'_> {
 
 /// What the chair could stand in at (x, y): a solid in its height band, or a drop-off, that
 /// holds the point; its name.
-fn inside(world: &World, objects: &[Object], x: f64, y: f64) -> Option<String> {
+/// The name of the object whose solid (one the chair could not stand in) holds (x, y).
+pub(crate) fn inside(world: &World, objects: &[Object], x: f64, y: f64) -> Option<String> {
     (world.solids.iter())
         .filter(|s| s.z_min < CHAIR_HEIGHT_M && s.z_max > 0.0)
         .chain(&world.drops)

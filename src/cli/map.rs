@@ -1,8 +1,8 @@
-//! `conav map build | info`: build a map file by a mapping drive in the simulator, and say
-//! what a map file holds.
+//! `conav map build | survey | info | import | export`: build a map file by a mapping drive
+//! in the simulator, say what a map file holds, and bring ROS maps in and out.
 
 use std::io::{IsTerminal, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
@@ -12,7 +12,10 @@ use conav_protocol::Place;
 use conav_robot::MapData;
 use conav_robot::NodeConfig;
 use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress};
-use conav_sim::{resolve, Scenario};
+use conav_sim::scenario::parse_places;
+use conav_sim::Scenario;
+
+use super::world::WorldArgs;
 
 #[derive(Args)]
 pub struct MapArgs {
@@ -28,22 +31,41 @@ enum MapCommand {
     /// Survey a scenario into the cache that `conav sim` drives on (it does so on first use
     /// otherwise), and say where the map is kept.
     Survey {
-        /// Built-in scenario name or path of a scenario file.
-        #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
-        scenario: String,
+        #[command(flatten)]
+        world: WorldArgs,
     },
     /// Describe a map file.
     Info {
         #[arg(value_name = "FILE")]
         file: PathBuf,
     },
+    /// Make a map file of a ROS map (map_server YAML with its PGM or PNG image).
+    Import {
+        #[arg(value_name = "MAP.yaml")]
+        yaml: PathBuf,
+        /// Where to write the map (SQLite).
+        #[arg(long, value_name = "FILE.db")]
+        out: PathBuf,
+        /// Named places on it: a TOML file of `[[destination]]` tables (name, pose).
+        #[arg(long, value_name = "FILE.toml")]
+        destinations: Option<PathBuf>,
+    },
+    /// Write a map file's grid as a ROS map (DIR/NAME.yaml with NAME.pgm, or NAME.png
+    /// where the grid holds probabilities), for map_server, RViz2 and Nav2.
+    Export {
+        #[arg(value_name = "FILE.db")]
+        file: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        #[arg(long, default_value = "map")]
+        name: String,
+    },
 }
 
 #[derive(Args)]
 struct BuildArgs {
-    /// Built-in scenario name or path of a scenario file.
-    #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
-    scenario: String,
+    #[command(flatten)]
+    world: WorldArgs,
     /// The destinations to drive to, in order (repeatable; default: the scenario's, but
     /// `start`, in file order).
     #[arg(long = "via", value_name = "DESTINATION")]
@@ -66,8 +88,14 @@ pub fn run(args: &MapArgs) -> Result<()> {
     match &args.command {
         MapCommand::Build(b) => build(b),
         MapCommand::Info { file } => info(file),
-        MapCommand::Survey { scenario } => {
-            let scenario = resolve(scenario)?;
+        MapCommand::Import {
+            yaml,
+            out,
+            destinations,
+        } => import(yaml, out, destinations.as_deref()),
+        MapCommand::Export { file, out, name } => export(file, out, name),
+        MapCommand::Survey { world } => {
+            let scenario = world.scenario()?;
             let (_, path) = surveyed(&scenario);
             println!(
                 "conav map survey: {} kept at {}",
@@ -86,7 +114,7 @@ fn build(args: &BuildArgs) -> Result<()> {
             args.leg_limit
         );
     }
-    let scenario = resolve(&args.scenario)?;
+    let scenario = args.world.scenario()?;
     for name in &args.route {
         if scenario.destination(name).is_none() {
             let known: Vec<&str> = scenario
@@ -235,5 +263,66 @@ fn info(file: &std::path::Path) -> Result<()> {
             p.x, p.y, p.theta
         );
     }
+    Ok(())
+}
+
+fn import(yaml: &Path, out: &Path, destinations: Option<&Path>) -> Result<()> {
+    let (grid, meta) = conav_mapstore::ros::read(yaml)?;
+    let destinations = match destinations {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--destinations {}: cannot read it", path.display()))?;
+            let places = parse_places(&text, &path.display().to_string())?;
+            for p in &places {
+                let cell = grid
+                    .cell_of(p.pose.x, p.pose.y)
+                    .and_then(|(x, y)| grid.get(x, y));
+                if cell.is_none_or(|c| c >= OCCUPIED) {
+                    bail!(
+                        "--destinations {}: {:?} at ({:.2}, {:.2}) is not on the map's open floor",
+                        path.display(),
+                        p.name,
+                        p.pose.x,
+                        p.pose.y
+                    );
+                }
+            }
+            places
+        }
+        None => Vec::new(),
+    };
+    let stored = StoredMap {
+        grid,
+        destinations,
+        source: format!(
+            "imported from the ROS map {} ({} mode)",
+            yaml.display(),
+            meta.mode.name()
+        ),
+        keyframes: Vec::new(),
+        edges: Vec::new(),
+    };
+    save(out, &stored)?;
+    let (occupied, free, unknown) = counts(&stored);
+    println!(
+        "conav map import: {} written: {} × {} cells at {} m, {occupied} occupied, {free} free, {unknown} unknown, {} destination(s)",
+        out.display(),
+        stored.grid.width,
+        stored.grid.height,
+        stored.grid.resolution_m,
+        stored.destinations.len()
+    );
+    Ok(())
+}
+
+fn export(file: &Path, out: &Path, name: &str) -> Result<()> {
+    let map = load(file)?;
+    let written = conav_mapstore::ros::write(&map.grid, out, name)?;
+    println!(
+        "conav map export: {} and {} written ({} mode)",
+        written.yaml.display(),
+        written.image.display(),
+        written.mode.name()
+    );
     Ok(())
 }

@@ -13,6 +13,7 @@ pub mod router;
 pub mod sim;
 pub mod study;
 pub mod ui;
+pub mod world;
 
 use std::time::Duration;
 

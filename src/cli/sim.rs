@@ -7,20 +7,20 @@ use conav_bus::{open_session, zenoh_error, Bus};
 use conav_protocol::{encode, key, ChairId, JsonMessage, Odometry, Topic};
 use conav_robot::record::{cycle_frames, header_frames, RecordWriter};
 use conav_sim::harness::MapSource;
-use conav_sim::{resolve, Harness};
+use conav_sim::Harness;
 use tokio::time::sleep_until;
 use tracing::info;
 use zenoh::bytes::Encoding;
 
 use crate::mcap_log::{now_ns, McapLog};
 
+use super::world::WorldArgs;
 use super::{positive, start_ui, HttpArgs, PeerArgs};
 
 #[derive(Args)]
 pub struct SimArgs {
-    /// Built-in scenario name or path of a scenario file.
-    #[arg(long, default_value = "corridor", value_name = "NAME|FILE")]
-    scenario: String,
+    #[command(flatten)]
+    world: WorldArgs,
     /// The chair's id: its keys live under conav/<ID>/.
     #[arg(long, default_value = "chair1", value_name = "ID")]
     chair: String,
@@ -90,7 +90,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .map(|d| positive("--duration", d))
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
-    let scenario = resolve(&args.scenario)?;
+    let scenario = args.world.scenario()?;
     if args.devices.is_some() {
         super::devices::check(
             speed,
