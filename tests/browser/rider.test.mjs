@@ -179,6 +179,14 @@ test("a hidden page stops streaming, and the chair stops within a second; shown 
     assert.equal(await rider.evaluate(() => window.conav.stream.on), true);
     const hidden = await rider.evaluate(() => {
       const at = { stamp: window.conav.status.stamp, n: window.sent.length };
+      // Every status as it arrives, so that the first one stopped is known exactly, however
+      // late this test's polling comes round on a loaded machine.
+      let status = window.conav.status;
+      window.statuses = [];
+      Object.defineProperty(window.conav, "status", {
+        configurable: true, enumerable: true, get: () => status,
+        set: (s) => { status = s; window.statuses.push({ stamp: s.stamp, v: s.command.v }); },
+      });
       Object.defineProperty(document, "visibilityState", { value: "hidden", configurable: true });
       Object.defineProperty(document, "hidden", { value: true, configurable: true });
       document.dispatchEvent(new Event("visibilitychange"));
@@ -187,7 +195,8 @@ test("a hidden page stops streaming, and the chair stops within a second; shown 
     // Stopped: the command the robot sends the drive falls to zero within a second of
     // simulated time (the status stamps), the watchdog's 0.5 s included.
     await until(rider, (t) => window.conav.status.stamp > t && Math.abs(window.conav.status.command.v) < 0.01, hidden.stamp, 10000);
-    const stopped = await rider.evaluate(() => window.conav.status);
+    const stopped = await rider.evaluate((t) => window.statuses.find((s) => s.stamp > t && Math.abs(s.v) < 0.01), hidden.stamp);
+    console.log(`# stopped ${(stopped.stamp - hidden.stamp).toFixed(2)} s after the page hid`);
     assert.ok(stopped.stamp - hidden.stamp <= 1.0, `stopped ${(stopped.stamp - hidden.stamp).toFixed(2)} s after the page hid`);
     // Not a sample since, and the page and the robot say why.
     await rider.waitForTimeout(300);
