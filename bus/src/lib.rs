@@ -678,6 +678,14 @@ impl Bus {
     /// when a revolution completed, the camera's depth at 5 Hz, the map and the global plan when they change (and keeps
     /// them for queries), the local plan at each MPC solve, every event.
     pub async fn publish(&mut self, out: &Outputs) -> Result<(), BusError> {
+        // The map and the plan first: a late joiner that asks for them on hearing this
+        // cycle's odometry finds them kept already.
+        if let Some(map) = &out.map {
+            put_latest(&self.grid, &self.latest_map, encode_grid(map)).await?;
+        }
+        if let Some(plan) = &out.global_plan {
+            put_latest(&self.plan_global, &self.latest_plan, encode(plan)).await?;
+        }
         put(&self.odom, encode(&out.odom)).await?;
         if let Some(pose) = &out.pose {
             put(&self.pose, encode(pose)).await?;
@@ -693,12 +701,6 @@ impl Bus {
         }
         if let Some(depth) = out.depth.as_ref().filter(|d| self.depth_pacer.due(d.stamp)) {
             put(&self.depth, encode_depth(depth)).await?;
-        }
-        if let Some(map) = &out.map {
-            put_latest(&self.grid, &self.latest_map, encode_grid(map)).await?;
-        }
-        if let Some(plan) = &out.global_plan {
-            put_latest(&self.plan_global, &self.latest_plan, encode(plan)).await?;
         }
         if let Some(plan) = &out.local_plan {
             put(&self.plan_local, encode(plan)).await?;

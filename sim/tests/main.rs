@@ -6,6 +6,7 @@ mod support;
 mod built_map;
 mod camera;
 mod contacts;
+mod doorways;
 mod lidar_odometry;
 mod localisation;
 mod loop_closure;

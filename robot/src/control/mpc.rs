@@ -74,8 +74,15 @@ pub struct MpcConfig {
     pub gamma: f64,
     /// Obstacle slots: at most this many obstacle points become CBF rows.
     pub max_obstacles: usize,
-    /// Chair radius for the CBF (m) and the extra margin kept (m).
+    /// The footprint in the barriers: three disks of this radius (m) along the heading,
+    /// `disk_spacing_m` apart (the middle one on the chair's centre; 0: one circle), and
+    /// the extra margin kept (m). Three disks of 0.36 m, 0.29 m apart ([`NARROW_DISKS`]),
+    /// cover the chair's 0.87 m × 0.64 m and pass a 0.8 m opening with the margin; the one
+    /// circle of the defaults, 0.5 m, needs 1.08 m.
     pub chair_radius_m: f64,
+    /// Absent from configurations and recordings older than the disks: one circle.
+    #[serde(default)]
+    pub disk_spacing_m: f64,
     pub margin_m: f64,
     pub v_min: f64,
     pub v_max: f64,
@@ -85,6 +92,11 @@ pub struct MpcConfig {
     /// What one solve may take; a solve that runs out of it has failed.
     pub budget: Budget,
 }
+
+/// The footprint as three disks (radius, spacing; m) that pass a 0.9 m doorway: for
+/// buildings with narrow doors. Not the default yet: in the study's corridor it takes the
+/// chair within 3 cm of the boards, where the simulated riders take over (docs/shared-control.md).
+pub const NARROW_DISKS: (f64, f64) = (0.36, 0.29);
 
 impl Default for MpcConfig {
     fn default() -> Self {
@@ -102,6 +114,7 @@ impl Default for MpcConfig {
             gamma: 0.3,
             max_obstacles: 20,
             chair_radius_m: 0.45,
+            disk_spacing_m: 0.0,
             margin_m: 0.05,
             v_min: -0.3,
             v_max: 1.0,
@@ -334,34 +347,57 @@ impl Mpc {
             b[row + 1] = -dt * ub.v * cs * xb.theta;
             b[row + 2] = 0.0;
         }
-        // CBF rows: −n̄_{k+1}·p_{k+1} + (1−γ) n̄_k·p_k − σ_k ≤ h̄_{k+1} − n̄_{k+1}·p̄_{k+1} − (1−γ)(h̄_k − n̄_k·p̄_k)
+        // CBF rows, for the footprint's disk nearest the obstacle at step k + 1, whose
+        // centre is c(s) = p + d·(cos θ, sin θ): with h(s) = |c(s) − o| − r and its gradient
+        // ∇h = (n, d·n·(−sin θ, cos θ)) at the nominal s̄,
+        // −∇h̄_{k+1}·s_{k+1} + (1−γ) ∇h̄_k·s_k − σ_k ≤ h̄_{k+1} − ∇h̄_{k+1}·s̄_{k+1} − (1−γ)(h̄_k − ∇h̄_k·s̄_k)
         let r = cfg.chair_radius_m + cfg.margin_m;
         let g = 1.0 - cfg.gamma;
+        let disks = [-cfg.disk_spacing_m, 0.0, cfg.disk_spacing_m];
+        let centre = |p: Pose2, d: f64| [p.x + d * p.theta.cos(), p.y + d * p.theta.sin()];
         let mut row = n_eq;
         for j in 0..m {
             let ob = obstacles.get(j);
             for k in 0..n {
-                let lin = |p: Pose2| -> ([f64; 2], f64) {
+                let near = |o: &Obstacle, d: f64| {
+                    let c = centre(xs[k + 1], d);
+                    (c[0] - o.x).powi(2) + (c[1] - o.y).powi(2)
+                };
+                let disk = ob.map_or(0.0, |o| {
+                    disks
+                        .into_iter()
+                        .min_by(|a, b| near(o, *a).total_cmp(&near(o, *b)))
+                        .unwrap_or(0.0)
+                });
+                // (∂h/∂x, ∂h/∂y, ∂h/∂θ) and h at a nominal state.
+                let lin = |p: Pose2| -> ([f64; 3], f64) {
                     match ob {
                         Some(o) => {
-                            let d = [p.x - o.x, p.y - o.y];
-                            let dist = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-6);
-                            ([d[0] / dist, d[1] / dist], dist - r - o.radius)
+                            let c = centre(p, disk);
+                            let v = [c[0] - o.x, c[1] - o.y];
+                            let dist = (v[0] * v[0] + v[1] * v[1]).sqrt().max(1e-6);
+                            let nv = [v[0] / dist, v[1] / dist];
+                            let dtheta = disk * (-p.theta.sin() * nv[0] + p.theta.cos() * nv[1]);
+                            ([nv[0], nv[1], dtheta], dist - r - o.radius)
                         }
-                        None => ([0.0, 0.0], 0.0),
+                        None => ([0.0; 3], 0.0),
                     }
                 };
                 let (n0, h0) = lin(xs[k]);
                 let (n1, h1) = lin(xs[k + 1]);
-                e.push((row, Self::xi(k + 1, 0), -n1[0]));
-                e.push((row, Self::xi(k + 1, 1), -n1[1]));
-                e.push((row, Self::xi(k, 0), g * n0[0]));
-                e.push((row, Self::xi(k, 1), g * n0[1]));
+                // One circle (no spacing) has no θ terms: its rows are left as they were,
+                // so a recording made with it replays bit for bit.
+                let terms = if cfg.disk_spacing_m == 0.0 { 2 } else { 3 };
+                for (i, v) in n1.iter().enumerate().take(terms) {
+                    e.push((row, Self::xi(k + 1, i), -v));
+                }
+                for (i, v) in n0.iter().enumerate().take(terms) {
+                    e.push((row, Self::xi(k, i), g * v));
+                }
                 e.push((row, Self::si(cfg, k), if ob.is_some() { -1.0 } else { 0.0 }));
+                let dot = |n: [f64; 3], p: Pose2| n[0] * p.x + n[1] * p.y + n[2] * p.theta;
                 b[row] = if ob.is_some() {
-                    let p1 = xs[k + 1];
-                    let p0 = xs[k];
-                    h1 - (n1[0] * p1.x + n1[1] * p1.y) - g * (h0 - (n0[0] * p0.x + n0[1] * p0.y))
+                    h1 - dot(n1, xs[k + 1]) - g * (h0 - dot(n0, xs[k]))
                 } else {
                     1e3
                 };
@@ -682,9 +718,81 @@ mod tests {
             let sol = mpc.solve(state, command, &reference, &[obstacle]).unwrap();
             command = sol.command;
             state = step(state, command, cfg.dt_s);
-            closest = closest.min((state.x - obstacle.x).hypot(state.y - obstacle.y));
+            closest = closest.min(outside_footprint(state, [obstacle.x, obstacle.y]));
         }
-        assert!(closest >= cfg.chair_radius_m, "came within {closest} m");
+        assert!(
+            closest >= cfg.margin_m - 0.01,
+            "came within {closest} m of the footprint"
+        );
+    }
+
+    /// How far `p` lies outside the chair's 0.87 m × 0.64 m footprint at `s` (negative:
+    /// inside it).
+    fn outside_footprint(s: Pose2, p: [f64; 2]) -> f64 {
+        let (sn, cs) = s.theta.sin_cos();
+        let (dx, dy) = (p[0] - s.x, p[1] - s.y);
+        let (lx, ly) = ((cs * dx + sn * dy).abs(), (-sn * dx + cs * dy).abs());
+        let (ex, ey) = (lx - 0.435, ly - 0.32);
+        if ex <= 0.0 && ey <= 0.0 {
+            ex.max(ey)
+        } else {
+            ex.max(0.0).hypot(ey.max(0.0))
+        }
+    }
+
+    /// A 0.9 m doorway in a 15 cm wall at x = 2 m, its jambs and the wall's face beside
+    /// them as barrier points, and a straight reference through it.
+    fn doorway_run(cfg: MpcConfig) -> (f64, f64) {
+        let mut points = Vec::new();
+        for side in [-1.0, 1.0] {
+            for x in [2.0, 2.05, 2.1, 2.15] {
+                points.push(Obstacle::point(x, side * 0.45));
+            }
+            for y in [0.6, 0.8, 1.0] {
+                points.push(Obstacle::point(2.0, side * y));
+                points.push(Obstacle::point(2.15, side * y));
+            }
+        }
+        let mut mpc = Mpc::new(cfg);
+        let (mut state, mut command) = (Pose2::new(0.0, 0.05, 0.0), Twist2::default());
+        let mut closest = f64::INFINITY;
+        for _ in 0..100 {
+            let reference = straight_reference(&cfg, Pose2::new(state.x, 0.0, 0.0), 0.5);
+            let Ok(sol) = mpc.solve(state, command, &reference, &points) else {
+                command = Twist2::default();
+                continue;
+            };
+            command = sol.command;
+            state = step(state, command, cfg.dt_s);
+            for o in &points {
+                closest = closest.min(outside_footprint(state, [o.x, o.y]));
+            }
+        }
+        (state.x, closest)
+    }
+
+    #[test]
+    fn three_disks_pass_a_door_that_one_circle_cannot() {
+        let (chair_radius_m, disk_spacing_m) = NARROW_DISKS;
+        let (x, closest) = doorway_run(MpcConfig {
+            chair_radius_m,
+            disk_spacing_m,
+            ..MpcConfig::default()
+        });
+        assert!(x > 3.5, "stopped at x = {x:.2} m");
+        assert!(
+            closest > 0.0,
+            "the footprint came within {closest:.3} m of a jamb"
+        );
+        // The one circle round the footprint (0.54 m) does not fit through 0.9 m.
+        let circle = MpcConfig {
+            chair_radius_m: 0.54,
+            disk_spacing_m: 0.0,
+            margin_m: 0.0,
+            ..MpcConfig::default()
+        };
+        let (x, _) = doorway_run(circle);
+        assert!(x < 2.0, "one circle went through to x = {x:.2} m");
     }
 
     #[test]
