@@ -162,15 +162,21 @@ impl Solid {
                 let mut spill = Vec::new();
                 for (i, a) in pts.iter().enumerate() {
                     let b = pts[(i + 1) % pts.len()];
+                    // An edge crosses the ray's line when its ends lie on different sides,
+                    // one side taken as closed: a ray through a vertex then counts the two
+                    // edges that meet there once if it passes through the outline and twice
+                    // or never if it only grazes the corner, so the parity stays right.
+                    let (ao, bo) = (sub(*a, origin), sub(b, origin));
+                    if (cross(dir, ao) >= 0.0) == (cross(dir, bo) >= 0.0) {
+                        continue;
+                    }
                     let e = sub(b, *a);
                     let denom = cross(dir, e);
                     if denom.abs() < 1e-12 {
                         continue;
                     }
-                    let ao = sub(*a, origin);
                     let t = cross(ao, e) / denom;
-                    let s = cross(ao, dir) / denom;
-                    if (0.0..1.0).contains(&s) && t > 0.0 {
+                    if t > 0.0 {
                         if n < ts.len() {
                             ts[n] = t;
                             n += 1;
@@ -570,6 +576,24 @@ mod tests {
         // +15°: the ceiling at 1.8 / tan 15° = 6.72 m, before the wall.
         let hit = world.first_hit(&col, z0, t15, 100.0).unwrap();
         assert!((hit.horizontal_m - 1.8 / t15).abs() < 1e-9, "{hit:?}");
+    }
+
+    #[test]
+    fn a_ray_through_a_corner_enters_only_what_it_crosses() {
+        let square = Solid::new(0, Solid::rectangle([3.0, 3.0], 2.0, 2.0, 0.0), 0.0, 1.0, 1);
+        let diagonal = [std::f64::consts::FRAC_1_SQRT_2; 2];
+        let mut out = Vec::new();
+        // The line y = 4 − x from (0, 4) meets the square at its corner (2, 2) alone.
+        square.ray_intervals([0.0, 4.0], [diagonal[0], -diagonal[1]], &mut out);
+        assert!(out.is_empty(), "a grazed corner is no span: {out:?}");
+        // Through the corner (2, 2) and out at (4, 4): one span, not one from the origin.
+        square.ray_intervals([0.0, 0.0], diagonal, &mut out);
+        assert_eq!(out.len(), 1, "{out:?}");
+        let (t0, t1) = out[0];
+        assert!(
+            (t0 - 8f64.sqrt()).abs() < 1e-9 && (t1 - 32f64.sqrt()).abs() < 1e-9,
+            "{out:?}"
+        );
     }
 
     #[test]
