@@ -8,8 +8,9 @@
 //! building). The robot never sees this world: it learns the building by its survey, or is
 //! given a map file, as on any scenario.
 
-use conav_protocol::grid::{OccupancyGrid, FREE};
+use conav_protocol::grid::{OccupancyGrid, FREE, OCCUPIED};
 use conav_protocol::{Place, Pose2};
+use conav_robot::slam::map_match::DistanceField;
 
 use crate::geometry::{Solid, World};
 use crate::scenario::{inside, Object, Scenario, ScenarioError};
@@ -194,60 +195,27 @@ pub fn walls(grid: &OccupancyGrid, height_m: f64) -> Vec<Solid> {
     solids
 }
 
-/// The free cell farthest from anything not free (walls and unknown space alike), if the
-/// chair fits there.
+/// The free cell farthest from anything not free (walls, unknown space and the grid's
+/// edge alike), if the chair fits there: the robot's distance field over a copy of the
+/// grid in which every cell that is not free, and the border, is occupied.
 fn most_open(grid: &OccupancyGrid) -> Option<Pose2> {
     let (w, h) = (grid.width as usize, grid.height as usize);
-    // Two-pass chamfer distance (3-4 weights) to the nearest cell that is not free.
-    let far = u32::MAX / 2;
-    let mut d: Vec<u32> = grid
-        .cells
-        .iter()
-        .map(|&c| if c == FREE { far } else { 0 })
-        .collect();
-    let at = |x: usize, y: usize| y * w + x;
-    for y in 0..h {
-        for x in 0..w {
-            let mut v = d[at(x, y)];
-            if x > 0 {
-                v = v.min(d[at(x - 1, y)] + 3);
-            }
-            if y > 0 {
-                v = v.min(d[at(x, y - 1)] + 3);
-                if x > 0 {
-                    v = v.min(d[at(x - 1, y - 1)] + 4);
-                }
-                if x + 1 < w {
-                    v = v.min(d[at(x + 1, y - 1)] + 4);
-                }
-            }
-            d[at(x, y)] = v;
+    let mut closed = grid.clone();
+    for (i, c) in closed.cells.iter_mut().enumerate() {
+        let (x, y) = (i % w, i / w);
+        if *c != FREE || x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+            *c = OCCUPIED;
         }
     }
-    for y in (0..h).rev() {
-        for x in (0..w).rev() {
-            let mut v = d[at(x, y)];
-            if x + 1 < w {
-                v = v.min(d[at(x + 1, y)] + 3);
-            }
-            if y + 1 < h {
-                v = v.min(d[at(x, y + 1)] + 3);
-                if x + 1 < w {
-                    v = v.min(d[at(x + 1, y + 1)] + 4);
-                }
-                if x > 0 {
-                    v = v.min(d[at(x - 1, y + 1)] + 4);
-                }
-            }
-            d[at(x, y)] = v;
-        }
-    }
-    // The grid's edge counts as not free: nothing is known beyond it.
-    let edge = |x: usize, y: usize| 3 * x.min(y).min(w - 1 - x).min(h - 1 - y) as u32 + 3;
-    let (best, i) = (0..w * h)
-        .map(|i| (d[i].min(edge(i % w, i / w)), i))
-        .max_by_key(|&(v, i)| (v, std::cmp::Reverse(i)))?;
-    let clearance_m = f64::from(best) / 3.0 * f64::from(grid.resolution_m);
+    let r = f64::from(grid.resolution_m);
+    let field = DistanceField::new(&closed, r * (w + h) as f64);
+    let (clearance_m, i) = (0..w * h)
+        .filter(|&i| closed.cells[i] == FREE)
+        .filter_map(|i| {
+            let (x, y) = grid.center_of((i % w) as u32, (i / w) as u32);
+            field.sample([x, y]).map(|(d, _)| (d, i))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)))?;
     (clearance_m >= START_CLEARANCE_M).then(|| {
         let (x, y) = grid.center_of((i % w) as u32, (i / w) as u32);
         Pose2::new(x, y, 0.0)
@@ -257,7 +225,7 @@ fn most_open(grid: &OccupancyGrid) -> Option<Pose2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use conav_protocol::grid::{OCCUPIED, UNKNOWN};
+    use conav_protocol::grid::UNKNOWN;
 
     /// A 10 m × 6 m room at 5 cm, walls two cells thick, a pillar and an unknown patch.
     fn room() -> OccupancyGrid {
