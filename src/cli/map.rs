@@ -11,11 +11,11 @@ use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
 use conav_protocol::Place;
 use conav_robot::MapData;
 use conav_robot::NodeConfig;
+use conav_sim::floor_plan::WALL_FROM;
 use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress};
-use conav_sim::scenario::parse_places;
 use conav_sim::Scenario;
 
-use super::world::WorldArgs;
+use super::world::{read_places, WorldArgs};
 
 #[derive(Args)]
 pub struct MapArgs {
@@ -270,14 +270,12 @@ fn import(yaml: &Path, out: &Path, destinations: Option<&Path>) -> Result<()> {
     let (grid, meta) = conav_mapstore::ros::read(yaml)?;
     let destinations = match destinations {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("--destinations {}: cannot read it", path.display()))?;
-            let places = parse_places(&text, &path.display().to_string())?;
+            let places = read_places(path)?;
             for p in &places {
                 let cell = grid
                     .cell_of(p.pose.x, p.pose.y)
                     .and_then(|(x, y)| grid.get(x, y));
-                if cell.is_none_or(|c| c >= OCCUPIED) {
+                if cell.is_none_or(|c| c >= WALL_FROM) {
                     bail!(
                         "--destinations {}: {:?} at ({:.2}, {:.2}) is not on the map's open floor",
                         path.display(),

@@ -1,11 +1,11 @@
 //! Which simulated building a command runs in: a scenario (built in or a TOML file), or a
 //! floor plan (a ROS map) with its walls, start and places.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use conav_protocol::Pose2;
+use conav_protocol::{Place, Pose2};
 use conav_sim::floor_plan::{self, FloorPlan, WALL_HEIGHT_M};
 use conav_sim::scenario::parse_places;
 use conav_sim::{resolve, Scenario};
@@ -39,12 +39,7 @@ impl WorldArgs {
         };
         let (grid, _) = conav_mapstore::ros::read(yaml)?;
         let places = match &self.destinations {
-            Some(path) => {
-                let text = std::fs::read_to_string(path).with_context(|| {
-                    format!("--destinations {}: cannot read it", path.display())
-                })?;
-                parse_places(&text, &path.display().to_string())?
-            }
+            Some(path) => read_places(path)?,
             None => Vec::new(),
         };
         let name = yaml
@@ -61,6 +56,13 @@ impl WorldArgs {
         };
         Ok(floor_plan::scenario(&grid, plan)?)
     }
+}
+
+/// The places a `--destinations` file names.
+pub fn read_places(path: &Path) -> Result<Vec<Place>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("--destinations {}: cannot read it", path.display()))?;
+    Ok(parse_places(&text, &path.display().to_string())?)
 }
 
 /// `X,Y,YAW` as a pose: three finite numbers.
