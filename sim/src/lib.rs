@@ -1,6 +1,8 @@
 //! conav-sim: the CoNav chair and the study's building, simulated.
 //!
-//! [`scenario`] reads a building from TOML; [`geometry`] casts rays and tests footprints;
+//! [`scenario`] reads a building from TOML, and [`floor_plan`] makes one of an occupancy
+//! grid (a ROS map); [`geometry`] casts rays and tests footprints, [`solid_grid`] walks a
+//! ray through the solids by cell;
 //! [`chair`] is the drive's dynamics; [`lidar`] and [`sensors`] are the sensor models;
 //! [`sim`] steps them all and implements the robot's hardware traits; [`harness`] runs
 //! the robot's node against it. Deterministic for a seed.
