@@ -18,6 +18,11 @@ use crate::scenario::{inside, Object, Scenario, ScenarioError};
 /// A cell at least this occupied is a wall (map_saver's occupied threshold, in percent).
 pub const WALL_FROM: u8 = 65;
 
+/// True for a cell the plan makes wall (unknown, 255, is not).
+fn is_wall(c: u8) -> bool {
+    (WALL_FROM..=OCCUPIED).contains(&c)
+}
+
 /// Walls' and the ceiling's height when none is given (m).
 pub const WALL_HEIGHT_M: f64 = 2.0;
 
@@ -160,9 +165,9 @@ pub fn walls(grid: &OccupancyGrid, height_m: f64) -> Vec<Solid> {
             let row = &grid.cells[y * w..(y + 1) * w];
             let mut x = 0;
             while x < w {
-                if row[x] >= WALL_FROM && row[x] <= 100 {
+                if is_wall(row[x]) {
                     let x0 = x;
-                    while x < w && row[x] >= WALL_FROM && row[x] <= 100 {
+                    while x < w && is_wall(row[x]) {
                         x += 1;
                     }
                     runs.push((x0, x));
