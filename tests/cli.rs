@@ -296,25 +296,47 @@ radius = 0.3
 z = [0.0, 3.0]
 "#;
 
+/// The hall with a closet whose door is shut: a destination no drive reaches.
+const CLOSET: &str = r#"
+[[destination]]
+name = "closet"
+pose = { x = 3.0, y = 1.0 }
+[[obstacle]]
+kind = "polygon"
+name = "closet walls"
+points = [[2.2, 0.1], [3.8, 0.1], [3.8, 1.9], [2.2, 1.9], [2.2, 1.8], [3.7, 1.8], [3.7, 0.2], [2.3, 0.2], [2.3, 1.8], [2.2, 1.8]]
+z = [0.0, 3.0]
+"#;
+
 #[test]
 fn a_map_is_built_described_and_driven_on_and_a_bad_one_is_refused() {
     let dir = std::env::temp_dir().join(format!("conav-map-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("hall.toml");
-    std::fs::write(&scenario, HALL).unwrap();
+    std::fs::write(&scenario, format!("{HALL}{CLOSET}")).unwrap();
     let map = dir.join("hall.db");
     let (s, m) = (scenario.to_str().unwrap(), map.to_str().unwrap());
+    // The closet is not reached: the map is written, marked incomplete, and the drive
+    // fails naming it and where the chair was.
     let out = conav(&["map", "build", "--scenario", s, "--out", m]);
     let said = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!out.status.success(), "{said}");
     assert!(
-        said.contains("1 of 1 destinations reached") && said.contains("0 collision(s)"),
+        said.contains("1 of 2 destinations reached") && said.contains("0 collision(s)"),
         "{said}"
+    );
+    assert!(
+        stderr(&out).contains("incomplete: 1 destination(s) not reached")
+            && stderr(&out).contains("closet: no way to it from ("),
+        "{}",
+        stderr(&out)
     );
     let out = conav(&["map", "info", m]);
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(
-        out.status.success() && said.contains("destination end"),
+        out.status.success()
+            && said.contains("destination end")
+            && said.contains("incomplete: closet: no way to it"),
         "{said}"
     );
     let occupied: usize = said
@@ -366,6 +388,25 @@ fn a_map_is_built_described_and_driven_on_and_a_bad_one_is_refused() {
     ]);
     assert!(
         stderr(&out).contains("--via kitchen: no such destination"),
+        "{}",
+        stderr(&out)
+    );
+    // A leg the chair cannot drive in the time given says where it was left.
+    let out = conav(&[
+        "map",
+        "build",
+        "--scenario",
+        s,
+        "--via",
+        "end",
+        "--leg-limit",
+        "3",
+        "--out",
+        m,
+    ]);
+    assert!(
+        !out.status.success()
+            && stderr(&out).contains("end: not reached in 3 s; the chair stopped at ("),
         "{}",
         stderr(&out)
     );

@@ -79,6 +79,9 @@ pub struct StoredMap {
     /// version 1).
     pub keyframes: Vec<StoredKeyframe>,
     pub edges: Vec<StoredEdge>,
+    /// What the map lacks, a line each: the destinations the drive that built it did not
+    /// reach, and why (empty for a map made whole).
+    pub missing: Vec<String>,
 }
 
 #[derive(Debug, Error)]
@@ -131,7 +134,10 @@ pub fn save(path: &Path, map: &StoredMap) -> Result<(), MapStoreError> {
             ("format", FORMAT.to_owned()),
             ("version", VERSION.to_string()),
             ("source", map.source.clone()),
-        ] {
+        ]
+        .into_iter()
+        .chain((!map.missing.is_empty()).then(|| ("missing", map.missing.join("\n"))))
+        {
             tx.execute(
                 "INSERT INTO meta (key, value) VALUES (?1, ?2)",
                 params![k, v],
@@ -231,6 +237,9 @@ pub fn load(path: &Path) -> Result<StoredMap, MapStoreError> {
         ));
     }
     let source = meta("source").unwrap_or_default();
+    let missing = meta("missing")
+        .map(|m| m.lines().map(str::to_owned).collect())
+        .unwrap_or_default();
     let bytes: Vec<u8> = db
         .query_row("SELECT bytes FROM grid WHERE id = 1", [], |r| r.get(0))
         .map_err(|e| refused(path, format!("its grid is missing or damaged: {e}")))?;
@@ -258,6 +267,7 @@ pub fn load(path: &Path) -> Result<StoredMap, MapStoreError> {
         source,
         keyframes,
         edges,
+        missing,
     })
 }
 
@@ -378,6 +388,11 @@ mod tests {
                 info: [1e4, 1e4, 1e5],
                 is_loop: false,
             }],
+            missing: vec![
+                "kitchen: stalled for 30 s; the chair stopped at (3.00, 1.00), 2.5 m from it"
+                    .into(),
+                "lift: no way to it".into(),
+            ],
         }
     }
 

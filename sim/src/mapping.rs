@@ -38,8 +38,10 @@ pub struct BuiltMap {
     pub destinations: Vec<Place>,
     pub distance_m: f64,
     pub time_s: f64,
-    /// Destinations of the route reached (the rest were given up).
+    /// Destinations of the route reached …
     pub reached: usize,
+    /// … and those given up, each with why and where the chair was left (one line each).
+    pub missed: Vec<String>,
     pub collisions: usize,
     /// The keyframes at their optimised poses, and the pose graph, as a map file keeps them.
     pub keyframes: Vec<StoredKeyframe>,
@@ -84,6 +86,7 @@ impl BuiltMap {
             source,
             keyframes: self.keyframes.clone(),
             edges: self.edges.clone(),
+            missing: self.missed.clone(),
         }
     }
 }
@@ -125,6 +128,22 @@ pub const SURVEY_REVISION: u32 = 4;
 
 /// The operator's joystick period (s): 20 Hz, as the UI streams it.
 const STICK_PERIOD_S: f64 = 0.05;
+
+/// A leg on which the chair moved less than `STALL_M` (m) in `STALL_S` (s) of pushing is
+/// given up: the way the operator planned is held shut (by the robot's guard, or a gap
+/// the footprint does not pass).
+const STALL_M: f64 = 0.3;
+const STALL_S: f64 = 30.0;
+
+/// Where the chair is, and how far from `to`, for a line about a leg.
+fn left_at(p: Pose2, to: Pose2) -> String {
+    format!(
+        "the chair stopped at ({:.2}, {:.2}), {:.1} m from it",
+        p.x,
+        p.y,
+        (to.x - p.x).hypot(to.y - p.y)
+    )
+}
 
 /// Drives `route` (destination names; the scenario's, but `start`, in file order when
 /// empty), at most `limit_s` of simulated time per leg, and returns the grid built. None
@@ -187,13 +206,27 @@ pub fn build_map_with(
         h.step(std::mem::take(&mut commands));
     }
     let (mut next_report, mut next_stick) = (0.0, 0.0);
-    for (leg, Place { pose: to, .. }) in route.iter().enumerate() {
-        if operator.head_for(h.truth().pose, *to).is_err() {
+    let mut missed = Vec::new();
+    for (leg, Place { name, pose: to }) in route.iter().enumerate() {
+        let from = h.truth().pose;
+        if let Err(e) = operator.head_for(from, *to) {
+            missed.push(format!(
+                "{name}: no way to it from ({:.2}, {:.2}): {e}",
+                from.x, from.y
+            ));
             continue;
         }
         let leg_end = h.sim.time_s() + limit_s;
-        while h.sim.time_s() < leg_end {
+        // Where the chair last moved `STALL_M` from, and when.
+        let mut moved = (h.truth().pose, h.sim.time_s());
+        let outcome = loop {
             let now = h.sim.time_s();
+            if now >= leg_end {
+                break Some(format!(
+                    "{name}: not reached in {limit_s:.0} s; {}",
+                    left_at(h.truth().pose, *to)
+                ));
+            }
             let stick = operator.stick(h.truth().pose);
             if now >= next_stick - 1e-9 {
                 next_stick = now + STICK_PERIOD_S;
@@ -214,6 +247,14 @@ pub fn build_map_with(
             let p = h.truth().pose;
             distance_m += (p.x - last.x).hypot(p.y - last.y);
             last = p;
+            if (p.x - moved.0.x).hypot(p.y - moved.0.y) >= STALL_M {
+                moved = (p, h.sim.time_s());
+            } else if h.sim.time_s() - moved.1 >= STALL_S {
+                break Some(format!(
+                    "{name}: stalled for {STALL_S:.0} s; {}",
+                    left_at(p, *to)
+                ));
+            }
             if h.sim.time_s() >= next_report {
                 next_report += 5.0;
                 progress(Progress {
@@ -224,9 +265,12 @@ pub fn build_map_with(
                 });
             }
             if stick.is_none() {
-                reached += 1;
-                break;
+                break None;
             }
+        };
+        match outcome {
+            None => reached += 1,
+            Some(why) => missed.push(why),
         }
     }
     // Let go, and come to rest before the map is taken.
@@ -245,6 +289,7 @@ pub fn build_map_with(
         distance_m,
         time_s: h.sim.time_s(),
         reached,
+        missed,
         collisions,
         keyframes,
         edges,
@@ -283,17 +328,27 @@ pub fn on_survey_with(
 /// a node starts with when it is given no map. Kept in memory for the process and on disk
 /// in [`cache_dir`] (keyed by the scenario's content), so it is driven once per machine.
 pub fn surveyed(scenario: &Scenario) -> MapData {
-    surveyed_with(scenario, |_| {}).0
+    surveyed_with(scenario, |_| {}).map
 }
 
-/// The same, reporting a survey drive's progress when one is needed; also says where the
-/// map is kept and whether it had to be surveyed now. A cache that cannot be read or
-/// written is surveyed again or skipped, with a warning.
-pub fn surveyed_with(
-    scenario: &Scenario,
-    progress: impl FnMut(Progress),
-) -> (MapData, PathBuf, bool) {
-    static MAPS: OnceLock<Mutex<HashMap<u64, MapData>>> = OnceLock::new();
+/// A survey's map, and where it is kept.
+#[derive(Debug, Clone)]
+pub struct Survey {
+    pub map: MapData,
+    pub path: PathBuf,
+    /// Surveyed now, not read from the cache.
+    pub fresh: bool,
+    /// The destinations the survey drive did not reach, a line each (empty when it reached
+    /// them all): the map lacks what lies beyond where it stopped.
+    pub missing: Vec<String>,
+}
+
+/// The same, reporting a survey drive's progress when one is needed. A cache that cannot
+/// be read or written is surveyed again or skipped, with a warning.
+pub fn surveyed_with(scenario: &Scenario, progress: impl FnMut(Progress)) -> Survey {
+    /// A map and what it lacks, by scenario key.
+    type Kept = HashMap<u64, (MapData, Vec<String>)>;
+    static MAPS: OnceLock<Mutex<Kept>> = OnceLock::new();
     // The building as it was when surveyed: what was moved in since is not on the map.
     let scenario = &scenario.as_surveyed();
     let key = scenario_key(scenario);
@@ -303,37 +358,54 @@ pub fn surveyed_with(
         .get_or_init(Default::default)
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(m) = maps.get(&key) {
-        return (m.clone(), path, false);
+    if let Some((map, missing)) = maps.get(&key) {
+        return Survey {
+            map: map.clone(),
+            path,
+            fresh: false,
+            missing: missing.clone(),
+        };
     }
     let cached = path.exists().then(|| conav_mapstore::load(&path));
-    let (map, fresh) = match cached {
+    let (map, missing, fresh) = match cached {
         Some(Ok(stored)) => (
             MapData {
                 grid: stored.grid,
                 destinations: stored.destinations,
             },
+            stored.missing,
             false,
         ),
         other => {
             if let Some(Err(e)) = other {
                 tracing::warn!("{e}: surveying {} again", scenario.name);
             }
-            (survey(scenario, &path, progress), true)
+            let (map, missing) = survey(scenario, &path, progress);
+            (map, missing, true)
         }
     };
-    maps.insert(key, map.clone());
-    (map, path, fresh)
+    maps.insert(key, (map.clone(), missing.clone()));
+    Survey {
+        map,
+        path,
+        fresh,
+        missing,
+    }
 }
 
-fn survey(scenario: &Scenario, path: &Path, progress: impl FnMut(Progress)) -> MapData {
+fn survey(
+    scenario: &Scenario,
+    path: &Path,
+    progress: impl FnMut(Progress),
+) -> (MapData, Vec<String>) {
     let Some(built) = build_map(scenario, SURVEY_SEED, &[], 300.0, progress) else {
         tracing::warn!("the survey of {} registered no scan", scenario.name);
         // Nothing known: goals cannot be planned, manual driving works.
-        return MapData {
+        let map = MapData {
             grid: unknown_grid(scenario.start),
             destinations: scenario.destinations.clone(),
         };
+        return (map, vec!["everything: the robot registered no scan".into()]);
     };
     let stored = built.stored(format!(
         "survey of {} ({}), seed {SURVEY_SEED}",
@@ -347,7 +419,7 @@ fn survey(scenario: &Scenario, path: &Path, progress: impl FnMut(Progress)) -> M
     if let Err(e) = saved {
         tracing::warn!("cannot keep the surveyed map at {}: {e}", path.display());
     }
-    built.map_data()
+    (built.map_data(), built.missed)
 }
 
 /// Where surveyed maps are kept: `$CONAV_CACHE_DIR`, else `$XDG_CACHE_HOME/conav`, else

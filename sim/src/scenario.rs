@@ -56,9 +56,10 @@ pub enum ScenarioError {
     },
 }
 
-/// The world may span at most this on each axis (m): its map at 5 cm stays under 16 M
-/// cells.
-pub const MAX_EXTENT_M: f64 = 200.0;
+/// The world may span at most this on each axis (m): a campus building or an airport's
+/// terminal floor. At 5 cm its map is up to 100 M cells; docs/scenarios.md gives the
+/// memory that takes.
+pub const MAX_EXTENT_M: f64 = 500.0;
 
 /// The object kind of a drop-off: entering one is a fall.
 pub const DROP_OFF: &str = "drop-off";
@@ -773,14 +774,14 @@ pose = { x = 3.0, y = 0.0 }
         let err =
             refused("kind = \"box\"\ncenter = [0.0, 0.0]\nsize = [1e12, 1e12]\nz = [0.0, 1.0]");
         assert!(err.starts_with("room.toml:12: field `size`"), "{err}");
-        assert!(err.contains("at most 200 m"), "{err}");
+        assert!(err.contains("at most 500 m"), "{err}");
         let err =
             refused("kind = \"box\"\ncenter = [0.0, 0.0]\nsize = [2000.0, 2.0]\nz = [0.0, 1.0]");
         assert!(err.contains("2000 m"), "{err}");
         // Two small boxes far apart are as large a world.
         let text = format!(
-            "{MINIMAL}\n[[obstacle]]\nkind = \"cylinder\"\ncenter = [-150.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n\
-             [[obstacle]]\nname = \"far post\"\nkind = \"cylinder\"\ncenter = [150.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n"
+            "{MINIMAL}\n[[obstacle]]\nkind = \"cylinder\"\ncenter = [-260.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n\
+             [[obstacle]]\nname = \"far post\"\nkind = \"cylinder\"\ncenter = [260.0, 5.0]\nradius = 0.5\nz = [0.0, 1.0]\n"
         );
         let err = parse(&text, "room.toml").unwrap_err().to_string();
         assert!(

@@ -176,7 +176,7 @@ pub async fn run(
     cfg.camera.enabled = false;
     let mut sim = Sim::new(scenario, cfg, seed);
     sim.stream_lidar();
-    let (_, map_path) = super::map::surveyed(scenario);
+    let map_path = super::map::surveyed_warning(scenario).path;
     let ports = (free_udp_port()?, free_udp_port()?);
     let mut imu = pty_at(&dir.join("imu"))?;
     let mut board_port = pty_at(&dir.join("board"))?;

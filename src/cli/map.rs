@@ -9,10 +9,9 @@ use clap::{Args, Subcommand};
 use conav_mapstore::{load, save, StoredMap};
 use conav_protocol::grid::{FREE, OCCUPIED, UNKNOWN};
 use conav_protocol::Place;
-use conav_robot::MapData;
 use conav_robot::NodeConfig;
 use conav_sim::floor_plan::WALL_FROM;
-use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress};
+use conav_sim::mapping::{build_map_with, cache_dir, surveyed_with, BuiltMap, Progress, Survey};
 use conav_sim::Scenario;
 
 use super::world::{read_places, WorldArgs};
@@ -96,11 +95,20 @@ pub fn run(args: &MapArgs) -> Result<()> {
         MapCommand::Export { file, out, name } => export(file, out, name),
         MapCommand::Survey { world } => {
             let scenario = world.scenario()?;
-            let (_, path) = surveyed(&scenario);
+            let survey = surveyed(&scenario);
+            if !survey.missing.is_empty() {
+                bail!(
+                    "the survey of {} did not reach {} destination(s), so its map at {} lacks what lies beyond:\n  {}",
+                    scenario.name,
+                    survey.missing.len(),
+                    survey.path.display(),
+                    survey.missing.join("\n  ")
+                );
+            }
             println!(
                 "conav map survey: {} kept at {}",
                 scenario.name,
-                path.display()
+                survey.path.display()
             );
             Ok(())
         }
@@ -168,6 +176,14 @@ fn build(args: &BuildArgs) -> Result<()> {
         stored.grid.height,
         stored.grid.resolution_m
     );
+    if !built.missed.is_empty() {
+        bail!(
+            "{} is incomplete: {} destination(s) not reached:\n  {}",
+            args.out.display(),
+            built.missed.len(),
+            built.missed.join("\n  ")
+        );
+    }
     Ok(())
 }
 
@@ -209,10 +225,10 @@ fn progress_line(label: &str, terminal: bool, p: Progress) {
 
 /// The map the robot surveyed of `scenario`, surveyed now (with a progress line) when it
 /// has none kept.
-pub fn surveyed(scenario: &Scenario) -> (MapData, PathBuf) {
+pub fn surveyed(scenario: &Scenario) -> Survey {
     let terminal = std::io::stderr().is_terminal();
     let mut announced = false;
-    let (map, path, _) = surveyed_with(scenario, |p| {
+    let survey = surveyed_with(scenario, |p| {
         if !announced {
             announced = true;
             eprintln!(
@@ -226,7 +242,21 @@ pub fn surveyed(scenario: &Scenario) -> (MapData, PathBuf) {
     if announced && terminal {
         eprintln!();
     }
-    (map, path)
+    survey
+}
+
+/// The same for a process that drives on the map anyway: what the survey did not reach is
+/// said on stderr, once per start.
+pub fn surveyed_warning(scenario: &Scenario) -> Survey {
+    let survey = surveyed(scenario);
+    for line in &survey.missing {
+        eprintln!(
+            "conav: warning: the map of {} ({}) is incomplete: {line}",
+            scenario.name,
+            survey.path.display()
+        );
+    }
+    survey
 }
 
 fn counts(map: &StoredMap) -> (usize, usize, usize) {
@@ -262,6 +292,9 @@ fn info(file: &std::path::Path) -> Result<()> {
             "  destination {name}: ({:.2}, {:.2}, {:.2} rad)",
             p.x, p.y, p.theta
         );
+    }
+    for line in &map.missing {
+        println!("  incomplete: {line}");
     }
     Ok(())
 }
@@ -299,6 +332,7 @@ fn import(yaml: &Path, out: &Path, destinations: Option<&Path>) -> Result<()> {
         ),
         keyframes: Vec::new(),
         edges: Vec::new(),
+        missing: Vec::new(),
     };
     save(out, &stored)?;
     let (occupied, free, unknown) = counts(&stored);

@@ -160,9 +160,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
             MapSource::Mapping
         }
         None => {
-            let (map, path) = super::map::surveyed(&scenario);
-            info!(map = %path.display(), "driving on the surveyed map");
-            MapSource::Given(map)
+            let survey = super::map::surveyed_warning(&scenario);
+            info!(map = %survey.path.display(), "driving on the surveyed map");
+            MapSource::Given(survey.map)
         }
     };
     let mut harness = Harness::build(
