@@ -1,52 +1,80 @@
-//! A global plan across a 100 m × 40 m floor at 5 cm (2000 × 800 cells): outer walls, two
-//! long corridors, a row of rooms with doorways, and pillars; from the south-west corner to
-//! the north-east one. The costmap is built once; criterion times the plan.
+//! The global planner and its costmap at building scale, on floors made in code
+//! (`conav_robot::planning::floors`):
+//! - a plan across a 100 m × 40 m floor at 5 cm (2000 × 800 cells), corner to corner;
+//! - on a campus building, 150 m × 220 m at 5 cm (13.2 M cells): a plan between corridor
+//!   crossings 100+ m apart, the costmap's update for a board the chair sees (the window
+//!   it changes, as a re-plan takes it), and building the costmap whole (once per map).
 
-use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
+use std::time::Instant;
+
+use conav_robot::planning::floors::{campus, long_floor};
 use conav_robot::planning::{plan, Costmap};
 use criterion::{criterion_group, criterion_main, Criterion};
 
-fn floor() -> OccupancyGrid {
-    let (w, h) = (2000u32, 800u32);
-    let mut g = OccupancyGrid::new(0.05, w, h, [0.0, 0.0, 0.0]);
-    for cy in 0..h {
-        for cx in 0..w {
-            let (x, y) = g.center_of(cx, cy);
-            let outer = x < 0.2 || y < 0.2 || x > 99.8 || y > 39.8;
-            // Room walls at y = 12 and y = 28, doors 1.2 m wide every 8 m, offset per wall.
-            let room_wall =
-                |wy: f64, offset: f64| (y - wy).abs() < 0.1 && ((x - offset).rem_euclid(8.0) > 1.2);
-            // Partitions between rooms every 8 m across the middle band.
-            let partition = (12.0..28.0).contains(&y) && (x.rem_euclid(8.0) - 4.0).abs() < 0.1;
-            // Pillars 0.4 m square every 6 m in the corridors.
-            let pillar = !(12.0..=28.0).contains(&y)
-                && ((x - 3.0).rem_euclid(6.0) < 0.4)
-                && (((y - 6.0).abs() < 0.2) || ((y - 34.0).abs() < 0.2));
-            if outer || room_wall(12.0, 2.0) || room_wall(28.0, 6.0) || partition || pillar {
-                g.cells[(cy * w + cx) as usize] = OCCUPIED;
-            }
-        }
-    }
-    g
+fn length_m(path: &[[f64; 2]]) -> f64 {
+    path.windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
 }
 
 fn global_plan(c: &mut Criterion) {
-    let grid = floor();
+    let grid = long_floor();
     let costmap = Costmap::new(&grid, 0.87, 0.64, 0.05);
     let (start, goal) = ([2.0, 2.0], [98.0, 38.0]);
     let path = plan(&costmap, start, goal, &[]).expect("the floor is connected");
-    let length: f64 = path
-        .windows(2)
-        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-        .sum();
     eprintln!(
-        "plan across 100 m x 40 m: {} waypoints, {length:.1} m",
-        path.len()
+        "plan across 100 m x 40 m: {} waypoints, {:.1} m",
+        path.len(),
+        length_m(&path)
     );
     c.bench_function("global_plan_100x40m_5cm", |b| {
         b.iter(|| plan(&costmap, start, goal, &[]))
     });
 }
 
-criterion_group!(benches, global_plan);
+fn campus_plan(c: &mut Criterion) {
+    let grid = campus();
+    let built = Instant::now();
+    let mut costmap = Costmap::new(&grid, 0.87, 0.64, 0.05);
+    eprintln!(
+        "campus costmap: {} x {} cells built in {:.2} s",
+        costmap.width,
+        costmap.height,
+        built.elapsed().as_secs_f64()
+    );
+    for (label, start, goal) in [
+        ("110m", [13.35, 13.35], [73.35, 109.35]),
+        ("200m", [1.35, 1.35], [133.35, 205.35]),
+    ] {
+        let path = plan(&costmap, start, goal, &[]).expect("the building is connected");
+        eprintln!(
+            "campus plan {label}: {:.1} m apart, a path of {:.1} m in {} waypoints",
+            (goal[0] - start[0]).hypot(goal[1] - start[1]),
+            length_m(&path),
+            path.len()
+        );
+        c.bench_function(&format!("global_plan_campus_{label}_5cm"), |b| {
+            b.iter(|| plan(&costmap, start, goal, &[]))
+        });
+    }
+    // A board across a corridor, seen and then gone: each update is a window of the map.
+    let board: Vec<[f64; 2]> = (0..20)
+        .map(|k| [60.5 + 0.05 * f64::from(k), 73.35])
+        .collect();
+    let mut seen = false;
+    c.bench_function("costmap_sensed_update_campus", |b| {
+        b.iter(|| {
+            seen = !seen;
+            costmap.set_sensed(if seen { &board } else { &[] });
+        })
+    });
+    let mut g = c.benchmark_group("costmap_build");
+    g.sample_size(10);
+    g.bench_function("campus_whole", |b| {
+        b.iter(|| Costmap::new(&grid, 0.87, 0.64, 0.05))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, global_plan, campus_plan);
 criterion_main!(benches);

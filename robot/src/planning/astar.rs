@@ -32,27 +32,40 @@ pub enum PlanError {
 /// Start cells within this distance of the chair may be blocked (it stands there already).
 const ESCAPE_RADIUS_M: f64 = 0.35;
 
-fn octile(cm: &Costmap, a: usize, b: usize) -> f32 {
-    let (ax, ay) = ((a % cm.width) as f32, (a / cm.width) as f32);
-    let (bx, by) = ((b % cm.width) as f32, (b / cm.width) as f32);
-    let (dx, dy) = ((ax - bx).abs(), (ay - by).abs());
-    let r = cm.resolution_m as f32;
-    r * (dx.max(dy) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dy))
-}
-
 /// Half-width of the band searched at full resolution around the coarse route (coarse cells).
 const BAND_CELLS: i64 = 4;
 
-/// Cells of a coarse copy that a fine search may enter: (mask, coarse width).
-type Band<'a> = (&'a [bool], usize);
+/// The coarse cells a fine search may enter, each numbered (`u32::MAX`: not in the band),
+/// with the coarse copy's width. A fine search keeps its costs for those cells only, packed
+/// by that number: a band along a route across a building is a few hundred thousand cells
+/// where the map has millions, and a search that allocated (and the kernel zeroed) costs
+/// for every cell spent most of its time there.
+struct Band {
+    slot: Vec<u32>,
+    slots: usize,
+    coarse_width: usize,
+}
+
+impl Band {
+    /// The band's number of the coarse cell over fine cell (x, y), if it is in the band.
+    fn coarse_slot(&self, x: usize, y: usize) -> Option<usize> {
+        let f = COARSE_FACTOR;
+        let s = self.slot[(y / f) * self.coarse_width + x / f];
+        (s != u32::MAX).then_some(s as usize)
+    }
+}
 
 /// The cells of the cheapest path from `start` to `goal` (map points), searching only the
-/// fine cells whose coarse cell is in `band`, when one is given.
+/// fine cells of `band`, when one is given.
+///
+/// The heuristic is the octile distance, which never overestimates (a coarse copy's cost
+/// to go, tried as a guide inside the band, is not consistent at the coarse cells' edges
+/// and made the search pop more cells, not fewer).
 fn search(
     cm: &Costmap,
     start: [f64; 2],
     goal: [f64; 2],
-    band: Option<Band>,
+    band: Option<&Band>,
 ) -> Result<Vec<usize>, PlanError> {
     let show = |p: [f64; 2]| format!("({:.2}, {:.2})", p[0], p[1]);
     let outside = |what, p: [f64; 2]| PlanError::OutsideMap { what, at: show(p) };
@@ -61,64 +74,85 @@ fn search(
     if cm.blocked_all(g) || !cm.extra_cost(g).is_finite() {
         return Err(PlanError::GoalBlocked(show(goal)));
     }
-    let n = cm.width * cm.height;
+    let (w, f) = (cm.width, COARSE_FACTOR);
+    let n = band.map_or(w * cm.height, |b| b.slots * f * f);
+    // Where cell (x, y) keeps its cost and whence it came, and its heuristic; None: outside
+    // the band.
+    let (gx, gy) = (g % w, g / w);
+    let r = cm.resolution_m as f32;
+    let place = |x: usize, y: usize| -> Option<(usize, f32)> {
+        let (dx, dy) = (x.abs_diff(gx) as f32, y.abs_diff(gy) as f32);
+        let octile = r * (dx.max(dy) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dy));
+        match band {
+            None => Some((y * w + x, octile)),
+            Some(b) => {
+                let k = b.coarse_slot(x, y)?;
+                Some((k * f * f + (y % f) * f + x % f, octile))
+            }
+        }
+    };
     let mut cost = vec![f32::INFINITY; n];
     let mut came = vec![u32::MAX; n];
     let mut heap = BinaryHeap::new();
-    cost[s] = 0.0;
-    heap.push(Reverse((octile(cm, s, g).to_bits(), s as u32)));
-    let r = cm.resolution_m as f32;
+    let Some((s_at, s_h)) = place(s % w, s / w) else {
+        return Err(PlanError::Unreachable);
+    };
+    cost[s_at] = 0.0;
+    heap.push(Reverse((s_h.to_bits(), s as u32)));
     let escape = |i: usize| {
         let c = cm.center_of(i);
         (c[0] - start[0]).hypot(c[1] - start[1]) <= ESCAPE_RADIUS_M
     };
     while let Some(Reverse((f_bits, i))) = heap.pop() {
         let i = i as usize;
+        let (cx, cy) = (i % w, i / w);
+        // Every cell pushed has its place.
+        let (i_at, i_h) = place(cx, cy).unwrap_or((s_at, s_h));
         if i == g {
             let mut path = vec![g];
-            let mut at = g;
-            while at != s {
-                at = came[at] as usize;
-                path.push(at);
+            let (mut cell, mut cell_at) = (g, i_at);
+            while cell != s {
+                cell = came[cell_at] as usize;
+                cell_at = place(cell % w, cell / w).map_or(s_at, |p| p.0);
+                path.push(cell);
             }
             path.reverse();
             return Ok(path);
         }
-        let here = cost[i];
-        if f32::from_bits(f_bits) > here + octile(cm, i, g) + 1e-4 {
+        let here = cost[i_at];
+        if f32::from_bits(f_bits) > here + i_h + 1e-4 {
             continue; // a stale entry
         }
-        let (cx, cy) = ((i % cm.width) as i64, (i / cm.width) as i64);
+        let mut free_here = [false; 4];
+        for (layer, free) in free_here.iter_mut().enumerate() {
+            *free = !cm.blocked(i, layer);
+        }
+        let escapes_here = free_here.contains(&false) && escape(i);
         for &(dx, dy, layer) in &MOVES {
-            let (nx, ny) = (cx + i64::from(dx), cy + i64::from(dy));
-            let Some(j) = cm.index(nx, ny) else {
+            let Some(j) = cm.index(cx as i64 + i64::from(dx), cy as i64 + i64::from(dy)) else {
                 continue;
             };
-            if let Some((mask, cw)) = band {
-                let f = COARSE_FACTOR as i64;
-                if !mask[(ny / f) as usize * cw + (nx / f) as usize] {
-                    continue;
-                }
+            if !(free_here[layer] || escapes_here) {
+                continue;
             }
             let extra = cm.extra_cost(j);
-            if !extra.is_finite() {
+            if !extra.is_finite() || (cm.blocked(j, layer) && !escape(j)) {
                 continue;
             }
-            let free_here = !cm.blocked(i, layer) || escape(i);
-            let free_there = !cm.blocked(j, layer) || escape(j);
-            if !(free_here && free_there) {
+            let (jx, jy) = (j % w, j / w);
+            let Some((j_at, j_h)) = place(jx, jy) else {
                 continue;
-            }
+            };
             let len = if dx != 0 && dy != 0 {
                 r * std::f32::consts::SQRT_2
             } else {
                 r
             };
             let c = here + len * (1.0 + extra);
-            if c < cost[j] {
-                cost[j] = c;
-                came[j] = i as u32;
-                heap.push(Reverse(((c + octile(cm, j, g)).to_bits(), j as u32)));
+            if c < cost[j_at] {
+                cost[j_at] = c;
+                came[j_at] = i as u32;
+                heap.push(Reverse(((c + j_h).to_bits(), j as u32)));
             }
         }
     }
@@ -178,18 +212,25 @@ fn coarse_to_fine(cm: &Costmap, start: [f64; 2], goal: [f64; 2]) -> Result<Vec<u
         // full search name the reason (goal blocked, outside, unreachable).
         Err(_) => return search(cm, start, goal, None),
     };
-    let mut band_coarse = vec![false; coarse.width * coarse.height];
+    let mut band = Band {
+        slot: vec![u32::MAX; coarse.width * coarse.height],
+        slots: 0,
+        coarse_width: coarse.width,
+    };
     for &c in &route {
         let (cx, cy) = ((c % coarse.width) as i64, (c / coarse.width) as i64);
         for dy in -BAND_CELLS..=BAND_CELLS {
             for dx in -BAND_CELLS..=BAND_CELLS {
                 if let Some(j) = coarse.index(cx + dx, cy + dy) {
-                    band_coarse[j] = true;
+                    if band.slot[j] == u32::MAX {
+                        band.slot[j] = band.slots as u32;
+                        band.slots += 1;
+                    }
                 }
             }
         }
     }
-    match search(cm, start, goal, Some((&band_coarse, coarse.width))) {
+    match search(cm, start, goal, Some(&band)) {
         Ok(cells) => Ok(cells),
         Err(PlanError::Unreachable) => search(cm, start, goal, None),
         Err(e) => Err(e),
@@ -315,6 +356,50 @@ mod tests {
         assert!(
             max_y(&kept_off) > max_y(&near_wall) + 0.3,
             "{kept_off:?} vs {near_wall:?}"
+        );
+    }
+
+    #[test]
+    fn a_goal_beyond_the_known_map_is_planned_through_unknown_space() {
+        // The far third of the room has not been seen, its border wall included.
+        let mut grid = room(1.0, 1.2);
+        for cy in 0..80 {
+            for cx in 140..200 {
+                grid.cells[cy * 200 + cx] = conav_protocol::grid::UNKNOWN;
+            }
+        }
+        let cm = chair_costmap(&grid);
+        let path = plan(&cm, [1.0, 3.0], [9.0, 3.0], &[]).expect("through the unknown");
+        assert_eq!(*path.last().unwrap(), [9.0, 3.0]);
+        // Through the gap in the known wall all the same: the known map shuts the rest.
+        assert!(
+            path.iter().any(|p| (p[0] - 5.0).abs() < 1.0 && p[1] < 2.0),
+            "{path:?}"
+        );
+        // A known wall with no gap closes the way, unknown beyond it or not.
+        let mut shut = room(1.0, 0.0);
+        for cy in 0..80 {
+            for cx in 140..200 {
+                shut.cells[cy * 200 + cx] = conav_protocol::grid::UNKNOWN;
+            }
+        }
+        assert_eq!(
+            plan(&chair_costmap(&shut), [1.0, 3.0], [9.0, 3.0], &[]),
+            Err(PlanError::Unreachable)
+        );
+        // A way through unknown space costs more than the same way known.
+        let known = chair_costmap(&room(1.0, 1.2));
+        let cost = |cm: &Costmap| {
+            let p = plan(cm, [1.0, 3.0], [9.0, 3.0], &[]).unwrap();
+            p.windows(2)
+                .map(|w| cm.segment_cost(w[0], w[1]))
+                .sum::<f64>()
+        };
+        assert!(
+            cost(&cm) > cost(&known) + 1.5,
+            "{} vs {}",
+            cost(&cm),
+            cost(&known)
         );
     }
 

@@ -6,8 +6,13 @@
 //! the chair centred there at that heading would overlap an occupied cell, plus a margin.
 //! The preference layer adds cost near walls (the rider's preferred clearance) and makes
 //! no-go zones impassable.
+//!
+//! Unknown space is passable at a cost, as Nav2's planners allow it by default: a goal
+//! beyond what the map knows is planned to through what has not been seen, and the plan is
+//! made again as the chair sees it (what it senses there is news to the map). Only the known
+//! map, occupied or uncertain, closes a way: "cut off" means the map shuts it.
 
-use conav_protocol::grid::{OccupancyGrid, FREE};
+use conav_protocol::grid::{OccupancyGrid, FREE, UNKNOWN};
 use conav_protocol::messages::Preferences;
 
 /// Grid moves: (dx, dy, heading layer).
@@ -29,6 +34,8 @@ pub struct Costmap {
     pub height: usize,
     pub origin: [f64; 2],
     static_occupied: Vec<bool>,
+    /// The map has not seen the cell.
+    unknown: Vec<bool>,
     occupied: Vec<bool>,
     blocked: [Vec<bool>; 4],
     /// Distance to the nearest occupied cell (m), up to `CLEARANCE_CAP_M`.
@@ -44,8 +51,69 @@ pub struct Costmap {
     coarse: Option<Box<Costmap>>,
 }
 
+/// True for a map cell the chair may not enter: occupied, or uncertain (seen, neither
+/// free nor occupied yet). Free and unknown cells do not block.
+fn blocks(cell: u8) -> bool {
+    cell != FREE && cell != UNKNOWN
+}
+
+/// A rectangle of cells: x in `x0..x1`, y in `y0..y1`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Window {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Window {
+    const EMPTY: Window = Window {
+        x0: usize::MAX,
+        y0: usize::MAX,
+        x1: 0,
+        y1: 0,
+    };
+
+    fn all(w: usize, h: usize) -> Window {
+        Window {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.x0 >= self.x1 || self.y0 >= self.y1
+    }
+
+    /// The smallest window holding this one and cell (x, y).
+    fn with(self, x: usize, y: usize) -> Window {
+        Window {
+            x0: self.x0.min(x),
+            y0: self.y0.min(y),
+            x1: self.x1.max(x + 1),
+            y1: self.y1.max(y + 1),
+        }
+    }
+
+    /// Grown by `by` cells on every side, inside a `w × h` map.
+    fn grown(self, by: usize, w: usize, h: usize) -> Window {
+        Window {
+            x0: self.x0.saturating_sub(by),
+            y0: self.y0.saturating_sub(by),
+            x1: (self.x1 + by).min(w),
+            y1: (self.y1 + by).min(h),
+        }
+    }
+}
+
 /// Coarse cell size of [`Costmap::coarse`], in cells.
 pub const COARSE_FACTOR: usize = 4;
+
+/// The extra cost per metre of unknown space: a way through what the map has not seen
+/// costs twice a known one, so a known way a little longer is taken first.
+pub const UNKNOWN_EXTRA: f32 = 1.0;
 
 /// Clearances are computed up to this distance (m).
 const CLEARANCE_CAP_M: f32 = 3.0;
@@ -81,11 +149,12 @@ fn footprint_mask(
 
 impl Costmap {
     /// Builds the costmap of `grid` for a chair of `length × width` (m) with `margin` (m).
-    /// Unknown cells count as occupied.
+    /// Occupied and uncertain cells block; unknown ones cost [`UNKNOWN_EXTRA`] more.
     pub fn new(grid: &OccupancyGrid, length: f64, width: f64, margin: f64) -> Self {
         let res = f64::from(grid.resolution_m);
         let (w, h) = (grid.width as usize, grid.height as usize);
-        let static_occupied: Vec<bool> = grid.cells.iter().map(|&c| c != FREE).collect();
+        let static_occupied: Vec<bool> = grid.cells.iter().map(|&c| blocks(c)).collect();
+        let unknown: Vec<bool> = grid.cells.iter().map(|&c| c == UNKNOWN).collect();
         let masks = [0.0, 45.0, 90.0, 135.0]
             .map(|d: f64| footprint_mask(length, width, margin, d.to_radians(), res));
         let mut cm = Self {
@@ -95,6 +164,7 @@ impl Costmap {
             origin: [f64::from(grid.origin[0]), f64::from(grid.origin[1])],
             occupied: static_occupied.clone(),
             static_occupied,
+            unknown,
             blocked: std::array::from_fn(|_| vec![false; w * h]),
             clearance: vec![CLEARANCE_CAP_M; w * h],
             extra: vec![0.0; w * h],
@@ -172,6 +242,7 @@ impl Costmap {
             height: h,
             origin: self.origin,
             static_occupied: Vec::new(),
+            unknown: Vec::new(),
             occupied: Vec::new(),
             blocked,
             clearance,
@@ -200,26 +271,108 @@ impl Costmap {
     }
 
     /// Marks sensed obstacles (map points) on top of the static map, replacing the previous
-    /// ones, and updates the layers.
+    /// ones, and updates the layers in the window where the cells changed (the footprint's
+    /// reach and the clearance's cap around them), never the whole map.
     pub fn set_sensed(&mut self, points: &[[f64; 2]]) {
+        let cells = |ps: &[[f64; 2]]| -> Vec<usize> {
+            let mut c: Vec<usize> = ps.iter().filter_map(|p| self.cell_of(*p)).collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        };
+        let (old, new) = (cells(&self.sensed), cells(points));
         self.sensed = points.to_vec();
-        self.occupied.clone_from(&self.static_occupied);
-        for p in points {
-            if let Some(i) = self.cell_of(*p) {
-                self.occupied[i] = true;
+        let mut changed = Window::EMPTY;
+        for &i in old.iter().chain(&new) {
+            let now = self.static_occupied[i] || new.binary_search(&i).is_ok();
+            if now != self.occupied[i] {
+                self.occupied[i] = now;
+                changed = changed.with(i % self.width, i / self.width);
             }
         }
-        self.rebuild();
+        self.refresh(changed);
     }
 
+    /// Takes a new static map of the same size and place as this one (one the chair built
+    /// further), keeping the sensed marks; updates the layers only where cells changed. False
+    /// (nothing changed) when the map's size, cell or origin differ: build a new costmap.
+    pub fn update_static(&mut self, grid: &OccupancyGrid) -> bool {
+        let same = grid.width as usize == self.width
+            && grid.height as usize == self.height
+            && f64::from(grid.resolution_m) == self.resolution_m
+            && [f64::from(grid.origin[0]), f64::from(grid.origin[1])] == self.origin;
+        if !same {
+            return false;
+        }
+        let mut sensed: Vec<usize> = self
+            .sensed
+            .iter()
+            .filter_map(|p| self.cell_of(*p))
+            .collect();
+        sensed.sort_unstable();
+        let mut changed = Window::EMPTY;
+        for (i, &c) in grid.cells.iter().enumerate() {
+            if self.unknown[i] != (c == UNKNOWN) {
+                self.unknown[i] = c == UNKNOWN;
+                changed = changed.with(i % self.width, i / self.width);
+            }
+            let was = self.static_occupied[i];
+            let is = blocks(c);
+            if was != is {
+                self.static_occupied[i] = is;
+                let now = is || sensed.binary_search(&i).is_ok();
+                if now != self.occupied[i] {
+                    self.occupied[i] = now;
+                    changed = changed.with(i % self.width, i / self.width);
+                }
+            }
+        }
+        self.refresh(changed);
+        true
+    }
+
+    /// Every layer over the whole map.
     fn rebuild(&mut self) {
+        self.refresh(Window::all(self.width, self.height));
+    }
+
+    /// The layers again where `changed` (cells whose occupancy changed) reaches: the
+    /// footprint's blocking within its reach of them, the clearance (and so the costs)
+    /// within its cap, and the coarse copy over both.
+    fn refresh(&mut self, changed: Window) {
+        if changed.is_empty() {
+            return;
+        }
+        let (w, h) = (self.width, self.height);
+        let reach = self
+            .masks
+            .iter()
+            .flatten()
+            .map(|&(dy, x0, x1)| {
+                dy.unsigned_abs()
+                    .max(x0.unsigned_abs())
+                    .max(x1.unsigned_abs())
+            })
+            .max()
+            .unwrap_or(0) as usize;
+        self.stamp_blocked(changed.grown(reach, w, h), reach);
+        let cap = (CLEARANCE_CAP_M / self.resolution_m as f32).ceil() as usize + 1;
+        let costs = changed.grown(cap, w, h);
+        self.stamp_clearance(costs, cap);
+        self.stamp_extra(costs);
+        self.stamp_coarse(costs.grown(reach, w, h));
+    }
+
+    /// The blocked layers inside `win`, from the occupied cells within `reach` of it.
+    fn stamp_blocked(&mut self, win: Window, reach: usize) {
         let (w, h) = (self.width as i64, self.height as i64);
+        let src = win.grown(reach, self.width, self.height);
         // Only boundary cells need stamping: an interior cell's mask is covered by its
         // neighbours'. Interior cells are blocked themselves.
         let mut boundary = Vec::new();
         let mut interior = Vec::new();
-        for cy in 0..h {
-            for cx in 0..w {
+        for cy in src.y0 as i64..src.y1 as i64 {
+            for cx in src.x0 as i64..src.x1 as i64 {
                 let i = (cy * w + cx) as usize;
                 if !self.occupied[i] {
                     continue;
@@ -235,18 +388,22 @@ impl Costmap {
                 }
             }
         }
-        // Each stamp marks its rows' runs in a difference array (+1 at a run's first cell,
-        // −1 after its last); a running sum along each row then finds the blocked cells.
-        let stride = w as usize + 1;
-        let mut marks = vec![0i32; stride * h as usize];
+        // Each stamp marks its rows' runs in a difference array over the window (+1 at a
+        // run's first cell, −1 after its last); a running sum along each row then finds the
+        // blocked cells.
+        let (wx0, wy0) = (win.x0 as i64, win.y0 as i64);
+        let (ww, wh) = (win.x1 as i64 - wx0, win.y1 as i64 - wy0);
+        let stride = ww as usize + 1;
+        let mut marks = vec![0i32; stride * wh as usize];
         let mark = |marks: &mut [i32], y: i64, x0: i64, x1: i64| {
-            let (a, b) = (x0.max(0), x1.min(w - 1));
-            if (0..h).contains(&y) && a <= b {
-                let row = y as usize * stride;
-                marks[row + a as usize] += 1;
-                marks[row + b as usize + 1] -= 1;
+            let (a, b) = (x0.max(wx0), x1.min(wx0 + ww - 1));
+            if (wy0..wy0 + wh).contains(&y) && a <= b {
+                let row = (y - wy0) as usize * stride;
+                marks[row + (a - wx0) as usize] += 1;
+                marks[row + (b - wx0) as usize + 1] -= 1;
             }
         };
+        debug_assert!(wx0 + ww <= w && wy0 + wh <= h);
         for (layer, spans) in self.blocked.iter_mut().zip(&self.masks) {
             marks.fill(0);
             for &(cx, cy) in &interior {
@@ -262,10 +419,9 @@ impl Costmap {
                     );
                 }
             }
-            for (row, cells) in marks
-                .chunks_exact(stride)
-                .zip(layer.chunks_exact_mut((w as usize).max(1)))
-            {
+            for (r, row) in marks.chunks_exact(stride).enumerate() {
+                let start = (win.y0 + r) * self.width + win.x0;
+                let cells = &mut layer[start..start + ww as usize];
                 let mut run = 0;
                 for (m, b) in row.iter().zip(cells) {
                     run += m;
@@ -273,21 +429,22 @@ impl Costmap {
                 }
             }
         }
-        self.rebuild_clearance();
-        self.rebuild_costs();
     }
 
-    /// Two-pass chamfer distance transform (1, √2) from the occupied cells.
-    fn rebuild_clearance(&mut self) {
-        let (w, h) = (self.width, self.height);
+    /// The clearance inside `win`: a two-pass chamfer distance transform (1, √2) over `win`
+    /// grown by `cap` cells, which holds every occupied cell nearer than the cap.
+    fn stamp_clearance(&mut self, win: Window, cap: usize) {
+        let reg = win.grown(cap, self.width, self.height);
+        let (w, h) = (reg.x1 - reg.x0, reg.y1 - reg.y0);
         let r = self.resolution_m as f32;
-        let d = &mut self.clearance;
-        for (i, c) in d.iter_mut().enumerate() {
-            *c = if self.occupied[i] {
-                0.0
-            } else {
-                CLEARANCE_CAP_M
-            };
+        let mut d = vec![CLEARANCE_CAP_M; w * h];
+        for y in 0..h {
+            let row = (reg.y0 + y) * self.width + reg.x0;
+            for (x, c) in d[y * w..(y + 1) * w].iter_mut().enumerate() {
+                if self.occupied[row + x] {
+                    *c = 0.0;
+                }
+            }
         }
         let diag = r * std::f32::consts::SQRT_2;
         for y in 0..h {
@@ -328,31 +485,71 @@ impl Costmap {
                 d[i] = v;
             }
         }
+        for y in win.y0..win.y1 {
+            let from = (y - reg.y0) * w + (win.x0 - reg.x0);
+            let to = y * self.width + win.x0;
+            let n = win.x1 - win.x0;
+            self.clearance[to..to + n].copy_from_slice(&d[from..from + n]);
+        }
     }
 
     fn rebuild_costs(&mut self) {
-        self.rebuild_extra();
-        if !self.masks[0].is_empty() {
-            self.coarse = Some(Box::new(self.coarsened(COARSE_FACTOR)));
-        }
+        let all = Window::all(self.width, self.height);
+        self.stamp_extra(all);
+        self.stamp_coarse(all);
     }
 
-    fn rebuild_extra(&mut self) {
+    /// The preference cost inside `win`: short of the rider's wall distance, and no-go.
+    fn stamp_extra(&mut self, win: Window) {
         let p = &self.preferences;
         let want = p.wall_distance_m as f32;
         let weight = p.wall_weight as f32;
-        for (i, e) in self.extra.iter_mut().enumerate() {
-            let short = (want - self.clearance[i]).max(0.0);
-            *e = weight * short * short / (want * want).max(1e-6);
-        }
-        for zone in &p.no_go {
-            for (i, e) in self.extra.iter_mut().enumerate() {
-                let (cx, cy) = (i % self.width, i / self.width);
-                let x = self.origin[0] + (cx as f64 + 0.5) * self.resolution_m;
-                let y = self.origin[1] + (cy as f64 + 0.5) * self.resolution_m;
-                if zone.contains(x, y) {
-                    *e = f32::INFINITY;
+        for y in win.y0..win.y1 {
+            for x in win.x0..win.x1 {
+                let i = y * self.width + x;
+                let short = (want - self.clearance[i]).max(0.0);
+                self.extra[i] = weight * short * short / (want * want).max(1e-6);
+                if self.unknown[i] {
+                    self.extra[i] += UNKNOWN_EXTRA;
                 }
+                let cx = self.origin[0] + (x as f64 + 0.5) * self.resolution_m;
+                let cy = self.origin[1] + (y as f64 + 0.5) * self.resolution_m;
+                if p.no_go.iter().any(|zone| zone.contains(cx, cy)) {
+                    self.extra[i] = f32::INFINITY;
+                }
+            }
+        }
+    }
+
+    /// The coarse copy's cells over `win` (see [`Costmap::coarsened`]).
+    fn stamp_coarse(&mut self, win: Window) {
+        if self.masks[0].is_empty() {
+            return; // a coarse copy itself
+        }
+        let f = COARSE_FACTOR;
+        let Some(coarse) = self.coarse.as_deref_mut() else {
+            self.coarse = Some(Box::new(self.coarsened(f)));
+            return;
+        };
+        for cy in win.y0 / f..win.y1.div_ceil(f) {
+            for cx in win.x0 / f..win.x1.div_ceil(f) {
+                let c = cy * coarse.width + cx;
+                let (mut blocked, mut extra, mut clearance) = ([true; 4], f32::INFINITY, 0.0f32);
+                for y in cy * f..((cy + 1) * f).min(self.height) {
+                    for x in cx * f..((cx + 1) * f).min(self.width) {
+                        let i = y * self.width + x;
+                        for (b, fine) in blocked.iter_mut().zip(&self.blocked) {
+                            *b &= fine[i];
+                        }
+                        extra = extra.min(self.extra[i]);
+                        clearance = clearance.max(self.clearance[i]);
+                    }
+                }
+                for (layer, b) in coarse.blocked.iter_mut().zip(blocked) {
+                    layer[c] = b;
+                }
+                coarse.extra[c] = extra;
+                coarse.clearance[c] = clearance;
             }
         }
     }
@@ -385,5 +582,93 @@ impl Costmap {
             total += (len / steps as f64) * (1.0 + f64::from(extra));
         }
         total
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use conav_protocol::grid::OCCUPIED;
+
+    /// An 8 m × 6 m room at 5 cm: border walls, a wall with a door, a pillar.
+    fn room() -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(0.05, 160, 120, [-1.0, -2.0, 0.0]);
+        for cy in 0..120u32 {
+            for cx in 0..160u32 {
+                let (x, y) = g.center_of(cx, cy);
+                let border = cx == 0 || cy == 0 || cx == 159 || cy == 119;
+                let wall = (x - 3.0).abs() < 0.1 && !(0.5..1.5).contains(&y);
+                let pillar = (x - 5.0).hypot(y - 2.5) < 0.3;
+                if border || wall || pillar {
+                    g.cells[(cy * 160 + cx) as usize] = OCCUPIED;
+                }
+            }
+        }
+        g
+    }
+
+    /// Every layer of `a` as `b` has it (clearances to float rounding).
+    fn same_layers(a: &Costmap, b: &Costmap) {
+        assert_eq!(a.occupied, b.occupied);
+        assert_eq!(a.blocked, b.blocked);
+        for (i, (x, y)) in a.clearance.iter().zip(&b.clearance).enumerate() {
+            assert!((x - y).abs() < 1e-5, "clearance at {i}: {x} vs {y}");
+        }
+        for (i, (x, y)) in a.extra.iter().zip(&b.extra).enumerate() {
+            assert!(x == y || (x - y).abs() < 1e-4, "cost at {i}: {x} vs {y}");
+        }
+        let (ca, cb) = (a.coarse().unwrap(), b.coarse().unwrap());
+        assert_eq!(ca.blocked, cb.blocked);
+        for (x, y) in ca.extra.iter().zip(&cb.extra) {
+            assert!(x == y || (x - y).abs() < 1e-4, "coarse cost: {x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn a_window_update_gives_the_layers_a_full_rebuild_gives() {
+        let grid = room();
+        let mut cm = Costmap::new(&grid, 0.87, 0.64, 0.05);
+        cm.set_preferences(Preferences {
+            wall_distance_m: 1.0,
+            wall_weight: 2.0,
+            ..Preferences::default()
+        });
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for round in 0..6 {
+            // A cluster of sensed points somewhere (none in the last round: all forgotten).
+            let n = if round == 5 { 0 } else { 5 + round * 3 };
+            let (cx, cy) = (-0.5 + 8.0 * next(), -1.5 + 5.0 * next());
+            let points: Vec<[f64; 2]> = (0..n)
+                .map(|_| [cx + 0.6 * next(), cy + 0.6 * next()])
+                .collect();
+            cm.set_sensed(&points);
+            let mut marked = grid.clone();
+            for p in &points {
+                if let Some((x, y)) = marked.cell_of(p[0], p[1]) {
+                    marked.cells[(y * marked.width + x) as usize] = OCCUPIED;
+                }
+            }
+            let mut whole = Costmap::new(&marked, 0.87, 0.64, 0.05);
+            whole.set_preferences(cm.preferences().clone());
+            same_layers(&cm, &whole);
+        }
+        // A map built further (a board now on it) is taken where it changed.
+        let mut further = grid.clone();
+        for cx in 40..60 {
+            further.cells[(80 * 160 + cx) as usize] = OCCUPIED;
+        }
+        assert!(cm.update_static(&further));
+        let mut whole = Costmap::new(&further, 0.87, 0.64, 0.05);
+        whole.set_preferences(cm.preferences().clone());
+        same_layers(&cm, &whole);
+        // One of another size is not.
+        let smaller = OccupancyGrid::new(0.05, 100, 100, [-1.0, -2.0, 0.0]);
+        assert!(!cm.update_static(&smaller));
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod astar;
 pub mod costmap;
+pub mod floors;
 
 pub use astar::{plan, PlanError};
 pub use costmap::Costmap;

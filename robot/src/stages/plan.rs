@@ -246,21 +246,25 @@ impl Planner {
         }
     }
 
-    /// Takes a new map (one the chair built further): the costmap is rebuilt under the same
-    /// preferences and what was seen, and a path it blocks is planned again.
+    /// Takes a new map (one the chair built further): the costmap is updated where it
+    /// changed (rebuilt when the map's size or place did), under the same preferences and
+    /// what was seen, and a path it blocks is planned again.
     pub fn replace_map(&mut self, geometry: ChairGeometry, map: &MapData) {
-        let prefs = self.costmap.preferences().clone();
-        let sensed = self.costmap.sensed().to_vec();
-        self.geometry = geometry;
-        self.costmap = Costmap::new(
-            &map.grid,
-            geometry.length_m,
-            geometry.width_m,
-            self.cfg.plan_margin_m,
-        );
-        self.costmap.set_preferences(prefs);
-        if !sensed.is_empty() {
-            self.costmap.set_sensed(&sensed);
+        // A map of the same size and place is taken where it changed; another, whole.
+        if geometry != self.geometry || !self.costmap.update_static(&map.grid) {
+            let prefs = self.costmap.preferences().clone();
+            let sensed = self.costmap.sensed().to_vec();
+            self.geometry = geometry;
+            self.costmap = Costmap::new(
+                &map.grid,
+                geometry.length_m,
+                geometry.width_m,
+                self.cfg.plan_margin_m,
+            );
+            self.costmap.set_preferences(prefs);
+            if !sensed.is_empty() {
+                self.costmap.set_sensed(&sensed);
+            }
         }
         self.destinations = map.destinations.clone();
         // Whether it blocks the path is checked from where the chair is, at the next cycle.
