@@ -10,8 +10,9 @@
 
 import { state, recordStatus } from "./state.js";
 import { open } from "./socket.js";
-import { decodeFrame, decodeGrid } from "./codec.js";
-import { gridImage, startDrawing } from "./mapview.js";
+import { decodeFrame, decodeGrid, inflateFrame, isDeflated } from "./codec.js";
+import { mapTiles } from "./mapimage.js";
+import { startDrawing } from "./mapview.js";
 import { setupControls, showChairs, showControls, showPlacing, positionFound } from "./controls.js";
 import { addAlert, localAlert } from "./alerts.js";
 import { setupAccess } from "./access.js";
@@ -69,9 +70,16 @@ function onSample(topic, p) {
   }
 }
 
-// Binary samples: the map, "<chair>/map/grid", and (when the camera view asked for it) the
-// depth image, "<chair>/sensor/depth" (codec.js).
+// Binary samples: the map, "<chair>/map/grid" (compressed: inflated first), and (when the
+// camera view asked for it) the depth image, "<chair>/sensor/depth" (codec.js).
+let mapsInflating = 0; // the newest map compressed wins, whatever order they inflate in
 function onBinary(buf) {
+  if (isDeflated(buf)) {
+    const n = ++mapsInflating;
+    inflateFrame(buf).then((plain) => { if (n === mapsInflating) onBinary(plain); },
+      (e) => console.error(`a map frame: ${e.message}`));
+    return;
+  }
   const frame = decodeFrame(buf);
   if (!frame) return;
   state.chair ??= frame.chair;
@@ -82,7 +90,7 @@ function onBinary(buf) {
   if (!grid) return;
   const { res, w, h, ox, oy } = grid;
   state.grid = { res, w, h, ox, oy };
-  state.gridImage = gridImage(grid);
+  state.gridImage = mapTiles(grid);
 }
 
 function onStatus(s) {

@@ -1,6 +1,7 @@
 // Decoding the bridge's binary frames, and nothing else: no DOM, no page state, so it can be
 // read (and tried in node) on its own. A binary frame is a 1, a little-endian u16 name
-// length, the name "<chair>/<topic>" in UTF-8, then the sample. The map, `<chair>/map/grid`,
+// length, the name "<chair>/<topic>" in UTF-8, then the sample; a frame that starts with a 2
+// is laid out the same with its sample zlib-compressed (the map: `inflateFrame`). The map, `<chair>/map/grid`,
 // is in the conav.grid.v1 layout: a 40-byte header ("CNGR", resolution f32 at 16, width u32
 // at 20, height u32 at 24, origin x and y f32 at 28 and 32) then one byte a cell, row 0 at
 // the bottom (0 free to 100 occupied, 255 unknown). The camera's depth, `<chair>/sensor/depth`
@@ -8,6 +9,7 @@
 // width u32 at 16, height u32 at 20) then a u16 of millimetres a pixel, row 0 at the top.
 
 const FRAME_SAMPLE = 1;
+const FRAME_DEFLATED = 2;
 const GRID_HEADER = 40;
 const GRID_MAGIC = 0x434e4752; // "CNGR", read big-endian
 const DEPTH_HEADER = 64;
@@ -17,15 +19,34 @@ const DEPTH_MAGIC = 0x434e4450; // "CNDP", read big-endian
  * Splits a binary frame (an ArrayBuffer) into `{ chair, topic, body }`, where `body` is the
  * byte offset of the sample in the buffer; `null` for a frame of another type or too short.
  */
-export function decodeFrame(buf) {
+export function decodeFrame(buf, deflated = false) {
   if (buf.byteLength < 3) return null;
   const view = new DataView(buf);
-  if (view.getUint8(0) !== FRAME_SAMPLE) return null;
+  if (view.getUint8(0) !== (deflated ? FRAME_DEFLATED : FRAME_SAMPLE)) return null;
   const n = view.getUint16(1, true);
   if (buf.byteLength < 3 + n) return null;
   const name = new TextDecoder().decode(new Uint8Array(buf, 3, n));
   const [chair, ...rest] = name.split("/");
   return { chair, topic: rest.join("/"), body: 3 + n };
+}
+
+/** True for a frame whose sample is compressed: `inflateFrame` makes the plain frame of it. */
+export const isDeflated = (buf) => buf.byteLength >= 3 && new DataView(buf).getUint8(0) === FRAME_DEFLATED;
+
+/**
+ * The plain frame (an ArrayBuffer, as `decodeFrame` reads it) of a compressed one, inflated
+ * by the platform's `DecompressionStream`; rejects a frame cut short or not zlib.
+ */
+export async function inflateFrame(buf) {
+  const head = decodeFrame(buf, true);
+  if (!head) throw new Error("a compressed frame cut short");
+  const stream = new Blob([new Uint8Array(buf, head.body)]).stream().pipeThrough(new DecompressionStream("deflate"));
+  const plain = new Uint8Array(await new Response(stream).arrayBuffer());
+  const out = new Uint8Array(head.body + plain.length);
+  out.set(new Uint8Array(buf, 0, head.body));
+  out[0] = FRAME_SAMPLE;
+  out.set(plain, head.body);
+  return out.buffer;
 }
 
 /**

@@ -24,6 +24,7 @@
 // So nothing moves the chair unless the rider meant a goal: a pan never sends one.
 
 import { state } from "./state.js";
+import { drawMapImage } from "./mapimage.js";
 
 export const canvas = document.getElementById("map");
 const ctx = canvas.getContext("2d");
@@ -217,26 +218,6 @@ function pinchOf() {
   return { dist: Math.hypot(a[0] - b[0], a[1] - b[1]), mx: (a[0] + b[0]) / 2, my: (a[1] + b[1]) / 2 };
 }
 
-/**
- * A decoded grid (codec.js) as an offscreen canvas, one pixel a cell, north up; its
- * `bounds` are the known cells' (not unknown) extent, in cells from the grid's corner.
- */
-export function gridImage({ w, h, cells }) {
-  const img = new ImageData(w, h);
-  let minX = w, minY = h, maxX = -1, maxY = -1;
-  for (let y = 0; y < h; y++) for (let x = 0; x < w; x++) {
-    const c = cells[y * w + x], i = ((h - 1 - y) * w + x) * 4; // row 0 is the bottom
-    const v = c === 255 ? 160 : c >= 50 ? 30 : 245;
-    img.data[i] = img.data[i + 1] = img.data[i + 2] = v; img.data[i + 3] = 255;
-    if (c !== 255) { if (x < minX) minX = x; if (x > maxX) maxX = x; if (y < minY) minY = y; if (y > maxY) maxY = y; }
-  }
-  const off = document.createElement("canvas");
-  off.width = w; off.height = h;
-  off.getContext("2d").putImageData(img, 0, 0);
-  off.bounds = maxX >= 0 ? { minX, minY, maxX, maxY } : null;
-  return off;
-}
-
 function path(points, color, width, dash = []) {
   if (!points || points.length < 2) return 0;
   ctx.beginPath(); ctx.setLineDash(dash); ctx.strokeStyle = color; ctx.lineWidth = width;
@@ -377,9 +358,8 @@ function drawFrame() {
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   const g = state.grid, s = state.status;
   if (g && state.gridImage) {
-    ctx.imageSmoothingEnabled = false;
     const [left, top] = toPx(g.ox, g.oy + g.h * g.res);
-    ctx.drawImage(state.gridImage, 0, 0, g.w, g.h, left, top, g.w * g.res * view.scale, g.h * g.res * view.scale);
+    state.drawn.tiles = drawMapImage(ctx, state.gridImage, left, top, g.res * view.scale);
   }
   let paths = 0;
   const goal = s?.goal?.state === "active" ? s.goal : null;

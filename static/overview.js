@@ -13,7 +13,8 @@
 // shows, this one to each card's. `window.conavOverview` is the page's state, for the
 // browser tests and the console.
 
-import { decodeFrame, decodeGrid } from "./codec.js";
+import { decodeFrame, decodeGrid, inflateFrame, isDeflated } from "./codec.js";
+import { drawMapImage, mapThumb } from "./mapimage.js";
 import { EVENT_KINDS } from "./vocabulary.js";
 
 const role = document.body.dataset.role;
@@ -103,14 +104,23 @@ function onText(f) {
 const early = new Map();
 const recordOf = (id) => overview.cards.get(id) ?? early.get(id) ?? early.set(id, { id, early: true }).get(id);
 
+const inflating = new Map(); // per chair, the newest compressed map wins
 function onBinary(buf) {
+  if (isDeflated(buf)) {
+    const name = decodeFrame(buf, true)?.chair;
+    const n = (inflating.get(name) ?? 0) + 1;
+    inflating.set(name, n);
+    inflateFrame(buf).then((plain) => { if (inflating.get(name) === n) onBinary(plain); },
+      (e) => console.error(`a map frame: ${e.message}`));
+    return;
+  }
   const frame = decodeFrame(buf);
   if (!frame || frame.topic !== "map/grid") return;
   const c = recordOf(frame.chair);
   const grid = decodeGrid(buf, frame.body);
   if (!grid) return;
   c.grid = { res: grid.res, w: grid.w, h: grid.h, ox: grid.ox, oy: grid.oy };
-  c.gridImage = gridImage(grid);
+  c.gridImage = mapThumb(grid);
   c.dirty = true;
 }
 
@@ -345,20 +355,6 @@ setInterval(() => {
 
 // ---- the small maps --------------------------------------------------------------------
 
-/** A decoded grid as an offscreen canvas, one pixel a cell, north up (as mapview.js). */
-function gridImage({ w, h, cells }) {
-  const img = new ImageData(w, h);
-  for (let y = 0; y < h; y++) for (let x = 0; x < w; x++) {
-    const v0 = cells[y * w + x], i = ((h - 1 - y) * w + x) * 4; // row 0 is the bottom
-    const v = v0 === 255 ? 160 : v0 >= 50 ? 30 : 245;
-    img.data[i] = img.data[i + 1] = img.data[i + 2] = v; img.data[i + 3] = 255;
-  }
-  const off = document.createElement("canvas");
-  off.width = w; off.height = h;
-  off.getContext("2d").putImageData(img, 0, 0);
-  return off;
-}
-
 function drawMap(c) {
   const canvas = c.q(".minimap");
   const r = canvas.getBoundingClientRect();
@@ -376,9 +372,8 @@ function drawMap(c) {
   const x0 = viewW >= mapW ? g.ox - (viewW - mapW) / 2 : Math.max(g.ox, Math.min(cx - viewW / 2, g.ox + mapW - viewW));
   const y0 = g.oy + mapH + Math.max(0, (viewH - mapH) / 2);
   const px = (x, y) => [(x - x0) * scale, (y0 - y) * scale];
-  ctx.imageSmoothingEnabled = false;
   const [left, top] = px(g.ox, g.oy + mapH);
-  ctx.drawImage(c.gridImage, 0, 0, g.w, g.h, left, top, mapW * scale, mapH * scale);
+  drawMapImage(ctx, c.gridImage, left, top, g.res * scale);
   const pts = c.global?.points;
   if (pts?.length > 1 && c.status?.goal?.state === "active") {
     ctx.beginPath(); ctx.strokeStyle = "#2563eb"; ctx.lineWidth = 2 * devicePixelRatio;

@@ -3,6 +3,7 @@
 
 mod support;
 
+mod building;
 mod built_map;
 mod camera;
 mod contacts;

@@ -75,7 +75,7 @@ test("a wrong token gets 401", async () => {
   assert.equal(res.status, 401);
 });
 
-const MODULES = ["app.js", "socket.js", "codec.js", "state.js", "mapview.js", "controls.js", "alerts.js", "vocabulary.js"];
+const MODULES = ["app.js", "socket.js", "codec.js", "state.js", "mapview.js", "mapimage.js", "controls.js", "alerts.js", "vocabulary.js"];
 
 test("the app's modules are served as JavaScript, the event vocabulary from the protocol", async () => {
   const rider = new URL(urls.rider);

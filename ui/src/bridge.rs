@@ -1,8 +1,10 @@
 //! The Zenoh side of the bridge: every chair's samples into the hub, commands out.
 //!
 //! JSON messages become text frames `{"type": "sample", "chair", "topic", "payload"}`;
-//! the grid and the cloud become binary frames: one byte 1, a u16 (LE) length, the UTF-8
-//! `<chair>/<topic>`, then the payload as published. Events go into the hub's history;
+//! the cloud and the depth image become binary frames: one byte 1, a u16 (LE) length, the
+//! UTF-8 `<chair>/<topic>`, then the payload as published. The map goes the same way but
+//! with a byte 2 and its payload zlib-compressed (a building's 13 MB grid is mostly runs
+//! of one value: tens of kilobytes), compressed once as it comes and sent so to every page. Events go into the hub's history;
 //! liveliness tokens make the chair list. Maps published before the bridge started are
 //! fetched from the robot's queryable when a chair appears.
 
@@ -29,6 +31,21 @@ pub fn binary_frame(chair: &ChairId, topic: &Topic, payload: &[u8]) -> Frame {
     Frame::Binary(out)
 }
 
+/// The binary frame of one map: [`binary_frame`]'s layout with a byte 2 and the payload
+/// zlib-compressed (browsers inflate it with `DecompressionStream("deflate")`).
+pub fn deflated_frame(chair: &ChairId, topic: &Topic, payload: &[u8]) -> Frame {
+    use std::io::Write;
+    let name = format!("{chair}/{}", topic.suffix());
+    let mut out = Vec::with_capacity(3 + name.len() + payload.len() / 16);
+    out.push(2u8);
+    out.extend_from_slice(&(name.len() as u16).to_le_bytes());
+    out.extend_from_slice(name.as_bytes());
+    let mut z = flate2::write::ZlibEncoder::new(out, flate2::Compression::fast());
+    // Writing into a Vec cannot fail.
+    let _ = z.write_all(payload);
+    Frame::Binary(z.finish().unwrap_or_default())
+}
+
 /// Turns a robot sample into a frame for browsers; None for keys browsers do not get.
 pub fn frame_of(key: &str, payload: &[u8]) -> Option<(String, Frame, bool)> {
     let (chair, topic) = parse_key(key).ok()?;
@@ -36,7 +53,10 @@ pub fn frame_of(key: &str, payload: &[u8]) -> Option<(String, Frame, bool)> {
         return None;
     }
     let slot = format!("{chair}/{}", topic.suffix());
-    if matches!(topic, Topic::Grid | Topic::Cloud | Topic::Depth) {
+    if topic == Topic::Grid {
+        return Some((slot, deflated_frame(&chair, &topic, payload), false));
+    }
+    if matches!(topic, Topic::Cloud | Topic::Depth) {
         return Some((slot, binary_frame(&chair, &topic, payload), false));
     }
     // Only well-formed messages reach the browsers.
@@ -151,5 +171,42 @@ async fn fetch_latest(session: &Session, hub: &Hub, key: &str) {
                 hub.put(&slot, frame);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Read;
+
+    #[test]
+    fn a_map_goes_to_browsers_compressed_and_inflates_to_the_sample() {
+        let mut grid = conav_protocol::OccupancyGrid::new(0.05, 2000, 1000, [0.0, 0.0, 0.0]);
+        for (i, c) in grid.cells.iter_mut().enumerate() {
+            *c = if i % 2000 < 4 { 100 } else { 0 };
+        }
+        let payload = conav_protocol::encode_grid(&grid);
+        let (slot, frame, _) = frame_of("conav/nav/map/grid", &payload).expect("a frame");
+        assert_eq!(slot, "nav/map/grid");
+        let Frame::Binary(b) = frame else {
+            panic!("a binary frame")
+        };
+        assert_eq!(b[0], 2);
+        let n = usize::from(u16::from_le_bytes([b[1], b[2]]));
+        assert_eq!(&b[3..3 + n], b"nav/map/grid");
+        assert!(
+            b.len() < payload.len() / 50,
+            "{} of {} bytes",
+            b.len(),
+            payload.len()
+        );
+        let mut inflated = Vec::new();
+        flate2::read::ZlibDecoder::new(&b[3 + n..])
+            .read_to_end(&mut inflated)
+            .expect("zlib");
+        assert_eq!(inflated, payload);
+        // The cloud is not compressed.
+        let (_, frame, _) = frame_of("conav/nav/sensor/cloud", &[1, 2, 3]).expect("a frame");
+        assert!(matches!(frame, Frame::Binary(b) if b[0] == 1));
     }
 }

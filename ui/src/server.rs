@@ -42,6 +42,7 @@ const ASSETS: &[(&str, &str, &str)] = &[
     ("codec.js", include_str!("../../static/codec.js"), JS),
     ("state.js", include_str!("../../static/state.js"), JS),
     ("mapview.js", include_str!("../../static/mapview.js"), JS),
+    ("mapimage.js", include_str!("../../static/mapimage.js"), JS),
     ("controls.js", include_str!("../../static/controls.js"), JS),
     ("alerts.js", include_str!("../../static/alerts.js"), JS),
     ("grammar.js", include_str!("../../static/grammar.js"), JS),

@@ -437,7 +437,11 @@ impl Planner {
                         format!("{why}: new path of {length_m:.1} m to {}", goal.describe()),
                     ));
                 }
-                goal.phase = Phase::Following(PathTracker::new(points.clone()));
+                let tracker = PathTracker::new(points.clone());
+                // Progress is measured along the new path from here: a longer way round is
+                // not a step back (the time since the last progress runs on).
+                goal.progress.0 = tracker.remaining_m(pose);
+                goal.phase = Phase::Following(tracker);
                 self.new_plan = Some(GlobalPlan {
                     stamp: now,
                     frame: "map".into(),
@@ -563,9 +567,11 @@ impl Planner {
             goal.progress.1 = now;
             return;
         }
+        // Measured along the path followed: with none (planning, blocked) only time passes.
+        let following = matches!(goal.phase, Phase::Following(_));
         let remaining = goal.remaining_m(pose);
         let (best, since, told) = goal.progress;
-        if remaining < best - cfg.progress_m || !best.is_finite() {
+        if following && (remaining < best - cfg.progress_m || !best.is_finite()) {
             goal.progress = (remaining, now, false);
         } else if now - since >= cfg.no_progress_s && !told {
             goal.progress.2 = true;
@@ -597,5 +603,117 @@ impl Planner {
                 _ => None,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use conav_protocol::grid::OCCUPIED;
+    use conav_protocol::EventKind;
+
+    /// A 10 m × 6 m room at 5 cm with a wall up from the floor at x = 5 that leaves 1 m at
+    /// the top: from (2, 1) to (8, 1) the way is 2.5 times the straight line.
+    fn room() -> MapData {
+        let mut grid = OccupancyGrid::new(0.05, 200, 120, [0.0, 0.0, 0.0]);
+        for cy in 0..120u32 {
+            for cx in 0..200u32 {
+                let (x, y) = grid.center_of(cx, cy);
+                let border = cx == 0 || cy == 0 || cx == 199 || cy == 119;
+                if border || ((x - 5.0).abs() < 0.1 && y < 5.0) {
+                    grid.cells[(cy * 200 + cx) as usize] = OCCUPIED;
+                }
+            }
+        }
+        MapData {
+            grid,
+            destinations: Vec::new(),
+        }
+    }
+
+    fn motion(pose: Pose2, speed_mps: f64) -> Motion {
+        Motion {
+            pose,
+            relocated: false,
+            speed_mps,
+            held: false,
+        }
+    }
+
+    /// The events of `seconds` at 50 Hz with the chair at `pose(t, path)` (the path made
+    /// last, once there is one).
+    fn drive(
+        planner: &mut Planner,
+        seconds: f64,
+        mut pose: impl FnMut(f64, &[[f64; 2]]) -> Pose2,
+    ) -> Vec<Event> {
+        let mut events = Vec::new();
+        planner.command(
+            GoalCommand {
+                pose: Some(Pose2::new(8.0, 1.0, 0.0)),
+                ..GoalCommand::default()
+            },
+            0.0,
+            &mut events,
+        );
+        let mut path = Vec::new();
+        for k in 0..(seconds * 50.0) as usize {
+            let t = k as f64 / 50.0;
+            // s_global asked for, as the solve stage does every cycle.
+            let want = Some(Horizon {
+                steps: 25,
+                dt_s: 0.1,
+                speed_mps: 0.4,
+            });
+            let out = planner.update(t, motion(pose(t, &path), 0.4), &[], want, &mut events);
+            if let Some(p) = out.path {
+                path = p.points;
+            }
+        }
+        events
+    }
+
+    /// The point `d` metres along `path`.
+    fn along(path: &[[f64; 2]], mut d: f64) -> Pose2 {
+        for w in path.windows(2) {
+            let len = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+            if d <= len {
+                let f = d / len;
+                return Pose2::new(
+                    w[0][0] + f * (w[1][0] - w[0][0]),
+                    w[0][1] + f * (w[1][1] - w[0][1]),
+                    0.0,
+                );
+            }
+            d -= len;
+        }
+        let end = path.last().copied().unwrap_or([2.0, 1.0]);
+        Pose2::new(end[0], end[1], 0.0)
+    }
+
+    #[test]
+    fn a_way_round_longer_than_the_straight_line_is_progress_and_standing_still_is_not() {
+        let map = room();
+        let mut planner = Planner::new(GoalConfig::default(), ChairGeometry::default(), &map);
+        // At 0.4 m/s along the path: 12 m in 30 s, and the path still 3 m longer than the
+        // straight line to the goal at the start.
+        let events = drive(&mut planner, 30.0, |t, path| {
+            if path.is_empty() {
+                Pose2::new(2.0, 1.0, 0.0)
+            } else {
+                along(path, 0.4 * t)
+            }
+        });
+        let stuck = |e: &[Event]| e.iter().filter(|e| e.kind == EventKind::NoProgress).count();
+        assert_eq!(stuck(&events), 0, "{events:?}");
+        // Standing at the start, it is said once, 10 s after the goal came.
+        let mut planner = Planner::new(GoalConfig::default(), ChairGeometry::default(), &map);
+        let events = drive(&mut planner, 30.0, |_, _| Pose2::new(2.0, 1.0, 0.0));
+        assert_eq!(stuck(&events), 1, "{events:?}");
+        let said = events.iter().find(|e| e.kind == EventKind::NoProgress);
+        assert!(
+            said.is_some_and(|e| (e.stamp - 10.0).abs() < 0.05),
+            "{said:?}"
+        );
     }
 }
