@@ -2,15 +2,16 @@
 // floor plan (125 m × 100 m at 5 cm) imported as the chair's map, the page opened, the map
 // dragged and wheel-zoomed as a person would for 240 frames. Prints the time from the page's
 // load to the map drawn, the frame intervals while panning and zooming (median, p95, max),
-// and one draw of the map by tiles against one draw of it as a single image, at the view's
-// scale. A measurement, not a test: `node tests/browser/bench-map.mjs` after
+// and one draw of the map by tiles against one draw of it as a single image, at the fitted
+// view and zoomed in 8 times; a screenshot of the page goes to target/browser-artifacts/.
+// A measurement, not a test: `node tests/browser/bench-map.mjs` after
 // `cargo build --release` (CONAV_BIN names another binary).
 
 import { spawnSync } from "node:child_process";
 import { mkdtempSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
-import { bin, launchBrowser, startSim, stopSim } from "./support.mjs";
+import { artifacts, bin, launchBrowser, startSim, stopSim } from "./support.mjs";
 
 const RES = 0.05, W = 2500, H = 2000; // 125 m × 100 m
 
@@ -40,10 +41,15 @@ const sim = await startSim(["--world", yaml, "--destinations", places, "--map", 
 const browser = await launchBrowser();
 try {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  let mapBytes = 0; // the compressed map frames' size as they came over the socket
+  page.on("websocket", (ws) => ws.on("framereceived", ({ payload }) => {
+    if (typeof payload !== "string" && payload[0] === 2) mapBytes = Math.max(mapBytes, payload.length);
+  }));
   const opened = Date.now();
   await page.goto(sim.urls.caregiver);
   await page.waitForFunction(() => window.conav?.gridImage && window.conav.drawn?.tiles > 0, undefined, { timeout: 120000 });
   const drawnAfter = Date.now() - opened;
+  await page.screenshot({ path: join(artifacts, "bench-map.png") });
   // Frame intervals while a person drags the map about and wheels in and out.
   await page.evaluate(() => {
     window.frames_ = [];
@@ -78,17 +84,24 @@ try {
     whole.width = g.w; whole.height = g.h;
     for (const t of image.tiles) whole.getContext("2d").drawImage(t.canvas, t.x, g.h - t.y - t.h);
     const time = (f) => { const t0 = performance.now(); for (let i = 0; i < 50; i++) f(); ctx.getImageData(0, 0, 1, 1); return (performance.now() - t0) / 50; };
-    const px = g.res * v.scale;
-    return {
-      tiles: time(() => drawMapImage(ctx, image, left, top, px)),
-      single: time(() => { ctx.imageSmoothingEnabled = false; ctx.drawImage(whole, left, top, g.w * px, g.h * px); }),
-      scale: v.scale,
-      count: image.tiles.length,
-    };
+    // At the fitted view (the whole map in sight) and zoomed in 8 times about the middle.
+    return [1, 8].map((zoom) => {
+      const px = g.res * v.scale * zoom;
+      const l = 640 - (640 - left) * zoom, t = 400 - (400 - top) * zoom;
+      return {
+        scale: v.scale * zoom,
+        tiles: time(() => drawMapImage(ctx, image, l, t, px)),
+        drawn: drawMapImage(ctx, image, l, t, px),
+        single: time(() => { ctx.imageSmoothingEnabled = false; ctx.drawImage(whole, l, t, g.w * px, g.h * px); }),
+        count: image.tiles.length,
+      };
+    });
   });
-  console.log(`map ${W} x ${H} cells (${(W * H / 1e6).toFixed(1)} M): drawn ${drawnAfter} ms after the page opened`);
+  console.log(`map ${W} x ${H} cells (${(W * H / 1e6).toFixed(1)} M): ${(mapBytes / 1e3).toFixed(0)} kB over the socket, drawn ${drawnAfter} ms after the page opened`);
   console.log(`frame intervals over ${frames.length} frames of dragging and zooming: median ${q(0.5).toFixed(1)} ms, p95 ${q(0.95).toFixed(1)} ms, max ${frames[frames.length - 1].toFixed(1)} ms`);
-  console.log(`one draw at ${draw.scale.toFixed(1)} px/m: ${draw.tiles.toFixed(2)} ms by ${draw.count} tiles (only those in view), ${draw.single.toFixed(2)} ms as one image`);
+  for (const d of draw) {
+    console.log(`one draw at ${d.scale.toFixed(1)} px/m: ${d.tiles.toFixed(2)} ms by tiles (${d.drawn} of ${d.count} in view), ${d.single.toFixed(2)} ms as one image`);
+  }
 } finally {
   await browser.close();
   await stopSim(sim);
