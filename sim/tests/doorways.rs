@@ -2,16 +2,19 @@
 //! ahead, and one off a 1.5 m corridor that the chair reaches by a 90° turn. With the MPC's
 //! footprint as three disks (`NARROW_DISKS`; the default one circle needs 1.08 m), in
 //! autonomous mode and in shared mode with the rider's stick at rest, the chair goes
-//! through with no collision; the clearance on each side is printed.
+//! through with no collision; and in manual mode, a person steering by joystick
+//! (the simulated operator) goes through with the robot's collision monitor in force. The
+//! clearance on each side is printed.
 
 use crate::support;
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
-use conav_protocol::{Mode, Place, Pose2};
+use conav_protocol::{Command, JoyCommand, Mode, Place, Pose2};
 use conav_robot::control::mpc::NARROW_DISKS;
 use conav_robot::NodeConfig;
 use conav_sim::floor_plan::{self, FloorPlan};
 use conav_sim::mapping::on_survey_with;
+use conav_sim::operator::{Operator, OperatorConfig};
 use conav_sim::SimConfig;
 use support::{chair, goto, mode, reached, run, Script};
 
@@ -107,11 +110,15 @@ fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), 
         cfg.control.mpc.disk_spacing_m,
     ) = NARROW_DISKS;
     let mut h = on_survey_with(&scenario, chair("door"), 21, SimConfig::default(), cfg);
-    let mut script = Script::new().at(2.0, mode(m)).at(2.0, goto("end"));
-    if m == Mode::Shared {
-        script = script.joy(0.0, 90.0, 0.0, 0.0);
-    }
-    let r = run(&mut h, &script, 90.0, reached);
+    let r = if m == Mode::Manual {
+        by_hand(&mut h, &scenario)
+    } else {
+        let mut script = Script::new().at(2.0, mode(m)).at(2.0, goto("end"));
+        if m == Mode::Shared {
+            script = script.joy(0.0, 90.0, 0.0, 0.0);
+        }
+        run(&mut h, &script, 90.0, reached)
+    };
     // The jamb faces, sampled along the wall's thickness, nearest on each side.
     let clearance = |jamb: [f64; 2]| {
         let faces: Vec<[f64; 2]> = (-3..=3)
@@ -148,14 +155,59 @@ fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), 
     assert!(a > 0.0 && b > 0.0, "{name}, {m:?}: {a} {b}");
 }
 
-#[test]
-fn a_09_m_door_straight_ahead_autonomous_and_shared() {
-    through("straight", straight(), Mode::Autonomous);
-    through("straight", straight(), Mode::Shared);
+/// Manual mode: a person steers to `end` by joystick at 20 Hz (the operator that drives
+/// surveys, who sees the room), for at most 90 s. The run is done when they let go there.
+fn by_hand(h: &mut conav_sim::Harness, scenario: &conav_sim::Scenario) -> support::Run {
+    let geometry = conav_robot::ChairGeometry::default();
+    let mut operator = Operator::new(
+        scenario,
+        geometry,
+        conav_robot::DriveLimits::default(),
+        OperatorConfig::default(),
+    );
+    let end = scenario.destination("end").expect("an end");
+    let mut r = support::Run::default();
+    let (mut commands, mut next_stick) = (vec![mode(Mode::Manual)], 2.0);
+    // Two seconds at rest first (the gyro learns its bias), then the way to the end.
+    let mut heading = false;
+    while h.sim.time_s() < 90.0 {
+        let t = h.sim.time_s();
+        if t >= 2.0 && !heading {
+            operator
+                .head_for(h.truth().pose, end)
+                .expect("a way to the end");
+            heading = true;
+        }
+        if heading && t >= next_stick - 1e-9 {
+            next_stick = t + 0.05;
+            let Some(s) = operator.stick(h.truth().pose) else {
+                r.done_at = Some(t);
+                break;
+            };
+            commands.push(Command::Joy(JoyCommand {
+                forward: s.forward,
+                turn: s.turn,
+                source: Some("rider".into()),
+                release: false,
+            }));
+        }
+        let out = h.step(std::mem::take(&mut commands));
+        r.events.extend(out.events.iter().cloned());
+        r.trail.push((t, h.truth().pose));
+    }
+    r
 }
 
 #[test]
-fn a_09_m_door_off_a_15_m_corridor_autonomous_and_shared() {
+fn a_09_m_door_straight_ahead_in_every_mode() {
+    through("straight", straight(), Mode::Autonomous);
+    through("straight", straight(), Mode::Shared);
+    through("straight", straight(), Mode::Manual);
+}
+
+#[test]
+fn a_09_m_door_off_a_15_m_corridor_in_every_mode() {
     through("turn", turn(), Mode::Autonomous);
     through("turn", turn(), Mode::Shared);
+    through("turn", turn(), Mode::Manual);
 }
