@@ -4,6 +4,8 @@
 //! Vulkan, where there is no GPU), the same frame by the CPU ray cast, the stereo noise, and
 //! the robot's depth → obstacle points.
 //!
+//! The same frames on a campus building's floor plan (150 m × 220 m), by the GPU and the CPU.
+//!
 //! Frames are taken from 100 poses along the corridor's centre line (x from 0 to 25 m, facing
 //! the end), each timed; median and p99 are printed per stage. Criterion then times one frame
 //! of each stage from the middle pose.
@@ -13,7 +15,10 @@ use std::time::Instant;
 use conav_protocol::Pose2;
 use conav_robot::perception::depth::{depth_points, DepthConfig};
 use conav_robot::perception::obstacles::ObstacleConfig;
+use conav_robot::planning::floors::campus;
 use conav_sim::camera::{cast_depth, stereo_noise, Camera, CameraModel, View};
+use conav_sim::floor_plan::walls;
+use conav_sim::geometry::World;
 use conav_sim::resolve;
 use conav_sim::rng::Rng;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -99,5 +104,44 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// The same frame on a campus building's floor plan (150 m × 220 m at 5 cm, its walls as
+/// 2,111 rectangles, `conav_robot::planning::floors::campus`): 100 poses down a corridor
+/// through crossings, facing along it.
+fn building(c: &mut Criterion) {
+    let plan = campus();
+    let world = World {
+        solids: walls(&plan, 2.5),
+        floor: true,
+        ceiling_m: Some(2.5),
+        drops: Vec::new(),
+    };
+    let poses: Vec<Pose2> = (0..100)
+        .map(|i| Pose2::new(13.35 + 1.2 * f64::from(i), 109.35, 0.0))
+        .collect();
+    let model = CameraModel::default();
+    let mut gpu = Camera::new(model, Rng::new(1));
+    let (mut render, mut cpu, mut scratch) = (vec![], vec![], Vec::new());
+    for &pose in &poses {
+        render.push(timed(|| gpu.render(&world, pose).1.len()).1);
+        cpu.push(timed(|| cast_depth(&world, &View::of(&model, pose), &mut scratch)).1);
+    }
+    summary(
+        &format!(
+            "campus ({} rectangles): render + read-back ({})",
+            world.solids.len(),
+            gpu.renderer()
+        ),
+        render,
+    );
+    summary("campus: CPU ray cast", cpu);
+    let mid = poses[50];
+    let mut group = c.benchmark_group("camera_campus");
+    group.sample_size(20);
+    group.bench_function("render_168x94_gpu", |b| {
+        b.iter(|| gpu.render(&world, mid).1.len())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench, building);
 criterion_main!(benches);

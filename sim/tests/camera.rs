@@ -117,6 +117,66 @@ fn a_box_at_a_known_distance_reads_true_on_both_backends() {
     );
 }
 
+/// A floor of 900 pillars (a world the GPU meshes only near the camera): at two poses 60 m
+/// apart, the second well past where the first mesh was cut, the GPU's depths are the CPU
+/// cast's.
+#[test]
+fn a_large_world_is_meshed_near_the_camera_and_renders_as_the_cpu_casts_it() {
+    let solids: Vec<Solid> = (0..900u32)
+        .map(|i| {
+            let (x, y) = (
+                3.0 * f64::from(i % 30) - 1.5,
+                3.0 * f64::from(i / 30) - 43.5,
+            );
+            Solid::new(
+                i as usize,
+                Solid::rectangle([x, y], 0.4, 0.4, 0.3),
+                0.0,
+                2.0,
+                100,
+            )
+        })
+        .collect();
+    let world = World {
+        solids,
+        floor: true,
+        ceiling_m: None,
+        drops: Vec::new(),
+    };
+    let model = CameraModel {
+        backend: Backend::Gpu,
+        ..CameraModel::default()
+    };
+    let mut gpu = Camera::new(model, conav_sim::rng::Rng::new(1));
+    let renderer = gpu.renderer().to_owned();
+    if renderer.starts_with("CPU ray cast (") {
+        assert!(
+            std::env::var_os("CONAV_REQUIRE_GPU").is_none(),
+            "CONAV_REQUIRE_GPU is set, and the camera has no adapter: {renderer}"
+        );
+        eprintln!("the GPU half skipped: {renderer}");
+        return;
+    }
+    for pose in [Pose2::new(5.0, 0.2, 0.3), Pose2::new(60.0, 20.2, 2.0)] {
+        let (view, depth) = gpu.render(&world, pose);
+        let depth = depth.to_vec();
+        let mut cpu = Vec::new();
+        cast_depth(&world, &view, &mut cpu);
+        let (mut same, mut pillars) = (0usize, 0usize);
+        for (g, c) in depth.iter().zip(&cpu) {
+            same += usize::from((g - c).abs() <= 0.02 + 0.01 * c);
+            pillars += usize::from(*c > 0.0);
+        }
+        let share = same as f64 / cpu.len() as f64;
+        eprintln!("{renderer} at {pose:?}: {share:.3} of the pixels as the CPU casts them");
+        assert!(
+            pillars > cpu.len() / 4,
+            "the pillars are in view: {pillars}"
+        );
+        assert!(share > 0.97, "{renderer} at {pose:?}: {share:.3}");
+    }
+}
+
 #[test]
 fn without_an_adapter_the_camera_says_so_and_casts_on_the_cpu() {
     let model = CameraModel::default();

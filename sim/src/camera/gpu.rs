@@ -63,6 +63,14 @@ const NEAR_CLIP_M: f64 = 0.01;
 /// The far clip plane, as a multiple of the maximum range, so a surface at the maximum range
 /// itself is drawn.
 const FAR_CLIP_FACTOR: f64 = 1.01;
+
+/// A world of more solids and drop-offs than this (a building's floor plan: thousands of
+/// walls) is meshed only within the camera's reach of where it stands, plus `REMESH_M`, and
+/// meshed again once the camera has moved `REMESH_M` from there; what lies farther is past
+/// the far plane from anywhere in that circle, so the depths are the same. Smaller worlds
+/// (every built-in scenario) are meshed whole, once.
+const CULL_ABOVE: usize = 256;
+const REMESH_M: f64 = 8.0;
 /// How far a circle's polygon may stray from the true circle (m).
 const CIRCLE_TOLERANCE_M: f64 = 0.0005;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
@@ -132,6 +140,9 @@ struct Faults {
 struct Mesh {
     /// [`world_key`] of the world it was built from.
     key: u64,
+    /// For a large world, where the camera was when the mesh was cut to its reach (see
+    /// [`CULL_ABOVE`]); None: the whole world is in it.
+    centre: Option<P2>,
     /// Subtracted from every world x, y (m).
     origin: P2,
     /// Triangle list of [f32; 3] local positions: first the holes' fans, then the solids and
@@ -493,8 +504,25 @@ impl GpuDepth {
         }
         self.faults.error.store(false, Ordering::SeqCst);
         let key = world_key(world);
-        if self.mesh.as_ref().is_none_or(|m| m.key != key) {
-            self.mesh = Some(self.build_mesh(world, view, key));
+        let o = view.origin();
+        let moved = |c: P2| (c[0] - o.x).hypot(c[1] - o.y) > REMESH_M;
+        if (self.mesh.as_ref()).is_none_or(|m| m.key != key || m.centre.is_some_and(moved)) {
+            self.mesh = Some(if world.solids.len() + world.drops.len() > CULL_ABOVE {
+                // The longest ray to the far plane is a corner pixel's.
+                let (w, h) = (view.width - 1, view.height - 1);
+                let longest = [(0, 0), (w, 0), (0, h), (w, h)]
+                    .iter()
+                    .map(|&(u, v)| view.ray(u, v).norm())
+                    .fold(1.0, f64::max);
+                let reach = view.far_m * FAR_CLIP_FACTOR * longest + REMESH_M;
+                let near = world.within([o.x, o.y], reach);
+                Mesh {
+                    centre: Some([o.x, o.y]),
+                    ..self.build_mesh(&near, view, key)
+                }
+            } else {
+                self.build_mesh(world, view, key)
+            });
         }
         let Some(mesh) = &self.mesh else {
             return Err("no mesh".into());
@@ -664,6 +692,7 @@ impl GpuDepth {
         });
         Mesh {
             key,
+            centre: None,
             origin,
             vertices,
             hole_vertices: geo.holes.len() as u32,
