@@ -10,8 +10,8 @@
 
 import { state, recordStatus } from "./state.js";
 import { open } from "./socket.js";
-import { decodeFrame, decodeGrid, inflateFrame, isDeflated } from "./codec.js";
-import { mapTiles } from "./mapimage.js";
+import { applyWindow, decodeFrame, decodeGrid, decodeWindow, inflateFrame, isDeflated } from "./codec.js";
+import { mapTiles, patchTiles } from "./mapimage.js";
 import { startDrawing } from "./mapview.js";
 import { setupControls, showChairs, showControls, showPlacing, positionFound } from "./controls.js";
 import { addAlert, localAlert } from "./alerts.js";
@@ -70,14 +70,13 @@ function onSample(topic, p) {
   }
 }
 
-// Binary samples: the map, "<chair>/map/grid" (compressed: inflated first), and (when the
-// camera view asked for it) the depth image, "<chair>/sensor/depth" (codec.js).
-let mapsInflating = 0; // the newest map compressed wins, whatever order they inflate in
+// Binary samples: the map, "<chair>/map/grid" (compressed: inflated first, in the order they
+// came, since a window changes the map before it), and (when the camera view asked for it)
+// the depth image, "<chair>/sensor/depth" (codec.js).
+let maps = Promise.resolve();
 function onBinary(buf) {
   if (isDeflated(buf)) {
-    const n = ++mapsInflating;
-    inflateFrame(buf).then((plain) => { if (n === mapsInflating) onBinary(plain); },
-      (e) => console.error(`a map frame: ${e.message}`));
+    maps = maps.then(() => inflateFrame(buf)).then(onBinary, (e) => console.error(`a map frame: ${e.message}`));
     return;
   }
   const frame = decodeFrame(buf);
@@ -86,10 +85,20 @@ function onBinary(buf) {
   if (frame.chair !== state.chair) return;
   if (frame.topic === "sensor/depth") return depthFrame(buf, frame.body);
   if (frame.topic !== "map/grid") return;
+  const win = decodeWindow(buf, frame.body);
+  if (win) {
+    if (!state.mapCells || !applyWindow(state.mapCells, win)) return console.error("a map window for no map the page has");
+    state.grid = { ...state.grid, stamp: win.stamp };
+    state.drawn.windows = (state.drawn.windows ?? 0) + 1;
+    state.drawn.patched = patchTiles(state.gridImage, state.mapCells.cells, win);
+    state.gridImage.version = (state.gridImage.version ?? 0) + 1;
+    return;
+  }
   const grid = decodeGrid(buf, frame.body);
   if (!grid) return;
-  const { res, w, h, ox, oy } = grid;
-  state.grid = { res, w, h, ox, oy };
+  const { stamp, res, w, h, ox, oy } = grid;
+  state.mapCells = grid; // its cells kept current by the windows that come
+  state.grid = { stamp, res, w, h, ox, oy };
   state.gridImage = mapTiles(grid);
 }
 

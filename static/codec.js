@@ -1,7 +1,8 @@
 // Decoding the bridge's binary frames, and nothing else: no DOM, no page state, so it can be
 // read (and tried in node) on its own. A binary frame is a 1, a little-endian u16 name
 // length, the name "<chair>/<topic>" in UTF-8, then the sample; a frame that starts with a 2
-// is laid out the same with its sample zlib-compressed (the map: `inflateFrame`). The map, `<chair>/map/grid`,
+// is laid out the same with its sample zlib-compressed (the map: `inflateFrame`). A map the
+// page has may come as the window of it that changed: conav.grid-window.v1 (`decodeWindow`). The map, `<chair>/map/grid`,
 // is in the conav.grid.v1 layout: a 40-byte header ("CNGR", resolution f32 at 16, width u32
 // at 20, height u32 at 24, origin x and y f32 at 28 and 32) then one byte a cell, row 0 at
 // the bottom (0 free to 100 occupied, 255 unknown). The camera's depth, `<chair>/sensor/depth`
@@ -12,6 +13,8 @@ const FRAME_SAMPLE = 1;
 const FRAME_DEFLATED = 2;
 const GRID_HEADER = 40;
 const GRID_MAGIC = 0x434e4752; // "CNGR", read big-endian
+const WINDOW_HEADER = 32;
+const WINDOW_MAGIC = 0x434e4757; // "CNGW", read big-endian
 const DEPTH_HEADER = 64;
 const DEPTH_MAGIC = 0x434e4450; // "CNDP", read big-endian
 
@@ -50,7 +53,7 @@ export async function inflateFrame(buf) {
 }
 
 /**
- * Reads a conav.grid.v1 map starting at byte `offset` of `buf`: `{ res, w, h, ox, oy, cells }`,
+ * Reads a conav.grid.v1 map starting at byte `offset` of `buf`: `{ stamp, res, w, h, ox, oy, cells }`,
  * `cells` a Uint8Array view of w × h bytes, row by row from the bottom; `null` if it is not a
  * grid or is cut short.
  */
@@ -58,11 +61,40 @@ export function decodeGrid(buf, offset = 0) {
   if (buf.byteLength < offset + GRID_HEADER) return null;
   const g = new DataView(buf, offset);
   if (g.getUint32(0, false) !== GRID_MAGIC) return null;
+  const stamp = g.getFloat64(8, true);
   const res = g.getFloat32(16, true), w = g.getUint32(20, true), h = g.getUint32(24, true);
   const ox = g.getFloat32(28, true), oy = g.getFloat32(32, true);
   if (buf.byteLength < offset + GRID_HEADER + w * h) return null;
   const cells = new Uint8Array(buf, offset + GRID_HEADER, w * h);
-  return { res, w, h, ox, oy, cells };
+  return { stamp, res, w, h, ox, oy, cells };
+}
+
+/**
+ * Reads a conav.grid-window.v1 change starting at byte `offset` of `buf`: `{ stamp, x0, y0, w,
+ * h, cells }`, the new cells of the map's window from (x0, y0) (from its bottom-left corner),
+ * `cells` w × h bytes row by row from the bottom; `null` if it is not a window or is cut short.
+ */
+export function decodeWindow(buf, offset = 0) {
+  if (buf.byteLength < offset + WINDOW_HEADER) return null;
+  const g = new DataView(buf, offset);
+  if (g.getUint32(0, false) !== WINDOW_MAGIC || g.getUint16(4, true) !== 1) return null;
+  const stamp = g.getFloat64(8, true);
+  const x0 = g.getUint32(16, true), y0 = g.getUint32(20, true), w = g.getUint32(24, true), h = g.getUint32(28, true);
+  if (buf.byteLength !== offset + WINDOW_HEADER + w * h) return null;
+  return { stamp, x0, y0, w, h, cells: new Uint8Array(buf, offset + WINDOW_HEADER, w * h) };
+}
+
+/**
+ * Writes `win` (decodeWindow's) into `grid`'s cells (decodeGrid's, a copy the page owns);
+ * false, changing nothing, when the window does not lie inside the grid.
+ */
+export function applyWindow(grid, win) {
+  if (win.x0 + win.w > grid.w || win.y0 + win.h > grid.h) return false;
+  for (let y = 0; y < win.h; y++) {
+    grid.cells.set(win.cells.subarray(y * win.w, (y + 1) * win.w), (win.y0 + y) * grid.w + win.x0);
+  }
+  grid.stamp = win.stamp;
+  return true;
 }
 
 /**

@@ -13,29 +13,51 @@ const grey = (c) => (c === 255 ? 160 : c >= 50 ? 30 : 245);
  * known cells' (not unknown) extent in cells, or null.
  */
 export function mapTiles({ w, h, cells }) {
-  let minX = w, minY = h, maxX = -1, maxY = -1;
-  const tiles = [];
+  const image = { w, h, bounds: null, tiles: [] };
   for (let ty = 0; ty < h; ty += TILE) {
     for (let tx = 0; tx < w; tx += TILE) {
-      const tw = Math.min(TILE, w - tx), th = Math.min(TILE, h - ty);
-      const img = new ImageData(tw, th);
-      for (let y = 0; y < th; y++) {
-        const row = (ty + y) * w + tx, out = (th - 1 - y) * tw; // row 0 is the bottom
-        for (let x = 0; x < tw; x++) {
-          const c = cells[row + x], i = (out + x) * 4, v = grey(c);
-          img.data[i] = img.data[i + 1] = img.data[i + 2] = v; img.data[i + 3] = 255;
-          if (c !== 255) {
-            if (tx + x < minX) minX = tx + x;
-            if (tx + x > maxX) maxX = tx + x;
-            if (ty + y < minY) minY = ty + y;
-            if (ty + y > maxY) maxY = ty + y;
-          }
-        }
-      }
-      tiles.push({ x: tx, y: ty, w: tw, h: th, canvas: canvasOf(img) });
+      const tile = { x: tx, y: ty, w: Math.min(TILE, w - tx), h: Math.min(TILE, h - ty), canvas: null };
+      paintTile(image, tile, cells);
+      image.tiles.push(tile);
     }
   }
-  return { w, h, bounds: maxX >= 0 ? { minX, minY, maxX, maxY } : null, tiles };
+  return image;
+}
+
+/**
+ * Paints again the tiles of `image` that the changed window `win` ({ x0, y0, w, h }, cells)
+ * meets, from the grid's `cells` (already changed). Returns how many were painted.
+ */
+export function patchTiles(image, cells, win) {
+  let painted = 0;
+  for (const t of image.tiles) {
+    if (t.x >= win.x0 + win.w || t.y >= win.y0 + win.h || t.x + t.w <= win.x0 || t.y + t.h <= win.y0) continue;
+    paintTile(image, t, cells);
+    painted++;
+  }
+  return painted;
+}
+
+// One tile's canvas from the grid's cells, widening the image's known bounds by what it holds.
+function paintTile(image, tile, cells) {
+  const { x: tx, y: ty, w: tw, h: th } = tile, w = image.w;
+  const img = new ImageData(tw, th);
+  let { minX, minY, maxX, maxY } = image.bounds ?? { minX: Infinity, minY: Infinity, maxX: -1, maxY: -1 };
+  for (let y = 0; y < th; y++) {
+    const row = (ty + y) * w + tx, out = (th - 1 - y) * tw; // row 0 is the bottom
+    for (let x = 0; x < tw; x++) {
+      const c = cells[row + x], i = (out + x) * 4, v = grey(c);
+      img.data[i] = img.data[i + 1] = img.data[i + 2] = v; img.data[i + 3] = 255;
+      if (c !== 255) {
+        if (tx + x < minX) minX = tx + x;
+        if (tx + x > maxX) maxX = tx + x;
+        if (ty + y < minY) minY = ty + y;
+        if (ty + y > maxY) maxY = ty + y;
+      }
+    }
+  }
+  image.bounds = maxX >= 0 ? { minX, minY, maxX, maxY } : null;
+  tile.canvas = canvasOf(img);
 }
 
 /**

@@ -345,7 +345,7 @@ function draw(now) {
     if (follow) centreOnChair();
     if (now - lastAt < FRAME_MS) return;
     const g = gesture;
-    const key = [state.status, state.scan, state.global, state.local, state.gridImage, state.trail.length,
+    const key = [state.status, state.scan, state.global, state.local, state.gridImage, state.gridImage?.version, state.trail.length,
       view.scale, view.x0, view.y0, size[0], size[1], g ? `${g.mode}${g.held}${g.ex},${g.ey}` : ""];
     if (lastKey && key.every((k, i) => k === lastKey[i])) return;
     lastKey = key; lastAt = now;

@@ -13,7 +13,7 @@
 // shows, this one to each card's. `window.conavOverview` is the page's state, for the
 // browser tests and the console.
 
-import { decodeFrame, decodeGrid, inflateFrame, isDeflated } from "./codec.js";
+import { applyWindow, decodeFrame, decodeGrid, decodeWindow, inflateFrame, isDeflated } from "./codec.js";
 import { drawMapImage, mapThumb } from "./mapimage.js";
 import { EVENT_KINDS } from "./vocabulary.js";
 
@@ -104,21 +104,26 @@ function onText(f) {
 const early = new Map();
 const recordOf = (id) => overview.cards.get(id) ?? early.get(id) ?? early.set(id, { id, early: true }).get(id);
 
-const inflating = new Map(); // per chair, the newest compressed map wins
+let maps = Promise.resolve(); // compressed maps inflated in the order they came
 function onBinary(buf) {
   if (isDeflated(buf)) {
-    const name = decodeFrame(buf, true)?.chair;
-    const n = (inflating.get(name) ?? 0) + 1;
-    inflating.set(name, n);
-    inflateFrame(buf).then((plain) => { if (inflating.get(name) === n) onBinary(plain); },
-      (e) => console.error(`a map frame: ${e.message}`));
+    maps = maps.then(() => inflateFrame(buf)).then(onBinary, (e) => console.error(`a map frame: ${e.message}`));
     return;
   }
   const frame = decodeFrame(buf);
   if (!frame || frame.topic !== "map/grid") return;
   const c = recordOf(frame.chair);
+  const win = decodeWindow(buf, frame.body);
+  if (win) {
+    // The small map is light: made again whole from the changed cells.
+    if (!c.cells || !applyWindow(c.cells, win)) return;
+    c.gridImage = mapThumb(c.cells);
+    c.dirty = true;
+    return;
+  }
   const grid = decodeGrid(buf, frame.body);
   if (!grid) return;
+  c.cells = grid;
   c.grid = { res: grid.res, w: grid.w, h: grid.h, ox: grid.ox, oy: grid.oy };
   c.gridImage = mapThumb(grid);
   c.dirty = true;
@@ -179,7 +184,7 @@ function makeCard(id) {
   const before = early.get(id);
   early.delete(id);
   if (before) {
-    Object.assign(c, { grid: before.grid ?? null, gridImage: before.gridImage ?? null,
+    Object.assign(c, { grid: before.grid ?? null, gridImage: before.gridImage ?? null, cells: before.cells ?? null,
       global: before["plan/global"] ?? null, pose: before["state/pose"] ?? null });
     if (before["state/status"]) onStatus(c, before["state/status"]);
     if (before.event) onEvent(c, before.event); // the latest; sounded only if recent

@@ -9,7 +9,7 @@
 
 export const state = {
   connected: false, lastFrame: 0, source: null, chairs: [], chair: null,
-  grid: null, gridImage: null, status: null, pose: null, scan: null, global: null, local: null,
+  grid: null, gridImage: null, mapCells: null, status: null, pose: null, scan: null, global: null, local: null,
   trail: [], events: [], sentJoy: 0, drawn: { chair: false, paths: 0 },
   started: null, distance: 0, stream: { on: false, source: null, why: "" },
 };
@@ -30,7 +30,7 @@ export function recordStatus(s) {
 /** Another chair: forget what was known about the last one. */
 export function switchChair(chair) {
   Object.assign(state, {
-    chair, grid: null, gridImage: null, status: null, pose: null, scan: null, global: null, local: null,
+    chair, grid: null, gridImage: null, mapCells: null, status: null, pose: null, scan: null, global: null, local: null,
     trail: [], distance: 0,
   });
 }

@@ -342,3 +342,44 @@ test("the caregiver opens the camera's depth beside the map, sent only while it 
     await care.close();
   }
 });
+
+test("a map the chair builds as it goes comes as windows of what changed, and the page's map is the one a new page gets", { timeout: 90000 }, async () => {
+  // Mapping: the robot takes the grid it builds as its map every 2 s, as it sees more.
+  const sim = await startSim(["--mapping", "--listen", "tcp/127.0.0.1:0"]);
+  const br = await browser();
+  const [a, b] = [await br.newPage(), await br.newPage()];
+  try {
+    await a.goto(sim.urls.caregiver);
+    await until(a, () => window.conav.drawn.windows >= 2 && window.conav.drawn.patched >= 1, undefined, 40000);
+    // A page opened now gets the map whole; once both have the same map, cell for cell.
+    await b.goto(sim.urls.caregiver);
+    const cells = (page) => page.evaluate(() => {
+      const m = window.conav.mapCells;
+      let h = 2166136261;
+      for (const c of m.cells) h = Math.imul(h ^ c, 16777619) >>> 0;
+      // And what the page draws: every tile's pixels.
+      let drawn = 2166136261;
+      for (const t of window.conav.gridImage.tiles) {
+        for (const v of t.canvas.getContext("2d").getImageData(0, 0, t.canvas.width, t.canvas.height).data) {
+          drawn = Math.imul(drawn ^ v, 16777619) >>> 0;
+        }
+      }
+      return { stamp: m.stamp, w: m.w, h: m.h, hash: h, drawn, windows: window.conav.drawn.windows ?? 0 };
+    });
+    await until(b, () => window.conav.mapCells != null, undefined, 20000);
+    let pair = null;
+    for (let tries = 0; tries < 100 && !pair; tries++) {
+      const [ma, mb] = [await cells(a), await cells(b)];
+      if (ma.stamp === mb.stamp && ma.w === mb.w) pair = [ma, mb];
+      else await a.waitForTimeout(100);
+    }
+    assert.ok(pair, "the two pages never held the same map");
+    assert.equal(pair[0].hash, pair[1].hash, `the windows made another map: ${JSON.stringify(pair)}`);
+    assert.equal(pair[0].drawn, pair[1].drawn, `the tiles drawn differ: ${JSON.stringify(pair)}`);
+    assert.ok(pair[0].windows >= 2, JSON.stringify(pair));
+  } finally {
+    await a.close();
+    await b.close();
+    await stopSim(sim);
+  }
+});

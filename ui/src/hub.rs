@@ -4,7 +4,9 @@
 //! client's task sends the slots that changed since it last looked. A slow client thus
 //! skips stale values instead of queueing them, and never holds up the robot or the
 //! other clients. Events are the exception: they are kept in a short history, so that an
-//! alert is never dropped in favour of a later one.
+//! alert is never dropped in favour of a later one. A slot may also hold, beside its
+//! frame, the change from the frame before (the map's changed window): a client that had
+//! that earlier frame gets the change, any other the frame whole.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Mutex;
@@ -21,10 +23,18 @@ pub enum Frame {
 /// How many events are kept for clients that look late.
 const EVENT_HISTORY: usize = 200;
 
+/// A key's latest frame, and the change from the one before it.
+struct Slot {
+    seq: u64,
+    frame: Frame,
+    /// The sequence number of the frame this changes, and the change.
+    delta: Option<(u64, Frame)>,
+}
+
 #[derive(Default)]
 struct Slots {
     seq: u64,
-    latest: BTreeMap<String, (u64, Frame)>,
+    latest: BTreeMap<String, Slot>,
     events: VecDeque<(u64, Frame)>,
 }
 
@@ -37,10 +47,18 @@ pub struct Hub {
 impl Hub {
     /// Replaces `key`'s latest frame.
     pub fn put(&self, key: &str, frame: Frame) {
+        self.put_with_delta(key, frame, None);
+    }
+
+    /// Replaces `key`'s latest frame; `delta`, when given, turns the frame it replaces into
+    /// this one, and goes instead of it to a client that had the one before.
+    pub fn put_with_delta(&self, key: &str, frame: Frame, delta: Option<Frame>) {
         if let Ok(mut s) = self.slots.lock() {
             s.seq += 1;
             let seq = s.seq;
-            s.latest.insert(key.to_owned(), (seq, frame));
+            let before = s.latest.get(key).map(|slot| slot.seq);
+            let delta = before.zip(delta);
+            s.latest.insert(key.to_owned(), Slot { seq, frame, delta });
         }
         self.changed.notify_waiters();
     }
@@ -63,12 +81,18 @@ impl Hub {
         let Ok(s) = self.slots.lock() else {
             return (Vec::new(), since);
         };
-        let mut out: Vec<(u64, Frame)> = s
-            .latest
-            .values()
-            .chain(s.events.iter())
+        let latest = s.latest.values().map(|slot| {
+            let frame = match &slot.delta {
+                // The client had the frame this changes (and nothing after it).
+                Some((before, delta)) if since >= *before => delta,
+                _ => &slot.frame,
+            };
+            (slot.seq, frame)
+        });
+        let mut out: Vec<(u64, Frame)> = latest
+            .chain(s.events.iter().map(|(seq, f)| (*seq, f)))
             .filter(|(seq, _)| *seq > since)
-            .cloned()
+            .map(|(seq, f)| (seq, f.clone()))
             .collect();
         out.sort_by_key(|(seq, _)| *seq);
         (out.into_iter().map(|(_, f)| f).collect(), s.seq)
@@ -103,5 +127,26 @@ mod tests {
             ]
         );
         assert!(hub.since(seq).0.is_empty());
+    }
+
+    #[test]
+    fn a_client_that_had_the_frame_before_gets_the_change_any_other_the_frame() {
+        let hub = Hub::default();
+        hub.put("map", Frame::Text("map 1".into()));
+        let (_, had_one) = hub.since(0);
+        hub.put_with_delta(
+            "map",
+            Frame::Text("map 2".into()),
+            Some(Frame::Text("1 → 2".into())),
+        );
+        assert_eq!(hub.since(had_one).0, vec![Frame::Text("1 → 2".into())]);
+        assert_eq!(hub.since(0).0, vec![Frame::Text("map 2".into())]);
+        // Two changes on, the first change is gone: the frame whole.
+        hub.put_with_delta(
+            "map",
+            Frame::Text("map 3".into()),
+            Some(Frame::Text("2 → 3".into())),
+        );
+        assert_eq!(hub.since(had_one).0, vec![Frame::Text("map 3".into())]);
     }
 }
