@@ -334,7 +334,10 @@ test("the stick is streamed at 20 Hz in every mode; a gamepad instead while conn
     await rider.evaluate(() => { window.fakePad = { connected: true, axes: [-0.5, -0.6], buttons: [] }; });
     await until(rider, () => window.conav.stream.source === "gamepad");
     const { joy } = await rate();
-    assert.ok(joy.length > 10 && joy.every((p) => p.forward === 0.6 && p.turn === 0.5), `not the pad: ${JSON.stringify(joy.slice(0, 3))}`);
+    // The rate is checked above; here that what streams is the pad (a few frames suffice on
+    // a machine starved by a build beside the tests).
+    assert.ok(joy.length >= 5 && joy.every((p) => p.forward === 0.6 && p.turn === 0.5),
+      `not the pad: ${joy.length} frames, ${JSON.stringify(joy.slice(0, 3))}`);
     assert.match(await rider.textContent("#stream"), /gamepad/);
     await rider.evaluate(() => { window.fakePad = null; });
     await until(rider, () => !window.conav.stream.on);
