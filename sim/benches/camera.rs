@@ -17,8 +17,7 @@ use conav_robot::perception::depth::{depth_points, DepthConfig};
 use conav_robot::perception::obstacles::ObstacleConfig;
 use conav_robot::planning::floors::campus;
 use conav_sim::camera::{cast_depth, stereo_noise, Camera, CameraModel, View};
-use conav_sim::floor_plan::walls;
-use conav_sim::geometry::World;
+use conav_sim::floor_plan;
 use conav_sim::resolve;
 use conav_sim::rng::Rng;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -109,12 +108,7 @@ fn bench(c: &mut Criterion) {
 /// through crossings, facing along it.
 fn building(c: &mut Criterion) {
     let plan = campus();
-    let world = World {
-        solids: walls(&plan, 2.5),
-        floor: true,
-        ceiling_m: Some(2.5),
-        drops: Vec::new(),
-    };
+    let world = floor_plan::world(&plan, 2.5);
     let poses: Vec<Pose2> = (0..100)
         .map(|i| Pose2::new(13.35 + 1.2 * f64::from(i), 109.35, 0.0))
         .collect();

@@ -5,8 +5,7 @@
 
 use conav_protocol::Pose2;
 use conav_robot::planning::floors::campus;
-use conav_sim::floor_plan::walls;
-use conav_sim::geometry::World;
+use conav_sim::floor_plan;
 use conav_sim::lidar::LidarModel;
 use conav_sim::rng::Rng;
 use conav_sim::scenario::resolve;
@@ -33,12 +32,7 @@ fn full_scan(c: &mut Criterion) {
 
 fn building_scan(c: &mut Criterion) {
     let plan = campus();
-    let world = World {
-        solids: walls(&plan, 2.5),
-        floor: true,
-        ceiling_m: Some(2.5),
-        drops: Vec::new(),
-    };
+    let world = floor_plan::world(&plan, 2.5);
     let grid = SolidGrid::of(&world);
     let scene = Scene::new(&world, &grid);
     let lidar = LidarModel::default();

@@ -57,12 +57,7 @@ pub fn scenario(grid: &OccupancyGrid, plan: FloorPlan) -> Result<Scenario, Scena
     if grid.origin[2] != 0.0 {
         return Err(invalid("origin", "a rotated grid is not supported".into()));
     }
-    let world = World {
-        solids: walls(grid, plan.wall_height_m),
-        floor: true,
-        ceiling_m: Some(plan.wall_height_m),
-        drops: Vec::new(),
-    };
+    let world = world(grid, plan.wall_height_m);
     let objects = vec![Object {
         name: "a wall".into(),
         kind: "wall",
@@ -134,6 +129,17 @@ pub fn scenario(grid: &OccupancyGrid, plan: FloorPlan) -> Result<Scenario, Scena
         training_area: None,
         moved_in: Vec::new(),
     })
+}
+
+/// The building of `grid`: its walls ([`walls`]) `height_m` high on a floor, under a ceiling
+/// as high.
+pub fn world(grid: &OccupancyGrid, height_m: f64) -> World {
+    World {
+        solids: walls(grid, height_m),
+        floor: true,
+        ceiling_m: Some(height_m),
+        drops: Vec::new(),
+    }
 }
 
 /// The occupied cells of `grid` as rectangles of height `height_m` (object 0).

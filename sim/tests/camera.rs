@@ -51,6 +51,21 @@ fn with_camera(enabled: bool) -> SimConfig {
     cfg
 }
 
+/// Without an adapter the camera casts on the CPU: a test's GPU half is skipped, and says
+/// so, unless the machine must have one (scripts/test.sh sets CONAV_REQUIRE_GPU where it
+/// installed Mesa's CPU Vulkan device). True when skipped.
+fn skipped_without_an_adapter(renderer: &str) -> bool {
+    if !renderer.starts_with("CPU ray cast (") {
+        return false;
+    }
+    assert!(
+        std::env::var_os("CONAV_REQUIRE_GPU").is_none(),
+        "CONAV_REQUIRE_GPU is set, and the camera has no adapter: {renderer}"
+    );
+    eprintln!("the GPU half skipped: {renderer}");
+    true
+}
+
 #[test]
 fn a_box_at_a_known_distance_reads_true_on_both_backends() {
     // A level camera 0.3 m ahead of the axle; the box's face 2.7 m in front of the lens.
@@ -98,15 +113,7 @@ fn a_box_at_a_known_distance_reads_true_on_both_backends() {
     );
     let renderer = gpu.renderer().to_owned();
     println!("camera renderer: {renderer}");
-    // Without an adapter the camera casts on the CPU: the GPU half is skipped, and says so,
-    // unless the machine must have one (scripts/test.sh sets CONAV_REQUIRE_GPU where it
-    // installed Mesa's CPU Vulkan device).
-    if renderer.starts_with("CPU ray cast (") {
-        assert!(
-            std::env::var_os("CONAV_REQUIRE_GPU").is_none(),
-            "CONAV_REQUIRE_GPU is set, and the camera has no adapter: {renderer}"
-        );
-        eprintln!("the GPU half skipped: {renderer}");
+    if skipped_without_an_adapter(&renderer) {
         return;
     }
     let (_, depth) = gpu.render(&world, pose);
@@ -149,12 +156,7 @@ fn a_large_world_is_meshed_near_the_camera_and_renders_as_the_cpu_casts_it() {
     };
     let mut gpu = Camera::new(model, conav_sim::rng::Rng::new(1));
     let renderer = gpu.renderer().to_owned();
-    if renderer.starts_with("CPU ray cast (") {
-        assert!(
-            std::env::var_os("CONAV_REQUIRE_GPU").is_none(),
-            "CONAV_REQUIRE_GPU is set, and the camera has no adapter: {renderer}"
-        );
-        eprintln!("the GPU half skipped: {renderer}");
+    if skipped_without_an_adapter(&renderer) {
         return;
     }
     for pose in [Pose2::new(5.0, 0.2, 0.3), Pose2::new(60.0, 20.2, 2.0)] {
