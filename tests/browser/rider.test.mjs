@@ -32,7 +32,20 @@ after(async () => {
   await stopSim(sim);
 });
 
-const until = (page, fn, arg, timeout = 15000) => page.waitForFunction(fn, arg, { timeout, polling: 50 });
+// Waits for `fn` in the page; on a timeout, says what the chair's status was then (a
+// starved machine shows here as a joystick timeout or a goal held, not as a bare timeout).
+async function until(page, fn, arg, timeout = 15000) {
+  try {
+    return await page.waitForFunction(fn, arg, { timeout, polling: 50 });
+  } catch (e) {
+    const known = await page.evaluate(() => {
+      const s = window.conav?.status;
+      return JSON.stringify(s && { mode: s.mode, goal: s.goal, command: s.command, safety: s.safety,
+        joystick_timeout: s.joystick_timeout, hint: document.getElementById("hint")?.textContent });
+    }).catch(() => "(the page did not answer)");
+    throw new Error(`${e.message}; the status then: ${known}`);
+  }
+}
 
 // Every command the page sends, kept in `window.sent` with the page's clock (`at`, ms): an
 // init script that wraps the page's WebSocket before any of the app's modules run.
