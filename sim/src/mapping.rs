@@ -232,10 +232,8 @@ pub fn build_map_with(
                 next_stick = now + STICK_PERIOD_S;
                 let s = stick.unwrap_or_default();
                 commands.push(Command::Joy(JoyCommand {
-                    forward: s.forward,
-                    turn: s.turn,
                     source: Some("operator".into()),
-                    release: false,
+                    ..s.into()
                 }));
             }
             let out = h.step(std::mem::take(&mut commands));

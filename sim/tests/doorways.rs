@@ -185,10 +185,8 @@ fn by_hand(h: &mut conav_sim::Harness, scenario: &conav_sim::Scenario) -> suppor
                 break;
             };
             commands.push(Command::Joy(JoyCommand {
-                forward: s.forward,
-                turn: s.turn,
                 source: Some("rider".into()),
-                release: false,
+                ..s.into()
             }));
         }
         let out = h.step(std::mem::take(&mut commands));
