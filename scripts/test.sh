@@ -109,17 +109,26 @@ export CONAV_CACHE_DIR="$target/conav-cache"
 # of everything else (the tests, the benches, the examples) and then the simulator's
 # closed-loop drives, which run in simulated time and give the same result however slowly
 # they go. In the foreground, at normal priority: the survey and the browser tests, whose
-# chair runs in real time. On two cores the background takes only what the foreground
-# leaves (about 1.2 cores beside the browser tests).
+# chair runs in real time, then, once the background's build is done, the rest of the
+# workspace's tests beside the drives. On two cores the background takes only what the
+# foreground leaves (about 1.2 cores beside the browser tests).
 background_log="$target/test-background.log"
+built="$target/test-background.built"
+rm -f "$built"
 phase "in the background: the build of the tests, then the simulator's closed-loop drives (log: $background_log)"
 (
     nice -n 19 cargo build --release --workspace --all-targets "${features[@]}" &&
+        touch "$built" &&
         nice -n 19 cargo test --release --workspace "${features[@]}" --test closed_loop
 ) >"$background_log" 2>&1 &
 background=$!
 # A foreground failure stops the background too.
 trap 'pkill -P "$background" 2>/dev/null; kill "$background" 2>/dev/null || true' EXIT
+background_failed() {
+    cat "$background_log"
+    echo "test.sh: the background build or the closed-loop drives failed (above)" >&2
+    exit 1
+}
 
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # the build, so that cargo has fetched the registry).
@@ -131,20 +140,20 @@ phase "the corridor's survey"
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
 
-phase "waiting for the background"
-if ! wait "$background"; then
-    cat "$background_log"
-    echo "test.sh: the background build or the closed-loop drives failed (above)" >&2
-    exit 1
-fi
-trap - EXIT
-cat "$background_log"
+phase "waiting for the background's build"
+while [ ! -e "$built" ]; do
+    if ! kill -0 "$background" 2>/dev/null; then
+        wait "$background" || background_failed
+        break
+    fi
+    sleep 1
+done
 
-# The rest of the workspace's tests, one binary after another: the chair's process on the
-# simulated hardware (in `end_to_end`) runs in real time, and beside CPU-bound drives it
-# fell behind and collided. Every test target but the one run above, named from the
-# manifest so that a new one is never left out.
-phase "the workspace's other tests"
+# The rest of the workspace's tests, beside the closed-loop drives: every test target but
+# theirs, named from the manifest so that a new one is never left out. The drives run at
+# the lowest priority, so the chair's process on the simulated hardware (in `end_to_end`),
+# which runs in real time, is not held back by them.
+phase "the workspace's other tests, beside the closed-loop drives"
 mapfile -t others < <(cargo metadata --format-version 1 --no-deps | python3 -c '
 import json, sys
 for p in json.load(sys.stdin)["packages"]:
@@ -154,4 +163,9 @@ for p in json.load(sys.stdin)["packages"]:
 ')
 cargo test --release --workspace "${features[@]}" --lib --bins "${others[@]}"
 cargo test --release --workspace "${features[@]}" --doc
+
+phase "waiting for the closed-loop drives"
+wait "$background" || background_failed
+trap - EXIT
+cat "$background_log"
 phase "done"

@@ -371,4 +371,67 @@ mod tests {
             "{mean} {std}"
         );
     }
+
+    /// Every obstacle point the robot keeps from a simulated revolution, with the chair's
+    /// own seat and rider cast into it, in `base_link`.
+    fn kept_near_the_chair(world: &World, seeds: std::ops::Range<u64>) -> Vec<[f64; 3]> {
+        use conav_robot::perception::obstacles::{obstacle_points, ObstacleConfig};
+        let lidar = LidarModel::default();
+        let grid = SolidGrid::of(world);
+        let body = [crate::sim::self_body_at(Pose2::default())];
+        let mut kept = Vec::new();
+        for seed in seeds {
+            let cloud = lidar.full_scan(
+                Scene::new(world, &grid),
+                &body,
+                Pose2::default(),
+                0.0,
+                &mut Rng::new(seed),
+            );
+            kept.extend(obstacle_points(&cloud, &ObstacleConfig::default()));
+        }
+        // Within 15 cm of the footprint (0.87 m x 0.64 m): where a turn's corner reaches.
+        kept.retain(|p| p[0].abs() < 0.435 + 0.15 && p[1].abs() < 0.32 + 0.15);
+        kept
+    }
+
+    #[test]
+    fn the_chairs_own_returns_are_dropped_and_a_jamb_beside_its_side_is_seen() {
+        let open = World {
+            solids: Vec::new(),
+            floor: true,
+            ceiling_m: None,
+            drops: Vec::new(),
+        };
+        // Twenty revolutions with 3 cm range noise: no return of the seat or rider is kept
+        // outside the footprint.
+        let phantoms: Vec<_> = kept_near_the_chair(&open, 0..20)
+            .into_iter()
+            .filter(|p| p[0].abs() > 0.435 || p[1].abs() > 0.32)
+            .collect();
+        assert!(
+            phantoms.is_empty(),
+            "the chair's own returns kept: {phantoms:?}"
+        );
+        // A wall's end 5 cm from the chair's right side (the sensor's side), beside the
+        // rider, as a door's jamb is when the chair is in the doorway: all of it within the
+        // box where the chair's own returns can land.
+        let jamb = Solid::new(
+            0,
+            Solid::rectangle([-0.25, -0.385], 0.2, 0.03, 0.0),
+            0.0,
+            2.0,
+            100,
+        );
+        let world = World {
+            solids: vec![jamb],
+            ..open
+        };
+        let seen = kept_near_the_chair(&world, 0..1);
+        assert!(
+            seen.iter()
+                .any(|p| p[1] < -0.35 && (-0.36..-0.14).contains(&p[0])),
+            "the jamb is seen: {seen:?}"
+        );
+    }
 }

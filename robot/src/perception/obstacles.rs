@@ -1,8 +1,8 @@
 //! Obstacle points from a LiDAR cloud, for the local grid, the MPC's barriers and the
 //! safety supervisor.
 //!
-//! Each point is moved into `base_link`, then dropped if it is too near or too far, inside
-//! the chair's own body (seat, rider, armrests: the sensor sees them too), on the floor
+//! Each point is moved into `base_link`, then dropped if it is too near or too far, the
+//! chair's own body (seat, rider, armrests: the sensor sees them too), on the floor
 //! (below `floor_clearance_m`, so ground returns never look like obstacles) or above the
 //! chair (`max_height_m`, so the ceiling and overhangs the chair passes under drop out).
 //! What is left — a whiteboard's feet and board, a manikin, a wall — is collapsed onto the
@@ -20,10 +20,15 @@ pub struct ObstacleConfig {
     pub max_range_m: f64,
     pub floor_clearance_m: f64,
     pub max_height_m: f64,
-    /// The chair's own body in `base_link`: x from, x to, y from, y to (m). It is larger
-    /// than the seat and rider by the sensor's range noise (3σ ≈ 9 cm), which smears their
-    /// returns outward along the rays.
+    /// Where the chair's own returns can land, in `base_link`: x from, x to, y from, y to
+    /// (m). It is larger than the seat and rider (`body`) by the sensor's range noise
+    /// (3σ ≈ 9 cm), which smears their returns along the rays, and it holds the sensor.
     pub self_body: [f64; 4],
+    /// The seat, backrest and rider themselves, in `base_link`: x from, x to, y from, y to,
+    /// z from, z to (m). A return inside `self_body` is the chair's own only when its ray
+    /// passes through this box: what the sensor sees beside the chair, where no ray meets
+    /// the rider, is an obstacle however near it is (a door's jamb at the chair's side).
+    pub body: [f64; 6],
     pub voxel_m: f64,
 }
 
@@ -35,6 +40,7 @@ impl Default for ObstacleConfig {
             floor_clearance_m: 0.04,
             max_height_m: 1.45,
             self_body: [-0.52, 0.32, -0.42, 0.38],
+            body: [-0.42, 0.22, -0.28, 0.28, 0.0, 1.4],
             voxel_m: 0.05,
         }
     }
@@ -47,6 +53,7 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
     let mut seen = CellSet::default();
     let mut out = Vec::new();
     let [bx0, bx1, by0, by1] = cfg.self_body;
+    let sensor = base_from_lidar.apply([0.0; 3]);
     for p in &cloud.points {
         let local = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
         let range = (local[0] * local[0] + local[1] * local[1] + local[2] * local[2]).sqrt();
@@ -57,7 +64,10 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
         if q[2] < cfg.floor_clearance_m || q[2] > cfg.max_height_m {
             continue;
         }
-        if (bx0..=bx1).contains(&q[0]) && (by0..=by1).contains(&q[1]) {
+        if (bx0..=bx1).contains(&q[0])
+            && (by0..=by1).contains(&q[1])
+            && ray_meets_box(sensor, q, &cfg.body)
+        {
             continue;
         }
         let key = (
@@ -69,6 +79,30 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
         }
     }
     out
+}
+
+/// True when the ray from `from` through `to`, on either side of `to`, meets the box
+/// `[x0, x1, y0, y1, z0, z1]`: a return short of the box and one smeared beyond it are on
+/// such a ray, one beside it is not.
+fn ray_meets_box(from: [f64; 3], to: [f64; 3], b: &[f64; 6]) -> bool {
+    let (mut near, mut far) = (0.0f64, f64::INFINITY);
+    for axis in 0..3 {
+        let (lo, hi) = (b[2 * axis], b[2 * axis + 1]);
+        let d = to[axis] - from[axis];
+        if d.abs() < 1e-12 {
+            if !(lo..=hi).contains(&from[axis]) {
+                return false;
+            }
+            continue;
+        }
+        let (t0, t1) = ((lo - from[axis]) / d, (hi - from[axis]) / d);
+        near = near.max(t0.min(t1));
+        far = far.min(t0.max(t1));
+        if near > far {
+            return false;
+        }
+    }
+    true
 }
 
 #[cfg(test)]
@@ -108,5 +142,63 @@ mod tests {
         let pts = obstacle_points(&cloud, &ObstacleConfig::default());
         assert_eq!(pts.len(), 2, "{pts:?}");
         assert!((pts[0][0] - 2.0).abs() < 1e-6 && (pts[1][0] + 1.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn beside_the_chair_on_the_sensors_side_is_an_obstacle_and_the_riders_smeared_returns_are_not()
+    {
+        let cfg = ObstacleConfig::default();
+        let mount = Mount {
+            x: 0.25,
+            y: -0.36,
+            z: 0.85,
+            ..Mount::default()
+        };
+        let sensor = [0.25, -0.36, 0.85];
+        // A point at `r` metres along the ray from the sensor toward `at` (base_link).
+        let along = |at: [f64; 3], r: f64| {
+            let d = [at[0] - sensor[0], at[1] - sensor[1], at[2] - sensor[2]];
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            CloudPoint {
+                x: (d[0] / n * r) as f32,
+                y: (d[1] / n * r) as f32,
+                z: (d[2] / n * r) as f32,
+                ..CloudPoint::default()
+            }
+        };
+        let dist = |at: [f64; 3]| {
+            ((at[0] - sensor[0]).powi(2)
+                + (at[1] - sensor[1]).powi(2)
+                + (at[2] - sensor[2]).powi(2))
+            .sqrt()
+        };
+        let rider = [-0.3, -0.28, 0.9];
+        let corner = [0.2, 0.26, 0.8];
+        let jamb = [-0.1, -0.38, 0.8];
+        let points = vec![
+            along(rider, dist(rider) - 0.09),   // the rider's side, 3σ short
+            along(rider, dist(rider) + 0.09),   // and 3σ long
+            along(corner, dist(corner) + 0.09), // the far front corner, smeared out
+            along(jamb, dist(jamb)),            // a jamb 6 cm beside the chair's right side
+        ];
+        let cloud = PointCloud {
+            stamp: 0.0,
+            scan_duration_s: 0.1,
+            base_from_lidar: mount,
+            points,
+        };
+        let pts = obstacle_points(&cloud, &cfg);
+        assert_eq!(pts.len(), 1, "only the jamb: {pts:?}");
+        assert!((pts[0][0] - jamb[0]).abs() < 1e-4 && (pts[0][1] - jamb[1]).abs() < 1e-4);
+        // Every smeared return is inside the box the SLAM drops (self_body).
+        let [bx0, bx1, by0, by1] = cfg.self_body;
+        for p in &cloud.points[..3] {
+            let q =
+                Rigid3::from_mount(&mount).apply([f64::from(p.x), f64::from(p.y), f64::from(p.z)]);
+            assert!(
+                (bx0..=bx1).contains(&q[0]) && (by0..=by1).contains(&q[1]),
+                "{q:?}"
+            );
+        }
     }
 }
