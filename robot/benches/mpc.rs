@@ -3,7 +3,9 @@
 //! scattered over x ∈ [2, 30] m, y ∈ [−1, 1] m, each a CBF row at every step.
 //!
 //! Criterion times one receding-horizon step (a solve, then the unicycle moves on); before
-//! that the run is timed solve by solve and the median and p99 are printed.
+//! that the run is timed solve by solve and the median and p99 are printed, with how far
+//! the tenth run got, how near the chair came to an obstacle and the largest barrier
+//! slack. `CONAV_MPC_PLAIN_BARRIERS=1` runs it with the untilted barriers, for comparison.
 
 use std::time::Instant;
 
@@ -37,12 +39,17 @@ struct Run {
     command: Twist2,
     steps: usize,
     iterations: u64,
+    /// The nearest the chair's circle came to an obstacle's (m; < 0: inside), and the
+    /// largest barrier slack a solution used.
+    clearance: f64,
+    slack: f64,
 }
 
 impl Run {
     fn new() -> Self {
         let cfg = MpcConfig {
             chair_radius_m: 0.45,
+            tangent_barriers: std::env::var_os("CONAV_MPC_PLAIN_BARRIERS").is_none(),
             ..MpcConfig::default()
         };
         Self {
@@ -53,6 +60,8 @@ impl Run {
             command: Twist2::default(),
             steps: 0,
             iterations: 0,
+            clearance: f64::INFINITY,
+            slack: 0.0,
         }
     }
 
@@ -75,6 +84,7 @@ impl Run {
             Ok(sol) => {
                 self.command = sol.command;
                 self.iterations += u64::from(sol.report.iterations);
+                self.slack = self.slack.max(sol.report.slack_max);
                 true
             }
             Err(_) => {
@@ -84,6 +94,10 @@ impl Run {
         };
         self.state = step(self.state, self.command, self.cfg.dt_s);
         self.steps += 1;
+        for o in &self.obstacles {
+            let d = (self.state.x - o.x).hypot(self.state.y - o.y) - o.radius;
+            self.clearance = self.clearance.min(d - self.cfg.chair_radius_m);
+        }
         ok
     }
 }
@@ -102,13 +116,16 @@ fn percentiles() {
     times.sort_by(f64::total_cmp);
     let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
     eprintln!(
-        "mpc receding horizon, {} solves: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, {failed} failed, {:.1} iterations on average; final x = {:.1} m",
+        "mpc receding horizon, {} solves: median {:.3} ms, p99 {:.3} ms, max {:.3} ms, {failed} failed (fallbacks), {:.1} iterations on average; final x = {:.1} m, nearest {:.3} m from an obstacle (chair radius {:.2} m), largest slack {:.3} m",
         times.len(),
         at(0.5),
         at(0.99),
         at(1.0),
         run.iterations as f64 / times.len() as f64,
-        run.state.x
+        run.state.x,
+        run.clearance,
+        run.cfg.chair_radius_m,
+        run.slack
     );
 }
 

@@ -84,6 +84,15 @@ pub struct MpcConfig {
     #[serde(default)]
     pub disk_spacing_m: f64,
     pub margin_m: f64,
+    /// Barriers tilted toward a side: an obstacle the reference runs into is passed on the
+    /// side the chair is already on, else the side the reference passes it (left when it
+    /// runs through its centre), and its barrier's half-plane turns from facing the chair
+    /// toward the tangent of that side, the more the obstacle is straight ahead. Every such
+    /// half-plane still keeps the chair out of the disk; the untilted one, facing the
+    /// chair head-on, holds it behind the obstacle (a deadlock). Absent from older
+    /// configurations and recordings: off.
+    #[serde(default)]
+    pub tangent_barriers: bool,
     pub v_min: f64,
     pub v_max: f64,
     pub w_max: f64,
@@ -116,6 +125,7 @@ impl Default for MpcConfig {
             chair_radius_m: 0.45,
             disk_spacing_m: 0.0,
             margin_m: 0.05,
+            tangent_barriers: true,
             v_min: -0.3,
             v_max: 1.0,
             w_max: 1.0,
@@ -230,7 +240,8 @@ impl Mpc {
         let p = Pattern::new(n_vars, n_vars, &p_entries);
         let zero_states = vec![Pose2::default(); n + 1];
         let zero_controls = vec![Twist2::default(); n];
-        let a_entries = Self::constraint_matrix(&cfg, &zero_states, &zero_controls, &[]).0;
+        let a_entries =
+            Self::constraint_matrix(&cfg, &zero_states, &zero_controls, &zero_states, &[]).0;
         let a = Pattern::new(n_eq + n_ineq, n_vars, &a_entries);
         Self {
             cfg,
@@ -314,6 +325,7 @@ impl Mpc {
         cfg: &MpcConfig,
         xs: &[Pose2],
         us: &[Twist2],
+        reference: &[Pose2],
         obstacles: &[Obstacle],
     ) -> (Vec<(usize, usize, f64)>, Vec<f64>) {
         let n = cfg.horizon;
@@ -358,6 +370,10 @@ impl Mpc {
         let mut row = n_eq;
         for j in 0..m {
             let ob = obstacles.get(j);
+            let side = match ob {
+                Some(o) if cfg.tangent_barriers => pass_side(xs, reference, o, r + o.radius),
+                _ => 0.0,
+            };
             for k in 0..n {
                 let near = |o: &Obstacle, d: f64| {
                     let c = centre(xs[k + 1], d);
@@ -370,21 +386,30 @@ impl Mpc {
                         .unwrap_or(0.0)
                 });
                 // (∂h/∂x, ∂h/∂y, ∂h/∂θ) and h at a nominal state.
-                let lin = |p: Pose2| -> ([f64; 3], f64) {
+                let lin = |p: Pose2, along: f64| -> ([f64; 3], f64) {
                     match ob {
                         Some(o) => {
                             let c = centre(p, disk);
                             let v = [c[0] - o.x, c[1] - o.y];
                             let dist = (v[0] * v[0] + v[1] * v[1]).sqrt().max(1e-6);
-                            let nv = [v[0] / dist, v[1] / dist];
+                            let mut nv = [v[0] / dist, v[1] / dist];
+                            if side != 0.0 {
+                                nv = tilted(nv, dist, r + o.radius, along, side);
+                            }
                             let dtheta = disk * (-p.theta.sin() * nv[0] + p.theta.cos() * nv[1]);
-                            ([nv[0], nv[1], dtheta], dist - r - o.radius)
+                            let h = if side != 0.0 {
+                                nv[0] * v[0] + nv[1] * v[1] - r - o.radius
+                            } else {
+                                dist - r - o.radius
+                            };
+                            ([nv[0], nv[1], dtheta], h)
                         }
                         None => ([0.0; 3], 0.0),
                     }
                 };
-                let (n0, h0) = lin(xs[k]);
-                let (n1, h1) = lin(xs[k + 1]);
+                let heading = |i: usize| reference.get(i).map_or(xs[i].theta, |r| r.theta);
+                let (n0, h0) = lin(xs[k], heading(k));
+                let (n1, h1) = lin(xs[k + 1], heading(k + 1));
                 // One circle (no spacing) has no θ terms: its rows are left as they were,
                 // so a recording made with it replays bit for bit.
                 let terms = if cfg.disk_spacing_m == 0.0 { 2 } else { 3 };
@@ -527,7 +552,7 @@ impl Mpc {
             .collect();
         obs.truncate(cfg.max_obstacles);
 
-        let (entries, mut b) = Self::constraint_matrix(&cfg, &xs, &us, &obs);
+        let (entries, mut b) = Self::constraint_matrix(&cfg, &xs, &us, reference, &obs);
         b[0] = state.x;
         b[1] = state.y;
         b[2] = state.theta;
@@ -623,6 +648,67 @@ impl Mpc {
             controls,
             report,
         })
+    }
+}
+
+/// How near the disk (m) a barrier begins to turn toward its tangent: farther off, the
+/// plain barrier only slows the chair.
+const TILT_BAND_M: f64 = 1.0;
+
+/// For an obstacle the reference runs into (comes within `reach` of its centre), the side
+/// (+1 left, −1 right, as the reference goes) the chair passes it on: the side the nominal
+/// is already on where it comes nearest, unless it is still behind the obstacle's centre
+/// line; then the side the reference passes it on, left when it runs through it. 0 for an
+/// obstacle the reference keeps clear of: its barrier stays as it was.
+fn pass_side(xs: &[Pose2], reference: &[Pose2], o: &Obstacle, reach: f64) -> f64 {
+    let near = |p: &Pose2| (p.x - o.x).powi(2) + (p.y - o.y).powi(2);
+    let closest = |ps: &[Pose2]| {
+        ps.iter()
+            .copied()
+            .min_by(|a, b| near(a).total_cmp(&near(b)))
+    };
+    let (Some(r), Some(x)) = (closest(reference), closest(xs)) else {
+        return 0.0;
+    };
+    if near(&r) >= reach * reach {
+        return 0.0;
+    }
+    let lateral = |p: Pose2| {
+        let (s, c) = r.theta.sin_cos();
+        c * (p.y - o.y) - s * (p.x - o.x)
+    };
+    const DECIDED_M: f64 = 0.05;
+    let nominal = lateral(x);
+    if nominal.abs() > DECIDED_M {
+        nominal.signum()
+    } else if lateral(r).abs() > DECIDED_M {
+        lateral(r).signum()
+    } else {
+        1.0
+    }
+}
+
+/// The barrier's normal `nv` (unit, from the obstacle toward the chair's disk at `dist`)
+/// turned toward the tangent on `side` of the disk of radius `reach`, in proportion to how
+/// squarely the chair (heading `along`) comes at it: any unit normal keeps the chair out
+/// of the disk, and the tangent one lets it slide round instead of stopping.
+fn tilted(nv: [f64; 2], dist: f64, reach: f64, along: f64, side: f64) -> [f64; 2] {
+    let t = [along.cos(), along.sin()];
+    let headlong = (-(nv[0] * t[0] + nv[1] * t[1])).clamp(0.0, 1.0);
+    let close = ((reach + TILT_BAND_M - dist) / TILT_BAND_M).clamp(0.0, 1.0);
+    let angle = headlong * close * (reach / dist).clamp(0.0, 1.0).acos();
+    if angle == 0.0 {
+        return nv;
+    }
+    // The passing side's outward normal, and the two ways of turning `nv` by `angle`.
+    let out = [-t[1] * side, t[0] * side];
+    let (sn, cs) = angle.sin_cos();
+    let a = [cs * nv[0] - sn * nv[1], sn * nv[0] + cs * nv[1]];
+    let b = [cs * nv[0] + sn * nv[1], -sn * nv[0] + cs * nv[1]];
+    if a[0] * out[0] + a[1] * out[1] >= b[0] * out[0] + b[1] * out[1] {
+        a
+    } else {
+        b
     }
 }
 
@@ -728,6 +814,59 @@ mod tests {
 
     /// How far `p` lies outside the chair's 0.87 m × 0.64 m footprint at `s` (negative:
     /// inside it).
+    /// A receding-horizon run along y = 0 at 0.8 m/s past one obstacle: where the chair
+    /// ends (x, y at its passing), and the nearest its circle came to the obstacle's.
+    fn head_on_run(tangent_barriers: bool, obstacle: Obstacle) -> (f64, f64, f64) {
+        let cfg = MpcConfig {
+            tangent_barriers,
+            ..MpcConfig::default()
+        };
+        let mut mpc = Mpc::new(cfg);
+        let (mut state, mut command) = (Pose2::default(), Twist2::default());
+        let (mut closest, mut passing_y) = (f64::INFINITY, 0.0);
+        for _ in 0..120 {
+            let reference = straight_reference(&cfg, Pose2::new(state.x, 0.0, 0.0), 0.8);
+            let sol = mpc.solve(state, command, &reference, &[obstacle]).unwrap();
+            command = sol.command;
+            state = step(state, command, cfg.dt_s);
+            let d = (state.x - obstacle.x).hypot(state.y - obstacle.y);
+            closest = closest.min(d - obstacle.radius - cfg.chair_radius_m);
+            if (state.x - obstacle.x).abs() < 0.05 {
+                passing_y = state.y;
+            }
+        }
+        (state.x, passing_y, closest)
+    }
+
+    #[test]
+    fn an_obstacle_straight_ahead_is_passed_on_a_side_not_waited_behind() {
+        let cfg = MpcConfig::default();
+        let centred = Obstacle {
+            x: 3.0,
+            y: 0.0,
+            radius: 0.3,
+        };
+        let (x, y, closest) = head_on_run(true, centred);
+        assert!(x > 6.0, "passed and went on: x = {x:.2}");
+        assert!(y > 0.5, "by the left, a tie's side: y = {y:.2}");
+        assert!(closest >= cfg.margin_m - 0.01, "came within {closest:.3} m");
+        // A hair to the left of the line: passed on the right, the side the line is on.
+        let (x, y, closest) = head_on_run(
+            true,
+            Obstacle {
+                y: 0.05 + 1e-3,
+                ..centred
+            },
+        );
+        assert!(
+            x > 6.0 && y < -0.5 && closest >= cfg.margin_m - 0.01,
+            "{x} {y} {closest}"
+        );
+        // The plain barrier faces the chair head-on and holds it behind the obstacle.
+        let (x, _, _) = head_on_run(false, centred);
+        assert!(x < 3.0, "the plain barrier let it through to x = {x:.2}");
+    }
+
     fn outside_footprint(s: Pose2, p: [f64; 2]) -> f64 {
         let (sn, cs) = s.theta.sin_cos();
         let (dx, dy) = (p[0] - s.x, p[1] - s.y);
