@@ -271,8 +271,13 @@ test("switch access with keys alone: scanning picks Shared, then `end`, and the 
     assert.equal(await rider.evaluate(() => document.querySelectorAll(".scan-hl").length), 1);
     await until(rider, () => document.querySelector(".scan-hl")?.dataset.destination === "end", undefined, 40000);
     await rider.keyboard.press("Space");
-    await until(rider, () => window.conav.status.goal?.destination === "end" && window.conav.status.goal.state === "active"
-      && window.conav.status.command.v > 0.1, undefined, 30000);
+    await until(rider, () => window.conav.status.goal?.destination === "end" && window.conav.status.goal.state === "active");
+    // The chair goes there: half a metre nearer to `end` (the plan may first turn the chair
+    // round, backing as it turns, which on a loaded machine took longer than the wait for
+    // a forward speed did).
+    const from = await rider.evaluate(() => window.conav.status.goal.remaining_m);
+    await until(rider, (m) => window.conav.status.goal?.state === "active"
+      && window.conav.status.goal.remaining_m < m - 0.5, from, 45000);
     const goals = await rider.evaluate(() => window.sent.filter((f) => f.topic === "cmd/goal").map((f) => f.payload));
     assert.deepEqual(goals.at(-1), { destination: "end" });
     await rider.screenshot({ path: join(artifacts, "rider-scanning.png") });

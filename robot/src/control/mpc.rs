@@ -397,6 +397,8 @@ impl Mpc {
                                 nv = tilted(nv, dist, r + o.radius, along, side);
                             }
                             let dtheta = disk * (-p.theta.sin() * nv[0] + p.theta.cos() * nv[1]);
+                            // The same value either way, but an untilted row keeps the
+                            // plain form, so that a recording replays bit for bit.
                             let h = if side != 0.0 {
                                 nv[0] * v[0] + nv[1] * v[1] - r - o.radius
                             } else {
@@ -657,9 +659,10 @@ const TILT_BAND_M: f64 = 1.0;
 
 /// For an obstacle the reference runs into (comes within `reach` of its centre), the side
 /// (+1 left, −1 right, as the reference goes) the chair passes it on: the side the nominal
-/// is already on where it comes nearest, unless it is still behind the obstacle's centre
-/// line; then the side the reference passes it on, left when it runs through it. 0 for an
-/// obstacle the reference keeps clear of: its barrier stays as it was.
+/// is on where it comes nearest, unless that is within 5 cm of the obstacle's centre line
+/// (a chair still stopped behind it); then the side the reference passes it on, left when
+/// it runs through the centre. 0 for an obstacle the reference keeps clear of: its
+/// barrier stays as it was.
 fn pass_side(xs: &[Pose2], reference: &[Pose2], o: &Obstacle, reach: f64) -> f64 {
     let near = |p: &Pose2| (p.x - o.x).powi(2) + (p.y - o.y).powi(2);
     let closest = |ps: &[Pose2]| {
@@ -812,8 +815,6 @@ mod tests {
         );
     }
 
-    /// How far `p` lies outside the chair's 0.87 m × 0.64 m footprint at `s` (negative:
-    /// inside it).
     /// A receding-horizon run along y = 0 at 0.8 m/s past one obstacle: where the chair
     /// ends (x, y at its passing), and the nearest its circle came to the obstacle's.
     fn head_on_run(tangent_barriers: bool, obstacle: Obstacle) -> (f64, f64, f64) {
@@ -867,6 +868,8 @@ mod tests {
         assert!(x < 3.0, "the plain barrier let it through to x = {x:.2}");
     }
 
+    /// How far `p` lies outside the chair's 0.87 m × 0.64 m footprint at `s` (negative:
+    /// inside it).
     fn outside_footprint(s: Pose2, p: [f64; 2]) -> f64 {
         let (sn, cs) = s.theta.sin_cos();
         let (dx, dy) = (p[0] - s.x, p[1] - s.y);

@@ -28,6 +28,9 @@ pub struct ObstacleConfig {
     /// z from, z to (m). A return inside `self_body` is the chair's own only when its ray
     /// passes through this box: what the sensor sees beside the chair, where no ray meets
     /// the rider, is an obstacle however near it is (a door's jamb at the chair's side).
+    /// Absent from older configurations and recordings: a box every ray meets, so all of
+    /// `self_body` is the chair's own, as it was.
+    #[serde(default = "every_ray_meets")]
     pub body: [f64; 6],
     pub voxel_m: f64,
 }
@@ -79,6 +82,10 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
         }
     }
     out
+}
+
+fn every_ray_meets() -> [f64; 6] {
+    [-1e9, 1e9, -1e9, 1e9, -1e9, 1e9]
 }
 
 /// True when the ray from `from` through `to`, on either side of `to`, meets the box
@@ -200,5 +207,21 @@ mod tests {
                 "{q:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_configuration_without_the_body_keeps_the_whole_self_box_as_the_chairs_own() {
+        let mut v = serde_json::to_value(ObstacleConfig::default()).unwrap();
+        v.as_object_mut().unwrap().remove("body");
+        let old: ObstacleConfig = serde_json::from_value(v).unwrap();
+        // The ray to a jamb beside the chair's right side meets that body, as every ray
+        // did before the body was configured; with today's body it does not.
+        let (sensor, jamb) = ([0.25, -0.36, 0.85], [-0.1, -0.38, 0.8]);
+        assert!(ray_meets_box(sensor, jamb, &old.body));
+        assert!(!ray_meets_box(
+            sensor,
+            jamb,
+            &ObstacleConfig::default().body
+        ));
     }
 }
