@@ -390,9 +390,16 @@ mod tests {
             );
             kept.extend(obstacle_points(&cloud, &ObstacleConfig::default()));
         }
-        // Within 15 cm of the footprint (0.87 m x 0.64 m): where a turn's corner reaches.
-        kept.retain(|p| p[0].abs() < 0.435 + 0.15 && p[1].abs() < 0.32 + 0.15);
+        // Within 15 cm of the footprint: where a turn's corner reaches.
+        let (hl, hw) = half_footprint();
+        kept.retain(|p| p[0].abs() < hl + 0.15 && p[1].abs() < hw + 0.15);
         kept
+    }
+
+    /// The chair's half length and half width (m).
+    fn half_footprint() -> (f64, f64) {
+        let g = conav_robot::chair::ChairGeometry::default();
+        (0.5 * g.length_m, 0.5 * g.width_m)
     }
 
     #[test]
@@ -405,9 +412,10 @@ mod tests {
         };
         // Twenty revolutions with 3 cm range noise: no return of the seat or rider is kept
         // outside the footprint.
+        let (hl, hw) = half_footprint();
         let phantoms: Vec<_> = kept_near_the_chair(&open, 0..20)
             .into_iter()
-            .filter(|p| p[0].abs() > 0.435 || p[1].abs() > 0.32)
+            .filter(|p| p[0].abs() > hl || p[1].abs() > hw)
             .collect();
         assert!(
             phantoms.is_empty(),
