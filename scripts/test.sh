@@ -96,39 +96,26 @@ fi
 export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 features=(--features conav-drivers/gamepad)
-phase "the build of the binaries, with lints"
-# With one test target selected (the drivers', small) cargo resolves the dependencies'
-# features as for the tests, so the binaries are built with the features every later
-# build uses and no dependency is compiled twice (`--bins` alone would leave the
-# dev-dependencies' features out: three minutes more).
-cargo build --release --workspace --bins --test drivers "${features[@]}"
+phase "the build of the binaries and of the closed-loop drives, with lints"
+# With test targets selected cargo resolves the dependencies' features as for the tests,
+# so the binaries are built with the features every later build uses and no dependency is
+# compiled twice (`--bins` alone would leave the dev-dependencies' features out: three
+# minutes more). The simulator's closed-loop drives are built here too, so that they can
+# start as soon as the corridor is surveyed; cargo names their executable.
+drives_exe="$(cargo build --release --workspace --bins --test drivers --test closed_loop "${features[@]}" \
+    --message-format=json-render-diagnostics | python3 -c '
+import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "closed_loop" and m.get("executable"):
+        print(m["executable"])
+')"
+if [ ! -x "$drives_exe" ]; then
+    echo "test.sh: the build did not name the closed-loop drives' executable" >&2
+    exit 1
+fi
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 export CONAV_CACHE_DIR="$target/conav-cache"
-
-# From here two things run at once. In the background, at the lowest priority: the build
-# of everything else (the tests, the benches, the examples) and then the simulator's
-# closed-loop drives, which run in simulated time and give the same result however slowly
-# they go. In the foreground, at normal priority: the survey and the browser tests, whose
-# chair runs in real time, then, once the background's build is done, the rest of the
-# workspace's tests beside the drives. On two cores the background takes only what the
-# foreground leaves (about 1.2 cores beside the browser tests).
-background_log="$target/test-background.log"
-built="$target/test-background.built"
-rm -f "$built"
-phase "in the background: the build of the tests, then the simulator's closed-loop drives (log: $background_log)"
-(
-    nice -n 19 cargo build --release --workspace --all-targets "${features[@]}" &&
-        touch "$built" &&
-        nice -n 19 cargo test --release --workspace "${features[@]}" --test closed_loop
-) >"$background_log" 2>&1 &
-background=$!
-# A foreground failure stops the background too.
-trap 'pkill -P "$background" 2>/dev/null; kill "$background" 2>/dev/null || true' EXIT
-background_failed() {
-    cat "$background_log"
-    echo "test.sh: the background build or the closed-loop drives failed (above)" >&2
-    exit 1
-}
 
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # the build, so that cargo has fetched the registry).
@@ -137,17 +124,36 @@ python3 scripts/check_versions.py
 # chairs drive on it, as `conav sim` does), by the binary the build made.
 phase "the corridor's survey"
 "$target/release/conav" map survey --scenario corridor
+
+# From here three things run at once. In the background, at the lowest priority: the
+# simulator's closed-loop drives, which run in simulated time and give the same result
+# however slowly they go (their executable run as `cargo test` runs it, in its crate's
+# folder: cargo itself would wait on the build's lock), and the build of everything else
+# (the tests, the benches, the examples). In the foreground, at normal priority: the
+# browser tests, whose chair runs in real time, then, once the background's build is
+# done, the rest of the workspace's tests. On two cores the background takes only what
+# the foreground leaves.
+drives_log="$target/test-drives.log"
+build_log="$target/test-build.log"
+phase "in the background: the simulator's closed-loop drives (log: $drives_log) and the build of the tests (log: $build_log)"
+(cd sim && exec nice -n 19 "$drives_exe") >"$drives_log" 2>&1 &
+drives=$!
+nice -n 19 cargo build --release --workspace --all-targets "${features[@]}" >"$build_log" 2>&1 &
+build=$!
+# A foreground failure stops the background too.
+trap 'kill "$drives" "$build" 2>/dev/null || true' EXIT
+failed() {
+    cat "$1"
+    echo "test.sh: $2 failed (above)" >&2
+    exit 1
+}
+
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
 
 phase "waiting for the background's build"
-while [ ! -e "$built" ]; do
-    if ! kill -0 "$background" 2>/dev/null; then
-        wait "$background" || background_failed
-        break
-    fi
-    sleep 1
-done
+wait "$build" || failed "$build_log" "the build of the tests"
+cat "$build_log"
 
 # The rest of the workspace's tests, beside the closed-loop drives: every test target but
 # theirs, named from the manifest so that a new one is never left out. The drives run at
@@ -165,7 +171,7 @@ cargo test --release --workspace "${features[@]}" --lib --bins "${others[@]}"
 cargo test --release --workspace "${features[@]}" --doc
 
 phase "waiting for the closed-loop drives"
-wait "$background" || background_failed
+wait "$drives" || failed "$drives_log" "the closed-loop drives"
 trap - EXIT
-cat "$background_log"
+cat "$drives_log"
 phase "done"

@@ -10,7 +10,7 @@ use crate::support;
 use conav_protocol::{EventKind, Mode};
 use conav_robot::control::mpc::Budget;
 use conav_sim::geometry::Outline;
-use conav_sim::mapping::on_survey;
+use conav_sim::mapping::{on_survey, surveyed_with};
 use conav_sim::{resolve, Harness};
 use support::{chair, goto, mode, offset_from, reached, run, Script};
 
@@ -26,6 +26,10 @@ fn start(m: Mode) -> Script {
 
 #[test]
 fn autonomous_from_start_to_end_without_a_collision() {
+    // The map is the one the robot built from its own scans on the survey drive, which
+    // reached every destination.
+    let survey = surveyed_with(&resolve("corridor").unwrap(), |_| {});
+    assert!(survey.missing.is_empty(), "{:?}", survey.missing);
     let mut h = corridor(11);
     let r = run(&mut h, &start(Mode::Autonomous), 120.0, reached);
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
@@ -55,6 +59,7 @@ fn autonomous_from_start_to_end_without_a_collision() {
         (end.x - 25.0).abs() < 0.5 && end.y.abs() < 0.5,
         "the chair is at the end: {end:?}"
     );
+    assert!(!r.kinds().contains(&EventKind::GoalFailed));
 }
 
 #[test]
