@@ -82,6 +82,29 @@ docker-compose config -q
 
 phase "formatting"
 cargo fmt --all -- --check
+# The libraries run no doctests (`doctest = false`: rustdoc's pass over every crate cost
+# a minute of the suite for none): a code block in a doc comment must be a `text` one.
+python3 - <<'PY'
+import os, re, sys
+bad = []
+for root, dirs, files in os.walk("."):
+    dirs[:] = [d for d in dirs if d not in ("target", "node_modules", ".git")]
+    for name in files:
+        if not name.endswith(".rs"):
+            continue
+        path = os.path.join(root, name)
+        inside = False
+        for n, line in enumerate(open(path, encoding="utf-8"), 1):
+            m = re.match(r"\s*//[/!]\s?(```+)(.*)$", line)
+            if not m:
+                continue
+            if not inside and m.group(2).strip() != "text":
+                bad.append(f"{path}:{n}: a doc code block that is not ```text (doctests are off)")
+            inside = not inside
+if bad:
+    print("\n".join(bad), file=sys.stderr)
+    sys.exit(1)
+PY
 
 # One build serves the lints, the survey and the tests. Clippy's driver compiles the
 # workspace's own crates (and lints them as `cargo clippy --all-targets -- -D warnings`
@@ -117,6 +140,29 @@ fi
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 export CONAV_CACHE_DIR="$target/conav-cache"
 
+# From here three things run at once. In the background: the build of everything else
+# (the tests, the benches, the examples) under `nice -n 10`, and, once the corridor is
+# surveyed, the simulator's closed-loop drives under `nice -n 19`, which run in simulated
+# time and give the same result however slowly they go (their executable run as `cargo
+# test` runs it, in its crate's folder: cargo itself would wait on the build's lock). In
+# the foreground, at normal priority: the survey and the browser tests, whose chair runs
+# in real time, then, once the background's build is done, the rest of the workspace's
+# tests. The build goes before the drives (the rest of the tests wait on it, nothing waits
+# on the drives) and both take only what the foreground leaves.
+drives_log="$target/test-drives.log"
+build_log="$target/test-build.log"
+phase "in the background: the build of the tests (log: $build_log)"
+nice -n 10 cargo build --release --workspace --all-targets "${features[@]}" >"$build_log" 2>&1 &
+build=$!
+drives=""
+# A foreground failure stops the background too.
+trap 'kill $build $drives 2>/dev/null || true' EXIT
+failed() {
+    cat "$1"
+    echo "test.sh: $2 failed (above)" >&2
+    exit 1
+}
+
 # The declared rust-version is true for every locked crate and for the Dockerfile (after
 # the build, so that cargo has fetched the registry).
 python3 scripts/check_versions.py
@@ -124,29 +170,9 @@ python3 scripts/check_versions.py
 # chairs drive on it, as `conav sim` does), by the binary the build made.
 phase "the corridor's survey"
 "$target/release/conav" map survey --scenario corridor
-
-# From here three things run at once. In the background, at the lowest priority: the
-# simulator's closed-loop drives, which run in simulated time and give the same result
-# however slowly they go (their executable run as `cargo test` runs it, in its crate's
-# folder: cargo itself would wait on the build's lock), and the build of everything else
-# (the tests, the benches, the examples). In the foreground, at normal priority: the
-# browser tests, whose chair runs in real time, then, once the background's build is
-# done, the rest of the workspace's tests. On two cores the background takes only what
-# the foreground leaves.
-drives_log="$target/test-drives.log"
-build_log="$target/test-build.log"
-phase "in the background: the simulator's closed-loop drives (log: $drives_log) and the build of the tests (log: $build_log)"
+phase "in the background: the simulator's closed-loop drives (log: $drives_log)"
 (cd sim && exec nice -n 19 "$drives_exe") >"$drives_log" 2>&1 &
 drives=$!
-nice -n 19 cargo build --release --workspace --all-targets "${features[@]}" >"$build_log" 2>&1 &
-build=$!
-# A foreground failure stops the background too.
-trap 'kill "$drives" "$build" 2>/dev/null || true' EXIT
-failed() {
-    cat "$1"
-    echo "test.sh: $2 failed (above)" >&2
-    exit 1
-}
 
 phase "the browser tests"
 CONAV_BIN="$target/release/conav" node --test tests/browser/
@@ -168,7 +194,6 @@ for p in json.load(sys.stdin)["packages"]:
             print("--test"); print(t["name"])
 ')
 cargo test --release --workspace "${features[@]}" --lib --bins "${others[@]}"
-cargo test --release --workspace "${features[@]}" --doc
 
 phase "waiting for the closed-loop drives"
 wait "$drives" || failed "$drives_log" "the closed-loop drives"

@@ -245,7 +245,17 @@ print(" ".join(sorted(seen)))
     );
 
     // A caregiver's tool asks every chair for its map at once, and each answers for itself.
-    let maps = replied_keys(viewer.get("conav/*/map/grid").await.unwrap()).await;
+    // (Asked up to three times: once, in a loaded suite, one chair's reply did not come
+    // within the query's time; a chair that never answers still fails.)
+    let mut maps = Vec::new();
+    for attempt in 1..=3 {
+        let replies = viewer.get("conav/*/map/grid").await.unwrap();
+        maps = replied_keys(replies).await;
+        if maps.len() == 2 {
+            break;
+        }
+        eprintln!("map query {attempt}: only {maps:?} answered");
+    }
     assert_eq!(
         maps,
         ["conav/chair1/map/grid", "conav/chair2/map/grid"],

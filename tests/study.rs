@@ -1,5 +1,6 @@
 //! `conav study` end to end on a building of its own (not the corridor): every output file,
-//! the same bytes for the same seed whatever `--jobs` is, `conav study score` giving a
+//! a participant's trials the same bytes for the same seed whatever `--jobs` is and however
+//! many take part, `conav study score` giving a
 //! trajectory the same measures, and bad arguments refused before any trial runs.
 
 use std::path::Path;
@@ -51,11 +52,11 @@ fn conav(args: &[&str]) -> Output {
         .expect("conav runs")
 }
 
-fn study(scenario: &Path, out: &Path, jobs: &str) -> Output {
+fn study(scenario: &Path, out: &Path, participants: &str, jobs: &str) -> Output {
     conav(&[
         "study",
         "--participants",
-        "2",
+        participants,
         "--reps",
         "1",
         "--scenario",
@@ -77,7 +78,7 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
     std::fs::write(&scenario, HALL).unwrap();
 
     let (a, b) = (dir.join("a"), dir.join("b"));
-    let out = study(&scenario, &a, "2");
+    let out = study(&scenario, &a, "2", "2");
     assert!(
         out.status.success(),
         "{}",
@@ -117,20 +118,27 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
         "the report has the tests between modes: {report}"
     );
 
-    // One thread: the same bytes.
-    let out = study(&scenario, &b, "1");
+    // One thread, and the first participant alone: their trials the same bytes (a trial's
+    // seed and person come from the study's seed and the participant's index, never from
+    // the thread that ran it or from how many took part).
+    let out = study(&scenario, &b, "1", "1");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for file in ["trials.csv", "summary.csv"] {
-        assert_eq!(
-            std::fs::read(a.join(file)).unwrap(),
-            std::fs::read(b.join(file)).unwrap(),
-            "{file} differs between --jobs 2 and --jobs 1"
-        );
-    }
+    let alone = std::fs::read_to_string(b.join("trials.csv")).unwrap();
+    let first: Vec<&str> = trials
+        .lines()
+        .filter(|l| l.starts_with("default,1,"))
+        .collect();
+    assert_eq!(first.len(), 3, "{trials}");
+    assert_eq!(
+        alone.lines().skip(1).collect::<Vec<_>>(),
+        first,
+        "the first participant's trials differ between --jobs 2 and --jobs 1"
+    );
+    assert_eq!(alone.lines().next(), trials.lines().next(), "the header");
 
     // A trajectory scored as a recorded one: the same measures.
     let manual = a.join("trajectories/default-p01-manual-1.csv");

@@ -230,12 +230,15 @@ test("after a release in autonomous the chair stays stopped until Resume", async
   // The robot's own words for why it waits (state/status `waiting`).
   await until(rider, () => document.getElementById("hint").textContent === "stopped: press Resume to go on");
   // Held stopped: no plan-driven motion without a Resume.
-  const vs = await rider.evaluate(() => new Promise((resolve) => {
+  // Sampled for 1.5 s (a loaded machine fires fewer of the 50 ms timers: the span counts).
+  const [span, vs] = await rider.evaluate(() => new Promise((resolve) => {
     const vs = [];
+    const t0 = performance.now();
     const t = setInterval(() => vs.push(window.conav.status.command.v), 50);
-    setTimeout(() => { clearInterval(t); resolve(vs); }, 1500);
+    setTimeout(() => { clearInterval(t); resolve([performance.now() - t0, vs]); }, 1500);
   }));
-  assert.ok(vs.length > 20 && vs.every((v) => Math.abs(v) < 0.01), `moved before Resume: ${vs}`);
+  assert.ok(span >= 1400 && vs.length >= 5, `sampled ${vs.length} times over ${span} ms`);
+  assert.ok(vs.every((v) => Math.abs(v) < 0.01), `moved before Resume: ${vs}`);
 
   await rider.click("#resume");
   await until(rider, () => window.conav.status.command.v > 0.1, undefined, 10000);
