@@ -2,8 +2,9 @@
 //! simulated sensors: the goal is reached without a collision, a rider's push bends the path
 //! and the plan takes over again, a failing solver brakes, a pedestrian stepping in where
 //! there is no way round is waited for, and a board wheeled onto the path in the open is
-//! planned around, never hit. The plan is made again only when the way changes: once for
-//! the board, never on a corridor with nothing new.
+//! planned around, never hit, as is a box put on the straight way 4 m ahead, in autonomous
+//! and in shared mode with the stick at rest. The plan is made again only when the way
+//! changes: once for the board, never on a corridor with nothing new.
 
 use crate::support;
 
@@ -157,6 +158,17 @@ fn board(at: [f64; 2], heading: f64) -> Outline {
     ])
 }
 
+/// A box 0.6 m square, centred at `at`, square to a chair heading `heading`.
+fn crate_box(at: [f64; 2], heading: f64) -> Outline {
+    let (c, s) = (heading.cos(), heading.sin());
+    Outline::Polygon(
+        [(-0.3, -0.3), (0.3, -0.3), (0.3, 0.3), (-0.3, 0.3)]
+            .iter()
+            .map(|(a, b)| [at[0] + a * c - b * s, at[1] + a * s + b * c])
+            .collect(),
+    )
+}
+
 /// Drives autonomously to `end`; once `due` says so, `what` (placed by `shape`) is put on
 /// the path `ahead_m` in front of the chair. Returns the run and whether the goal was
 /// reached.
@@ -167,12 +179,23 @@ fn with_obstacle(
     shape: fn([f64; 2], f64) -> Outline,
     due: impl Fn(&Harness) -> bool,
 ) -> (support::Run, bool) {
-    let script = start(Mode::Autonomous);
+    with_obstacle_driven(h, &start(Mode::Autonomous), limit_s, ahead_m, shape, due)
+}
+
+/// The same, driven by `script`.
+fn with_obstacle_driven(
+    h: &mut Harness,
+    script: &Script,
+    limit_s: f64,
+    ahead_m: f64,
+    shape: fn([f64; 2], f64) -> Outline,
+    due: impl Fn(&Harness) -> bool,
+) -> (support::Run, bool) {
     let mut placed = false;
     let mut all = support::Run::default();
     let mut done = false;
     while h.sim.time_s() < limit_s && !done {
-        let r = run(h, &script, (h.sim.time_s() + 0.02).min(limit_s), |o| {
+        let r = run(h, script, (h.sim.time_s() + 0.02).min(limit_s), |o| {
             reached(o)
         });
         done = r.done_at.is_some();
@@ -253,4 +276,24 @@ fn in_the_open_a_board_wheeled_onto_the_path_is_planned_around_once() {
     let replans = r.events_of(EventKind::Replanned);
     assert_eq!(replans.len(), 1, "{replans:?}");
     assert_eq!(r.plans, 2, "plans made");
+}
+
+#[test]
+fn a_box_put_on_the_straight_path_4_m_ahead_is_passed_autonomous_and_shared_hands_off() {
+    // The case the MPC's tangent barriers are for: a box centred on the way the reference
+    // runs, unknown to the map, 4 m ahead once the chair is under way.
+    let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
+    for (m, seed) in [(Mode::Autonomous, 17), (Mode::Shared, 18)] {
+        let mut h = on_survey(&hall, chair("hall"), seed);
+        let mut script = start(m);
+        if m == Mode::Shared {
+            script = script.joy(0.0, 60.0, 0.0, 0.0);
+        }
+        let (r, reached) = with_obstacle_driven(&mut h, &script, 60.0, 4.0, crate_box, |h| {
+            h.truth().pose.x >= 2.0
+        });
+        assert!(reached, "{m:?}: reached the end: {:?}", r.kinds());
+        assert!(r.collisions().is_empty(), "{m:?}: {:?}", r.collisions());
+        assert_eq!(r.count(EventKind::NoProgress), 0, "{m:?}: {:?}", r.kinds());
+    }
 }
