@@ -138,8 +138,9 @@ fn pedestrian(at: [f64; 2], _heading: f64) -> Outline {
     }
 }
 
-/// A board 1.2 m wide and 5 cm thick, across the way at `at` for a chair heading `heading`.
-fn board(at: [f64; 2], heading: f64) -> Outline {
+/// A rectangle `2·half_along` by `2·half_across`, centred at `at`, square to a chair
+/// heading `heading`.
+fn rectangle(at: [f64; 2], heading: f64, half_along: f64, half_across: f64) -> Outline {
     let (along, across) = (
         [heading.cos(), heading.sin()],
         [-heading.sin(), heading.cos()],
@@ -151,39 +152,26 @@ fn board(at: [f64; 2], heading: f64) -> Outline {
         ]
     };
     Outline::Polygon(vec![
-        corner(-0.025, -0.6),
-        corner(0.025, -0.6),
-        corner(0.025, 0.6),
-        corner(-0.025, 0.6),
+        corner(-half_along, -half_across),
+        corner(half_along, -half_across),
+        corner(half_along, half_across),
+        corner(-half_along, half_across),
     ])
+}
+
+/// A board 1.2 m wide and 5 cm thick, across the way at `at` for a chair heading `heading`.
+fn board(at: [f64; 2], heading: f64) -> Outline {
+    rectangle(at, heading, 0.025, 0.6)
 }
 
 /// A box 0.6 m square, centred at `at`, square to a chair heading `heading`.
 fn crate_box(at: [f64; 2], heading: f64) -> Outline {
-    let (c, s) = (heading.cos(), heading.sin());
-    Outline::Polygon(
-        [(-0.3, -0.3), (0.3, -0.3), (0.3, 0.3), (-0.3, 0.3)]
-            .iter()
-            .map(|(a, b)| [at[0] + a * c - b * s, at[1] + a * s + b * c])
-            .collect(),
-    )
+    rectangle(at, heading, 0.3, 0.3)
 }
 
-/// Drives autonomously to `end`; once `due` says so, `what` (placed by `shape`) is put on
-/// the path `ahead_m` in front of the chair. Returns the run and whether the goal was
-/// reached.
+/// Drives by `script`; once `due` says so, `what` (placed by `shape`) is put on the path
+/// `ahead_m` in front of the chair. Returns the run and whether the goal was reached.
 fn with_obstacle(
-    h: &mut Harness,
-    limit_s: f64,
-    ahead_m: f64,
-    shape: fn([f64; 2], f64) -> Outline,
-    due: impl Fn(&Harness) -> bool,
-) -> (support::Run, bool) {
-    with_obstacle_driven(h, &start(Mode::Autonomous), limit_s, ahead_m, shape, due)
-}
-
-/// The same, driven by `script`.
-fn with_obstacle_driven(
     h: &mut Harness,
     script: &Script,
     limit_s: f64,
@@ -218,7 +206,14 @@ fn a_pedestrian_blocking_the_corridor_is_waited_for_then_the_goal_given_up_stand
     // At 14 s, a pedestrian steps onto the path 1.8 m ahead, where the corridor leaves no
     // way round between the boards.
     let mut h = corridor(14);
-    let (r, reached) = with_obstacle(&mut h, 60.0, 1.8, pedestrian, |h| h.sim.time_s() >= 14.0);
+    let (r, reached) = with_obstacle(
+        &mut h,
+        &start(Mode::Autonomous),
+        60.0,
+        1.8,
+        pedestrian,
+        |h| h.sim.time_s() >= 14.0,
+    );
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
     assert!(!reached);
     assert!(
@@ -269,7 +264,9 @@ fn in_the_open_a_board_wheeled_onto_the_path_is_planned_around_once() {
     let hall = conav_sim::scenario::parse(HALL, "hall.toml").unwrap();
     let mut h = on_survey(&hall, chair("hall"), 16);
     // A board is wheeled across the straight path 2.5 m ahead once the chair is under way.
-    let (r, reached) = with_obstacle(&mut h, 60.0, 2.5, board, |h| h.truth().pose.x >= 3.0);
+    let (r, reached) = with_obstacle(&mut h, &start(Mode::Autonomous), 60.0, 2.5, board, |h| {
+        h.truth().pose.x >= 3.0
+    });
     assert!(reached, "reached the end: {:?}", r.kinds());
     assert!(r.collisions().is_empty(), "{:?}", r.collisions());
     // The first plan, then one around the board: the way changed once.
@@ -289,7 +286,7 @@ fn a_box_put_on_the_straight_path_4_m_ahead_is_passed_autonomous_and_shared_hand
         if m == Mode::Shared {
             script = script.joy(0.0, 60.0, 0.0, 0.0);
         }
-        let (r, reached) = with_obstacle_driven(&mut h, &script, 60.0, 4.0, crate_box, |h| {
+        let (r, reached) = with_obstacle(&mut h, &script, 60.0, 4.0, crate_box, |h| {
             h.truth().pose.x >= 2.0
         });
         assert!(reached, "{m:?}: reached the end: {:?}", r.kinds());
