@@ -35,14 +35,15 @@ if command -v rustup >/dev/null 2>&1; then
     rustup component add rustfmt clippy >/dev/null 2>&1 || true
 fi
 
-# Python with the stock eclipse-zenoh and mcap packages, in a private virtual environment.
+# Python with the stock eclipse-zenoh, mcap and rosbags (ROS 2's CDR and type hashes)
+# packages, in a private virtual environment.
 command -v python3 >/dev/null 2>&1 || apt_install python3
 python3 -m venv --help >/dev/null 2>&1 || apt_install python3-venv
 venv=target/python
-if ! "$venv/bin/python" -c "import zenoh, mcap" >/dev/null 2>&1; then
+if ! "$venv/bin/python" -c "import zenoh, mcap, rosbags" >/dev/null 2>&1; then
     rm -rf "$venv"
     python3 -m venv "$venv" || { apt_install python3-venv && python3 -m venv "$venv"; }
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.2" "mcap==1.6.0"
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.2" "mcap==1.6.0" "rosbags==0.11.9"
 fi
 export CONAV_PYTHON="$PWD/$venv/bin/python"
 

@@ -8,6 +8,7 @@ mod hardware;
 mod layering;
 mod python_client;
 mod recording;
+mod ros2;
 mod site;
 mod study;
 mod ui_limits;

@@ -8,7 +8,10 @@
 //! it ticks any cycle (a real chair's `conav_robot::cycle`, or the simulator's harness) at
 //! its period against the wall clock. The core it serves (`conav-robot`) has no I/O.
 
+pub mod ros2;
 pub mod runner;
+
+pub use ros2::Ros2Options;
 
 use std::sync::{mpsc, Arc, Mutex};
 
@@ -459,6 +462,9 @@ pub struct Bus {
     plan_global: Publisher<'static>,
     plan_local: Publisher<'static>,
     inbound: mpsc::Receiver<Inbound>,
+    /// For the ROS 2 node's subscriptions, which feed the same inbox.
+    commands_tx: mpsc::Sender<Inbound>,
+    ros2: Option<ros2::Ros2>,
     refusals: Mutex<Refusals>,
     status_pacer: Pacer,
     depth_pacer: Pacer,
@@ -557,6 +563,7 @@ impl Bus {
         .await?;
 
         let (tx, inbound) = mpsc::channel();
+        let commands_tx = tx.clone();
         let cmd_key = keys::command_wildcard(&chair);
         let commands = session
             .declare_subscriber(cmd_key.clone())
@@ -610,6 +617,8 @@ impl Bus {
             plan_global,
             plan_local,
             inbound,
+            commands_tx,
+            ros2: None,
             refusals: Mutex::new(Refusals::default()),
             status_pacer: Pacer::new(STATUS_RATE_HZ),
             depth_pacer: Pacer::new(DEPTH_RATE_HZ),
@@ -624,6 +633,14 @@ impl Bus {
 
     pub fn session(&self) -> &Session {
         &self.session
+    }
+
+    /// Joins a ROS 2 graph as rmw_zenoh does (`ros2` module): the chair's state is also
+    /// published as ROS 2 topics, and RViz2's goal and pose estimate and a `/cmd_vel` come
+    /// in as commands, checked and refused as the `cmd/*` ones are.
+    pub async fn join_ros2(&mut self, opts: Ros2Options) -> Result<(), BusError> {
+        self.ros2 = Some(ros2::Ros2::open(&self.session, opts, &self.commands_tx).await?);
+        Ok(())
     }
 
     /// Everything that arrived since the last call; rejections are published as events
@@ -707,6 +724,9 @@ impl Bus {
         }
         for ev in &out.events {
             self.publish_event(ev).await?;
+        }
+        if let Some(ros2) = &mut self.ros2 {
+            ros2.publish(out).await?;
         }
         Ok(())
     }

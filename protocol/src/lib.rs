@@ -14,6 +14,7 @@ pub mod json;
 pub mod keys;
 pub mod messages;
 pub mod pose;
+pub mod ros2;
 pub mod vlp16;
 
 pub use cloud::{decode_cloud, encode_cloud, CloudPoint, Mount, PointCloud};

@@ -122,6 +122,37 @@ fn write_private(path: &std::path::Path, text: &str) -> std::io::Result<()> {
     options.open(path)?.write_all(text.as_bytes())
 }
 
+/// The chair as a ROS 2 node (docs/ros2.md).
+#[derive(clap::Args)]
+pub struct Ros2Args {
+    /// Also be a ROS 2 node on this domain (ROS_DOMAIN_ID, 0–232), as ROS 2's rmw_zenoh
+    /// middleware sees one: the chair's state as ROS 2 topics (/odom, /tf, /map, /scan, …),
+    /// RViz2's goal and pose estimate and /cmd_vel as commands. Off unless given.
+    #[arg(long, value_name = "ID", value_parser = clap::value_parser!(u32).range(0..=232))]
+    ros2_domain: Option<u32>,
+    /// The ROS 2 namespace of the chair's topics, e.g. /chair1 where several chairs share
+    /// a domain (none by default: /odom, /map, …).
+    #[arg(long, value_name = "NS", default_value = "", requires = "ros2_domain")]
+    ros2_namespace: String,
+}
+
+impl Ros2Args {
+    /// The node's options, when a domain was given.
+    pub fn options(
+        &self,
+        limits: conav_robot::DriveLimits,
+        clock: bool,
+    ) -> Option<conav_bus::Ros2Options> {
+        self.ros2_domain.map(|domain| conav_bus::Ros2Options {
+            domain,
+            namespace: self.ros2_namespace.clone(),
+            node: "conav".into(),
+            clock,
+            limits,
+        })
+    }
+}
+
 /// The Zenoh flags every command that joins the network shares.
 #[derive(clap::Args)]
 pub struct ZenohArgs {

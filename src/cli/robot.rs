@@ -42,6 +42,8 @@ pub struct RobotArgs {
     /// it took, and stop.
     #[arg(long, value_name = "DEST")]
     goal: Option<String>,
+    #[command(flatten)]
+    ros2: super::Ros2Args,
 }
 
 /// The cycle's wall-clock time over the last minute.
@@ -164,6 +166,9 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         None
     };
     let mut bus = Bus::open(session, chair.id.clone()).await?;
+    if let Some(opts) = args.ros2.options(chair.node.drive, false) {
+        bus.join_ros2(opts).await?;
+    }
     println!(
         "conav robot: chair {} from {}, listening on {}",
         chair.id,

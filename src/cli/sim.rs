@@ -26,6 +26,8 @@ pub struct SimArgs {
     chair: String,
     #[command(flatten)]
     zenoh: PeerArgs,
+    #[command(flatten)]
+    ros2: super::Ros2Args,
     /// Seed of every random draw in the simulation.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -146,6 +148,12 @@ pub async fn run(args: SimArgs) -> Result<()> {
         _ => None,
     };
     let mut bus = Bus::open(session, chair.clone()).await?;
+    if let Some(opts) = args
+        .ros2
+        .options(conav_robot::NodeConfig::default().drive, true)
+    {
+        bus.join_ros2(opts).await?;
+    }
     let source = match &args.map {
         Some(path) => {
             let stored = conav_mapstore::load(path)?;
