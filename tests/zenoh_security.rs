@@ -490,3 +490,112 @@ fn the_secret_scripts_make_an_existing_folder_private() {
         .contains("old"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A twist as `/cmd_vel` carries it: CDR, 0.6 m/s forward.
+fn cmd_vel_twist() -> Vec<u8> {
+    let mut w = conav_protocol::ros2::cdr::CdrWriter::default();
+    for v in [0.6, 0.0, 0.0, 0.0, 0.0, 0.0] {
+        w.f64(v);
+    }
+    w.finish()
+}
+
+/// Puts `/chair1/cmd_vel` as `user` for 1.5 s at 20 Hz.
+async fn ros2_drive(user: &str, config: &Path, key: &str) {
+    let session = support::site::session_as(user, config).await;
+    for i in 0..30i64 {
+        let attachment = conav_protocol::ros2::Attachment {
+            sequence: i + 1,
+            source_time_ns: 0,
+            gid: [7; 16],
+        };
+        session
+            .put(key, cmd_vel_twist())
+            .attachment(attachment.encode())
+            .await
+            .unwrap();
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    session.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_chairs_ros2_topics_are_its_own_and_only_a_commander_drives_it_through_ros2() {
+    use conav_protocol::ros2::{msgs, Qos, RosTopic};
+
+    let site = Site::new("acl-ros2");
+    let router = site.router("tls/127.0.0.1:0");
+    let config = site.client_config(&router.endpoint);
+    let config_arg = config.to_str().unwrap();
+    let robot = as_user(
+        "robot-chair1",
+        &[
+            "sim",
+            "--headless",
+            "--chair",
+            "chair1",
+            "--ros2-domain",
+            "0",
+            "--ros2-namespace",
+            "/chair1",
+            "--zenoh-config",
+            config_arg,
+        ],
+    );
+    let (_robot, line) =
+        support::site::spawn_reading_first_line(robot, std::process::Stdio::inherit());
+    assert!(line.starts_with("conav sim: chair chair1"), "{line}");
+
+    let odom = RosTopic::new("/chair1", "odom", msgs::ODOMETRY, Qos::reliable(10)).key(0);
+    let cmd_vel = RosTopic::new("/chair1", "cmd_vel", msgs::TWIST, Qos::reliable(10)).key(0);
+    // The viewer reads the chair's /chair1/odom; what another chair puts there never
+    // reaches it (every genuine sample counts from 1, the impostor's says -5).
+    let viewer = support::site::session_as("viewer", &config).await;
+    let seen = viewer.declare_subscriber(odom.as_str()).await.unwrap();
+    let impostor = support::site::session_as("robot-chair2", &config).await;
+    let fake = conav_protocol::ros2::Attachment {
+        sequence: -5,
+        source_time_ns: 0,
+        gid: [9; 16],
+    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(3);
+    let (mut genuine, mut forged) = (0, 0);
+    while std::time::Instant::now() < deadline {
+        impostor
+            .put(odom.as_str(), vec![0, 1, 0, 0])
+            .attachment(fake.encode())
+            .await
+            .unwrap();
+        while let Ok(Some(s)) = seen.try_recv() {
+            let a = conav_protocol::ros2::Attachment::decode(&s.attachment().unwrap().to_bytes())
+                .unwrap();
+            if a.sequence < 0 {
+                forged += 1;
+            } else {
+                genuine += 1;
+            }
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    assert!(genuine > 20, "the viewer gets /chair1/odom: {genuine}");
+    assert_eq!(forged, 0, "another chair published on /chair1/odom");
+    impostor.close().await.unwrap();
+
+    // A viewer's /cmd_vel never moves the chair; the bridge's does.
+    let x0 = truth_x(&config);
+    ros2_drive("viewer", &config, &cmd_vel).await;
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    let x1 = truth_x(&config);
+    assert!(
+        (x1 - x0).abs() < 0.02,
+        "a viewer's /cmd_vel moved the chair: {x0} → {x1}"
+    );
+    ros2_drive("bridge", &config, &cmd_vel).await;
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    let x2 = truth_x(&config);
+    assert!(
+        x2 - x1 > 0.3,
+        "the bridge's /cmd_vel drives the chair: {x1} → {x2}"
+    );
+    viewer.close().await.unwrap();
+}

@@ -270,6 +270,17 @@ with zenoh.open(conf) as session:
         fail(f"/goal_pose ({gx:.2f}, {gy:.2f}) not reached; last status {statuses[-1] if statuses else None}")
     p = reached["pose"]
     ok(f"/goal_pose ({gx:.2f}, {gy:.2f}) reached: the chair at ({p['x']:.2f}, {p['y']:.2f})")
+    with lock:
+        plans = list(received.get(data_key("/plan", PUBLISHED["/plan"]), []))
+        local = list(received.get(data_key("/local_plan", PUBLISHED["/local_plan"]), []))
+    if not plans or not local:
+        fail(f"/plan ({len(plans)}) and /local_plan ({len(local)}) while driving to the goal")
+    plan = TS.deserialize_cdr(plans[-1], PUBLISHED["/plan"])
+    end = plan.poses[-1].pose.position
+    if plan.header.frame_id != "map" or len(plan.poses) < 2 or math.hypot(end.x - gx, end.y - gy) > 0.1:
+        fail(f"/plan in {plan.header.frame_id}, {len(plan.poses)} poses, ending at ({end.x:.2f}, {end.y:.2f})")
+    lp = TS.deserialize_cdr(local[-1], PUBLISHED["/local_plan"])
+    ok(f"/plan: {len(plan.poses)} poses to the goal; /local_plan: {len(lp.poses)} predicted poses")
 
     # -- a /cmd_vel from a second source while the rider streams is refused as for cmd/joy.
     session.put(f"conav/{CHAIR}/cmd/mode", json.dumps({"mode": "manual"}))
