@@ -64,11 +64,22 @@ pub struct McapLog {
 impl McapLog {
     /// A new file at `path`; `foxglove_clouds` adds the Foxglove view of each cloud.
     pub fn create(path: &Path, foxglove_clouds: bool) -> Result<Self> {
+        Self::with_profile(path, "conav", foxglove_clouds)
+    }
+
+    /// A new ROS 2 bag at `path` (MCAP's `ros2` profile, as rosbag2 writes one): its
+    /// messages are CDR on channels named as their topics, each with its type's `ros2msg`
+    /// schema ([`McapLog::ros2_message`]).
+    pub fn create_ros2(path: &Path) -> Result<Self> {
+        Self::with_profile(path, "ros2", false)
+    }
+
+    fn with_profile(path: &Path, profile: &str, foxglove_clouds: bool) -> Result<Self> {
         let shown = path.display();
         let file =
             File::create(path).with_context(|| format!("{shown}: cannot create the file"))?;
         let writer = mcap::WriteOptions::new()
-            .profile("conav")
+            .profile(profile)
             .create(BufWriter::new(file))
             .with_context(|| format!("{shown}: cannot start an MCAP file"))?;
         Ok(Self {
@@ -168,6 +179,35 @@ impl McapLog {
         self.maybe_flush()
     }
 
+    /// One CDR message of `topic` at (log time, publication time if known).
+    pub fn ros2_message(
+        &mut self,
+        topic: &conav_protocol::ros2::RosTopic,
+        cdr: &[u8],
+        at: (u64, Option<u64>),
+    ) -> Result<()> {
+        let id = match self.channels.get(&(topic.name.clone(), "ros2")) {
+            Some(id) => *id,
+            None => {
+                let text = conav_protocol::ros2::defs::schema_text(&topic.ty)
+                    .with_context(|| format!("no message definition for {}", topic.ty.name))?;
+                let schema = self
+                    .writer
+                    .add_schema(topic.ty.name, "ros2msg", text.as_bytes())
+                    .with_context(|| {
+                        format!(
+                            "{}: cannot add the schema {}",
+                            self.path.display(),
+                            topic.ty.name
+                        )
+                    })?;
+                self.channel(&topic.name, "ros2", schema, "cdr", &BTreeMap::new())?
+            }
+        };
+        self.write(id, cdr, at)?;
+        self.maybe_flush()
+    }
+
     /// Closes the open chunk if it has waited [`FLUSH_EVERY`].
     pub fn maybe_flush(&mut self) -> Result<()> {
         if self.flushed.elapsed() >= FLUSH_EVERY {
@@ -255,7 +295,7 @@ pub fn foxglove_cloud(payload: &[u8]) -> Option<Vec<u8>> {
     let cloud = conav_protocol::decode_cloud(payload).ok()?;
     let m = cloud.base_from_lidar;
     let (roll, pitch, yaw) = (f64::from(m.roll), f64::from(m.pitch), f64::from(m.yaw));
-    let q = quaternion_from_rpy(roll, pitch, yaw);
+    let q = conav_protocol::ros2::msgs::rpy_quaternion(roll, pitch, yaw);
     let sec = cloud.stamp.floor();
     let float = 7; // foxglove.NumericType FLOAT32
     let uint8 = 1;
@@ -279,19 +319,6 @@ pub fn foxglove_cloud(payload: &[u8]) -> Option<Vec<u8>> {
         "data": base64::engine::general_purpose::STANDARD.encode(payload.get(CLOUD_HEADER_BYTES..)?),
     });
     serde_json::to_vec(&view).ok()
-}
-
-/// The unit quaternion (x, y, z, w) of a roll–pitch–yaw rotation (Z·Y·X).
-fn quaternion_from_rpy(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
-    let (sr, cr) = (roll / 2.0).sin_cos();
-    let (sp, cp) = (pitch / 2.0).sin_cos();
-    let (sy, cy) = (yaw / 2.0).sin_cos();
-    [
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    ]
 }
 
 /// The JSON Schema of `foxglove.PointCloud` as Foxglove Studio reads it from JSON.

@@ -1,7 +1,8 @@
-//! The chair as a ROS 2 node: `conav sim --ros2-domain 0` checked by a peer that speaks
-//! rmw_zenoh's format itself and decodes with a stock ROS 2 implementation (rosbags'
-//! CDR and RIHS01 code): the graph, every topic's bytes and attachment, a late joiner's
-//! map, a /goal_pose driven to, and a /cmd_vel refused beside a streaming rider.
+//! The chair as a ROS 2 node: `conav sim --ros2-domain 0` checked by Python peers that speak
+//! rmw_zenoh's format themselves and decode with a stock ROS 2 implementation (rosbags' CDR,
+//! message definitions and RIHS01 hashes): the graph, every topic's bytes and attachment, a
+//! late joiner's map, a /goal_pose driven to, a /cmd_vel refused beside a streaming rider,
+//! and a bag `conav record --ros2` wrote.
 
 use crate::support;
 
@@ -11,24 +12,26 @@ use std::time::{Duration, Instant};
 
 use support::SimProcess;
 
-const PEER: &str = "tests/support/ros2_peer.py";
-
-#[test]
-fn a_ros2_peer_sees_the_chair_as_rmw_zenoh_does_and_drives_it() {
+/// Runs `tests/support/<script> <args>` with the test's Python until it prints `all ok` or
+/// `FAIL: …` (or `limit` passes), and asserts the former.
+fn python_says_all_ok(script: &str, args: &[&str], limit: Duration) {
     let python = std::env::var("CONAV_PYTHON").unwrap_or_else(|_| "python3".into());
     let has_packages = Command::new(&python)
-        .args(["-c", "import zenoh, rosbags"])
+        .args(["-c", "import zenoh, mcap, rosbags"])
         .status()
         .is_ok_and(|s| s.success());
     assert!(
         has_packages,
-        "{python} with eclipse-zenoh and rosbags is needed: pip install eclipse-zenoh==1.10.2 \
-         rosbags==0.11.9 (scripts/test.sh installs them in target/python and sets CONAV_PYTHON)"
+        "{python} with eclipse-zenoh, mcap and rosbags is needed: pip install \
+         eclipse-zenoh==1.10.2 mcap==1.6.0 rosbags==0.11.9 (scripts/test.sh installs them in \
+         target/python and sets CONAV_PYTHON)"
     );
-    let sim = SimProcess::start(&["--ros2-domain", "0"]);
     let mut child = Command::new(&python)
-        .arg(format!("{}/{PEER}", env!("CARGO_MANIFEST_DIR")))
-        .arg(&sim.endpoint)
+        .arg(format!(
+            "{}/tests/support/{script}",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .args(args)
         .stdout(Stdio::piped())
         .spawn()
         .expect("python3 runs");
@@ -41,7 +44,7 @@ fn a_ros2_peer_sees_the_chair_as_rmw_zenoh_does_and_drives_it() {
             }
         }
     });
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + limit;
     let mut lines: Vec<String> = Vec::new();
     while Instant::now() < deadline {
         match rx.recv_timeout(Duration::from_millis(200)) {
@@ -61,7 +64,46 @@ fn a_ros2_peer_sees_the_chair_as_rmw_zenoh_does_and_drives_it() {
     assert_eq!(
         lines.last().map(String::as_str),
         Some("all ok"),
-        "the ROS 2 peer:\n{}",
+        "{script}:\n{}",
         lines.join("\n")
     );
+}
+
+#[test]
+fn a_ros2_peer_sees_the_chair_as_rmw_zenoh_does_and_drives_it() {
+    let sim = SimProcess::start(&["--ros2-domain", "0"]);
+    python_says_all_ok("ros2_peer.py", &[&sim.endpoint], Duration::from_secs(120));
+}
+
+#[test]
+fn a_bag_recorded_from_the_chairs_ros2_topics_reads_back_with_stock_readers() {
+    let sim = SimProcess::start(&["--ros2-domain", "0"]);
+    let dir = std::env::temp_dir().join(format!("conav-ros2-bag-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("chair.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args([
+            "record",
+            "--ros2",
+            "--connect",
+            &sim.endpoint,
+            "--duration",
+            "4",
+            "--out",
+        ])
+        .arg(&bag)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("conav record runs");
+    assert!(
+        out.status.success(),
+        "conav record --ros2: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    python_says_all_ok(
+        "ros2_bag.py",
+        &[bag.to_str().unwrap()],
+        Duration::from_secs(60),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -9,7 +9,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use conav_protocol::ros2::graph::{cache_key, check_name, gid, EndpointKind};
 use conav_protocol::ros2::msgs::{self, Transform};
-use conav_protocol::ros2::{Attachment, Qos, RosNode, RosTopic, RosType};
+use conav_protocol::ros2::{published, Attachment, Qos, RosNode, RosTopic, RosType, TAKEN};
 use conav_protocol::{
     bounded, Command, GoalCommand, InitialPose, JoyCommand, Mount, Pose2, MAX_COMMAND_BYTES,
     MAX_ECHO_BYTES,
@@ -155,13 +155,14 @@ impl Declarer<'_> {
         RosTopic::new(&self.opts.namespace, name, ty, qos)
     }
 
-    async fn publisher(
-        &mut self,
-        name: &str,
-        ty: RosType,
-        qos: Qos,
-    ) -> Result<RosPublisher, BusError> {
-        let topic = self.topic(name, ty, qos);
+    /// One of `conav_protocol::ros2::PUBLISHED`.
+    async fn publisher(&mut self, name: &str) -> Result<RosPublisher, BusError> {
+        let topic = published(&self.opts.namespace, name).ok_or_else(|| BusError::Declare {
+            what: "a ROS 2 publisher",
+            key: name.into(),
+            detail: "not a topic the chair publishes".into(),
+        })?;
+        let qos = topic.qos;
         let key = topic.key(self.opts.domain);
         self.next_entity += 1;
         let token = self
@@ -224,14 +225,22 @@ impl Declarer<'_> {
         Ok(publisher)
     }
 
-    /// A subscription whose samples `decode` turns into a command.
+    /// One of `conav_protocol::ros2::TAKEN`, whose samples `decode` turns into a command.
     async fn subscription(
         &mut self,
         name: &str,
-        ty: RosType,
         tx: mpsc::Sender<Inbound>,
         decode: impl Fn(&[u8]) -> Result<Command, String> + Send + Sync + 'static,
     ) -> Result<Subscriber<()>, BusError> {
+        let ty = TAKEN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, ty)| *ty)
+            .ok_or_else(|| BusError::Declare {
+                what: "a ROS 2 subscription",
+                key: name.into(),
+                detail: "not a topic the chair takes".into(),
+            })?;
         let topic = self.topic(name, ty, Qos::reliable(10));
         let key = topic.key(self.opts.domain);
         self.next_entity += 1;
@@ -341,38 +350,22 @@ impl Ros2 {
             caches: Vec::new(),
         };
         d.token(node.node_token()).await?;
-        let odom = d
-            .publisher("odom", msgs::ODOMETRY, Qos::reliable(10))
-            .await?;
-        let tf = d
-            .publisher("tf", msgs::TF_MESSAGE, Qos::reliable(100))
-            .await?;
-        let tf_static = d
-            .publisher("tf_static", msgs::TF_MESSAGE, Qos::latched())
-            .await?;
-        let map = d
-            .publisher("map", msgs::OCCUPANCY_GRID, Qos::latched())
-            .await?;
-        let scan = d
-            .publisher("scan", msgs::LASER_SCAN, Qos::sensor(5))
-            .await?;
-        let cloud = d
-            .publisher("velodyne_points", msgs::POINT_CLOUD2, Qos::sensor(5))
-            .await?;
-        let plan = d.publisher("plan", msgs::PATH, Qos::reliable(1)).await?;
-        let local_plan = d
-            .publisher("local_plan", msgs::PATH, Qos::reliable(1))
-            .await?;
-        let diagnostics = d
-            .publisher("diagnostics", msgs::DIAGNOSTIC_ARRAY, Qos::reliable(10))
-            .await?;
+        let odom = d.publisher("odom").await?;
+        let tf = d.publisher("tf").await?;
+        let tf_static = d.publisher("tf_static").await?;
+        let map = d.publisher("map").await?;
+        let scan = d.publisher("scan").await?;
+        let cloud = d.publisher("velodyne_points").await?;
+        let plan = d.publisher("plan").await?;
+        let local_plan = d.publisher("local_plan").await?;
+        let diagnostics = d.publisher("diagnostics").await?;
         let clock = if opts.clock {
-            Some(d.publisher("clock", msgs::CLOCK, Qos::sensor(1)).await?)
+            Some(d.publisher("clock").await?)
         } else {
             None
         };
         let goal = d
-            .subscription("goal_pose", msgs::POSE_STAMPED, tx.clone(), |bytes| {
+            .subscription("goal_pose", tx.clone(), |bytes| {
                 let (header, pose) = msgs::read_pose_stamped(bytes).map_err(|e| e.to_string())?;
                 in_map(&header.frame_id)?;
                 Ok(Command::Goal(GoalCommand {
@@ -382,21 +375,16 @@ impl Ros2 {
             })
             .await?;
         let initial = d
-            .subscription(
-                "initialpose",
-                msgs::POSE_WITH_COVARIANCE_STAMPED,
-                tx.clone(),
-                |bytes| {
-                    let (header, pose) = msgs::read_pose_with_covariance_stamped(bytes)
-                        .map_err(|e| e.to_string())?;
-                    in_map(&header.frame_id)?;
-                    Ok(Command::InitialPose(InitialPose { pose }))
-                },
-            )
+            .subscription("initialpose", tx.clone(), |bytes| {
+                let (header, pose) =
+                    msgs::read_pose_with_covariance_stamped(bytes).map_err(|e| e.to_string())?;
+                in_map(&header.frame_id)?;
+                Ok(Command::InitialPose(InitialPose { pose }))
+            })
             .await?;
         let limits = opts.limits;
         let cmd_vel = d
-            .subscription("cmd_vel", msgs::TWIST, tx.clone(), move |bytes| {
+            .subscription("cmd_vel", tx.clone(), move |bytes| {
                 let t = msgs::read_twist(bytes).map_err(|e| e.to_string())?;
                 Ok(Command::Joy(cmd_vel_to_joy(t.v, t.w, &limits)))
             })

@@ -137,6 +137,14 @@ pub struct Ros2Args {
 }
 
 impl Ros2Args {
+    pub fn domain(&self) -> Option<u32> {
+        self.ros2_domain
+    }
+
+    pub fn namespace(&self) -> &str {
+        &self.ros2_namespace
+    }
+
     /// The node's options, when a domain was given.
     pub fn options(
         &self,

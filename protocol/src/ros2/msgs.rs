@@ -90,7 +90,7 @@ pub fn yaw_quaternion(yaw: f64) -> [f64; 4] {
     [0.0, 0.0, s, c]
 }
 
-/// The quaternion of roll, pitch, yaw (fixed axes x, y, z: z·y·x).
+/// The unit quaternion (x, y, z, w) of a roll–pitch–yaw rotation (Z·Y·X).
 pub fn rpy_quaternion(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
     let (sr, cr) = (0.5 * roll).sin_cos();
     let (sp, cp) = (0.5 * pitch).sin_cos();
