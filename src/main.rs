@@ -30,6 +30,9 @@ enum Command {
     Ui(cli::ui::UiArgs),
     /// Record Zenoh samples to an MCAP file (Foxglove Studio opens it).
     Record(cli::record::RecordArgs),
+    /// Describe an MCAP recording (a ROS 2 bag from any robot, or CoNav's own): its topics,
+    /// and whether every ROS 2 message fits its definition.
+    Bag(cli::bag::BagArgs),
     /// Publish a recording on Zenoh again, or (`--verify`) re-run the node on a recorded
     /// run and check every output is reproduced.
     Replay(cli::replay::ReplayArgs),
@@ -74,6 +77,7 @@ fn main() -> std::process::ExitCode {
             Command::Ui(args) => cli::ui::run(args).await,
             Command::Record(args) => cli::record::run(args).await,
             Command::Replay(args) => cli::replay::run(args).await,
+            Command::Bag(args) => cli::bag::run(&args),
             Command::Accuracy(args) => cli::accuracy::run_all(&args),
             Command::Map(args) => cli::map::run(&args),
             Command::Study(args) => cli::study::run(&args),

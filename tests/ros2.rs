@@ -105,5 +105,78 @@ fn a_bag_recorded_from_the_chairs_ros2_topics_reads_back_with_stock_readers() {
         &[bag.to_str().unwrap()],
         Duration::from_secs(60),
     );
+    // And the chair's own reader finds every message fits the definition the bag carries.
+    let info = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args(["bag", "info"])
+        .arg(&bag)
+        .output()
+        .expect("conav bag info runs");
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        info.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    assert!(
+        text.lines()
+            .filter(|l| l.contains("every message fits"))
+            .count()
+            >= 8,
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bag_info_reads_another_robots_ros2_bag_and_names_the_message_that_does_not_fit() {
+    let dir = std::env::temp_dir().join(format!("conav-foreign-bag-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("foreign.mcap");
+    python_says_all_ok(
+        "ros2_foreign_bag.py",
+        &[bag.to_str().unwrap()],
+        Duration::from_secs(60),
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args(["bag", "info"])
+        .arg(&bag)
+        .output()
+        .expect("conav bag info runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "one message is cut short: {stdout}");
+    assert!(stderr.contains("1 message(s) did not fit"), "{stderr}");
+    let row = |topic: &str| {
+        stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("| {topic} |")))
+            .unwrap_or_else(|| panic!("no row for {topic}: {stdout}"))
+            .to_string()
+    };
+    for (topic, ty) in [
+        ("/points", "sensor_msgs/msg/PointCloud2"),
+        ("/imu", "sensor_msgs/msg/Imu"),
+        ("/odom", "nav_msgs/msg/Odometry"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/velodyne_packets", "velodyne_msgs/msg/VelodyneScan"),
+    ] {
+        let r = row(topic);
+        assert!(
+            r.contains(ty) && r.contains("| 10 |") && r.contains("every message fits"),
+            "{r}"
+        );
+    }
+    assert!(row("/scan").contains("1 did not fit"), "{}", row("/scan"));
+    assert!(row("/mystery").contains("skipped"), "{}", row("/mystery"));
+    let refused: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("refused:"))
+        .collect();
+    assert_eq!(refused.len(), 1, "{stdout}");
+    assert!(
+        refused[0].contains("/scan message 3") && refused[0].contains("ranges"),
+        "the topic, the message and the field: {}",
+        refused[0]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

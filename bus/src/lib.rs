@@ -8,10 +8,15 @@
 //! it ticks any cycle (a real chair's `conav_robot::cycle`, or the simulator's harness) at
 //! its period against the wall clock. The core it serves (`conav-robot`) has no I/O.
 
+pub mod error;
+mod flow;
 pub mod ros2;
 pub mod runner;
 
+pub use error::{zenoh_error, BusError};
 pub use ros2::Ros2Options;
+
+use flow::{Inbound, Pacer};
 
 use std::sync::{mpsc, Arc, Mutex};
 
@@ -22,7 +27,6 @@ use conav_protocol::{
     GlobalPlan, JsonMessage, LocalPlan, Odometry, PoseEstimate, Scan, Status, Topic,
     MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
-use thiserror::Error;
 use tracing::warn;
 use zenoh::bytes::Encoding;
 use zenoh::liveliness::LivelinessToken;
@@ -37,61 +41,6 @@ use conav_robot::Outputs;
 pub const STATUS_RATE_HZ: f64 = 5.0;
 /// Depth images are published at most this often (Hz); the robot itself uses every frame.
 pub const DEPTH_RATE_HZ: f64 = 5.0;
-
-/// Lets a stream through at most `rate` times a second of robot time.
-#[derive(Debug, Clone, Copy)]
-struct Pacer {
-    next_s: f64,
-    period_s: f64,
-}
-
-impl Pacer {
-    fn new(rate_hz: f64) -> Self {
-        Self {
-            next_s: f64::NEG_INFINITY,
-            period_s: 1.0 / rate_hz,
-        }
-    }
-
-    /// True when a sample stamped `stamp` is due; the next is due a period later.
-    fn due(&mut self, stamp: f64) -> bool {
-        if stamp < self.next_s {
-            return false;
-        }
-        self.next_s = if self.next_s.is_finite() {
-            (self.next_s + self.period_s).max(stamp)
-        } else {
-            stamp + self.period_s
-        };
-        true
-    }
-}
-
-#[derive(Debug, Error)]
-pub enum BusError {
-    #[error("invalid Zenoh setting {key} = {value}: {detail}")]
-    Config {
-        key: &'static str,
-        value: String,
-        detail: String,
-    },
-    #[error("cannot read the Zenoh configuration {path}: {detail}")]
-    ConfigFile { path: String, detail: String },
-    #[error("a chair with the id {0} is already alive on this Zenoh network: give this one another --chair")]
-    DuplicateChair(String),
-    #[error("Zenoh credentials: {0}")]
-    Credentials(String),
-    #[error("could not open the Zenoh session ({what}): {detail}")]
-    Open { what: String, detail: String },
-    #[error("could not declare {what} on {key}: {detail}")]
-    Declare {
-        what: &'static str,
-        key: String,
-        detail: String,
-    },
-    #[error("could not publish on {key}: {detail}")]
-    Publish { key: String, detail: String },
-}
 
 /// How a process joins the Zenoh network.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -155,27 +104,6 @@ pub fn credentials() -> Result<Option<(String, String)>, BusError> {
         }
     };
     Ok(Some((user, password)))
-}
-
-/// Zenoh's error text without the source locations it appends (` at /…/file.rs:123.`),
-/// which mean nothing to a user.
-pub fn zenoh_error(e: impl std::fmt::Display) -> String {
-    let text = e.to_string();
-    let mut out = String::with_capacity(text.len());
-    let mut rest = text.as_str();
-    while let Some(i) = rest.find(" at /") {
-        out.push_str(&rest[..i]);
-        let tail = &rest[i + 4..];
-        let end = tail.find(".rs:").map_or(tail.len(), |j| {
-            let digits = tail[j + 4..]
-                .find(|c: char| !c.is_ascii_digit())
-                .map_or(tail.len() - j - 4, |d| d);
-            j + 4 + digits
-        });
-        rest = tail[end..].strip_prefix('.').unwrap_or(&tail[end..]);
-    }
-    out.push_str(rest);
-    out.trim_end().to_owned()
 }
 
 fn json_list(items: &[String]) -> String {
@@ -419,12 +347,6 @@ fn describe(opts: &SessionOptions) -> String {
         parts.push("no endpoints".into());
     }
     parts.join(", ")
-}
-
-/// A decoded command, or why one could not be read.
-enum Inbound {
-    Command(Command),
-    Rejected { key: String, error: String },
 }
 
 /// What arrived since the last call of [`Bus::take_commands`].

@@ -22,7 +22,8 @@ use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::query::Queryable;
 use zenoh::{Session, Wait};
 
-use crate::{zenoh_error, BusError, Inbound, Pacer};
+use crate::error::{zenoh_error, BusError};
+use crate::flow::{Inbound, Pacer};
 
 /// How the chair joins a ROS 2 graph.
 #[derive(Debug, Clone)]

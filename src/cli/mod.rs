@@ -1,6 +1,7 @@
 //! The subcommands, and the Zenoh options they share.
 
 pub mod accuracy;
+pub mod bag;
 pub mod devices;
 pub mod echo;
 pub mod lidar;

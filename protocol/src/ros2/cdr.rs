@@ -216,6 +216,38 @@ impl<'a> CdrReader<'a> {
             .map_err(|_| Self::err(self.schema, field, "not UTF-8".into()))
     }
 
+    /// Where the next field starts, counted from the payload's first byte (the header's).
+    pub fn offset(&self) -> usize {
+        self.pos + CDR_LE.len()
+    }
+
+    /// The bytes after the current position.
+    pub fn remaining(&self) -> usize {
+        self.body.len().saturating_sub(self.pos)
+    }
+
+    /// Reads past `count` primitives of `size` bytes (aligned to their size).
+    pub fn skip(&mut self, field: &str, size: usize, count: usize) -> Result<(), DecodeError> {
+        let start = self.pos.next_multiple_of(size.max(1));
+        let end = size
+            .checked_mul(count)
+            .and_then(|n| start.checked_add(n))
+            .filter(|end| *end <= self.body.len())
+            .ok_or_else(|| {
+                Self::err(
+                    self.schema,
+                    field,
+                    format!(
+                        "{count} × {size} bytes at byte {} run past the message's end ({} bytes)",
+                        start + CDR_LE.len(),
+                        self.body.len() + CDR_LE.len()
+                    ),
+                )
+            })?;
+        self.pos = end;
+        Ok(())
+    }
+
     /// Reads past `n` float64s (a covariance).
     pub fn skip_f64s(&mut self, field: &str, n: usize) -> Result<(), DecodeError> {
         for _ in 0..n {

@@ -8,6 +8,7 @@ pub mod cdr;
 pub mod defs;
 pub mod graph;
 pub mod msgs;
+pub mod walk;
 
 pub use graph::{Attachment, EndpointKind, Qos, RosNode, RosTopic};
 pub use msgs::RosType;
