@@ -3,7 +3,6 @@
 
 use crate::support;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -41,15 +40,7 @@ fn the_python_example_prints_odometry() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("python3 runs");
-    let stdout = child.stdout.take().expect("stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let rx = support::stdout_lines(&mut child);
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut lines = Vec::new();
     while lines.len() < 3 && Instant::now() < deadline {

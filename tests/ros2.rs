@@ -6,7 +6,6 @@
 
 use crate::support;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -35,15 +34,7 @@ fn python_says_all_ok(script: &str, args: &[&str], limit: Duration) {
         .stdout(Stdio::piped())
         .spawn()
         .expect("python3 runs");
-    let stdout = child.stdout.take().expect("stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let rx = support::stdout_lines(&mut child);
     let deadline = Instant::now() + limit;
     let mut lines: Vec<String> = Vec::new();
     while Instant::now() < deadline {
@@ -67,6 +58,15 @@ fn python_says_all_ok(script: &str, args: &[&str], limit: Duration) {
         "{script}:\n{}",
         lines.join("\n")
     );
+}
+
+/// `conav bag info FILE`, run to its end.
+fn bag_info(bag: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_conav"))
+        .args(["bag", "info"])
+        .arg(bag)
+        .output()
+        .expect("conav bag info runs")
 }
 
 #[test]
@@ -106,11 +106,7 @@ fn a_bag_recorded_from_the_chairs_ros2_topics_reads_back_with_stock_readers() {
         Duration::from_secs(60),
     );
     // And the chair's own reader finds every message fits the definition the bag carries.
-    let info = Command::new(env!("CARGO_BIN_EXE_conav"))
-        .args(["bag", "info"])
-        .arg(&bag)
-        .output()
-        .expect("conav bag info runs");
+    let info = bag_info(&bag);
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(
         info.status.success(),
@@ -137,11 +133,7 @@ fn bag_info_reads_another_robots_ros2_bag_and_names_the_message_that_does_not_fi
         &[bag.to_str().unwrap()],
         Duration::from_secs(60),
     );
-    let out = Command::new(env!("CARGO_BIN_EXE_conav"))
-        .args(["bag", "info"])
-        .arg(&bag)
-        .output()
-        .expect("conav bag info runs");
+    let out = bag_info(&bag);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "one message is cut short: {stdout}");

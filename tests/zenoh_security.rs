@@ -6,7 +6,7 @@
 //! does. The chair, the viewer and the bridge are separate processes on loopback, as on a
 //! site with one router.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use crate::support;
@@ -57,27 +57,29 @@ fn drive(user: &str, config: &Path) -> Output {
     .unwrap()
 }
 
-#[test]
-fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
-    let site = Site::new("acl");
+/// A site's router on TLS, its client configuration, and chair1 simulated on it as
+/// robot-chair1 (with `extra` flags).
+fn site_with_chair(
+    name: &str,
+    extra: &[&str],
+) -> (Site, support::site::Router, PathBuf, support::site::Killed) {
+    let site = Site::new(name);
     let router = site.router("tls/127.0.0.1:0");
     let config = site.client_config(&router.endpoint);
-    let config_arg = config.to_str().unwrap();
-
-    let robot = as_user(
-        "robot-chair1",
-        &[
-            "sim",
-            "--headless",
-            "--chair",
-            "chair1",
-            "--zenoh-config",
-            config_arg,
-        ],
-    );
-    let (_robot, line) =
+    let mut args = vec!["sim", "--headless", "--chair", "chair1", "--zenoh-config"];
+    args.push(config.to_str().unwrap());
+    args.extend_from_slice(extra);
+    let robot = as_user("robot-chair1", &args);
+    let (robot, line) =
         support::site::spawn_reading_first_line(robot, std::process::Stdio::inherit());
     assert!(line.starts_with("conav sim: chair chair1"), "{line}");
+    (site, router, config, robot)
+}
+
+#[test]
+fn strangers_are_refused_and_only_the_bridge_drives_the_chair() {
+    let (site, router, config, _robot) = site_with_chair("acl", &[]);
+    let config_arg = config.to_str().unwrap();
 
     // A wrong password: the session is refused.
     let out = as_user(
@@ -523,28 +525,10 @@ async fn ros2_drive(user: &str, config: &Path, key: &str) {
 async fn a_chairs_ros2_topics_are_its_own_and_only_a_commander_drives_it_through_ros2() {
     use conav_protocol::ros2::{msgs, Qos, RosTopic};
 
-    let site = Site::new("acl-ros2");
-    let router = site.router("tls/127.0.0.1:0");
-    let config = site.client_config(&router.endpoint);
-    let config_arg = config.to_str().unwrap();
-    let robot = as_user(
-        "robot-chair1",
-        &[
-            "sim",
-            "--headless",
-            "--chair",
-            "chair1",
-            "--ros2-domain",
-            "0",
-            "--ros2-namespace",
-            "/chair1",
-            "--zenoh-config",
-            config_arg,
-        ],
+    let (_site, _router, config, _robot) = site_with_chair(
+        "acl-ros2",
+        &["--ros2-domain", "0", "--ros2-namespace", "/chair1"],
     );
-    let (_robot, line) =
-        support::site::spawn_reading_first_line(robot, std::process::Stdio::inherit());
-    assert!(line.starts_with("conav sim: chair chair1"), "{line}");
 
     let odom = RosTopic::new("/chair1", "odom", msgs::ODOMETRY, Qos::reliable(10)).key(0);
     let cmd_vel = RosTopic::new("/chair1", "cmd_vel", msgs::TWIST, Qos::reliable(10)).key(0);

@@ -13,6 +13,20 @@ use std::time::{Duration, Instant};
 use conav_bus::{open_session, SessionOptions};
 use conav_protocol::{decode, JsonMessage};
 
+/// The lines `child` prints on its stdout, as they come (a thread reads them).
+pub fn stdout_lines(child: &mut Child) -> std::sync::mpsc::Receiver<String> {
+    let stdout = child.stdout.take().expect("the child's stdout is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
 /// A running `conav sim`, killed when dropped.
 pub struct SimProcess {
     child: Child,
