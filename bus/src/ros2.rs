@@ -14,6 +14,7 @@ use conav_protocol::{
     bounded, Command, GoalCommand, InitialPose, JoyCommand, Mount, Pose2, MAX_COMMAND_BYTES,
     MAX_ECHO_BYTES,
 };
+use conav_robot::geometry::{compose, inverse};
 use conav_robot::{DriveLimits, Outputs};
 use tracing::warn;
 use zenoh::liveliness::LivelinessToken;
@@ -169,10 +170,17 @@ impl Declarer<'_> {
         let token = self
             .node
             .endpoint_token(self.next_entity, EndpointKind::Publisher, &topic);
-        let (reliability, congestion) = if qos.reliable {
-            (Reliability::Reliable, CongestionControl::Block)
+        // A slow subscriber never holds the cycle up: only the latched topics (the map,
+        // the static transforms, sent once) wait for room, as the native map does.
+        let reliability = if qos.reliable {
+            Reliability::Reliable
         } else {
-            (Reliability::BestEffort, CongestionControl::Drop)
+            Reliability::BestEffort
+        };
+        let congestion = if qos.transient_local {
+            CongestionControl::Block
+        } else {
+            CongestionControl::Drop
         };
         let publisher = self
             .session
@@ -494,20 +502,6 @@ fn plan_poses(points: &[[f64; 2]], goal: Pose2) -> Vec<Pose2> {
             Pose2::new(p[0], p[1], theta)
         })
         .collect()
-}
-
-fn compose(a: Pose2, b: Pose2) -> Pose2 {
-    let (s, c) = a.theta.sin_cos();
-    Pose2::new(
-        a.x + c * b.x - s * b.y,
-        a.y + s * b.x + c * b.y,
-        a.theta + b.theta,
-    )
-}
-
-fn inverse(p: Pose2) -> Pose2 {
-    let (s, c) = p.theta.sin_cos();
-    Pose2::new(-c * p.x - s * p.y, s * p.x - c * p.y, -p.theta)
 }
 
 #[cfg(test)]
