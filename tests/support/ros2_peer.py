@@ -282,6 +282,22 @@ with zenoh.open(conf) as session:
     lp = TS.deserialize_cdr(local[-1], PUBLISHED["/local_plan"])
     ok(f"/plan: {len(plan.poses)} poses to the goal; /local_plan: {len(lp.poses)} predicted poses")
 
+    # -- a message that does not decode is refused with an event naming the topic and field.
+    del events[:]
+    session.put(
+        data_key("/goal_pose", SUBSCRIBED["/goal_pose"]),
+        bytes(TS.serialize_cdr(goal, SUBSCRIBED["/goal_pose"]))[:30],
+        attachment=my_attachment(),
+    )
+    deadline = time.time() + 5
+    rejected = None
+    while time.time() < deadline and rejected is None:
+        rejected = next((e for k, e in events if k.endswith("command_rejected") and "/goal_pose" in e.get("message", "")), None)
+        time.sleep(0.1)
+    if rejected is None or "pose.position" not in rejected["message"]:
+        fail(f"a cut-short /goal_pose: {rejected}")
+    ok(f"a cut-short /goal_pose is refused: {rejected['message']}")
+
     # -- a /cmd_vel from a second source while the rider streams is refused as for cmd/joy.
     session.put(f"conav/{CHAIR}/cmd/mode", json.dumps({"mode": "manual"}))
     Twist = TS.types["geometry_msgs/msg/Twist"]
