@@ -336,7 +336,7 @@ impl Ros2 {
     ) -> Result<Self, BusError> {
         opts.check().map_err(|detail| BusError::Config {
             key: "ros2",
-            value: format!("{opts:?}"),
+            value: format!("domain {}, namespace {:?}", opts.domain, opts.namespace),
             detail,
         })?;
         let node = RosNode {
