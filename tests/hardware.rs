@@ -118,7 +118,7 @@ mod tempdir {
 }
 
 impl Chair {
-    fn start(name: &str, sim_args: &[&str]) -> Self {
+    fn start(name: &str, sim_args: &[&str], robot_args: &[&str]) -> Self {
         let dir = tempdir::Dir::new(name);
         let mut sim = Command::new(env!("CARGO_BIN_EXE_conav"));
         sim.args([
@@ -141,6 +141,7 @@ impl Chair {
         robot
             .args(["robot", "--check", "1", "--config"])
             .arg(dir.0.join("chair.toml"))
+            .args(robot_args)
             .env("RUST_LOG", "error");
         let (robot, lines) = spawn_reading_lines(robot, Stdio::inherit(), 4);
         Self {
@@ -171,7 +172,12 @@ async fn autonomous_past_two_boards(session: &zenoh::Session) {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_chair_process_drives_the_simulated_chair_through_its_wires_past_two_boards() {
-    let chair = Chair::start("hil-drive", &["--seed", "2", "--duration", "90"]);
+    // The chair's process is a ROS 2 node too: its /odom is checked beside state/odom.
+    let chair = Chair::start(
+        "hil-drive",
+        &["--seed", "2", "--duration", "90"],
+        &["--ros2-domain", "0"],
+    );
     for device in ["lidar", "imu", "board"] {
         assert!(
             chair
@@ -186,6 +192,13 @@ async fn the_chair_process_drives_the_simulated_chair_through_its_wires_past_two
     let status = Collector::<Status>::subscribe(&session, "conav/chair1/state/status").await;
     let collisions = Collector::<Event>::subscribe(&session, "conav/chair1/event/collision").await;
     let truth = Collector::<Odometry>::subscribe(&session, "conav/chair1/sim/truth").await;
+    let odom = Collector::<Odometry>::subscribe(&session, "conav/chair1/state/odom").await;
+    let ros_odom = conav_protocol::ros2::published("", "odom").unwrap().key(0);
+    let ros = session
+        .declare_subscriber(ros_odom.as_str())
+        .with(zenoh::handlers::RingChannel::new(1))
+        .await
+        .unwrap();
     status
         .wait_for(Duration::from_secs(10), |s| {
             s.devices.len() == 3 && s.devices.iter().all(|d| d.ok) && s.cycle.is_some()
@@ -209,6 +222,29 @@ async fn the_chair_process_drives_the_simulated_chair_through_its_wires_past_two
         end.pose
     );
     assert_eq!(collisions.count(), 0, "{:?}", collisions.all());
+    // The ROS 2 /odom: rmw_zenoh's attachment, and the pose state/odom says.
+    let sample = ros
+        .recv_async()
+        .await
+        .expect("a ROS 2 /odom from the chair's process");
+    let attachment = sample
+        .attachment()
+        .expect("rmw_zenoh's attachment")
+        .to_bytes();
+    let a = conav_protocol::ros2::Attachment::decode(&attachment).unwrap();
+    assert!(a.sequence > 100, "one /odom per cycle: {}", a.sequence);
+    let payload = sample.payload().to_bytes();
+    let mut r =
+        conav_protocol::ros2::cdr::CdrReader::new("nav_msgs/msg/Odometry", &payload).unwrap();
+    let (_, _) = (r.i32("sec").unwrap(), r.u32("nanosec").unwrap());
+    assert_eq!(r.string("frame_id", 64).unwrap(), "odom");
+    assert_eq!(r.string("child_frame_id", 64).unwrap(), "base_link");
+    let x = r.f64("pose.pose.position.x").unwrap();
+    let native = odom.latest().expect("state/odom").pose.x;
+    assert!(
+        (x - native).abs() < 0.05,
+        "/odom x {x} against state/odom {native}"
+    );
     drop(chair.robot);
     drop(chair.sim);
 }
@@ -227,6 +263,7 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
             "--stop-board-at",
             "13",
         ],
+        &[],
     );
     let session = connect(&chair.endpoint).await;
     let status = Collector::<Status>::subscribe(&session, "conav/chair1/state/status").await;
