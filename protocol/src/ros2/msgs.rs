@@ -182,7 +182,9 @@ pub fn occupancy_grid(grid: &OccupancyGrid, frame: &str) -> Vec<u8> {
     w.finish()
 }
 
-/// `sensor_msgs/LaserScan`: a bin with no return is +inf (REP 117).
+/// `sensor_msgs/LaserScan`: a bin with no return is +inf (REP 117). The scan is the robot's
+/// projection of a whole revolution, its bins not in firing order: time_increment is 0 (no
+/// per-beam timing), and `scan_time_s` the revolution's.
 pub fn laser_scan(scan: &Scan, scan_time_s: f32) -> Vec<u8> {
     let mut w = CdrWriter::with_capacity(4 * scan.ranges.len() + 96);
     header(&mut w, scan.stamp, &scan.frame);
@@ -190,7 +192,7 @@ pub fn laser_scan(scan: &Scan, scan_time_s: f32) -> Vec<u8> {
     w.f32(scan.angle_min as f32)
         .f32((scan.angle_min + (n - 1.0) * scan.angle_increment) as f32)
         .f32(scan.angle_increment as f32)
-        .f32(scan_time_s / n as f32)
+        .f32(0.0)
         .f32(scan_time_s)
         .f32(scan.range_min as f32)
         .f32(scan.range_max as f32);
