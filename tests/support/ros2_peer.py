@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 
+import numpy
 import zenoh
 from rosbags.typesys import Stores, get_typestore
 
@@ -328,4 +329,28 @@ with zenoh.open(conf) as session:
     if s.get("joystick_owner") != "ros2_cmd_vel" or s["command"]["v"] <= 0.1:
         fail(f"/cmd_vel alone: owner {s.get('joystick_owner')}, command {s['command']}")
     ok(f"/cmd_vel alone drives: {s['command']['v']:.2f} m/s")
+
+    # -- /initialpose as RViz2's "2D Pose Estimate" sends it: the position is set there.
+    here = statuses[-1]["pose"]
+    half = here["theta"] / 2
+    estimate = TS.types["geometry_msgs/msg/PoseWithCovarianceStamped"](
+        header=Header(stamp=Time(sec=0, nanosec=0), frame_id="map"),
+        pose=TS.types["geometry_msgs/msg/PoseWithCovariance"](
+            pose=Pose(position=Point(x=here["x"], y=here["y"], z=0.0), orientation=Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))),
+            covariance=numpy.zeros(36),
+        ),
+    )
+    del events[:]
+    session.put(
+        data_key("/initialpose", SUBSCRIBED["/initialpose"]),
+        bytes(TS.serialize_cdr(estimate, SUBSCRIBED["/initialpose"])),
+        attachment=my_attachment(),
+    )
+    want = f"position set to ({here['x']:.2f}, {here['y']:.2f})"
+    deadline = time.time() + 5
+    while time.time() < deadline and not any(k.endswith("relocalised") and want in e.get("message", "") for k, e in events):
+        time.sleep(0.1)
+    if not any(k.endswith("relocalised") and want in e.get("message", "") for k, e in events):
+        fail(f"/initialpose: no relocalised event saying {want!r}: {events}")
+    ok(f"/initialpose: {want}")
 print("all ok", flush=True)
