@@ -9,7 +9,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use conav_protocol::ros2::graph::{cache_key, check_name, gid, EndpointKind};
 use conav_protocol::ros2::msgs::{self, Transform};
-use conav_protocol::ros2::{published, Attachment, Qos, RosNode, RosTopic, RosType, TAKEN};
+use conav_protocol::ros2::{published, taken, Attachment, RosNode};
 use conav_protocol::{
     bounded, Command, GoalCommand, InitialPose, JoyCommand, Mount, Pose2, MAX_COMMAND_BYTES,
     MAX_ECHO_BYTES,
@@ -153,10 +153,6 @@ impl Declarer<'_> {
         Ok(())
     }
 
-    fn topic(&self, name: &str, ty: RosType, qos: Qos) -> RosTopic {
-        RosTopic::new(&self.opts.namespace, name, ty, qos)
-    }
-
     /// One of `conav_protocol::ros2::PUBLISHED`.
     async fn publisher(&mut self, name: &str) -> Result<RosPublisher, BusError> {
         let topic = published(&self.opts.namespace, name).ok_or_else(|| BusError::Declare {
@@ -241,16 +237,11 @@ impl Declarer<'_> {
         tx: mpsc::Sender<Inbound>,
         decode: impl Fn(&[u8]) -> Result<Command, String> + Send + Sync + 'static,
     ) -> Result<Subscriber<()>, BusError> {
-        let ty = TAKEN
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, ty)| *ty)
-            .ok_or_else(|| BusError::Declare {
-                what: "a ROS 2 subscription",
-                key: name.into(),
-                detail: "not a topic the chair takes".into(),
-            })?;
-        let topic = self.topic(name, ty, Qos::reliable(10));
+        let topic = taken(&self.opts.namespace, name).ok_or_else(|| BusError::Declare {
+            what: "a ROS 2 subscription",
+            key: name.into(),
+            detail: "not a topic the chair takes".into(),
+        })?;
         let key = topic.key(self.opts.domain);
         self.next_entity += 1;
         let token = self

@@ -48,7 +48,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         let ns = args.ros2_graph.namespace();
         conav_protocol::ros2::PUBLISHED
             .iter()
-            .filter_map(|(name, _, _)| conav_protocol::ros2::published(ns, name))
+            .map(|(name, ty, qos)| RosTopic::new(ns, name, *ty, *qos))
             .collect()
     } else {
         Vec::new()

@@ -33,7 +33,7 @@ pub const PUBLISHED: &[(&str, RosType, Qos)] = &[
     ("clock", CLOCK, Qos::sensor(1)),
 ];
 
-/// The topics the chair takes as commands (reliable, keep last 10).
+/// The topics the chair takes as commands (reliable, keep last 10, as [`taken`] gives them).
 pub const TAKEN: &[(&str, RosType)] = &[
     ("goal_pose", POSE_STAMPED),
     ("initialpose", POSE_WITH_COVARIANCE_STAMPED),
@@ -46,4 +46,12 @@ pub fn published(namespace: &str, name: &str) -> Option<RosTopic> {
         .iter()
         .find(|(n, _, _)| *n == name)
         .map(|(n, ty, qos)| RosTopic::new(namespace, n, *ty, *qos))
+}
+
+/// One of [`TAKEN`] under `namespace`.
+pub fn taken(namespace: &str, name: &str) -> Option<RosTopic> {
+    TAKEN
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(n, ty)| RosTopic::new(namespace, n, *ty, Qos::reliable(10)))
 }
