@@ -92,7 +92,7 @@ impl BuiltMap {
 }
 
 /// The robot's keyframes and pose graph as a map file keeps them.
-fn stored_graph(map: &KeyframeMap) -> (Vec<StoredKeyframe>, Vec<StoredEdge>) {
+pub fn stored_graph(map: &KeyframeMap) -> (Vec<StoredKeyframe>, Vec<StoredEdge>) {
     let g = map.graph();
     let keyframes = map
         .frames()

@@ -4,7 +4,7 @@
 //! clearance and the chair's height (what the chair could hit), the same band the robot's
 //! perception keeps. This stands in for the map the SLAM stack will build.
 
-use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
+use conav_protocol::grid::{OccupancyGrid, OCCUPIED, UNKNOWN};
 
 use crate::geometry::{Rect, World};
 
@@ -63,6 +63,49 @@ pub fn rasterize(
         }
     }
     grid
+}
+
+/// Precision and recall of `built`'s occupied cells against `truth`'s, each allowed one
+/// cell of slack; recall over the true cells the built grid has seen near them.
+pub fn map_quality(built: &OccupancyGrid, truth: &OccupancyGrid) -> (f64, f64) {
+    let near = |g: &OccupancyGrid, x: f64, y: f64, what: &dyn Fn(u8) -> bool| {
+        let r = f64::from(g.resolution_m);
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                g.cell_of(x + f64::from(dx) * r, y + f64::from(dy) * r)
+                    .and_then(|(cx, cy)| g.get(cx, cy))
+                    .is_some_and(what)
+            })
+        })
+    };
+    let is_occ = |v: u8| v == OCCUPIED;
+    let seen = |v: u8| v != UNKNOWN;
+    let cells = |g: &OccupancyGrid| -> Vec<(f64, f64)> {
+        let w = g.width;
+        g.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v == OCCUPIED)
+            .map(|(i, _)| g.center_of(i as u32 % w, i as u32 / w))
+            .collect()
+    };
+    let built_occ = cells(built);
+    let true_pos = built_occ
+        .iter()
+        .filter(|(x, y)| near(truth, *x, *y, &is_occ))
+        .count();
+    let truth_seen: Vec<(f64, f64)> = cells(truth)
+        .into_iter()
+        .filter(|(x, y)| near(built, *x, *y, &seen))
+        .collect();
+    let found = truth_seen
+        .iter()
+        .filter(|(x, y)| near(built, *x, *y, &is_occ))
+        .count();
+    (
+        true_pos as f64 / built_occ.len().max(1) as f64,
+        found as f64 / truth_seen.len().max(1) as f64,
+    )
 }
 
 #[cfg(test)]

@@ -47,10 +47,7 @@ struct Topic {
 pub fn run(args: &BagArgs) -> Result<()> {
     let BagCommand::Info { file } = &args.command;
     let shown = file.display();
-    let bytes = std::fs::read(file).with_context(|| format!("{shown}: cannot read the file"))?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        anyhow::bail!("{shown}: not an MCAP file: it does not start with the MCAP magic bytes");
-    }
+    let bytes = read_mcap(file)?;
     let profile = mcap::read::LinearReader::new_with_options(
         &bytes,
         mcap::read::Options::IgnoreEndMagic.into(),
@@ -71,15 +68,7 @@ pub fn run(args: &BagArgs) -> Result<()> {
         let m = match message {
             Ok(m) => m,
             Err(e) => {
-                let text = e.to_string();
-                damage = Some(if text.contains("Unsupported compression") {
-                    format!(
-                        "{text}: this build reads uncompressed chunks only; rewrite the file \
-                         without chunk compression"
-                    )
-                } else {
-                    text
-                });
+                damage = Some(stream_error(&e));
                 break;
             }
         };
@@ -188,6 +177,29 @@ pub fn run(args: &BagArgs) -> Result<()> {
         (0, None) => Ok(()),
         (n, None) => anyhow::bail!("{shown}: {n} message(s) did not fit their definition"),
         (_, Some(d)) => anyhow::bail!("{shown}: the file is damaged after {total} messages: {d}"),
+    }
+}
+
+/// The bytes of an MCAP file, checked to start as one.
+pub fn read_mcap(file: &std::path::Path) -> Result<Vec<u8>> {
+    let shown = file.display();
+    let bytes = std::fs::read(file).with_context(|| format!("{shown}: cannot read the file"))?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        anyhow::bail!("{shown}: not an MCAP file: it does not start with the MCAP magic bytes");
+    }
+    Ok(bytes)
+}
+
+/// What a failure to read on in an MCAP file means, for its reader.
+pub fn stream_error(e: &mcap::McapError) -> String {
+    let text = e.to_string();
+    if text.contains("Unsupported compression") {
+        format!(
+            "{text}: this build reads uncompressed chunks only; rewrite the file without \
+             chunk compression"
+        )
+    } else {
+        text
     }
 }
 

@@ -26,6 +26,8 @@ pub struct MapArgs {
 enum MapCommand {
     /// Drive the simulated chair through the scenario's destinations, flat out, while the
     /// robot builds its occupancy grid from its own scans; save it with the destinations.
+    /// With --from, map a ROS 2 bag instead: its scans and odometry through the same
+    /// pipeline.
     Build(BuildArgs),
     /// Survey a scenario into the cache that `conav sim` drives on (it does so on first use
     /// otherwise), and say where the map is kept.
@@ -81,6 +83,25 @@ struct BuildArgs {
     /// compare.
     #[arg(long)]
     no_loop_closure: bool,
+    /// A ROS 2 bag (MCAP) to map instead of a drive in the simulator: its scans (one
+    /// sensor_msgs/LaserScan, sensor_msgs/PointCloud2 or velodyne_msgs/VelodyneScan topic)
+    /// and its odometry (one nav_msgs/Odometry topic).
+    #[arg(
+        long,
+        value_name = "FILE.mcap",
+        conflicts_with_all = ["scenario", "world", "route", "seed", "leg_limit"]
+    )]
+    from: Option<PathBuf>,
+    /// With --from: the scan or cloud topic, where the bag holds more than one.
+    #[arg(long, value_name = "TOPIC", requires = "from")]
+    scan: Option<String>,
+    /// With --from: the odometry topic, where the bag holds more than one.
+    #[arg(long, value_name = "TOPIC", requires = "from")]
+    odom: Option<String>,
+    /// With --from: the chair's description (`conav robot`'s), for the node's settings and
+    /// the LiDAR's mounting where the bag's /tf_static does not give it.
+    #[arg(long, value_name = "chair.toml", requires = "from")]
+    config: Option<PathBuf>,
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -116,6 +137,16 @@ pub fn run(args: &MapArgs) -> Result<()> {
 }
 
 fn build(args: &BuildArgs) -> Result<()> {
+    if let Some(bag) = &args.from {
+        return super::bag_map::build_from_bag(&super::bag_map::FromBag {
+            bag,
+            scan: args.scan.as_deref(),
+            odom: args.odom.as_deref(),
+            config: args.config.as_deref(),
+            close_loops: !args.no_loop_closure,
+            out: &args.out,
+        });
+    }
     if !(args.leg_limit.is_finite() && args.leg_limit > 0.0) {
         bail!(
             "--leg-limit must be a positive number of seconds, got {}",

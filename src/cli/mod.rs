@@ -2,6 +2,7 @@
 
 pub mod accuracy;
 pub mod bag;
+pub mod bag_map;
 pub mod devices;
 pub mod echo;
 pub mod lidar;

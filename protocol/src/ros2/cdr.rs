@@ -169,8 +169,71 @@ impl<'a> CdrReader<'a> {
         Ok(self.take::<1>(field)?[0])
     }
 
+    pub fn u16(&mut self, field: &str) -> Result<u16, DecodeError> {
+        Ok(u16::from_le_bytes(self.take(field)?))
+    }
+
     pub fn u32(&mut self, field: &str) -> Result<u32, DecodeError> {
         Ok(u32::from_le_bytes(self.take(field)?))
+    }
+
+    /// A `float32` as sent: a laser's ranges may be ±inf or NaN (REP 117).
+    pub fn f32(&mut self, field: &str) -> Result<f32, DecodeError> {
+        Ok(f32::from_le_bytes(self.take(field)?))
+    }
+
+    /// A sequence's length, checked against what is left of the message (`size` bytes an
+    /// element at least) and against `max`.
+    fn length(&mut self, field: &str, size: usize, max: usize) -> Result<usize, DecodeError> {
+        let n = self.u32(field)? as usize;
+        if n > max {
+            return Err(Self::err(
+                self.schema,
+                field,
+                format!("{n} elements; at most {max} allowed"),
+            ));
+        }
+        let start = self.pos.next_multiple_of(size.max(1));
+        if n.saturating_mul(size) > self.body.len().saturating_sub(start) {
+            return Err(Self::err(
+                self.schema,
+                field,
+                format!(
+                    "{n} × {size} bytes at byte {} run past the message's end ({} bytes)",
+                    start + CDR_LE.len(),
+                    self.body.len() + CDR_LE.len()
+                ),
+            ));
+        }
+        Ok(n)
+    }
+
+    /// A `uint8[]` of at most `max` bytes, borrowed from the message.
+    pub fn byte_seq(&mut self, field: &str, max: usize) -> Result<&'a [u8], DecodeError> {
+        let n = self.length(field, 1, max)?;
+        let body: &'a [u8] = self.body;
+        let bytes = &body[self.pos..self.pos + n];
+        self.pos += n;
+        Ok(bytes)
+    }
+
+    /// A `uint8[N]` (fixed length: no count on the wire), borrowed from the message.
+    pub fn byte_array(&mut self, field: &str, n: usize) -> Result<&'a [u8], DecodeError> {
+        let start = self.pos;
+        self.skip(field, 1, n)?;
+        let body: &'a [u8] = self.body;
+        Ok(&body[start..start + n])
+    }
+
+    /// A `float32[]` of at most `max` values.
+    pub fn f32_seq(&mut self, field: &str, max: usize) -> Result<Vec<f32>, DecodeError> {
+        let n = self.length(field, 4, max)?;
+        (0..n).map(|_| self.f32(field)).collect()
+    }
+
+    /// A sequence's element count (of structures: no size check beyond `max`).
+    pub fn count(&mut self, field: &str, max: usize) -> Result<usize, DecodeError> {
+        self.length(field, 0, max)
     }
 
     pub fn i32(&mut self, field: &str) -> Result<i32, DecodeError> {

@@ -334,7 +334,7 @@ pub struct Header {
     pub frame_id: String,
 }
 
-fn read_header(r: &mut CdrReader<'_>) -> Result<Header, DecodeError> {
+pub(super) fn read_header(r: &mut CdrReader<'_>) -> Result<Header, DecodeError> {
     let sec = r.i32("header.stamp.sec")?;
     let nanosec = r.u32("header.stamp.nanosec")?;
     let frame_id = r.string("header.frame_id", MAX_FRAME_ID_BYTES)?;
@@ -346,7 +346,7 @@ fn read_header(r: &mut CdrReader<'_>) -> Result<Header, DecodeError> {
 
 /// A `geometry_msgs/Pose` as a planar pose: its yaw; a quaternion far from unit length
 /// is refused.
-fn read_pose(
+pub(super) fn read_pose(
     r: &mut CdrReader<'_>,
     schema: &'static str,
     field: &str,

@@ -45,6 +45,11 @@ pub struct LioConfig {
     pub floor_sigma: f64,
     /// Fewer matched points than this and the scan is not trusted at all.
     pub min_matches: usize,
+    /// The LiDAR is a planar laser (one ring: a SICK or Hokuyo on many wheelchairs): the
+    /// local map's voxels hold the vertical plane through the line its returns draw on the
+    /// floor plan (see `voxel_map`), and the floor prior holds height, roll and pitch.
+    #[serde(default)]
+    pub single_ring: bool,
 }
 
 impl Default for LioConfig {
@@ -68,6 +73,7 @@ impl Default for LioConfig {
             odom_sigma_per_motion: 0.01,
             floor_sigma: 0.01,
             min_matches: 100,
+            single_ring: false,
         }
     }
 }

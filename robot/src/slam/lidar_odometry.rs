@@ -83,7 +83,7 @@ impl LidarOdometry {
                 let band = grid.band();
                 (grid, KeyframeMap::new(k, band))
             }),
-            map: VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity),
+            map: VoxelMap::of(&cfg),
             threshold: AdaptiveThreshold::new(
                 cfg.initial_threshold_m,
                 cfg.min_motion_m,
@@ -127,7 +127,7 @@ impl LidarOdometry {
     /// the placement it is given (after the pose was searched for or set).
     pub fn restart(&mut self) {
         let cfg = self.cfg;
-        self.map = VoxelMap::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity);
+        self.map = VoxelMap::of(&cfg);
         self.threshold =
             AdaptiveThreshold::new(cfg.initial_threshold_m, cfg.min_motion_m, cfg.max_range_m);
         self.last = None;
@@ -255,11 +255,7 @@ impl LidarOdometry {
                         keyframes.reproject(occupancy, self_body);
                         report.map_from_base = compose(c.correction, report.map_from_base);
                         report.loop_closure = Some(c);
-                        self.map = VoxelMap::new(
-                            self.cfg.map_voxel_m,
-                            self.cfg.max_points_per_voxel,
-                            self.cfg.planarity,
-                        );
+                        self.map = VoxelMap::of(&self.cfg);
                         let moved = lift(report.map_from_base);
                         let again: Vec<Vector3<f64>> = scan
                             .map_points

@@ -7,7 +7,8 @@
 //! (point-to-plane ICP in [`registration`], robust kernel, correspondence distance from the
 //! [`threshold`]), keeps the wheels' word along any direction the scan cannot see (a bare
 //! corridor's axis), and folds the scan into the map. Pure code on nalgebra: no I/O, so it
-//! runs in the node, in tests and on recorded data alike.
+//! runs in the node, in tests and on recorded data alike ([`mapper`]: a bag's scans and
+//! odometry mapped offline).
 
 pub mod config;
 pub mod envelope;
@@ -15,6 +16,7 @@ pub mod keyframes;
 pub mod lidar_odometry;
 pub mod map_check;
 pub mod map_match;
+pub mod mapper;
 pub mod occupancy;
 pub mod pose_graph;
 pub mod preprocess;

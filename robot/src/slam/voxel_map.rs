@@ -3,6 +3,11 @@
 //!
 //! Points are in `map`. A query looks in the voxel of the point and its 26 neighbours for
 //! the plane nearest to it; the registration then pulls the point onto that plane.
+//!
+//! A planar laser (one ring) draws lines, not surfaces: its voxels hold the vertical plane
+//! through the line their points make on the floor plan (`single_ring`), which is what a
+//! 2D scan matcher pairs a point with (point-to-line), while the floor prior holds height,
+//! roll and pitch.
 
 use crate::hashing::CellMap;
 
@@ -28,6 +33,8 @@ pub struct VoxelMap {
     voxel_m: f64,
     max_points: usize,
     planarity: f64,
+    /// The points come from one ring: fit vertical planes through lines.
+    single_ring: bool,
     voxels: Voxels,
 }
 
@@ -37,7 +44,16 @@ impl VoxelMap {
             voxel_m,
             max_points,
             planarity,
+            single_ring: false,
             voxels: Voxels::default(),
+        }
+    }
+
+    /// The local map the LiDAR odometry's settings describe.
+    pub fn of(cfg: &super::config::LioConfig) -> Self {
+        Self {
+            single_ring: cfg.single_ring,
+            ..Self::new(cfg.map_voxel_m, cfg.max_points_per_voxel, cfg.planarity)
         }
     }
 
@@ -76,10 +92,14 @@ impl VoxelMap {
         }
         touched.sort_unstable();
         touched.dedup();
+        let (planarity, single_ring) = (self.planarity, self.single_ring);
         for key in touched {
-            let planarity = self.planarity;
             if let Some(v) = self.voxels.get_mut(&key) {
-                v.plane = fit_plane(&v.points, planarity);
+                v.plane = if single_ring {
+                    fit_vertical_plane(&v.points, planarity)
+                } else {
+                    fit_plane(&v.points, planarity)
+                };
             }
         }
     }
@@ -178,6 +198,41 @@ pub fn fit_plane(points: &[Vector3<f64>], planarity: f64) -> Option<Plane> {
         .then_some(Plane { centroid, normal })
 }
 
+/// The vertical plane through `points` seen from above, when they lie along a line there:
+/// the spread across it below `planarity` times the spread along it; at least five points.
+/// For a planar laser, whose voxels hold one ring's points, not a surface.
+pub fn fit_vertical_plane(points: &[Vector3<f64>], planarity: f64) -> Option<Plane> {
+    if points.len() < 5 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let centroid = points.iter().sum::<Vector3<f64>>() / n;
+    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let (dx, dy) = (p.x - centroid.x, p.y - centroid.y);
+        xx += dx * dx;
+        xy += dx * dy;
+        yy += dy * dy;
+    }
+    let (xx, xy, yy) = (xx / n, xy / n, yy / n);
+    // The 2 × 2 covariance's eigenvalues, and the normal: the eigenvector of the smaller.
+    let mean = 0.5 * (xx + yy);
+    let root = (0.25 * (xx - yy).powi(2) + xy * xy).sqrt();
+    let (large, small) = (mean + root, mean - root);
+    if large <= 0.0 || small > planarity * planarity * large {
+        return None;
+    }
+    let (nx, ny) = if xy.abs() > 1e-15 {
+        (xy, small - xx)
+    } else if xx <= yy {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let normal = Vector3::new(nx, ny, 0.0).try_normalize(1e-12)?;
+    Some(Plane { centroid, normal })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -217,6 +272,38 @@ mod tests {
             })
             .collect();
         assert!(fit_plane(&noisy, 0.3).is_some());
+    }
+
+    #[test]
+    fn one_rings_line_is_a_vertical_plane_and_its_corner_is_not() {
+        // A wall along y at x = 2 seen by a planar laser 0.3 m up, with 1 cm noise.
+        let line: Vec<Vector3<f64>> = (0..20)
+            .map(|i| {
+                let f = f64::from(i);
+                Vector3::new(2.0 + 0.01 * (f * 2.3).sin(), 0.02 * f, 0.3)
+            })
+            .collect();
+        // In 3D the ring's line with its noise reads as a sliver of floor, not as a wall.
+        let flat = fit_plane(&line, 0.3);
+        assert!(flat.is_none_or(|p| p.normal.z.abs() > 0.9), "{flat:?}");
+        let p = fit_vertical_plane(&line, 0.3).expect("a line on the plan");
+        assert!(
+            p.normal.x.abs() > 0.99 && p.normal.z == 0.0,
+            "{:?}",
+            p.normal
+        );
+        // The same along a diagonal.
+        let diagonal: Vec<Vector3<f64>> = (0..20)
+            .map(|i| Vector3::new(0.02 * f64::from(i), 0.02 * f64::from(i), 0.3))
+            .collect();
+        let p = fit_vertical_plane(&diagonal, 0.3).unwrap();
+        assert!((p.normal.x + p.normal.y).abs() < 1e-9, "{:?}", p.normal);
+        // A corner's two legs are no line.
+        let corner: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(0.03 * f64::from(i), 0.0, 0.3))
+            .chain((1..10).map(|i| Vector3::new(0.0, 0.03 * f64::from(i), 0.3)))
+            .collect();
+        assert!(fit_vertical_plane(&corner, 0.3).is_none());
     }
 
     #[test]

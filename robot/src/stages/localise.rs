@@ -69,6 +69,22 @@ impl Default for LocaliseConfig {
     }
 }
 
+impl LocaliseConfig {
+    /// The settings for a planar laser (one ring: a SICK or Hokuyo) in place of the
+    /// VLP-16: vertical planes through its lines, a finer thinning and fewer matches
+    /// needed (a 720-beam scan keeps a few hundred points, not 2,000), returns from 0.1 m,
+    /// and every return an obstacle, since it sees neither the floor nor above its own height.
+    pub fn planar_laser(mut self) -> Self {
+        self.lio.single_ring = true;
+        self.lio.scan_voxel_m = 0.1;
+        self.lio.min_matches = 30;
+        self.lio.min_range_m = 0.1;
+        self.occupancy.min_height_m = -10.0;
+        self.occupancy.max_height_m = 10.0;
+        self
+    }
+}
+
 /// What the localise stage hands on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Located {
