@@ -116,6 +116,7 @@ impl Mapper {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::slam::map_check::CheckConfig;
     use conav_protocol::grid::{OCCUPIED, UNKNOWN};
     use conav_protocol::{CloudPoint, Mount};
 
@@ -189,7 +190,7 @@ mod tests {
     }
 
     #[test]
-    fn a_planar_lasers_recording_with_drifting_odometry_maps_the_corridor() {
+    fn a_planar_lasers_recording_with_drifting_odometry_maps_the_corridor_and_localises_on_it() {
         // The recorded odometry drifts: 3 % long and 0.4°/s of heading.
         let odom = |t: f64| {
             let p = truth(t);
@@ -247,6 +248,36 @@ mod tests {
         assert!(
             at(4.0, 0.0) != OCCUPIED && at(4.0, 0.0) != UNKNOWN,
             "the floor is free"
+        );
+
+        // Localising on it with the same laser: the map check tells a right pose from one
+        // 0.4 m to the side, and the search finds the right one again.
+        let check = CheckConfig::default();
+        let here = truth(9.0);
+        let fit_at = |placed: Pose2| {
+            let mut lio = LidarOdometry::new(cfg.lio, None);
+            lio.localise_in(&grid, None, check, [-10.0, 10.0]);
+            let scan = corridor_scan(9.0, here, 99);
+            let report = lio
+                .process(&scan, |_| Some(Pose2::default()), [0.0; 4], placed)
+                .unwrap();
+            (report.map_fit.unwrap(), lio.search(placed))
+        };
+        let (right, _) = fit_at(here);
+        let aside = Pose2::new(here.x, here.y + 0.4, here.theta);
+        let (wrong, found) = fit_at(aside);
+        assert!(
+            right >= 0.9 && wrong < check.min_fit,
+            "fit {right:.2} right, {wrong:.2} aside"
+        );
+        let (pose, fit) = found.expect("a pose is found");
+        assert!(
+            fit >= check.accept_fit && (pose.x - here.x).hypot(pose.y - here.y) < 0.1,
+            "found ({:.2}, {:.2}) fitting {fit:.2}; the chair at ({:.2}, {:.2})",
+            pose.x,
+            pose.y,
+            here.x,
+            here.y
         );
     }
 
