@@ -2,6 +2,7 @@
 
 mod cli;
 mod log;
+mod mcap_chunks;
 mod mcap_log;
 mod plots;
 

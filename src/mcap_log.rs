@@ -376,6 +376,8 @@ pub struct Readback {
 pub fn read(path: &Path) -> Result<Readback> {
     let bytes =
         std::fs::read(path).with_context(|| format!("{}: cannot read the file", path.display()))?;
+    let bytes =
+        crate::mcap_chunks::uncompressed(bytes).with_context(|| format!("{}", path.display()))?;
     read_bytes(&bytes).with_context(|| format!("{}", path.display()))
 }
 

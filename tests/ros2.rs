@@ -327,5 +327,25 @@ fn bag_info_reads_another_robots_ros2_bag_and_names_the_message_that_does_not_fi
         "{said}"
     );
     assert!(!map.exists(), "nothing written");
+    // The same bag in zstd and in lz4 chunks reads the same.
+    for compression in ["zstd", "lz4"] {
+        let packed = dir.join(format!("foreign-{compression}.mcap"));
+        python_says_all_ok(
+            "ros2_foreign_bag.py",
+            &[packed.to_str().unwrap(), compression],
+            Duration::from_secs(60),
+        );
+        let packed_bytes = std::fs::read(&packed).unwrap();
+        assert!(
+            packed_bytes
+                .windows(compression.len())
+                .any(|w| w == compression.as_bytes()),
+            "{compression} chunks"
+        );
+        let out = bag_info(&packed);
+        let again = String::from_utf8_lossy(&out.stdout);
+        let body = |text: &str| text.lines().skip(1).collect::<Vec<_>>().join("\n");
+        assert_eq!(body(&again), body(&stdout), "{compression}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -68,7 +68,7 @@ pub fn run(args: &BagArgs) -> Result<()> {
         let m = match message {
             Ok(m) => m,
             Err(e) => {
-                damage = Some(stream_error(&e));
+                damage = Some(e.to_string());
                 break;
             }
         };
@@ -180,27 +180,15 @@ pub fn run(args: &BagArgs) -> Result<()> {
     }
 }
 
-/// The bytes of an MCAP file, checked to start as one.
+/// The bytes of an MCAP file, checked to start as one, with its compressed chunks
+/// uncompressed (`crate::mcap_chunks`).
 pub fn read_mcap(file: &std::path::Path) -> Result<Vec<u8>> {
     let shown = file.display();
     let bytes = std::fs::read(file).with_context(|| format!("{shown}: cannot read the file"))?;
     if !bytes.starts_with(mcap::MAGIC) {
         anyhow::bail!("{shown}: not an MCAP file: it does not start with the MCAP magic bytes");
     }
-    Ok(bytes)
-}
-
-/// What a failure to read on in an MCAP file means, for its reader.
-pub fn stream_error(e: &mcap::McapError) -> String {
-    let text = e.to_string();
-    if text.contains("Unsupported compression") {
-        format!(
-            "{text}: this build reads uncompressed chunks only; rewrite the file without \
-             chunk compression"
-        )
-    } else {
-        text
-    }
+    crate::mcap_chunks::uncompressed(bytes).with_context(|| shown.to_string())
 }
 
 /// Nanoseconds since the epoch as seconds, for a log line.

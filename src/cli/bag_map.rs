@@ -24,7 +24,7 @@ use conav_robot::slam::mapper::{Mapper, Revolution};
 use conav_robot::NodeConfig;
 use nalgebra::Isometry3;
 
-use super::bag::{read_mcap, stream_error};
+use super::bag::read_mcap;
 
 /// The kinds of scan a bag may hold, by their ROS 2 type.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,8 +75,8 @@ struct Survey {
     odometry: BTreeMap<String, Vec<(f64, Pose2)>>,
     child_frame: BTreeMap<String, String>,
     statics: Vec<Transform>,
-    /// The first message that did not decode, per topic read.
-    refused: BTreeMap<String, String>,
+    /// Odometry messages that did not decode, per topic: how many, and the first.
+    refused: BTreeMap<String, (usize, String)>,
 }
 
 pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
@@ -121,18 +121,20 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
         "odometry (nav_msgs/msg/Odometry)",
         &shown,
     )?;
-    if let Some(why) = survey.refused.get(&odom_topic) {
-        bail!("{shown}: {why}");
-    }
-    let poses = survey
+    let odom_refused = survey.refused.get(&odom_topic);
+    let mut poses = survey
         .odometry
         .get(&odom_topic)
         .cloned()
         .unwrap_or_default();
+    poses.sort_by(|a, b| a.0.total_cmp(&b.0));
     if poses.len() < 2 {
         bail!(
-            "{shown}: {odom_topic} holds {} odometry message(s); at least two are needed",
-            poses.len()
+            "{shown}: {odom_topic} holds {} odometry message(s) that decode; at least two are needed{}",
+            poses.len(),
+            odom_refused.map_or(String::new(), |(n, first)| format!(
+                " ({n} refused; the first: {first})"
+            ))
         );
     }
     let base = survey
@@ -154,6 +156,7 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
         .map(|w| (w[1].1.x - w[0].1.x).hypot(w[1].1.y - w[0].1.y))
         .sum();
     let odometry_count = poses.len();
+    let odom_span = (poses[0].0, poses[poses.len() - 1].0);
     mapper.set_odometry(poses);
 
     // Second pass: the scans, in the order the bag holds them.
@@ -161,11 +164,12 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
     let mut assembler: Option<Assembler> = None;
     let mut tally = Tally::default();
     let mut last_stamp = 0.0;
+    let mut scan_span = (f64::INFINITY, f64::NEG_INFINITY);
     let stream =
         mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
             .with_context(|| format!("{shown}: not an MCAP file"))?;
     for message in stream {
-        let m = message.map_err(|e| anyhow::anyhow!("{shown}: {}", stream_error(&e)))?;
+        let m = message.map_err(|e| anyhow::anyhow!("{shown}: {e}"))?;
         if m.channel.topic != scan_topic {
             continue;
         }
@@ -228,6 +232,7 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
         };
         for cloud in clouds {
             last_stamp = cloud.stamp + f64::from(cloud.scan_duration_s);
+            scan_span = (scan_span.0.min(cloud.stamp), scan_span.1.max(last_stamp));
             match mapper.scan(&cloud) {
                 Revolution::Mapped(report) => {
                     if report.trusted {
@@ -246,10 +251,18 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
     let mapped = tally.registered + tally.odometry_only;
     let Some(grid) = mapper.grid(last_stamp) else {
         bail!(
-            "{shown}: no revolution of {scan_topic} could be mapped ({} message(s), {} outside the odometry's span, {} refused{})",
+            "{shown}: no revolution of {scan_topic} could be mapped ({} message(s), {} outside the odometry's span, {} refused{}{})",
             tally.messages,
             tally.no_odometry,
             tally.refused,
+            if scan_span.0 <= scan_span.1 {
+                format!(
+                    "; the scans are stamped {:.3}–{:.3} s, the odometry {:.3}–{:.3} s",
+                    scan_span.0, scan_span.1, odom_span.0, odom_span.1
+                )
+            } else {
+                String::new()
+            },
             tally.listed.first().map_or(String::new(), |l| format!("; the first: {l}"))
         );
     };
@@ -317,6 +330,9 @@ pub fn build_from_bag(args: &FromBag<'_>) -> Result<()> {
         count(conav_protocol::grid::OCCUPIED),
         count(conav_protocol::grid::FREE)
     );
+    if let Some((n, first)) = odom_refused {
+        println!("refused: {n} message(s) of {odom_topic}, the first: {first}");
+    }
     for line in &tally.listed {
         println!("refused: {line}");
     }
@@ -362,7 +378,7 @@ fn first_pass(bytes: &[u8], shown: &str) -> Result<Survey> {
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
             .with_context(|| format!("{shown}: not an MCAP file"))?;
     for message in stream {
-        let m = message.map_err(|e| anyhow::anyhow!("{shown}: {}", stream_error(&e)))?;
+        let m = message.map_err(|e| anyhow::anyhow!("{shown}: {e}"))?;
         let topic = &m.channel.topic;
         let ty = m
             .channel
@@ -385,9 +401,11 @@ fn first_pass(bytes: &[u8], shown: &str) -> Result<Survey> {
                         .push((h.stamp_s, pose));
                 }
                 Err(e) => {
-                    s.refused.entry(topic.clone()).or_insert_with(|| {
-                        format!("{topic} (log time {:.3} s): {e}", m.log_time as f64 * 1e-9)
+                    let (n, _) = s.refused.entry(topic.clone()).or_insert_with(|| {
+                        let first = format!("log time {:.3} s: {e}", m.log_time as f64 * 1e-9);
+                        (0, first)
                     });
+                    *n += 1;
                 }
             }
         } else if topic.trim_start_matches('/').ends_with("tf_static") {

@@ -7,7 +7,7 @@ Against `conav sim --ros2-domain 0` in the corridor: sends a /goal_pose to the t
 area behind the chair (a turn about and 3.5 m), and records /scan (sensor_msgs/LaserScan,
 the planar scan) and /odom (nav_msgs/Odometry) until the goal is reached, with
 /tf_static as a late joiner gets it. The bag has no other topic: what a lab with a planar
-laser and wheel odometry would have. Prints `all ok`.
+laser and wheel odometry would have, in zstd chunks as rosbag2 writes them. Prints `all ok`.
 """
 
 import json
@@ -110,7 +110,8 @@ if counts["/scan"] < 50 or counts["/odom"] < 200:
     fail(f"too little recorded: {counts}")
 
 with open(OUT, "wb") as f:
-    w = Writer(f, compression=CompressionType.NONE)
+    # zstd chunks, as `ros2 bag record -s mcap` writes them by default.
+    w = Writer(f, compression=CompressionType.ZSTD)
     w.start(profile="ros2", library="ros2_drive_bag.py")
     channels = {}
     for topic, ty in TOPICS.items():

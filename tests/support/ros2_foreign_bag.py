@@ -1,7 +1,9 @@
 """Writes a ROS 2 bag as another robot's recorder would, with stock Python writers only
 (the `mcap` package's writer, `rosbags` for the definitions and the CDR):
 
-    python ros2_foreign_bag.py OUT.mcap
+    python ros2_foreign_bag.py OUT.mcap [none|zstd|lz4]
+
+The chunks are compressed as the second argument says (none by default).
 
 Topics: /points (sensor_msgs/PointCloud2), /scan (sensor_msgs/LaserScan, its third message
 cut short), /imu (sensor_msgs/Imu), /odom (nav_msgs/Odometry), /tf (tf2_msgs/TFMessage),
@@ -17,6 +19,8 @@ from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 OUT = sys.argv[1]
+COMPRESSION = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[
+    sys.argv[2] if len(sys.argv) > 2 else "none"]
 TS = get_typestore(Stores.ROS2_JAZZY)
 VELODYNE = {
     "velodyne_msgs/msg/VelodynePacket": "builtin_interfaces/Time stamp\nuint8[1206] data\n",
@@ -89,8 +93,7 @@ def messages(i):
 
 
 with open(OUT, "wb") as f:
-    # Chunks uncompressed: this build reads no zstd or lz4 (docs/ros2.md).
-    w = Writer(f, compression=CompressionType.NONE)
+    w = Writer(f, compression=COMPRESSION)
     w.start(profile="ros2", library="ros2_foreign_bag.py")
     channels = {}
     for i in range(10):

@@ -182,6 +182,19 @@ impl<'a> CdrReader<'a> {
         Ok(f32::from_le_bytes(self.take(field)?))
     }
 
+    /// `count` elements of `size` bytes from `start` (of the body) do not fit the message.
+    fn past_end(&self, field: &str, count: usize, size: usize, start: usize) -> DecodeError {
+        Self::err(
+            self.schema,
+            field,
+            format!(
+                "{count} × {size} bytes at byte {} run past the message's end ({} bytes)",
+                start + CDR_LE.len(),
+                self.body.len() + CDR_LE.len()
+            ),
+        )
+    }
+
     /// A sequence's length, checked against what is left of the message (`size` bytes an
     /// element at least) and against `max`.
     fn length(&mut self, field: &str, size: usize, max: usize) -> Result<usize, DecodeError> {
@@ -195,15 +208,7 @@ impl<'a> CdrReader<'a> {
         }
         let start = self.pos.next_multiple_of(size.max(1));
         if n.saturating_mul(size) > self.body.len().saturating_sub(start) {
-            return Err(Self::err(
-                self.schema,
-                field,
-                format!(
-                    "{n} × {size} bytes at byte {} run past the message's end ({} bytes)",
-                    start + CDR_LE.len(),
-                    self.body.len() + CDR_LE.len()
-                ),
-            ));
+            return Err(self.past_end(field, n, size, start));
         }
         Ok(n)
     }
@@ -296,17 +301,7 @@ impl<'a> CdrReader<'a> {
             .checked_mul(count)
             .and_then(|n| start.checked_add(n))
             .filter(|end| *end <= self.body.len())
-            .ok_or_else(|| {
-                Self::err(
-                    self.schema,
-                    field,
-                    format!(
-                        "{count} × {size} bytes at byte {} run past the message's end ({} bytes)",
-                        start + CDR_LE.len(),
-                        self.body.len() + CDR_LE.len()
-                    ),
-                )
-            })?;
+            .ok_or_else(|| self.past_end(field, count, size, start))?;
         self.pos = end;
         Ok(())
     }
