@@ -335,8 +335,8 @@ pub struct MapSection {
     /// The map file (`conav map build` or `conav map survey`); absent: the chair maps as it
     /// drives.
     pub file: Option<PathBuf>,
-    /// Where the chair stands at start, in the map (x m, y m, yaw rad); a person can set it
-    /// later from the UI.
+    /// Where the chair stands at start, in the map (x m, y m, yaw rad); absent: not known,
+    /// and searched for on the whole map. A person can set it later from the UI.
     #[serde(default)]
     pub initial_pose: Option<[f64; 3]>,
 }
@@ -432,7 +432,8 @@ pub struct Chair {
     /// The gamepad's deadzone, when one is read.
     pub gamepad: Option<f64>,
     pub map: Option<PathBuf>,
-    pub initial_pose: Pose2,
+    /// Where the chair stands at start on its map; None: not known (searched for).
+    pub initial_pose: Option<Pose2>,
     pub zenoh: ZenohSection,
 }
 
@@ -588,8 +589,11 @@ impl Chair {
             path: shown.clone(),
             message: format!("[wheels] or [limits]: {m}"),
         })?;
-        let [x, y, theta] = file.map.initial_pose.unwrap_or([0.0; 3]);
-        if ![x, y, theta].iter().all(|v| v.is_finite()) {
+        let initial_pose = file
+            .map
+            .initial_pose
+            .map(|[x, y, theta]| Pose2 { x, y, theta });
+        if !initial_pose.is_none_or(|p| [p.x, p.y, p.theta].iter().all(|v| v.is_finite())) {
             return Err(ConfigError::Parse {
                 path: shown,
                 message: "[map] initial_pose: every value must be a number".into(),
@@ -623,7 +627,7 @@ impl Chair {
             board_timeout_s: board_timeout,
             gamepad: file.gamepad.enabled.then_some(pad_deadzone),
             map: file.map.file.as_ref().map(relative),
-            initial_pose: Pose2 { x, y, theta },
+            initial_pose,
             zenoh: file.zenoh,
         })
     }
@@ -739,11 +743,11 @@ mod tests {
         assert_eq!(c.lidar, Source::Pcap("/etc/conav/capture.pcap".into()));
         assert_eq!(
             c.initial_pose,
-            Pose2 {
+            Some(Pose2 {
                 x: 1.0,
                 y: 2.0,
                 theta: 0.5
-            }
+            })
         );
     }
 

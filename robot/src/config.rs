@@ -110,6 +110,46 @@ impl NodeConfig {
             check.search_rad,
             std::f64::consts::PI,
         )?;
+        let anywhere = &check.anywhere;
+        positive(
+            "localise.check.anywhere.max_range_m",
+            anywhere.max_range_m,
+            200.0,
+        )?;
+        positive("localise.check.anywhere.thin_m", anywhere.thin_m, 10.0)?;
+        positive(
+            "localise.check.anywhere.distinct_m",
+            anywhere.distinct_m,
+            100.0,
+        )?;
+        positive(
+            "localise.check.anywhere.distinct_rad",
+            anywhere.distinct_rad,
+            3.2,
+        )?;
+        positive("localise.check.anywhere.ambiguity", anywhere.ambiguity, 1.0)?;
+        positive("localise.check.anywhere.min_score", anywhere.min_score, 1.0)?;
+        positive("localise.check.anywhere.window", anywhere.window, 1.0)?;
+        positive(
+            "localise.check.anywhere.coarse_tolerance_m",
+            anywhere.coarse_tolerance_m,
+            5.0,
+        )?;
+        positive(
+            "localise.check.anywhere.clearance_m",
+            anywhere.clearance_m,
+            5.0,
+        )?;
+        for (name, n) in [
+            ("max_points", anywhere.max_points),
+            ("budget", anywhere.budget),
+        ] {
+            if !(1..=10_000_000).contains(&n) {
+                return Err(format!(
+                    "localise.check.anywhere.{name} must be 1 to 10000000, got {n}"
+                ));
+            }
+        }
         positive(
             "localise.occupancy.resolution_m",
             self.localise.occupancy.resolution_m,

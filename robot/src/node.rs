@@ -153,6 +153,13 @@ impl Node {
         }
     }
 
+    /// The chair's position on its map is not known: it is lost until the localisation's
+    /// search of the whole map finds it, or a person sets it (`cmd/initial_pose`). False
+    /// where that search cannot run (no map, no LiDAR odometry, or the search off).
+    pub fn position_unknown(&mut self) -> bool {
+        self.stages.localiser.position_unknown()
+    }
+
     pub fn config(&self) -> &NodeConfig {
         &self.cfg
     }

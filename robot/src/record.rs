@@ -45,8 +45,8 @@ const MAX_FRAME_BYTES: u32 = 64 << 20;
 pub struct Header {
     pub chair: String,
     pub config: NodeConfig,
-    /// Where the chair started in the map (None: no map; with no map recorded, a
-    /// node that builds its map as it goes).
+    /// Where the chair started in the map (None: not known, and searched for on the map
+    /// recorded; or no map; with no map recorded, a node that builds its map as it goes).
     pub initial_pose: Option<Pose2>,
     pub destinations: Vec<Place>,
     /// Where the run came from, for people: scenario, seed, command line.
@@ -138,6 +138,19 @@ impl Recording {
                 },
                 pose,
             ),
+            (Some(grid), None) => {
+                let mut node = Node::with_map(
+                    chair,
+                    self.header.config,
+                    MapData {
+                        grid: grid.clone(),
+                        destinations: self.header.destinations.clone(),
+                    },
+                    Pose2::default(),
+                );
+                node.position_unknown();
+                node
+            }
             (None, Some(pose)) => Node::mapping(
                 chair,
                 self.header.config,

@@ -96,6 +96,18 @@ impl Harness {
         }
     }
 
+    /// The node is not told where the chair starts on its map: it searches the whole map
+    /// for it (`Node::position_unknown`). Call before the first step. Panics where the
+    /// node cannot search (no map, or the search off in its configuration).
+    pub fn position_unknown(mut self) -> Self {
+        assert!(
+            self.node.position_unknown(),
+            "the node has a map and its whole-map search on"
+        );
+        self.header.initial_pose = None;
+        self
+    }
+
     /// Records every cycle's inputs from now on; call before the first step, so that the
     /// recording can rebuild the node as it started.
     pub fn recording(mut self) -> Self {

@@ -70,31 +70,96 @@ fn a_start_a_metre_and_twenty_degrees_off_is_found_and_the_run_goes_on() {
 }
 
 #[test]
-fn a_start_far_off_is_reported_lost_and_the_chair_does_not_drive() {
+fn a_start_far_off_is_reported_lost_then_found_on_the_whole_map_and_driven_on() {
     let mut h = corridor("lost", 73);
-    // Told it stands 12 m on, facing the wall: nothing within the search fits.
+    // Told it stands 12 m on, facing the wall: nothing within the search around that
+    // fits, so it is lost, and the search of the whole map finds where it is while the
+    // rider turns the chair in place (the corridor's boards repeat every 5.6 m: one
+    // revolution from standing still leaves places alike).
     let script = Script::new()
         .at(0.5, set_pose(12.0, 0.0, 90f64.to_radians()))
-        .at(3.0, mode(Mode::Autonomous))
-        .at(3.0, goto("end"));
+        .joy(1.0, 11.5, 0.0, 0.5);
     let r = run(&mut h, &script, 12.0, |_| false);
-    let lost: Vec<_> = r
-        .events
-        .iter()
-        .filter(|e| e.kind == EventKind::LocalisationLost)
-        .collect();
+    let lost = r.events_of(EventKind::LocalisationLost);
     assert_eq!(lost.len(), 1, "said once: {:?}", r.events);
     assert!(
         lost[0].message.contains("set the chair's position"),
         "{lost:?}"
     );
+    let found = r
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Relocalised && e.message.contains("found on the map"))
+        .unwrap_or_else(|| panic!("found on the whole map: {:?}", r.events));
+    assert!(
+        found.stamp - lost[0].stamp < 10.0,
+        "{found:?} after {lost:?}"
+    );
+    let (est, truth) = (h.node.pose(), h.truth().pose);
+    assert!(
+        (est.x - truth.x).hypot(est.y - truth.y) < 0.1 && (est.theta - truth.theta).abs() < 0.03,
+        "{est:?} against {truth:?}"
+    );
+    // Lost, it only turned where it stood.
     let moved = (h.truth().pose.x).hypot(h.truth().pose.y);
     assert!(moved < 0.05, "the chair stayed put: {:?}", h.truth().pose);
-    // A person sets the right pose: it drives again.
+    // Found, it drives.
     let script = Script::new()
-        .at(12.0, set_pose(0.0, 0.0, 0.0))
-        .at(13.0, goto("end"));
+        .at(12.0, mode(Mode::Autonomous))
+        .at(12.0, goto("end"));
     let r = run(&mut h, &script, 100.0, reached);
     assert!(r.done_at.is_some(), "reached the end: {:?}", r.events);
+    assert!(r.collisions().is_empty());
+}
+
+#[test]
+fn a_chair_switched_on_where_nobody_said_finds_itself_on_its_map_and_drives() {
+    let corridor = conav_sim::resolve("corridor").unwrap();
+    let map = conav_sim::mapping::surveyed(&corridor);
+    // The chair stands in the corridor between two boards, facing north-west; its node is
+    // told nothing.
+    let mut elsewhere = corridor.clone();
+    elsewhere.start = Pose2::new(7.2, -0.3, 2.2);
+    let mut h = Harness::with_map(
+        &elsewhere,
+        chair("anywhere"),
+        74,
+        conav_sim::SimConfig::default(),
+        conav_robot::NodeConfig::default(),
+        map,
+    )
+    .position_unknown();
+    // The rider turns it in place.
+    let script = Script::new().joy(0.2, 10.0, 0.0, 0.5);
+    let r = run(&mut h, &script, 10.0, |out| {
+        out.events.iter().any(|e| e.kind == EventKind::Relocalised)
+    });
+    let lost = r.events_of(EventKind::LocalisationLost);
+    assert!(
+        lost.first()
+            .is_some_and(|e| e.message.contains("not known")),
+        "said it does not know: {:?}",
+        r.events
+    );
+    let found = r
+        .events_of(EventKind::Relocalised)
+        .first()
+        .map(|e| (*e).clone())
+        .unwrap_or_else(|| panic!("found within 10 s: {:?}", r.events));
+    assert!(found.message.contains("found on the map"), "{found:?}");
+    let (est, truth) = (h.node.pose(), h.truth().pose);
+    assert!(
+        (est.x - truth.x).hypot(est.y - truth.y) < 0.1
+            && conav_robot::geometry::wrap_angle(est.theta - truth.theta).abs() < 0.03,
+        "{est:?} against {truth:?}"
+    );
+    // The rider lets go of the stick (its stream ends, and the dead-man timer says so),
+    // then asks for `start`.
+    let now = h.sim.time_s();
+    let script = Script::new()
+        .at(now + 1.0, mode(Mode::Autonomous))
+        .at(now + 1.0, goto("start"));
+    let r = run(&mut h, &script, now + 40.0, reached);
+    assert!(r.done_at.is_some(), "reached the start: {:?}", r.events);
     assert!(r.collisions().is_empty());
 }

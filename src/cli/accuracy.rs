@@ -26,6 +26,10 @@ pub struct AccuracyArgs {
     /// Drive on this map file (`conav map build`) instead of the scenario's survey.
     #[arg(long, value_name = "FILE.db")]
     map: Option<std::path::PathBuf>,
+    /// Instead of the drives: N chairs placed at random on the map (the first seed's
+    /// draw), each finding itself by the search of the whole map from one revolution.
+    #[arg(long, value_name = "N")]
+    anywhere: Option<usize>,
 }
 
 /// One run's figures.
@@ -145,6 +149,16 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         }
         None => None,
     };
+    if let Some(starts) = args.anywhere {
+        if starts == 0 {
+            bail!("--anywhere must be at least 1");
+        }
+        let map = match map {
+            Some(m) => m,
+            None => super::map::surveyed_warning(&scenario).map,
+        };
+        return super::anywhere::run(&scenario, &map, starts, args.seeds[0]);
+    }
     println!("seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions  map precision / recall");
     for &seed in &args.seeds {
         for (mode, name) in [

@@ -1,6 +1,7 @@
 //! The subcommands, and the Zenoh options they share.
 
 pub mod accuracy;
+mod anywhere;
 pub mod bag;
 pub mod bag_map;
 pub mod devices;

@@ -123,19 +123,34 @@ pub async fn run(args: RobotArgs) -> Result<()> {
             let stored = conav_mapstore::load(path)
                 .with_context(|| format!("{}: [map] file", chair.path.display()))?;
             info!(map = %path.display(), source = %stored.source, "driving on a map file");
-            Node::with_map(
+            let mut node = Node::with_map(
                 chair.id.clone(),
                 chair.node,
                 conav_robot::MapData {
                     grid: stored.grid,
                     destinations: stored.destinations,
                 },
-                chair.initial_pose,
-            )
+                chair.initial_pose.unwrap_or_default(),
+            );
+            if chair.initial_pose.is_none() {
+                if !node.position_unknown() {
+                    anyhow::bail!(
+                        "{}: [map] has no initial_pose, and this node cannot search its map for the chair (its LiDAR odometry or its whole-map search is off): give initial_pose = [x, y, yaw]",
+                        chair.path.display()
+                    );
+                }
+                info!("no [map] initial_pose: the chair searches its whole map for where it is");
+            }
+            node
         }
         None => {
             info!("no map file: the chair maps as it drives");
-            Node::mapping(chair.id.clone(), chair.node, Vec::new(), chair.initial_pose)
+            Node::mapping(
+                chair.id.clone(),
+                chair.node,
+                Vec::new(),
+                chair.initial_pose.unwrap_or_default(),
+            )
         }
     };
     let clock = ChairClock::start();

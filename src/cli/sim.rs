@@ -71,6 +71,10 @@ pub struct SimArgs {
     /// With --devices: the motor board falls silent at this simulated second.
     #[arg(long, value_name = "SECS", requires = "devices")]
     stop_board_at: Option<f64>,
+    /// The robot is not told where the chair starts: it searches its whole map for it, as
+    /// a chair switched on without `[map] initial_pose` does.
+    #[arg(long, conflicts_with_all = ["mapping", "devices"])]
+    pose_unknown: bool,
 }
 
 /// Where `--record` goes: a cycle file, or an MCAP file with the chair's samples beside.
@@ -181,6 +185,10 @@ pub async fn run(args: SimArgs) -> Result<()> {
         conav_robot::NodeConfig::default(),
         source,
     );
+    if args.pose_unknown {
+        harness = harness.position_unknown();
+        info!("the robot is not told where the chair starts: it searches its map");
+    }
     let mut recorder = match (&args.record, samples) {
         (Some(path), Some(samples)) => {
             harness = harness.recording();

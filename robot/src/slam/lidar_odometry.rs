@@ -8,9 +8,10 @@
 use conav_protocol::{OccupancyGrid, PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
+use super::anywhere::{spread, PlaceIndex, Search};
 use super::config::LioConfig;
 use super::keyframes::{integrate, KeyframeConfig, KeyframeMap, LoopClosure};
-use super::map_check::{fit, search, CheckConfig};
+use super::map_check::{fit, refine, search, CheckConfig};
 use super::map_match::{match_scan, DistanceField, MatchConfig};
 use super::occupancy::{OccupancyConfig, OccupancyMap};
 use super::preprocess::{lift, preprocess};
@@ -54,8 +55,12 @@ pub struct LidarOdometry {
     /// is only checked against), and the heights its walls hold.
     field: Option<(DistanceField, Option<MatchConfig>, [f64; 2])>,
     check: CheckConfig,
-    /// The last revolution's returns in that band (`base_link`), for a pose search.
+    /// The given map's index for a search over all of it, when that search is on.
+    index: Option<PlaceIndex>,
+    /// The last revolution's returns in that band (`base_link`), for a pose search, and,
+    /// while the whole map's search is on, one of them per `anywhere.thin_m` square.
     last_band: Vec<[f64; 2]>,
+    last_spread: Vec<[f64; 2]>,
     /// The 2D occupancy grid built from the keyframes, and the keyframes' pose graph,
     /// when mapping.
     occupancy: Option<(OccupancyMap, KeyframeMap)>,
@@ -77,7 +82,9 @@ impl LidarOdometry {
             cfg,
             field: None,
             check: CheckConfig::default(),
+            index: None,
             last_band: Vec::new(),
+            last_spread: Vec::new(),
             occupancy: mapping.map(|(o, k)| {
                 let grid = OccupancyMap::new(o);
                 let band = grid.band();
@@ -112,8 +119,16 @@ impl LidarOdometry {
         check: CheckConfig,
         band: [f64; 2],
     ) {
-        let reach = matching.map_or(0.0, |m| m.reach_m).max(check.tolerance_m);
-        self.field = Some((DistanceField::new(grid, reach), matching, band));
+        let anywhere = &check.anywhere;
+        let mut reach = matching.map_or(0.0, |m| m.reach_m).max(check.tolerance_m);
+        if anywhere.enabled {
+            reach = reach.max(anywhere.coarse_tolerance_m);
+        }
+        let field = DistanceField::new(grid, reach);
+        self.index = anywhere
+            .enabled
+            .then(|| PlaceIndex::new(grid, &field, anywhere.coarse_tolerance_m, anywhere));
+        self.field = Some((field, matching, band));
         self.check = check;
     }
 
@@ -121,6 +136,42 @@ impl LidarOdometry {
     pub fn search(&self, around: Pose2) -> Option<(Pose2, f64)> {
         let (field, _, _) = self.field.as_ref()?;
         search(field, &self.last_band, around, &self.check)
+    }
+
+    /// The last revolution's returns in the map's band (`base_link`).
+    pub fn band(&self) -> &[[f64; 2]] {
+        &self.last_band
+    }
+
+    /// A search of the whole given map for where the last revolution was seen from; None
+    /// without a map, with the search off, or with too few returns.
+    pub fn search_anywhere(&self) -> Option<Search> {
+        self.index.as_ref()?;
+        let c = &self.check;
+        Search::new(&self.last_band, c.tolerance_m, c.min_points, c.anywhere)
+    }
+
+    /// Advances `search` by its budget; true when it is done (or cannot go on: no map).
+    /// `band`: the returns it searches for, to refine its places with.
+    pub fn advance(&self, search: &mut Search, band: &[[f64; 2]]) -> bool {
+        let (Some(index), Some((field, _, _))) = (self.index.as_ref(), self.field.as_ref()) else {
+            return true;
+        };
+        search.advance(index, |p| refine(field, band, p, &self.check))
+    }
+
+    /// The share of the last revolution's returns on the given map's walls at `pose`, one
+    /// return of each square of `anywhere.thin_m` (as the whole map's search weighs them).
+    pub fn fit_at(&self, pose: Pose2) -> Option<f64> {
+        let (field, _, _) = self.field.as_ref()?;
+        fit(field, &self.last_spread, pose, &self.check)
+    }
+
+    /// Where `band` fits the given map best within 15 cm and 3° of `around`: the pose, its
+    /// fit and its score.
+    pub fn refine(&self, band: &[[f64; 2]], around: Pose2) -> Option<(Pose2, f64, f64)> {
+        let (field, _, _) = self.field.as_ref()?;
+        refine(field, band, around, &self.check)
     }
 
     /// Forgets the local map and the motion so far: the next revolution starts afresh from
@@ -220,6 +271,9 @@ impl LidarOdometry {
                 .filter(|p| (band[0]..=band[1]).contains(&p.z))
                 .map(|p| [p.x, p.y])
                 .collect();
+            if self.index.is_some() {
+                self.last_spread = spread(&self.last_band, self.check.anywhere.thin_m);
+            }
             let matched = matching
                 .as_ref()
                 .and_then(|cfg| match_scan(field, &self.last_band, report.map_from_base, cfg));

@@ -7,6 +7,7 @@
 use conav_protocol::Pose2;
 use serde::{Deserialize, Serialize};
 
+use super::anywhere::AnywhereConfig;
 use super::map_match::DistanceField;
 use crate::geometry::wrap_angle;
 
@@ -39,6 +40,10 @@ pub struct CheckConfig {
     pub retry_revolutions: u32,
     /// Fewer returns in the band than this and the revolution says nothing.
     pub min_points: usize,
+    /// The search over the whole map, when the position is unknown or the search around
+    /// the estimate did not find it (off in configurations made before it).
+    #[serde(default = "AnywhereConfig::off")]
+    pub anywhere: AnywhereConfig,
 }
 
 impl Default for CheckConfig {
@@ -55,6 +60,7 @@ impl Default for CheckConfig {
             near_rad: 0.17,
             retry_revolutions: 10,
             min_points: 30,
+            anywhere: AnywhereConfig::default(),
         }
     }
 }
@@ -89,7 +95,7 @@ pub fn fit(
 
 /// A soft score for ranking poses in the search: each return counts 1 on a wall, falling
 /// to 0 at the tolerance.
-fn score(field: &DistanceField, points: &[[f64; 2]], pose: Pose2, tol: f64) -> f64 {
+pub fn score(field: &DistanceField, points: &[[f64; 2]], pose: Pose2, tol: f64) -> f64 {
     let sc = pose.theta.sin_cos();
     points
         .iter()
@@ -167,6 +173,28 @@ pub fn search(
         }
     }
     within(cfg.search_m, cfg.search_rad)
+}
+
+/// The best pose within 15 cm and 3° of `around`, its fit and its score: a pose the whole
+/// map's search found (`super::anywhere`), made as exact as the search here makes one.
+pub fn refine(
+    field: &DistanceField,
+    points_in_base: &[[f64; 2]],
+    around: Pose2,
+    cfg: &CheckConfig,
+) -> Option<(Pose2, f64, f64)> {
+    let narrow = CheckConfig {
+        search_m: 0.15,
+        search_rad: 0.05,
+        near_m: 0.0,
+        ..*cfg
+    };
+    let (pose, fit) = search(field, points_in_base, around, &narrow)?;
+    Some((
+        pose,
+        fit,
+        score(field, points_in_base, pose, cfg.tolerance_m),
+    ))
 }
 
 #[cfg(test)]

@@ -10,6 +10,7 @@
 //! runs in the node, in tests and on recorded data alike ([`mapper`]: a bag's scans and
 //! odometry mapped offline).
 
+pub mod anywhere;
 pub mod config;
 pub mod envelope;
 pub mod keyframes;

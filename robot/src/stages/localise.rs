@@ -14,9 +14,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::chair::ChairGeometry;
 use crate::cycle::Inputs;
-use crate::geometry::{compose, PoseHistory};
+use crate::geometry::{compose, relative, PoseHistory};
 use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
+use crate::slam::anywhere::{Hypotheses, Search, Verdict};
 use crate::slam::keyframes::KeyframeConfig;
 use crate::slam::map_check::CheckConfig;
 use crate::slam::map_match::MatchConfig;
@@ -119,7 +120,40 @@ pub struct Localiser {
     on_map: bool,
     /// While mapping: when the built grid is next handed on as the map.
     next_adoption: Option<f64>,
+    /// The search of the whole map under way, while lost.
+    anywhere: Option<Anywhere>,
+    /// The position was never known (the chair started without one): only the whole
+    /// map's search can give it, and a chance fit at the placeholder counts for nothing.
+    unknown: bool,
+    /// A search of the whole map has said it cannot tell (said once until found).
+    said_cannot: bool,
+    /// The unknown position is yet to be announced (at the first search).
+    announce: bool,
     cfg: LocaliseConfig,
+}
+
+/// The whole map's search for a lost chair: searching from one revolution, then, where
+/// it found several places alike, following them as the chair moves. Each knows the
+/// odometry's and the LiDAR odometry's poses at the revolution it searched.
+#[derive(Debug, Clone)]
+enum Anywhere {
+    Searching {
+        search: Box<Search>,
+        band: Vec<[f64; 2]>,
+        at: Revolution,
+    },
+    Following {
+        places: Hypotheses,
+        at: Revolution,
+    },
+}
+
+/// A revolution's end: its time, `odom_from_base`, and the LiDAR odometry's `map_from_base`.
+#[derive(Debug, Clone, Copy)]
+struct Revolution {
+    t: f64,
+    odom: Pose2,
+    lio: Pose2,
 }
 
 impl Localiser {
@@ -139,8 +173,26 @@ impl Localiser {
             jumped: false,
             on_map: false,
             next_adoption: None,
+            anywhere: None,
+            unknown: false,
+            said_cannot: false,
+            announce: false,
             cfg,
         }
+    }
+
+    /// The chair's position on its map is not known (it was switched on without one):
+    /// it is lost until a search of the whole map finds it, or a person sets it. False
+    /// (and nothing changes) where that search cannot run: no map, no LiDAR odometry, or
+    /// the search switched off.
+    pub fn position_unknown(&mut self) -> bool {
+        if !(self.on_map && self.lio.is_some() && self.cfg.check.anywhere.enabled) {
+            return false;
+        }
+        self.lost = true;
+        self.unknown = true;
+        self.announce = true;
+        true
     }
 
     /// Maps as the chair drives: the grid its scans build is handed on as the map every
@@ -241,8 +293,164 @@ impl Localiser {
         if let Some(fit) = report.map_fit {
             self.check(now, fit, &report, events);
         }
+        let end_s = report.end_s;
         self.last_scan = Some(report);
+        self.search_anywhere(now, end_s, events);
         self.last_scan.as_ref()
+    }
+
+    /// While lost: a search of the whole map, started from a revolution and advanced by
+    /// its budget each revolution after; when it is done, its place taken where it fits the
+    /// map well and no other place fits nearly as well, else the places it found followed
+    /// as the chair moves until one leads, else a new search from a newer revolution.
+    fn search_anywhere(&mut self, now: f64, end_s: f64, events: &mut Vec<Event>) {
+        let cfg = self.cfg.check;
+        if !self.lost || !cfg.anywhere.enabled {
+            self.anywhere = None;
+            self.said_cannot = false;
+            return;
+        }
+        let (Some(lio), Some(scan)) = (self.lio.as_ref(), self.last_scan.as_ref()) else {
+            return;
+        };
+        let Some(odom) = self.odom_history.at(end_s) else {
+            return;
+        };
+        let here = Revolution {
+            t: now,
+            odom,
+            lio: scan.map_from_base,
+        };
+        let state = match self.anywhere.take() {
+            None => {
+                let Some(search) = lio.search_anywhere() else {
+                    return;
+                };
+                if std::mem::take(&mut self.announce) {
+                    events.push(EventKind::LocalisationLost.at(
+                        now,
+                        "the chair's position on its map is not known: searching the whole map",
+                    ));
+                }
+                Anywhere::Searching {
+                    search: Box::new(search),
+                    band: lio.band().to_vec(),
+                    at: here,
+                }
+            }
+            Some(state) => state,
+        };
+        let found = match state {
+            Anywhere::Searching {
+                mut search,
+                band,
+                at,
+            } => {
+                if !lio.advance(&mut search, &band) {
+                    self.anywhere = Some(Anywhere::Searching { search, band, at });
+                    return;
+                }
+                match search.decision() {
+                    Some(d) if d.fit >= cfg.accept_fit && d.unique() => Some((
+                        d.pose,
+                        at.odom,
+                        at.t,
+                        d.fit,
+                        format!(
+                            "nowhere else alike ({} headings searched",
+                            search.progress().1
+                        ),
+                    )),
+                    Some(d) if d.fit >= cfg.accept_fit => {
+                        let places = Hypotheses::new(&d, cfg.anywhere);
+                        self.anywhere = Some(Anywhere::Following { places, at });
+                        return;
+                    }
+                    other => {
+                        let why = match other {
+                            Some(d) => format!(
+                                "nowhere on the map fits the scans (at best {:.0} %, at ({:.2}, {:.2}))",
+                                100.0 * d.fit,
+                                d.pose.x,
+                                d.pose.y
+                            ),
+                            None => "nowhere on the map fits the scans".to_string(),
+                        };
+                        self.cannot(now, &why, events);
+                        return;
+                    }
+                }
+            }
+            Anywhere::Following { mut places, at } => {
+                let motion = relative(at.lio, here.lio);
+                match places.observe(motion, |p| lio.fit_at(p), cfg.accept_fit) {
+                    Verdict::Found(pose) => {
+                        let n = places.len();
+                        let fit = lio.fit_at(pose).unwrap_or(0.0);
+                        Some((pose, here.odom, at.t, fit, format!("the best of {n} places alike once the chair moved ({:.1} m, {:.0}°", motion.x.hypot(motion.y), motion.theta.to_degrees().abs())))
+                    }
+                    Verdict::Following(_) => {
+                        self.anywhere = Some(Anywhere::Following { places, at });
+                        None
+                    }
+                    Verdict::GaveUp { best, second } => {
+                        let why = format!(
+                            "({:.2}, {:.2}) and ({:.2}, {:.2}) look alike: drive or turn so that the scans see more",
+                            best.x, best.y, second.x, second.y
+                        );
+                        self.cannot(now, &why, events);
+                        None
+                    }
+                }
+            }
+        };
+        let Some((pose, odom, started_s, fit, how)) = found else {
+            return;
+        };
+        self.relocate(pose, odom);
+        self.said_cannot = false;
+        events.push(EventKind::Relocalised.at(
+            now,
+            format!(
+                "found on the map at ({:.2}, {:.2}) facing {:.0}°: the scans fit {:.0} % there, {how}, in {:.1} s)",
+                pose.x,
+                pose.y,
+                pose.theta.to_degrees(),
+                100.0 * fit,
+                now - started_s
+            ),
+        ));
+    }
+
+    /// The whole map's search could not tell where the chair is: said once until it is
+    /// found; the next revolution starts a new search.
+    fn cannot(&mut self, now: f64, why: &str, events: &mut Vec<Event>) {
+        self.anywhere = None;
+        if !std::mem::take(&mut self.said_cannot) {
+            events.push(EventKind::LocalisationLost.at(
+                now,
+                format!("the whole map searched: {why}; set the chair's position on the map"),
+            ));
+        }
+        self.said_cannot = true;
+    }
+
+    /// Places the odometry so that the chair is at `map_from_base` where the odometry said
+    /// `odom_from_base`, and starts the localisation again from there.
+    fn relocate(&mut self, map_from_base: Pose2, odom_from_base: Pose2) {
+        let p = compose(map_from_base, inverse(odom_from_base));
+        let placed = Pose2::new(p.x, p.y, wrap_angle(p.theta));
+        self.history
+            .correct(compose(placed, inverse(self.map_from_odom)));
+        self.map_from_odom = placed;
+        if let Some(lio) = self.lio.as_mut() {
+            lio.restart();
+        }
+        self.doubtful = 0;
+        self.lost = false;
+        self.unknown = false;
+        self.jumped = true;
+        self.anywhere = None;
     }
 
     /// Places the odometry so that the chair was at `map_from_base` at `t`.
@@ -261,6 +469,10 @@ impl Localiser {
     /// The map check's verdict on one revolution that fit the map by `fit`.
     fn check(&mut self, now: f64, fit: f64, report: &ScanReport, events: &mut Vec<Event>) {
         let cfg = self.cfg.check;
+        if self.unknown {
+            // Nothing is known to check or search around.
+            return;
+        }
         if fit >= cfg.min_fit {
             self.doubtful = 0;
             if std::mem::take(&mut self.lost) {
@@ -319,17 +531,8 @@ impl Localiser {
     /// A person says where the chair is (`cmd/initial_pose`): the localisation starts again
     /// from there, and checks it against the map as ever.
     pub fn set_pose(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
-        let p = compose(pose, inverse(self.odometry.pose()));
-        let placed = Pose2::new(p.x, p.y, wrap_angle(p.theta));
-        self.history
-            .correct(compose(placed, inverse(self.map_from_odom)));
-        self.map_from_odom = placed;
-        if let Some(lio) = self.lio.as_mut() {
-            lio.restart();
-        }
-        self.doubtful = 0;
-        self.lost = false;
-        self.jumped = true;
+        self.relocate(pose, self.odometry.pose());
+        self.said_cannot = false;
         events.push(EventKind::Relocalised.at(
             now,
             format!(
