@@ -235,7 +235,10 @@ fn a_bag_of_a_planar_laser_and_odometry_from_stock_writers_builds_the_corridors_
     let (precision, recall) = corridor_map_quality(&map);
     eprintln!("the planar laser's map: precision {precision:.3}, recall {recall:.3}");
     assert!(
-        precision >= 0.88 && recall >= 0.6,
+        // The drive runs in real time, so its path (and the smear of the turn about in
+        // the projected scan) moves with the machine's load: 0.84–0.94 seen, in fresh clones'
+        // suites too. A wrong mount or a map not registered at all is far below.
+        precision >= 0.8 && recall >= 0.6,
         "precision {precision:.3}, recall {recall:.3}: {said}"
     );
     // The map's frame is the odometry's, which started where the chair did: the drive

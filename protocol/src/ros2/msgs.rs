@@ -184,10 +184,17 @@ pub fn occupancy_grid(grid: &OccupancyGrid, frame: &str) -> Vec<u8> {
 
 /// `sensor_msgs/LaserScan`: a bin with no return is +inf (REP 117). The scan is the robot's
 /// projection of a whole revolution, its bins not in firing order: time_increment is 0 (no
-/// per-beam timing), and `scan_time_s` the revolution's.
+/// per-beam timing), and `scan_time_s` the revolution's. With every beam at one time, the
+/// stamp is the revolution's middle (`scan.stamp` is its start): no beam is then more than
+/// half a revolution from it, which halves the smear a reader that places the whole scan
+/// by the chair's pose at the stamp sees while the chair turns.
 pub fn laser_scan(scan: &Scan, scan_time_s: f32) -> Vec<u8> {
     let mut w = CdrWriter::with_capacity(4 * scan.ranges.len() + 96);
-    header(&mut w, scan.stamp, &scan.frame);
+    header(
+        &mut w,
+        scan.stamp + 0.5 * f64::from(scan_time_s),
+        &scan.frame,
+    );
     let n = scan.ranges.len().max(1) as f64;
     w.f32(scan.angle_min as f32)
         .f32((scan.angle_min + (n - 1.0) * scan.angle_increment) as f32)

@@ -474,7 +474,8 @@ mod tests {
         assert_eq!(c.points.len(), 2);
         assert!((c.points[0].y + 2.0).abs() < 1e-6 && c.points[0].x.abs() < 1e-6);
         assert!((c.points[1].y - 1.0).abs() < 1e-6);
-        assert_eq!(c.stamp, 12.5);
+        // Stamped at the revolution's middle (it began at 12.5 s and took 0.1 s).
+        assert!((c.stamp - 12.55).abs() < 1e-6, "{}", c.stamp);
     }
 
     #[test]
