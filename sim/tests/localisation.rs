@@ -91,6 +91,7 @@ fn a_start_far_off_is_reported_lost_then_found_on_the_whole_map_and_driven_on() 
         .iter()
         .find(|e| e.kind == EventKind::Relocalised && e.message.contains("found on the map"))
         .unwrap_or_else(|| panic!("found on the whole map: {:?}", r.events));
+    eprintln!("{:.1} s: {}", found.stamp, found.message);
     assert!(
         found.stamp - lost[0].stamp < 10.0,
         "{found:?} after {lost:?}"
@@ -146,6 +147,7 @@ fn a_chair_switched_on_where_nobody_said_finds_itself_on_its_map_and_drives() {
         .first()
         .map(|e| (*e).clone())
         .unwrap_or_else(|| panic!("found within 10 s: {:?}", r.events));
+    eprintln!("{:.1} s: {}", found.stamp, found.message);
     assert!(found.message.contains("found on the map"), "{found:?}");
     let (est, truth) = (h.node.pose(), h.truth().pose);
     assert!(

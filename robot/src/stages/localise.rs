@@ -384,9 +384,12 @@ impl Localiser {
             Anywhere::Following { mut places, at } => {
                 let motion = relative(at.lio, here.lio);
                 match places.observe(motion, |p| lio.fit_at(p), cfg.accept_fit) {
-                    Verdict::Found(pose) => {
+                    Verdict::Found(leader) => {
                         let n = places.len();
-                        let fit = lio.fit_at(pose).unwrap_or(0.0);
+                        // Carried by the odometry since the search: made exact again.
+                        let (pose, fit) = lio
+                            .refine(lio.band(), leader)
+                            .map_or((leader, lio.fit_at(leader).unwrap_or(0.0)), |r| (r.0, r.1));
                         Some((pose, here.odom, at.t, fit, format!("the best of {n} places alike once the chair moved ({:.1} m, {:.0}°", motion.x.hypot(motion.y), motion.theta.to_degrees().abs())))
                     }
                     Verdict::Following(_) => {
