@@ -171,7 +171,8 @@ pub fn run(scenario: &Scenario, map: &MapData, starts: usize, seed: u64) -> Resu
                     };
                     let motion =
                         conav_robot::geometry::relative(first.map_from_base, report.map_from_base);
-                    verdict = places.observe(motion, |p| lio.fit_at(p), accept);
+                    let seen = lio.spread_band();
+                    verdict = places.observe(motion, |p| lio.fit_of(&seen, p), accept);
                     if let Verdict::Found(leader) = verdict {
                         let found = lio.refine(lio.band(), leader).map_or(leader, |r| r.0);
                         if right_pose(found, now) {

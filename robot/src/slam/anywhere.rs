@@ -199,11 +199,6 @@ impl PlaceIndex {
             theta,
         )
     }
-
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        self.levels.iter().map(Vec::len).sum::<usize>() + self.standable.len()
-    }
 }
 
 /// One of `points` in each square of `cell_m`, in their order: what stands far off (a

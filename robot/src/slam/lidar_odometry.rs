@@ -57,10 +57,8 @@ pub struct LidarOdometry {
     check: CheckConfig,
     /// The given map's index for a search over all of it, when that search is on.
     index: Option<PlaceIndex>,
-    /// The last revolution's returns in that band (`base_link`), for a pose search, and,
-    /// while the whole map's search is on, one of them per `anywhere.thin_m` square.
+    /// The last revolution's returns in that band (`base_link`), for a pose search.
     last_band: Vec<[f64; 2]>,
-    last_spread: Vec<[f64; 2]>,
     /// The 2D occupancy grid built from the keyframes, and the keyframes' pose graph,
     /// when mapping.
     occupancy: Option<(OccupancyMap, KeyframeMap)>,
@@ -84,7 +82,6 @@ impl LidarOdometry {
             check: CheckConfig::default(),
             index: None,
             last_band: Vec::new(),
-            last_spread: Vec::new(),
             occupancy: mapping.map(|(o, k)| {
                 let grid = OccupancyMap::new(o);
                 let band = grid.band();
@@ -160,11 +157,16 @@ impl LidarOdometry {
         search.advance(index, |p| refine(field, band, p, &self.check))
     }
 
-    /// The share of the last revolution's returns on the given map's walls at `pose`, one
-    /// return of each square of `anywhere.thin_m` (as the whole map's search weighs them).
-    pub fn fit_at(&self, pose: Pose2) -> Option<f64> {
+    /// The last revolution's band, one return of each square of `anywhere.thin_m`, as the
+    /// whole map's search weighs them.
+    pub fn spread_band(&self) -> Vec<[f64; 2]> {
+        spread(&self.last_band, self.check.anywhere.thin_m)
+    }
+
+    /// The share of `points` (`base_link`) on the given map's walls at `pose`.
+    pub fn fit_of(&self, points: &[[f64; 2]], pose: Pose2) -> Option<f64> {
         let (field, _, _) = self.field.as_ref()?;
-        fit(field, &self.last_spread, pose, &self.check)
+        fit(field, points, pose, &self.check)
     }
 
     /// Where `band` fits the given map best within 15 cm and 3° of `around`: the pose, its
@@ -271,9 +273,6 @@ impl LidarOdometry {
                 .filter(|p| (band[0]..=band[1]).contains(&p.z))
                 .map(|p| [p.x, p.y])
                 .collect();
-            if self.index.is_some() {
-                self.last_spread = spread(&self.last_band, self.check.anywhere.thin_m);
-            }
             let matched = matching
                 .as_ref()
                 .and_then(|cfg| match_scan(field, &self.last_band, report.map_from_base, cfg));

@@ -383,13 +383,16 @@ impl Localiser {
             }
             Anywhere::Following { mut places, at } => {
                 let motion = relative(at.lio, here.lio);
-                match places.observe(motion, |p| lio.fit_at(p), cfg.accept_fit) {
+                let seen = lio.spread_band();
+                match places.observe(motion, |p| lio.fit_of(&seen, p), cfg.accept_fit) {
                     Verdict::Found(leader) => {
                         let n = places.len();
                         // Carried by the odometry since the search: made exact again.
                         let (pose, fit) = lio
                             .refine(lio.band(), leader)
-                            .map_or((leader, lio.fit_at(leader).unwrap_or(0.0)), |r| (r.0, r.1));
+                            .map_or((leader, lio.fit_of(&seen, leader).unwrap_or(0.0)), |r| {
+                                (r.0, r.1)
+                            });
                         Some((pose, here.odom, at.t, fit, format!("the best of {n} places alike once the chair moved ({:.1} m, {:.0}°", motion.x.hypot(motion.y), motion.theta.to_degrees().abs())))
                     }
                     Verdict::Following(_) => {
@@ -411,7 +414,6 @@ impl Localiser {
             return;
         };
         self.relocate(pose, odom);
-        self.said_cannot = false;
         events.push(EventKind::Relocalised.at(
             now,
             format!(
@@ -429,7 +431,7 @@ impl Localiser {
     /// found; the next revolution starts a new search.
     fn cannot(&mut self, now: f64, why: &str, events: &mut Vec<Event>) {
         self.anywhere = None;
-        if !std::mem::take(&mut self.said_cannot) {
+        if !self.said_cannot {
             events.push(EventKind::LocalisationLost.at(
                 now,
                 format!("the whole map searched: {why}; set the chair's position on the map"),
@@ -439,7 +441,8 @@ impl Localiser {
     }
 
     /// Places the odometry so that the chair is at `map_from_base` where the odometry said
-    /// `odom_from_base`, and starts the localisation again from there.
+    /// `odom_from_base`, and starts the localisation again from there (found: whatever the
+    /// whole map's search was doing or had said is done with).
     fn relocate(&mut self, map_from_base: Pose2, odom_from_base: Pose2) {
         let p = compose(map_from_base, inverse(odom_from_base));
         let placed = Pose2::new(p.x, p.y, wrap_angle(p.theta));
@@ -454,6 +457,7 @@ impl Localiser {
         self.unknown = false;
         self.jumped = true;
         self.anywhere = None;
+        self.said_cannot = false;
     }
 
     /// Places the odometry so that the chair was at `map_from_base` at `t`.
@@ -535,7 +539,6 @@ impl Localiser {
     /// from there, and checks it against the map as ever.
     pub fn set_pose(&mut self, now: f64, pose: Pose2, events: &mut Vec<Event>) {
         self.relocate(pose, self.odometry.pose());
-        self.said_cannot = false;
         events.push(EventKind::Relocalised.at(
             now,
             format!(
