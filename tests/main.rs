@@ -9,6 +9,7 @@ mod layering;
 mod python_client;
 mod recording;
 mod ros2;
+mod sensor_models;
 mod site;
 mod study;
 mod ui_limits;

@@ -178,6 +178,11 @@ impl Node {
         self.stages.perception.points_in_base()
     }
 
+    /// The perception stage (the remembered points and who saw each), for tools and tests.
+    pub fn perception(&self) -> &crate::stages::perceive::Perception {
+        &self.stages.perception
+    }
+
     /// The localisation stage, for tools and tests.
     pub fn localiser(&self) -> &Localiser {
         &self.stages.localiser

@@ -1,5 +1,7 @@
 //! The Velodyne VLP-16 model: 16 lasers from −15° to +15° every 2°, a column every 0.2°
-//! of azimuth at 10 Hz, 100 m range, about 3 cm range noise, and per-point firing times.
+//! of azimuth at 10 Hz, 100 m range, 3 cm range noise (the datasheet's ±3 cm taken as σ:
+//! five times the 6 mm the real capture's returns scatter, which `tests/sensor_models.rs`
+//! measures and holds the model above), and per-point firing times.
 //!
 //! The head spins clockwise (seen from above) as the real one does, firing its lasers in
 //! the VLP-16's interleaved order 2.304 µs apart; each column is cast from where the
@@ -26,6 +28,7 @@ pub struct LidarModel {
     pub columns: usize,
     pub min_range_m: f64,
     pub max_range_m: f64,
+    /// The range noise's σ (m).
     pub noise_std_m: f64,
     /// Model the real sensor's firing exactly: each laser at its own azimuth (the head
     /// turns while the 16 fire) and from its own vertical offset (the manual's), as a driver
@@ -365,16 +368,17 @@ mod tests {
         let n = errs.len() as f64;
         let mean = errs.iter().sum::<f64>() / n;
         let std = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
-        // x-error = range error × cos(elev) × cos(az): a little under 3 cm.
+        // x-error = range error × cos(elev) × cos(az): a little under the range's σ.
+        let sigma = lidar.noise_std_m;
         assert!(
-            mean.abs() < 0.003 && std > 0.015 && std < 0.03,
+            mean.abs() < 0.1 * sigma && std > 0.5 * sigma && std < sigma,
             "{mean} {std}"
         );
     }
 
     /// Every obstacle point the robot keeps from a simulated revolution, with the chair's
     /// own seat and rider cast into it, in `base_link`.
-    fn kept_near_the_chair(world: &World, seeds: std::ops::Range<u64>) -> Vec<[f64; 3]> {
+    fn kept_near_the_chair(world: &World, seeds: std::ops::Range<u64>) -> Vec<[f64; 4]> {
         use conav_robot::perception::obstacles::{obstacle_points, ObstacleConfig};
         let lidar = LidarModel::default();
         let grid = SolidGrid::of(world);

@@ -32,6 +32,10 @@ pub struct OperatorConfig {
     pub turn_gain: f64,
     /// A leg is done within this distance of its end (m).
     pub arrive_m: f64,
+    /// Held where they are (by the chair's collision monitor, at a jamb they cut too
+    /// close) for 1.5 s of sticks at 20 Hz, the operator backs up 30 cm, turns on the spot
+    /// to face the path, and drives on, as a person does. Off for the survey's operator, who keeps clear of everything.
+    pub backs_off: bool,
 }
 
 impl Default for OperatorConfig {
@@ -43,6 +47,7 @@ impl Default for OperatorConfig {
             turn_on_spot_rad: 0.7,
             turn_gain: 1.2,
             arrive_m: 0.25,
+            backs_off: false,
         }
     }
 }
@@ -54,7 +59,47 @@ pub struct Operator {
     limits: DriveLimits,
     path: Vec<[f64; 2]>,
     next: usize,
+    /// Where the chair was at the last stick, the sticks since it last moved, and the
+    /// sticks of backing up still to give.
+    last: Option<Pose2>,
+    still: usize,
+    backing: usize,
+    /// Backed up: turning on the spot until facing the path.
+    aiming: bool,
 }
+
+/// `path` with points added so that none is more than `step` from the next.
+fn densified(path: &[[f64; 2]], step: f64) -> Vec<[f64; 2]> {
+    let mut out: Vec<[f64; 2]> = path.first().copied().into_iter().collect();
+    for w in path.windows(2) {
+        let n = ((w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / step)
+            .ceil()
+            .max(1.0);
+        for i in 1..=n as usize {
+            let f = i as f64 / n;
+            out.push([
+                w[0][0] + f * (w[1][0] - w[0][0]),
+                w[0][1] + f * (w[1][1] - w[0][1]),
+            ]);
+        }
+    }
+    out
+}
+
+/// The index of `path`'s point nearest `p`.
+fn nearest(path: &[[f64; 2]], p: Pose2) -> usize {
+    let d = |q: &[f64; 2]| (q[0] - p.x).hypot(q[1] - p.y);
+    (0..path.len())
+        .min_by(|&a, &b| d(&path[a]).total_cmp(&d(&path[b])))
+        .unwrap_or(0)
+}
+
+/// At 20 Hz: held this many sticks (1.5 s), the operator backs up this many (1.5 s), then
+/// turns until facing the path within `AIMED_RAD`.
+const HELD_STICKS: usize = 30;
+const BACK_STICKS: usize = 30;
+const BACK_MPS: f64 = 0.2;
+const AIMED_RAD: f64 = 0.05;
 
 impl Operator {
     pub fn new(
@@ -70,12 +115,21 @@ impl Operator {
             limits,
             path: Vec::new(),
             next: 0,
+            last: None,
+            still: 0,
+            backing: 0,
+            aiming: false,
         }
     }
 
     /// Plans the next leg, from where the chair truly is to `to`.
     pub fn head_for(&mut self, from: Pose2, to: Pose2) -> Result<(), PlanError> {
         self.path = plan(&self.costmap, [from.x, from.y], [to.x, to.y], &[])?;
+        if self.cfg.backs_off {
+            // A person in a tight place looks along the way, not at its far corner: the
+            // path every 5 cm, so the point they steer for is never past a turn.
+            self.path = densified(&self.path, 0.05);
+        }
         self.next = 0;
         Ok(())
     }
@@ -88,6 +142,27 @@ impl Operator {
             self.path.clear();
             return None;
         }
+        if self.cfg.backs_off {
+            if self.backing > 0 {
+                self.backing -= 1;
+                return Some(Joystick {
+                    forward: self.deflection(-BACK_MPS / self.limits.max_speed_mps),
+                    turn: 0.0,
+                });
+            }
+            let moved = self.last.map_or(f64::INFINITY, |p| {
+                (p.x - truth.x).hypot(p.y - truth.y) + 0.3 * wrap_angle(p.theta - truth.theta).abs()
+            });
+            self.last = Some(truth);
+            self.still = if moved < 0.002 { self.still + 1 } else { 0 };
+            if self.still >= HELD_STICKS {
+                self.still = 0;
+                self.backing = BACK_STICKS;
+                self.aiming = true;
+                // And looks at the path again from where the chair is.
+                self.next = nearest(&self.path, truth);
+            }
+        }
         while self.next + 1 < self.path.len() && dist(self.path[self.next]) < self.cfg.lookahead_m {
             self.next += 1;
         }
@@ -95,7 +170,8 @@ impl Operator {
         let bearing = (target[1] - truth.y).atan2(target[0] - truth.x);
         let alpha = wrap_angle(bearing - truth.theta);
         let omega = (self.cfg.turn_gain * alpha).clamp(-0.6, 0.6);
-        let v = if alpha.abs() > self.cfg.turn_on_spot_rad {
+        self.aiming &= alpha.abs() > AIMED_RAD;
+        let v = if self.aiming || alpha.abs() > self.cfg.turn_on_spot_rad {
             0.0
         } else {
             self.cfg.speed_mps * (1.0 - 0.6 * alpha.abs() / self.cfg.turn_on_spot_rad)

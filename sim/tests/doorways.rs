@@ -1,5 +1,6 @@
 //! Doorways as real buildings have them, 0.9 m wide for a 0.64 m chair: one straight
-//! ahead, and one off a 1.5 m corridor that the chair reaches by a 90° turn. With the MPC's
+//! ahead, and one off a 1.5 m corridor that the chair reaches by a 90° turn (and leaves,
+//! from the room beyond, by one). With the MPC's
 //! footprint as three disks (`NARROW_DISKS`; the default one circle needs 1.08 m), in
 //! autonomous mode and in shared mode with the rider's stick at rest, the chair goes
 //! through with no collision; and in manual mode, a person steering by joystick
@@ -96,6 +97,11 @@ fn from_footprint(s: Pose2, p: [f64; 2]) -> f64 {
 }
 
 fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), m: Mode) {
+    let mut cfg = NodeConfig::default();
+    (
+        cfg.control.mpc.chair_radius_m,
+        cfg.control.mpc.disk_spacing_m,
+    ) = NARROW_DISKS;
     let plan = FloorPlan {
         name: format!("door-{name}"),
         source: format!("doorways.rs ({name})"),
@@ -104,11 +110,6 @@ fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), 
         places,
     };
     let scenario = floor_plan::scenario(&grid, plan).unwrap();
-    let mut cfg = NodeConfig::default();
-    (
-        cfg.control.mpc.chair_radius_m,
-        cfg.control.mpc.disk_spacing_m,
-    ) = NARROW_DISKS;
     let mut h = on_survey_with(&scenario, chair("door"), 21, SimConfig::default(), cfg);
     let r = if m == Mode::Manual {
         by_hand(&mut h, &scenario)
@@ -156,14 +157,18 @@ fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), 
 }
 
 /// Manual mode: a person steers to `end` by joystick at 20 Hz (the operator that drives
-/// surveys, who sees the room), for at most 90 s. The run is done when they let go there.
+/// surveys, who sees the room, and who backs up when the chair holds them at a jamb), for
+/// at most 90 s. The run is done when they let go there.
 fn by_hand(h: &mut conav_sim::Harness, scenario: &conav_sim::Scenario) -> support::Run {
     let geometry = conav_robot::ChairGeometry::default();
     let mut operator = Operator::new(
         scenario,
         geometry,
         conav_robot::DriveLimits::default(),
-        OperatorConfig::default(),
+        OperatorConfig {
+            backs_off: true,
+            ..OperatorConfig::default()
+        },
     );
     let end = scenario.destination("end").expect("an end");
     let mut r = support::Run::default();
@@ -181,6 +186,17 @@ fn by_hand(h: &mut conav_sim::Harness, scenario: &conav_sim::Scenario) -> suppor
         if heading && t >= next_stick - 1e-9 {
             next_stick = t + 0.05;
             let Some(s) = operator.stick(h.truth().pose) else {
+                r.done_at = Some(t);
+                break;
+            };
+            if std::env::var("DBG").is_ok() && t > 30.0 && t < 40.0 {
+                eprintln!(
+                    "{t:.2} {:?} stick {s:?} safety {:?}",
+                    h.truth().pose,
+                    h.node.perception().remembered().len()
+                );
+            }
+            let Some(s) = Some(s) else {
                 r.done_at = Some(t);
                 break;
             };
@@ -208,4 +224,21 @@ fn a_09_m_door_off_a_15_m_corridor_in_every_mode() {
     through("turn", turn(), Mode::Autonomous);
     through("turn", turn(), Mode::Shared);
     through("turn", turn(), Mode::Manual);
+}
+
+/// The other way, as in an office: from a room through the 0.9 m door and a 90° turn
+/// into the 1.5 m corridor, in every mode.
+#[test]
+fn a_09_m_door_out_of_a_room_into_a_15_m_corridor_in_every_mode() {
+    let out = || {
+        let (grid, _, door) = turn();
+        let places = vec![
+            place("start", 6.0, 4.2, -std::f64::consts::FRAC_PI_2),
+            place("end", 1.5, 0.9, std::f64::consts::PI),
+        ];
+        (grid, places, door)
+    };
+    through("turn out", out(), Mode::Autonomous);
+    through("turn out", out(), Mode::Shared);
+    through("turn out", out(), Mode::Manual);
 }

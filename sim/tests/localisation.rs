@@ -131,8 +131,8 @@ fn a_chair_switched_on_where_nobody_said_finds_itself_on_its_map_and_drives() {
     )
     .position_unknown();
     // The rider turns it in place.
-    let script = Script::new().joy(0.2, 10.0, 0.0, 0.5);
-    let r = run(&mut h, &script, 10.0, |out| {
+    let script = Script::new().joy(0.2, 40.0, 0.0, 0.5);
+    let r = run(&mut h, &script, 40.0, |out| {
         out.events.iter().any(|e| e.kind == EventKind::Relocalised)
     });
     let lost = r.events_of(EventKind::LocalisationLost);

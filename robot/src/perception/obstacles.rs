@@ -33,6 +33,12 @@ pub struct ObstacleConfig {
     #[serde(default = "every_ray_meets")]
     pub body: [f64; 6],
     pub voxel_m: f64,
+    /// The sensor's vertical field of view, lowest and highest beam (deg): with it, what the
+    /// sensor cannot see now (nearer than `min_range_m`, below its lowest beam or above its
+    /// highest, behind the rider) is remembered, not forgotten for not being seen. Absent
+    /// from older configurations and recordings: everything ages alike, as it did.
+    #[serde(default)]
+    pub vertical_fov_deg: Option<[f64; 2]>,
 }
 
 impl Default for ObstacleConfig {
@@ -45,13 +51,14 @@ impl Default for ObstacleConfig {
             self_body: [-0.52, 0.32, -0.42, 0.38],
             body: [-0.42, 0.22, -0.28, 0.28, 0.0, 1.4],
             voxel_m: 0.05,
+            vertical_fov_deg: Some([-15.0, 15.0]),
         }
     }
 }
 
-/// Obstacle points in `base_link` as it was when each was fired: (x, y, firing time on the
-/// robot's clock), thinned.
-pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]> {
+/// Obstacle points in `base_link` as it was when each was fired: (x, y, height, firing time
+/// on the robot's clock), thinned.
+pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 4]> {
     let base_from_lidar = Rigid3::from_mount(&cloud.base_from_lidar);
     let mut seen = CellSet::default();
     let mut out = Vec::new();
@@ -78,7 +85,7 @@ pub fn obstacle_points(cloud: &PointCloud, cfg: &ObstacleConfig) -> Vec<[f64; 3]
             crate::geometry::cell(q[1], cfg.voxel_m),
         );
         if seen.insert(key) {
-            out.push([q[0], q[1], cloud.stamp + f64::from(p.t)]);
+            out.push([q[0], q[1], q[2], cloud.stamp + f64::from(p.t)]);
         }
     }
     out
@@ -88,11 +95,33 @@ fn every_ray_meets() -> [f64; 6] {
     [-1e9, 1e9, -1e9, 1e9, -1e9, 1e9]
 }
 
+/// True when the sensor, mounted at `sensor` (in `base_link`), can see the point `p` (x, y,
+/// height in `base_link`) now: far enough, within its beams, and not behind the body.
+/// Always true without a field of view (`vertical_fov_deg`).
+pub fn in_view(cfg: &ObstacleConfig, sensor: [f64; 3], p: [f64; 3]) -> bool {
+    let Some([lo, hi]) = cfg.vertical_fov_deg else {
+        return true;
+    };
+    // A margin inside the edges: a point at an edge is seen only now and then.
+    const MARGIN_M: f64 = 0.05;
+    let d = (p[0] - sensor[0]).hypot(p[1] - sensor[1]);
+    let dz = p[2] - sensor[2];
+    d >= cfg.min_range_m + 2.0 * MARGIN_M
+        && dz >= d * lo.to_radians().tan() + MARGIN_M
+        && dz <= d * hi.to_radians().tan() - MARGIN_M
+        && !meets_box(sensor, p, &cfg.body, 1.0)
+}
+
 /// True when the ray from `from` through `to`, on either side of `to`, meets the box
 /// `[x0, x1, y0, y1, z0, z1]`: a return short of the box and one smeared beyond it are on
 /// such a ray, one beside it is not.
 fn ray_meets_box(from: [f64; 3], to: [f64; 3], b: &[f64; 6]) -> bool {
-    let (mut near, mut far) = (0.0f64, f64::INFINITY);
+    meets_box(from, to, b, f64::INFINITY)
+}
+
+/// True when `from + t·(to − from)` lies in the box for some t in [0, `t_max`].
+fn meets_box(from: [f64; 3], to: [f64; 3], b: &[f64; 6], t_max: f64) -> bool {
+    let (mut near, mut far) = (0.0f64, t_max);
     for axis in 0..3 {
         let (lo, hi) = (b[2 * axis], b[2 * axis + 1]);
         let d = to[axis] - from[axis];

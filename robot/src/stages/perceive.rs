@@ -25,7 +25,8 @@ use serde::{Deserialize, Serialize};
 use crate::cycle::Inputs;
 use crate::geometry::{point_relative, transform_point};
 use crate::perception::depth::{depth_points, DepthConfig};
-use crate::perception::obstacles::{obstacle_points, ObstacleConfig};
+use crate::perception::obstacles::{in_view, obstacle_points, ObstacleConfig};
+use crate::perception::transform::Rigid3;
 use crate::stages::localise::{Localiser, Located};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -71,12 +72,27 @@ impl Default for PerceptionConfig {
     }
 }
 
+/// A remembered cell: its latest point.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    /// When it was last seen, or last out of the LiDAR's view (s).
+    seen: f64,
+    /// Where, in `map`.
+    at: [f64; 2],
+    /// Who saw it (`SEEN_BY_*`, `SEEN_AS_DROP`).
+    by: u8,
+    /// Its height as the LiDAR saw it (m; NaN if only the camera did).
+    z: f64,
+}
+
 pub struct Perception {
     cfg: PerceptionConfig,
     /// The static map, when the node has one: what is not news.
     map: Option<OccupancyGrid>,
-    /// Remembered points in `map`, one per cell: (last seen, point_in_map, seen by).
-    memory: BTreeMap<(i64, i64), (f64, [f64; 2], u8)>,
+    /// Remembered points in `map`, one per cell.
+    memory: BTreeMap<(i64, i64), Cell>,
+    /// Where the LiDAR sits in `base_link` (x, y, height), from its last cloud.
+    lidar_at: Option<[f64; 3]>,
     /// Remembered obstacle and drop-off points, and who saw each.
     remembered: Vec<[f64; 2]>,
     seen_by: Vec<u8>,
@@ -94,6 +110,7 @@ impl Perception {
             cfg,
             map,
             memory: BTreeMap::new(),
+            lidar_at: None,
             remembered: Vec::new(),
             seen_by: Vec::new(),
             news: Vec::new(),
@@ -129,11 +146,12 @@ impl Perception {
         let (now, map_from_base) = (inputs.now, located.pose);
         let (cloud, depth) = (inputs.cloud.as_ref(), inputs.depth.as_ref());
         if cloud.is_some() || depth.is_some() {
-            let mut fresh: Vec<([f64; 2], u8)> = Vec::new();
+            let mut fresh: Vec<([f64; 2], u8, f64)> = Vec::new();
             if let Some(cloud) = cloud {
+                self.lidar_at = Some(Rigid3::from_mount(&cloud.base_from_lidar).apply([0.0; 3]));
                 fresh.extend(obstacle_points(cloud, &self.cfg.obstacles).iter().map(|p| {
-                    let at = localiser.map_from_base_at(p[2]).unwrap_or(map_from_base);
-                    (transform_point(at, [p[0], p[1]]), SEEN_BY_LIDAR)
+                    let at = localiser.map_from_base_at(p[3]).unwrap_or(map_from_base);
+                    (transform_point(at, [p[0], p[1]]), SEEN_BY_LIDAR, p[2])
                 }));
             }
             if let Some(image) = depth {
@@ -142,7 +160,7 @@ impl Perception {
                 let at = localiser
                     .map_from_base_at(image.stamp)
                     .unwrap_or(map_from_base);
-                let place = |p: &[f64; 2], by: u8| (transform_point(at, *p), by);
+                let place = |p: &[f64; 2], by: u8| (transform_point(at, *p), by, f64::NAN);
                 fresh.extend(seen.obstacles.iter().map(|p| place(p, SEEN_BY_CAMERA)));
                 fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
             }
@@ -160,17 +178,27 @@ impl Perception {
         }
     }
 
-    fn remember(&mut self, fresh: Vec<([f64; 2], u8)>, map_from_base: Pose2, now: f64) {
+    fn remember(&mut self, fresh: Vec<([f64; 2], u8, f64)>, map_from_base: Pose2, now: f64) {
         let cell = self.cfg.memory_cell_m;
-        for (p, by) in fresh {
+        for (p, by, z) in fresh {
             let key = (
                 crate::geometry::cell(p[0], cell),
                 crate::geometry::cell(p[1], cell),
             );
             // Who saw a cell accumulates: one the camera saw as missing floor stays a
-            // drop-off until it is forgotten.
-            let entry = self.memory.entry(key).or_insert((now, p, 0));
-            *entry = (now, p, entry.2 | by);
+            // drop-off until it is forgotten. The height is the LiDAR's.
+            let entry = self.memory.entry(key).or_insert(Cell {
+                seen: now,
+                at: p,
+                by: 0,
+                z: f64::NAN,
+            });
+            *entry = Cell {
+                seen: now,
+                at: p,
+                by: entry.by | by,
+                z: if by & SEEN_BY_LIDAR != 0 { z } else { entry.z },
+            };
         }
         let mapped = self.map.is_some();
         let keep_s = if mapped {
@@ -180,12 +208,23 @@ impl Perception {
         };
         let radius = self.cfg.memory_radius_m;
         let here = [map_from_base.x, map_from_base.y];
-        self.memory.retain(|_, (seen, p, _)| {
-            now - *seen <= keep_s
+        let (obstacles, lidar_at) = (&self.cfg.obstacles, self.lidar_at);
+        self.memory.retain(|_, c| {
+            // What the LiDAR saw and cannot see now (a jamb beside the chair, nearer than
+            // its least range; a whiteboard's feet below its lowest beam) is still there:
+            // not seeing it is no news.
+            if let Some(sensor) = lidar_at.filter(|_| c.by & SEEN_BY_LIDAR != 0) {
+                let q = point_relative(map_from_base, c.at);
+                if !in_view(obstacles, sensor, [q[0], q[1], c.z]) {
+                    c.seen = now;
+                }
+            }
+            let p = c.at;
+            now - c.seen <= keep_s
                 && (p[0] - here[0]).powi(2) + (p[1] - here[1]).powi(2) <= radius * radius
         });
-        self.remembered = self.memory.values().map(|(_, p, _)| *p).collect();
-        self.seen_by = self.memory.values().map(|(_, _, by)| *by).collect();
+        self.remembered = self.memory.values().map(|c| c.at).collect();
+        self.seen_by = self.memory.values().map(|c| c.by).collect();
         if !mapped {
             self.news.clear();
             return;
@@ -254,5 +293,107 @@ impl Perception {
     /// The camera's last frame found the floor.
     pub fn floor_seen(&self) -> bool {
         self.floor_seen
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use conav_protocol::{CloudPoint, Mount, PointCloud};
+
+    use super::*;
+    use crate::chair::ChairGeometry;
+    use crate::stages::localise::LocaliseConfig;
+
+    /// A revolution at `now` from a LiDAR on the right armrest (0.25, −0.36, 0.85 m, level)
+    /// of a chair at `pose`, with returns at `points` (x, y, height in `map`).
+    fn revolution(now: f64, pose: Pose2, points: &[[f64; 3]]) -> Inputs {
+        let points = points
+            .iter()
+            .map(|p| {
+                let q = point_relative(pose, [p[0], p[1]]);
+                CloudPoint {
+                    x: (q[0] - 0.25) as f32,
+                    y: (q[1] + 0.36) as f32,
+                    z: (p[2] - 0.85) as f32,
+                    ..CloudPoint::default()
+                }
+            })
+            .collect();
+        Inputs {
+            now,
+            cloud: Some(PointCloud {
+                stamp: now,
+                scan_duration_s: 0.1,
+                base_from_lidar: Mount {
+                    x: 0.25,
+                    y: -0.36,
+                    z: 0.85,
+                    ..Mount::default()
+                },
+                points,
+            }),
+            ..Inputs::default()
+        }
+    }
+
+    /// Sees `seen` once from the origin, then stands at `then` for 15 s of revolutions that
+    /// return nothing; what is remembered at the end (in `map`).
+    fn after_15_s(obstacles: ObstacleConfig, seen: &[[f64; 3]], then: Pose2) -> Vec<[f64; 2]> {
+        let cfg = PerceptionConfig {
+            obstacles,
+            ..PerceptionConfig::default()
+        };
+        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
+        let mut perception = Perception::new(cfg, Some(map));
+        let localiser = Localiser::new(
+            ChairGeometry::default(),
+            Pose2::default(),
+            LocaliseConfig::default(),
+        );
+        let at = |pose| Located {
+            pose,
+            estimate: None,
+            localised: true,
+            relocated: false,
+            built: None,
+        };
+        perception.update(
+            &revolution(0.0, Pose2::default(), seen),
+            &localiser,
+            &at(Pose2::default()),
+        );
+        assert_eq!(perception.remembered().len(), seen.len());
+        for k in 1..=150 {
+            let now = f64::from(k) * 0.1;
+            perception.update(&revolution(now, then, &[]), &localiser, &at(then));
+        }
+        perception.remembered().to_vec()
+    }
+
+    #[test]
+    fn what_the_lidar_cannot_see_now_is_remembered_and_what_it_sees_gone_is_forgotten() {
+        // A jamb 1.2 m ahead at the sensor's height, a whiteboard's foot 2 m ahead 5 cm
+        // up, a wall 4 m ahead.
+        let (jamb, foot, wall) = ([1.2, -0.36, 0.85], [2.0, 0.5, 0.05], [4.0, 0.0, 0.85]);
+        // The chair then stands with the jamb 10 cm from its sensor (nearer than the
+        // LiDAR's least range) and the foot 1.3 m off, below its lowest beam: the two are
+        // out of its view, the wall in it.
+        let then = Pose2::new(0.9, 0.0, 0.0);
+        let kept = after_15_s(ObstacleConfig::default(), &[jamb, foot, wall], then);
+        let has = |p: [f64; 3]| {
+            kept.iter()
+                .any(|q| (q[0] - p[0]).abs() < 1e-6 && (q[1] - p[1]).abs() < 1e-6)
+        };
+        assert!(has(jamb) && has(foot), "{kept:?}");
+        assert!(
+            !has(wall),
+            "the wall, in view and not seen for 15 s, is forgotten: {kept:?}"
+        );
+        // Older configurations: everything ages alike.
+        let older = ObstacleConfig {
+            vertical_fov_deg: None,
+            ..ObstacleConfig::default()
+        };
+        assert!(after_15_s(older, &[jamb, foot, wall], then).is_empty());
     }
 }
