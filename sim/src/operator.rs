@@ -3,8 +3,9 @@
 //! The person who takes a chair round a building once to map it steers by sight: here that
 //! sight is the scenario itself (the simulator's ground truth), on which the operator plans
 //! a path with the chair's footprint and a comfort margin and follows it by pure pursuit on
-//! the chair's true pose. What reaches the robot is only the joystick, in manual mode, as
-//! from any rider: the robot learns the building from its sensors alone.
+//! the chair's true pose; held by the chair's collision monitor, they back up and aim again.
+//! What reaches the robot is only the joystick, in manual mode, as from any rider: the
+//! robot learns the building from its sensors alone.
 
 use conav_protocol::{Joystick, Pose2};
 use conav_robot::geometry::wrap_angle;
@@ -32,10 +33,6 @@ pub struct OperatorConfig {
     pub turn_gain: f64,
     /// A leg is done within this distance of its end (m).
     pub arrive_m: f64,
-    /// Held where they are (by the chair's collision monitor, at a jamb they cut too
-    /// close) for 1.5 s of sticks at 20 Hz, the operator backs up 30 cm, turns on the spot
-    /// to face the path, and drives on, as a person does. Off for the survey's operator, who keeps clear of everything.
-    pub backs_off: bool,
 }
 
 impl Default for OperatorConfig {
@@ -47,7 +44,6 @@ impl Default for OperatorConfig {
             turn_on_spot_rad: 0.7,
             turn_gain: 1.2,
             arrive_m: 0.25,
-            backs_off: false,
         }
     }
 }
@@ -125,11 +121,9 @@ impl Operator {
     /// Plans the next leg, from where the chair truly is to `to`.
     pub fn head_for(&mut self, from: Pose2, to: Pose2) -> Result<(), PlanError> {
         self.path = plan(&self.costmap, [from.x, from.y], [to.x, to.y], &[])?;
-        if self.cfg.backs_off {
-            // A person in a tight place looks along the way, not at its far corner: the
-            // path every 5 cm, so the point they steer for is never past a turn.
-            self.path = densified(&self.path, 0.05);
-        }
+        // A person looks along the way, not at its far corner: the path every 5 cm, so the
+        // point they steer for is never past a turn.
+        self.path = densified(&self.path, 0.05);
         self.next = 0;
         Ok(())
     }
@@ -142,26 +136,27 @@ impl Operator {
             self.path.clear();
             return None;
         }
-        if self.cfg.backs_off {
-            if self.backing > 0 {
-                self.backing -= 1;
-                return Some(Joystick {
-                    forward: self.deflection(-BACK_MPS / self.limits.max_speed_mps),
-                    turn: 0.0,
-                });
-            }
-            let moved = self.last.map_or(f64::INFINITY, |p| {
-                (p.x - truth.x).hypot(p.y - truth.y) + 0.3 * wrap_angle(p.theta - truth.theta).abs()
+        // Held where they are (by the chair's collision monitor, at a jamb they cut too
+        // close), the operator backs up, turns on the spot to face the path, and drives on,
+        // as a person does.
+        if self.backing > 0 {
+            self.backing -= 1;
+            return Some(Joystick {
+                forward: self.deflection(-BACK_MPS / self.limits.max_speed_mps),
+                turn: 0.0,
             });
-            self.last = Some(truth);
-            self.still = if moved < 0.002 { self.still + 1 } else { 0 };
-            if self.still >= HELD_STICKS {
-                self.still = 0;
-                self.backing = BACK_STICKS;
-                self.aiming = true;
-                // And looks at the path again from where the chair is.
-                self.next = nearest(&self.path, truth);
-            }
+        }
+        let moved = self.last.map_or(f64::INFINITY, |p| {
+            (p.x - truth.x).hypot(p.y - truth.y) + 0.3 * wrap_angle(p.theta - truth.theta).abs()
+        });
+        self.last = Some(truth);
+        self.still = if moved < 0.002 { self.still + 1 } else { 0 };
+        if self.still >= HELD_STICKS {
+            self.still = 0;
+            self.backing = BACK_STICKS;
+            self.aiming = true;
+            // And looks at the path again from where the chair is.
+            self.next = nearest(&self.path, truth);
         }
         while self.next + 1 < self.path.len() && dist(self.path[self.next]) < self.cfg.lookahead_m {
             self.next += 1;
