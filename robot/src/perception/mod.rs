@@ -1,5 +1,6 @@
 //! Perception: what the node makes of its sensors' raw data.
 
+pub mod carve;
 pub mod depth;
 pub mod obstacles;
 pub mod scan;

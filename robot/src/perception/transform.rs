@@ -35,6 +35,21 @@ impl Rigid3 {
             r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + t[2],
         ]
     }
+
+    /// `point_in_sensor = base_from_sensor⁻¹ * point_in_base`.
+    pub fn apply_inverse(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = &self.rotation;
+        let d = [
+            p[0] - self.translation[0],
+            p[1] - self.translation[1],
+            p[2] - self.translation[2],
+        ];
+        [
+            r[0][0] * d[0] + r[1][0] * d[1] + r[2][0] * d[2],
+            r[0][1] * d[0] + r[1][1] * d[1] + r[2][1] * d[2],
+            r[0][2] * d[0] + r[1][2] * d[1] + r[2][2] * d[2],
+        ]
+    }
 }
 
 #[cfg(test)]
@@ -54,5 +69,7 @@ mod tests {
         assert!(
             (p[0] - 1.0).abs() < 1e-6 && (p[1] - 3.0).abs() < 1e-6 && (p[2] - 3.0).abs() < 1e-6
         );
+        let back = Rigid3::from_mount(&m).apply_inverse(p);
+        assert!((back[0] - 1.0).abs() < 1e-6 && back[1].abs() < 1e-6 && back[2].abs() < 1e-6);
     }
 }

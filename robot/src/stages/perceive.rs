@@ -19,11 +19,12 @@
 use std::collections::BTreeMap;
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
-use conav_protocol::Pose2;
+use conav_protocol::{PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::cycle::Inputs;
 use crate::geometry::{point_relative, transform_point};
+use crate::perception::carve::{CarveConfig, RangeImage};
 use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{in_view, obstacle_points, ObstacleConfig};
 use crate::perception::transform::Rigid3;
@@ -48,6 +49,10 @@ pub struct PerceptionConfig {
     pub depth: DepthConfig,
     /// Without a static map, points are kept this long (s): the latest revolution and frame.
     pub unmapped_keep_s: f64,
+    /// Remembered LiDAR points that a revolution's rays pass through are forgotten at
+    /// once. Absent from older configurations and recordings: off.
+    #[serde(default)]
+    pub carve: Option<CarveConfig>,
 }
 
 /// Who saw a remembered cell (bit flags).
@@ -68,6 +73,7 @@ impl Default for PerceptionConfig {
             news_cluster_points: 2,
             depth: DepthConfig::default(),
             unmapped_keep_s: 0.15,
+            carve: Some(CarveConfig::default()),
         }
     }
 }
@@ -81,8 +87,9 @@ struct Cell {
     at: [f64; 2],
     /// Who saw it (`SEEN_BY_*`, `SEEN_AS_DROP`).
     by: u8,
-    /// Its height as the LiDAR saw it (m; NaN if only the camera did).
-    z: f64,
+    /// The lowest and highest it was seen at by the LiDAR (m in `base_link`; NaN if only
+    /// the camera saw it).
+    z: [f64; 2],
 }
 
 pub struct Perception {
@@ -164,7 +171,7 @@ impl Perception {
                 fresh.extend(seen.obstacles.iter().map(|p| place(p, SEEN_BY_CAMERA)));
                 fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
             }
-            self.remember(fresh, map_from_base, now);
+            self.remember(fresh, cloud, localiser, map_from_base, now);
         }
         self.points_in_base.clear();
         self.drops_in_base.clear();
@@ -178,7 +185,14 @@ impl Perception {
         }
     }
 
-    fn remember(&mut self, fresh: Vec<([f64; 2], u8, f64)>, map_from_base: Pose2, now: f64) {
+    fn remember(
+        &mut self,
+        fresh: Vec<([f64; 2], u8, f64)>,
+        cloud: Option<&PointCloud>,
+        localiser: &Localiser,
+        map_from_base: Pose2,
+        now: f64,
+    ) {
         let cell = self.cfg.memory_cell_m;
         for (p, by, z) in fresh {
             let key = (
@@ -191,14 +205,24 @@ impl Perception {
                 seen: now,
                 at: p,
                 by: 0,
-                z: f64::NAN,
+                z: [f64::NAN; 2],
             });
+            let z = if by & SEEN_BY_LIDAR == 0 {
+                entry.z
+            } else if entry.z[0].is_nan() {
+                [z, z]
+            } else {
+                [entry.z[0].min(z), entry.z[1].max(z)]
+            };
             *entry = Cell {
                 seen: now,
                 at: p,
                 by: entry.by | by,
-                z: if by & SEEN_BY_LIDAR != 0 { z } else { entry.z },
+                z,
             };
+        }
+        if let (Some(cloud), Some(cfg)) = (cloud, self.cfg.carve) {
+            self.carve(cloud, &cfg, localiser, map_from_base);
         }
         let mapped = self.map.is_some();
         let keep_s = if mapped {
@@ -215,7 +239,7 @@ impl Perception {
             // not seeing it is no news.
             if let Some(sensor) = lidar_at.filter(|_| c.by & SEEN_BY_LIDAR != 0) {
                 let q = point_relative(map_from_base, c.at);
-                if !in_view(obstacles, sensor, [q[0], q[1], c.z]) {
+                if !in_view(obstacles, sensor, [q[0], q[1], c.z[1]]) {
                     c.seen = now;
                 }
             }
@@ -249,6 +273,45 @@ impl Perception {
                     > self.cfg.news_cluster_points
             })
             .collect();
+    }
+
+    /// Forgets the remembered LiDAR points that `cloud`'s rays passed through: each is
+    /// placed in the sensor's frame as the sensor was when it looked its way, and the range
+    /// image says whether most rays at its bearing and heights ended beyond it. What this revolution saw is
+    /// in the memory already, so its own outliers go too.
+    fn carve(
+        &mut self,
+        cloud: &PointCloud,
+        cfg: &CarveConfig,
+        localiser: &Localiser,
+        fallback: Pose2,
+    ) {
+        let image = RangeImage::of(cloud);
+        let mount = Rigid3::from_mount(&cloud.base_from_lidar);
+        let min_range = self.cfg.obstacles.min_range_m;
+        let pose_at = |t: f64| localiser.map_from_base_at(t).unwrap_or(fallback);
+        let in_lidar = |pose: Pose2, at: [f64; 2], z: f64| {
+            let b = point_relative(pose, at);
+            mount.apply_inverse([b[0], b[1], z])
+        };
+        let middle = pose_at(cloud.stamp + 0.5 * f64::from(cloud.scan_duration_s));
+        self.memory.retain(|_, c| {
+            if c.by != SEEN_BY_LIDAR {
+                return true;
+            }
+            let rough = in_lidar(middle, c.at, c.z[0]);
+            let pose = image
+                .time_at(rough[1].atan2(rough[0]))
+                .map_or(middle, |t| pose_at(cloud.stamp + t));
+            let [lo, hi] =
+                [c.z[0] - cfg.band_m, c.z[1] + cfg.band_m].map(|z| in_lidar(pose, c.at, z));
+            let d = lo[0].hypot(lo[1]);
+            if d < min_range {
+                return true;
+            }
+            let elevations = [lo[2].atan2(d), hi[2].atan2(d)];
+            !image.passed([lo[0], lo[1]], elevations, cfg)
+        });
     }
 
     /// True when the static map has an obstacle within the tolerance of `p`.
@@ -298,7 +361,7 @@ impl Perception {
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::{CloudPoint, Mount, PointCloud};
+    use conav_protocol::{CloudPoint, Mount};
 
     use super::*;
     use crate::chair::ChairGeometry;
