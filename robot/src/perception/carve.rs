@@ -1,6 +1,6 @@
-//! Free space from a revolution's rays: a remembered obstacle point that this revolution's
-//! rays at its bearing and height passed through, their median range ending beyond it, is
-//! not there.
+//! Free space from a revolution's rays: a remembered obstacle point that most of this
+//! revolution's rays at its bearing and height passed through, ending beyond it, is not
+//! there.
 //!
 //! The memory keeps one point per square for seconds, so it gathers the range noise's
 //! outliers in front of every surface (3 cm of noise puts returns 9–10 cm short of a wall
@@ -15,33 +15,28 @@ use serde::{Deserialize, Serialize};
 /// When rays clear a remembered point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CarveConfig {
-    /// The rays passed a point when their median range ends more than this beyond it (m):
-    /// a point on a surface stays (the rays at its bearing end about where it is) and one
-    /// this far in front of it goes, so the memory's points lie no further than this short
-    /// of what they are on. The median of several rays is steadier than any one return.
+    /// A ray passed a point when it ends more than this beyond it (m). Most of the rays
+    /// toward the point must have, so a point on a surface stays (the rays at its bearing
+    /// end about where it is) and one well in front of it goes.
     pub beyond_m: f64,
     /// The rays that count pass within this of the point across (m) …
     pub lateral_m: f64,
     /// … at a height within this of the heights it was seen at (m) …
     pub band_m: f64,
-    /// … and there are at least this many of them.
+    /// … and at least this many of them passed it (a lone long return is noise).
     pub rays: usize,
 }
 
 impl Default for CarveConfig {
     fn default() -> Self {
         Self {
-            beyond_m: 0.02,
+            beyond_m: 0.05,
             lateral_m: 0.01,
             band_m: 0.1,
-            rays: 3,
+            rays: 2,
         }
     }
 }
-
-/// A ray that ends more than this short of a point did not reach it (m): over the range
-/// noise's 3σ.
-const SHORT_M: f64 = 0.1;
 
 /// Azimuth bins per turn: the VLP-16's 0.2° at 10 Hz.
 const BINS: usize = 1800;
@@ -93,23 +88,13 @@ impl RangeImage {
 
     /// True when the rays toward `p` (x, y in the sensor's frame then) — within
     /// `cfg.lateral_m` across, at an elevation between `elevations` — passed it: at least
-    /// `cfg.rays` of them that reached it, their median range more than `cfg.beyond_m`
-    /// beyond it. A point the rays cannot reach (the rider in front of it) stays.
+    /// `cfg.rays` of them, and most, ended more than `cfg.beyond_m` beyond it. Rays that
+    /// ended short of it (the rider in front of it) count against: it stays.
     pub fn passed(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> bool {
         let d = p[0].hypot(p[1]);
-        // A ray that ended well short of the point met something in front of it (the
-        // rider, a person): it says nothing of the point.
-        let mut ranges: Vec<f64> = self
-            .rays_toward(p, elevations, cfg)
-            .into_iter()
-            .filter(|r| *r >= d - SHORT_M)
-            .collect();
-        if ranges.len() < cfg.rays {
-            return false;
-        }
-        let middle = ranges.len() / 2;
-        let (_, median, _) = ranges.select_nth_unstable_by(middle, f64::total_cmp);
-        *median > d + cfg.beyond_m
+        let ranges = self.rays_toward(p, elevations, cfg);
+        let beyond = ranges.iter().filter(|r| **r > d + cfg.beyond_m).count();
+        beyond >= cfg.rays && 2 * beyond > ranges.len()
     }
 
     /// The horizontal ranges of the rays toward `p`.
@@ -183,12 +168,12 @@ mod tests {
             }
         }));
         let level = [-0.1, 0.1];
-        // 3 cm short of the wall: the rays at its height ended beyond it.
-        assert!(image.passed([1.97, 0.0], level, &cfg));
-        assert!(image.rays_toward([1.97, 0.0], level, &cfg).len() >= cfg.rays);
-        // On the wall, or 1 cm short of it: not passed.
+        // 6 cm short of the wall: the rays at its height ended beyond it.
+        assert!(image.passed([1.94, 0.0], level, &cfg));
+        assert!(image.rays_toward([1.94, 0.0], level, &cfg).len() >= cfg.rays);
+        // On the wall, or 3 cm short of it: not passed.
         assert!(!image.passed([2.0, 0.0], level, &cfg));
-        assert!(!image.passed([1.99, 0.5], level, &cfg));
+        assert!(!image.passed([1.97, 0.5], level, &cfg));
         // The pole's face, and its edge 1.5 cm off its middle: no ray passed.
         assert!(!image.passed([0.0, 1.48], level, &cfg));
         assert!(!image.passed([0.015, 1.48], level, &cfg));
@@ -203,7 +188,7 @@ mod tests {
     }
 
     #[test]
-    fn rays_that_met_something_in_front_say_nothing_of_a_point_behind_it() {
+    fn rays_that_met_something_in_front_keep_a_point_behind_it() {
         let cfg = CarveConfig::default();
         // A wall 2 m ahead; the lower half of the rings meet a body 0.6 m out first.
         let image = RangeImage::of(&cloud(|a, ring| {
@@ -215,10 +200,13 @@ mod tests {
                 2.0 / a.cos()
             }
         }));
-        // 4 cm short of the wall at the rings' crossing height: the upper rings reached it
-        // and ended beyond; the lower ones, short, do not outvote them.
-        assert!(image.passed([1.96, 0.0], [-0.3, 0.3], &cfg));
-        // Low down only the blocked rings pass its height: nothing reached it, it stays.
-        assert!(!image.passed([1.96, 0.0], [-0.5, -0.15], &cfg));
+        // 10 cm short of the wall, seen high up: the upper rings reached it and ended
+        // beyond.
+        assert!(image.passed([1.9, 0.0], [0.05, 0.3], &cfg));
+        // Seen at every height: half the rays met the body first, so they are not most,
+        // and it stays.
+        assert!(!image.passed([1.9, 0.0], [-0.3, 0.3], &cfg));
+        // Low down only the blocked rings pass: it stays.
+        assert!(!image.passed([1.9, 0.0], [-0.5, -0.15], &cfg));
     }
 }
