@@ -42,10 +42,9 @@ impl Default for CarveConfig {
 const BINS: usize = 1800;
 
 /// A revolution as a range image: per ring and azimuth bin (in the sensor's frame at its
-/// firing), the return's horizontal range (m; NaN where none), its elevation (rad), and its
-/// firing time after the stamp (s).
+/// firing), the return's horizontal range (m; NaN where none) and its elevation (rad).
 pub struct RangeImage {
-    rings: Vec<Vec<[f32; 3]>>,
+    rings: Vec<Vec<[f32; 2]>>,
     /// Per bin, the firing time of a return in it (NaN where none).
     times: Vec<f32>,
 }
@@ -64,7 +63,7 @@ impl RangeImage {
             .max()
             .unwrap_or(0);
         let mut image = Self {
-            rings: vec![vec![[f32::NAN; 3]; BINS]; rings],
+            rings: vec![vec![[f32::NAN; 2]; BINS]; rings],
             times: vec![f32::NAN; BINS],
         };
         for p in &cloud.points {
@@ -73,7 +72,7 @@ impl RangeImage {
                 continue;
             }
             let b = bin_of(f64::from(p.y).atan2(f64::from(p.x)));
-            image.rings[usize::from(p.ring)][b] = [range, p.z.atan2(range), p.t];
+            image.rings[usize::from(p.ring)][b] = [range, p.z.atan2(range)];
             image.times[b] = p.t;
         }
         image
@@ -91,32 +90,31 @@ impl RangeImage {
     /// `cfg.rays` of them, and most, ended more than `cfg.beyond_m` beyond it. Rays that
     /// ended short of it (the rider in front of it) count against: it stays.
     pub fn passed(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> bool {
-        let d = p[0].hypot(p[1]);
-        let ranges = self.rays_toward(p, elevations, cfg);
-        let beyond = ranges.iter().filter(|r| **r > d + cfg.beyond_m).count();
-        beyond >= cfg.rays && 2 * beyond > ranges.len()
+        let (beyond, all) = self.rays_toward(p, elevations, cfg);
+        beyond >= cfg.rays && 2 * beyond > all
     }
 
-    /// The horizontal ranges of the rays toward `p`.
-    fn rays_toward(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> Vec<f64> {
+    /// Of the rays toward `p`: (those that ended beyond it, all of them).
+    fn rays_toward(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> (usize, usize) {
         let d = p[0].hypot(p[1]);
-        let mut out = Vec::new();
         if d <= 0.0 {
-            return out;
+            return (0, 0);
         }
+        let (mut beyond, mut all) = (0, 0);
         let per_bin = std::f64::consts::TAU / BINS as f64;
         let half = ((cfg.lateral_m / d) / per_bin).floor() as i64;
         let centre = bin_of(p[1].atan2(p[0])) as i64;
         for ring in &self.rings {
             for k in centre - half..=centre + half {
-                let [range, elevation, _] = ring[k.rem_euclid(BINS as i64) as usize];
+                let [range, elevation] = ring[k.rem_euclid(BINS as i64) as usize];
                 let e = f64::from(elevation);
                 if range.is_finite() && e >= elevations[0] && e <= elevations[1] {
-                    out.push(f64::from(range));
+                    all += 1;
+                    beyond += usize::from(f64::from(range) > d + cfg.beyond_m);
                 }
             }
         }
-        out
+        (beyond, all)
     }
 }
 
@@ -170,7 +168,7 @@ mod tests {
         let level = [-0.1, 0.1];
         // 6 cm short of the wall: the rays at its height ended beyond it.
         assert!(image.passed([1.94, 0.0], level, &cfg));
-        assert!(image.rays_toward([1.94, 0.0], level, &cfg).len() >= cfg.rays);
+        assert!(image.rays_toward([1.94, 0.0], level, &cfg).1 >= cfg.rays);
         // On the wall, or 3 cm short of it: not passed.
         assert!(!image.passed([2.0, 0.0], level, &cfg));
         assert!(!image.passed([1.97, 0.5], level, &cfg));
@@ -181,7 +179,7 @@ mod tests {
         assert!(!image.passed([0.0, 1.8], level, &cfg));
         // Only rays at the point's height count: a point seen 1 m up, 1 m away, is above
         // every ring there (±15° reaches 0.27 m).
-        assert!(image.rays_toward([1.0, 0.0], [0.7, 0.8], &cfg).is_empty());
+        assert_eq!(image.rays_toward([1.0, 0.0], [0.7, 0.8], &cfg), (0, 0));
         // When the sensor looked toward a bearing.
         let t = image.time_at(std::f64::consts::PI).unwrap();
         assert!((t - 0.05).abs() < 1e-3, "{t}");
