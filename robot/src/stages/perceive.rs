@@ -5,7 +5,8 @@
 //! (de-skewing: a turning chair would otherwise smear the boards by tens of centimetres),
 //! folded into a memory of one point per cell that forgets what is old or far (the VLP-16
 //! cannot see a whiteboard's 10 cm feet within 2.8 m, so the chair must remember them from
-//! afar), and compared with the static map: points it does not explain, clustered so a lone
+//! afar; a point ages only while the LiDAR could see it, and what its rays pass is
+//! forgotten at once, [`crate::perception::carve`]), and compared with the static map: points it does not explain, clustered so a lone
 //! return is not news, are obstacles the map lacks: the plan stage plans around them and
 //! checks its path against them.
 //!
@@ -277,8 +278,8 @@ impl Perception {
 
     /// Forgets the remembered LiDAR points that `cloud`'s rays passed through: each is
     /// placed in the sensor's frame as the sensor was when it looked its way, and the range
-    /// image says whether most rays at its bearing and heights ended beyond it. What this revolution saw is
-    /// in the memory already, so its own outliers go too.
+    /// image says whether most rays at its bearing and heights ended beyond it. What this
+    /// revolution saw is in the memory already, so its own outliers go too.
     fn carve(
         &mut self,
         cloud: &PointCloud,
