@@ -170,6 +170,22 @@ impl NodeConfig {
             self.perception.obstacles.voxel_m,
             10.0,
         )?;
+        if let Some(carve) = &self.perception.carve {
+            positive("perception.carve.beyond_m", carve.beyond_m, 1.0)?;
+            positive("perception.carve.lateral_m", carve.lateral_m, 0.5)?;
+            positive("perception.carve.band_m", carve.band_m, 2.0)?;
+            if carve.rays == 0 {
+                return Err("perception.carve.rays must be at least 1, got 0".into());
+            }
+        }
+        if let Some([lo, hi]) = self.perception.obstacles.vertical_fov_deg {
+            if !(lo.is_finite() && hi.is_finite() && -90.0 < lo && lo <= hi && hi < 90.0) {
+                return Err(format!(
+                    "perception.obstacles.vertical_fov_deg must be [lowest, highest] beam \
+                     within (-90, 90) degrees, got [{lo}, {hi}]"
+                ));
+            }
+        }
         positive("goal.check_step_m", self.goal.check_step_m, 10.0)?;
         positive("control.mpc.dt_s", self.control.mpc.dt_s, 10.0)?;
         let mpc = &self.control.mpc;
@@ -241,6 +257,9 @@ mod tests {
             ..NodeConfig::default()
         };
         assert!(cfg.validate().unwrap_err().contains("period_s"));
+        let mut cfg = NodeConfig::default();
+        cfg.perception.obstacles.vertical_fov_deg = Some([15.0, -15.0]);
+        assert!(cfg.validate().unwrap_err().contains("vertical_fov_deg"));
     }
 
     #[test]

@@ -102,7 +102,8 @@ impl RangeImage {
         }
         let (mut beyond, mut all) = (0, 0);
         let per_bin = std::f64::consts::TAU / BINS as f64;
-        let half = ((cfg.lateral_m / d) / per_bin).floor() as i64;
+        // At most half a turn either way, whatever the settings.
+        let half = (((cfg.lateral_m / d) / per_bin).floor() as i64).min(BINS as i64 / 2);
         let centre = bin_of(p[1].atan2(p[0])) as i64;
         for ring in &self.rings {
             for k in centre - half..=centre + half {
