@@ -93,18 +93,49 @@ pub fn relative(a_from_b: Pose2, a_from_c: Pose2) -> Pose2 {
 
 /// `point_in_a` from `a_from_b` and `point_in_b`.
 pub fn transform_point(a_from_b: Pose2, point_in_b: [f64; 2]) -> [f64; 2] {
-    let (s, c) = a_from_b.theta.sin_cos();
-    [
-        a_from_b.x + c * point_in_b[0] - s * point_in_b[1],
-        a_from_b.y + s * point_in_b[0] + c * point_in_b[1],
-    ]
+    Rigid2::of(a_from_b).apply(point_in_b)
 }
 
 /// `point_in_b` from `a_from_b` and `point_in_a`.
 pub fn point_relative(a_from_b: Pose2, point_in_a: [f64; 2]) -> [f64; 2] {
-    let (s, c) = a_from_b.theta.sin_cos();
-    let (dx, dy) = (point_in_a[0] - a_from_b.x, point_in_a[1] - a_from_b.y);
-    [c * dx + s * dy, -s * dx + c * dy]
+    Rigid2::of(a_from_b).apply_inverse(point_in_a)
+}
+
+/// `a_from_b` with its rotation's sine and cosine worked out once, for the many points
+/// one pose places (a libm `sin_cos` per point cost more than the rest of the placing).
+#[derive(Debug, Clone, Copy)]
+pub struct Rigid2 {
+    x: f64,
+    y: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Rigid2 {
+    pub fn of(a_from_b: Pose2) -> Self {
+        let (sin, cos) = a_from_b.theta.sin_cos();
+        Self {
+            x: a_from_b.x,
+            y: a_from_b.y,
+            sin,
+            cos,
+        }
+    }
+
+    /// `point_in_a` from `point_in_b`.
+    #[inline]
+    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = (self.sin, self.cos);
+        [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
+    }
+
+    /// `point_in_b` from `point_in_a`.
+    #[inline]
+    pub fn apply_inverse(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = (self.sin, self.cos);
+        let (dx, dy) = (p[0] - self.x, p[1] - self.y);
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
 }
 
 /// The pose a fraction `f` of the way from `a` to `b` (heading the short way round).

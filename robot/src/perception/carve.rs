@@ -12,6 +12,8 @@
 use conav_protocol::PointCloud;
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::bearing;
+
 /// When rays clear a remembered point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CarveConfig {
@@ -41,10 +43,14 @@ impl Default for CarveConfig {
 /// Azimuth bins per turn: the VLP-16's 0.2° at 10 Hz.
 const BINS: usize = 1800;
 
-/// A revolution as a range image: per ring and azimuth bin (in the sensor's frame at its
-/// firing), the return's horizontal range (m; NaN where none) and its elevation (rad).
+/// A revolution as a range image: per azimuth bin and ring (in the sensor's frame at its
+/// firing), the return's horizontal range (m; NaN where none) and its slope (height over
+/// horizontal range: the elevation's tangent, which orders rays as the elevation does
+/// without an arctangent per return). A bin's rings lie side by side, as a point's lookup
+/// reads them.
 pub struct RangeImage {
-    rings: Vec<Vec<[f32; 2]>>,
+    rings: usize,
+    cells: Vec<[f32; 2]>,
     /// Per bin, the firing time of a return in it (NaN where none).
     times: Vec<f32>,
 }
@@ -63,7 +69,8 @@ impl RangeImage {
             .max()
             .unwrap_or(0);
         let mut image = Self {
-            rings: vec![vec![[f32::NAN; 2]; BINS]; rings],
+            rings,
+            cells: vec![[f32::NAN; 2]; rings * BINS],
             times: vec![f32::NAN; BINS],
         };
         for p in &cloud.points {
@@ -71,8 +78,8 @@ impl RangeImage {
             if !(range.is_finite() && range > 0.0) {
                 continue;
             }
-            let b = bin_of(f64::from(p.y).atan2(f64::from(p.x)));
-            image.rings[usize::from(p.ring)][b] = [range, p.z.atan2(range)];
+            let b = bin_of(bearing(f64::from(p.y), f64::from(p.x)));
+            image.cells[b * rings + usize::from(p.ring)] = [range, p.z / range];
             image.times[b] = p.t;
         }
         image
@@ -86,16 +93,17 @@ impl RangeImage {
     }
 
     /// True when the rays toward `p` (x, y in the sensor's frame then) — within
-    /// `cfg.lateral_m` across, at an elevation between `elevations` — passed it: at least
-    /// `cfg.rays` of them, and most, ended more than `cfg.beyond_m` beyond it. Rays that
-    /// ended short of it (the rider in front of it) count against: it stays.
-    pub fn passed(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> bool {
-        let (beyond, all) = self.rays_toward(p, elevations, cfg);
+    /// `cfg.lateral_m` across, at a slope between `slopes` (height over horizontal range)
+    /// — passed it: at least `cfg.rays` of them, and most, ended more than `cfg.beyond_m`
+    /// beyond it. Rays that ended short of it (the rider in front of it) count against: it
+    /// stays.
+    pub fn passed(&self, p: [f64; 2], slopes: [f64; 2], cfg: &CarveConfig) -> bool {
+        let (beyond, all) = self.rays_toward(p, slopes, cfg);
         beyond >= cfg.rays && 2 * beyond > all
     }
 
     /// Of the rays toward `p`: (those that ended beyond it, all of them).
-    fn rays_toward(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> (usize, usize) {
+    fn rays_toward(&self, p: [f64; 2], slopes: [f64; 2], cfg: &CarveConfig) -> (usize, usize) {
         let d = p[0].hypot(p[1]);
         if d <= 0.0 {
             return (0, 0);
@@ -104,14 +112,15 @@ impl RangeImage {
         let per_bin = std::f64::consts::TAU / BINS as f64;
         // At most half a turn either way, whatever the settings.
         let half = (((cfg.lateral_m / d) / per_bin).floor() as i64).min(BINS as i64 / 2);
-        let centre = bin_of(p[1].atan2(p[0])) as i64;
-        for ring in &self.rings {
-            for k in centre - half..=centre + half {
-                let [range, elevation] = ring[k.rem_euclid(BINS as i64) as usize];
-                let e = f64::from(elevation);
-                if range.is_finite() && e >= elevations[0] && e <= elevations[1] {
+        let centre = bin_of(bearing(p[1], p[0])) as i64;
+        let far = d + cfg.beyond_m;
+        for k in centre - half..=centre + half {
+            let b = k.rem_euclid(BINS as i64) as usize;
+            for &[range, slope] in &self.cells[b * self.rings..(b + 1) * self.rings] {
+                let s = f64::from(slope);
+                if range.is_finite() && s >= slopes[0] && s <= slopes[1] {
                     all += 1;
-                    beyond += usize::from(f64::from(range) > d + cfg.beyond_m);
+                    beyond += usize::from(f64::from(range) > far);
                 }
             }
         }
@@ -178,8 +187,8 @@ mod tests {
         assert!(!image.passed([0.015, 1.48], level, &cfg));
         // Behind the pole, hidden: the rays ended short of it, so it stays.
         assert!(!image.passed([0.0, 1.8], level, &cfg));
-        // Only rays at the point's height count: a point seen 1 m up, 1 m away, is above
-        // every ring there (±15° reaches 0.27 m).
+        // Only rays at the point's height count: a point seen 0.7–0.8 m up, 1 m away, is
+        // above every ring there (±15° reaches 0.27 m).
         assert_eq!(image.rays_toward([1.0, 0.0], [0.7, 0.8], &cfg), (0, 0));
         // When the sensor looked toward a bearing.
         let t = image.time_at(std::f64::consts::PI).unwrap();

@@ -95,21 +95,39 @@ fn every_ray_meets() -> [f64; 6] {
     [-1e9, 1e9, -1e9, 1e9, -1e9, 1e9]
 }
 
-/// True when the sensor, mounted at `sensor` (in `base_link`), can see the point `p` (x, y,
-/// height in `base_link`) now: far enough, within its beams, and not behind the body.
-/// Always true without a field of view (`vertical_fov_deg`).
-pub fn in_view(cfg: &ObstacleConfig, sensor: [f64; 3], p: [f64; 3]) -> bool {
-    let Some([lo, hi]) = cfg.vertical_fov_deg else {
-        return true;
-    };
-    // A margin inside the edges: a point at an edge is seen only now and then.
+/// What the sensor can see now, from `ObstacleConfig`: its least range and the slopes of
+/// its lowest and highest beams, worked out once for every point it is asked about.
+pub struct View {
+    min_d: f64,
+    slopes: [f64; 2],
+    body: [f64; 6],
+}
+
+impl View {
+    /// A margin inside the edges: a point at an edge is seen only now and then.
     const MARGIN_M: f64 = 0.05;
-    let d = (p[0] - sensor[0]).hypot(p[1] - sensor[1]);
-    let dz = p[2] - sensor[2];
-    d >= cfg.min_range_m + 2.0 * MARGIN_M
-        && dz >= d * lo.to_radians().tan() + MARGIN_M
-        && dz <= d * hi.to_radians().tan() - MARGIN_M
-        && !meets_box(sensor, p, &cfg.body, 1.0)
+
+    /// None without a field of view (`vertical_fov_deg`): then every point is in view.
+    pub fn of(cfg: &ObstacleConfig) -> Option<Self> {
+        let [lo, hi] = cfg.vertical_fov_deg?;
+        Some(Self {
+            min_d: cfg.min_range_m + 2.0 * Self::MARGIN_M,
+            slopes: [lo.to_radians().tan(), hi.to_radians().tan()],
+            body: cfg.body,
+        })
+    }
+
+    /// True when the sensor, mounted at `sensor` (in `base_link`), can see the point `p`
+    /// (x, y, height in `base_link`) now: far enough, within its beams, and not behind the
+    /// body.
+    pub fn sees(&self, sensor: [f64; 3], p: [f64; 3]) -> bool {
+        let d = (p[0] - sensor[0]).hypot(p[1] - sensor[1]);
+        let dz = p[2] - sensor[2];
+        d >= self.min_d
+            && dz >= d * self.slopes[0] + Self::MARGIN_M
+            && dz <= d * self.slopes[1] - Self::MARGIN_M
+            && !meets_box(sensor, p, &self.body, 1.0)
+    }
 }
 
 /// True when the ray from `from` through `to`, on either side of `to`, meets the box

@@ -24,10 +24,10 @@ use conav_protocol::{PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::cycle::Inputs;
-use crate::geometry::{point_relative, transform_point};
+use crate::geometry::{bearing, transform_point, Rigid2};
 use crate::perception::carve::{CarveConfig, RangeImage};
 use crate::perception::depth::{depth_points, DepthConfig};
-use crate::perception::obstacles::{in_view, obstacle_points, ObstacleConfig};
+use crate::perception::obstacles::{obstacle_points, ObstacleConfig, View};
 use crate::perception::transform::Rigid3;
 use crate::stages::localise::{Localiser, Located};
 
@@ -176,8 +176,9 @@ impl Perception {
         }
         self.points_in_base.clear();
         self.drops_in_base.clear();
+        let chair = Rigid2::of(map_from_base);
         for (p, by) in self.remembered.iter().zip(&self.seen_by) {
-            let q = point_relative(map_from_base, *p);
+            let q = chair.apply_inverse(*p);
             if by & SEEN_AS_DROP != 0 {
                 self.drops_in_base.push(q);
             } else {
@@ -233,14 +234,19 @@ impl Perception {
         };
         let radius = self.cfg.memory_radius_m;
         let here = [map_from_base.x, map_from_base.y];
-        let (obstacles, lidar_at) = (&self.cfg.obstacles, self.lidar_at);
+        let view = View::of(&self.cfg.obstacles);
+        let lidar_at = self.lidar_at;
+        let chair = Rigid2::of(map_from_base);
         self.memory.retain(|_, c| {
             // What the LiDAR saw and cannot see now (a jamb beside the chair, nearer than
             // its least range; a whiteboard's feet below its lowest beam) is still there:
             // not seeing it is no news.
             if let Some(sensor) = lidar_at.filter(|_| c.by & SEEN_BY_LIDAR != 0) {
-                let q = point_relative(map_from_base, c.at);
-                if !in_view(obstacles, sensor, [q[0], q[1], c.z[1]]) {
+                let q = chair.apply_inverse(c.at);
+                if view
+                    .as_ref()
+                    .is_some_and(|v| !v.sees(sensor, [q[0], q[1], c.z[1]]))
+                {
                     c.seen = now;
                 }
             }
@@ -291,27 +297,28 @@ impl Perception {
         let mount = Rigid3::from_mount(&cloud.base_from_lidar);
         let min_range = self.cfg.obstacles.min_range_m;
         let pose_at = |t: f64| localiser.map_from_base_at(t).unwrap_or(fallback);
-        let in_lidar = |pose: Pose2, at: [f64; 2], z: f64| {
-            let b = point_relative(pose, at);
+        let in_lidar = |pose: &Rigid2, at: [f64; 2], z: f64| {
+            let b = pose.apply_inverse(at);
             mount.apply_inverse([b[0], b[1], z])
         };
-        let middle = pose_at(cloud.stamp + 0.5 * f64::from(cloud.scan_duration_s));
+        let middle = Rigid2::of(pose_at(
+            cloud.stamp + 0.5 * f64::from(cloud.scan_duration_s),
+        ));
         self.memory.retain(|_, c| {
             if c.by != SEEN_BY_LIDAR {
                 return true;
             }
-            let rough = in_lidar(middle, c.at, c.z[0]);
+            let rough = in_lidar(&middle, c.at, c.z[0]);
             let pose = image
-                .time_at(rough[1].atan2(rough[0]))
-                .map_or(middle, |t| pose_at(cloud.stamp + t));
+                .time_at(bearing(rough[1], rough[0]))
+                .map_or(middle, |t| Rigid2::of(pose_at(cloud.stamp + t)));
             let [lo, hi] =
-                [c.z[0] - cfg.band_m, c.z[1] + cfg.band_m].map(|z| in_lidar(pose, c.at, z));
+                [c.z[0] - cfg.band_m, c.z[1] + cfg.band_m].map(|z| in_lidar(&pose, c.at, z));
             let d = lo[0].hypot(lo[1]);
             if d < min_range {
                 return true;
             }
-            let elevations = [lo[2].atan2(d), hi[2].atan2(d)];
-            !image.passed([lo[0], lo[1]], elevations, cfg)
+            !image.passed([lo[0], lo[1]], [lo[2] / d, hi[2] / d], cfg)
         });
     }
 
@@ -366,6 +373,7 @@ mod tests {
 
     use super::*;
     use crate::chair::ChairGeometry;
+    use crate::geometry::point_relative;
     use crate::stages::localise::LocaliseConfig;
 
     /// A revolution at `now` from a LiDAR on the right armrest (0.25, −0.36, 0.85 m, level)
