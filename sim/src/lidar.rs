@@ -78,6 +78,12 @@ fn ring_of_laser() -> [u8; 16] {
     ring
 }
 
+/// An angle's (sin, cos).
+fn sin_cos(a: f64) -> [f64; 2] {
+    let (s, c) = a.sin_cos();
+    [s, c]
+}
+
 /// Per-laser constants, computed once.
 #[derive(Debug, Clone)]
 pub struct Lasers {
@@ -87,10 +93,15 @@ pub struct Lasers {
     /// The manual's vertical offset of each laser (m).
     offset: [f64; 16],
     ring: [u8; 16],
+    /// Each column's azimuth in the sensor's frame as (sin, cos), and the mount's yaw's:
+    /// a revolution would otherwise take three `sin_cos` a column.
+    columns: Vec<[f64; 2]>,
+    yaw: [f64; 2],
 }
 
-impl Default for Lasers {
-    fn default() -> Self {
+impl Lasers {
+    /// The constants of `model`'s lasers and columns.
+    pub fn of(model: &LidarModel) -> Self {
         let e = VLP16_ELEVATIONS_DEG.map(f64::to_radians);
         Self {
             cos_e: e.map(f64::cos),
@@ -98,6 +109,10 @@ impl Default for Lasers {
             tan_e: e.map(f64::tan),
             offset: conav_protocol::vlp16::VERTICAL_OFFSET_MM.map(|o| o * 1e-3),
             ring: ring_of_laser(),
+            columns: (0..model.columns)
+                .map(|c| sin_cos(model.azimuth(c)))
+                .collect(),
+            yaw: sin_cos(f64::from(model.mount.yaw)),
         }
     }
 }
@@ -138,17 +153,19 @@ impl LidarModel {
         -(c as f64) * std::f64::consts::TAU / self.columns as f64
     }
 
-    /// The sensor's position (x, y, z) and heading in the world when the chair is at `base`.
-    pub fn pose_in_world(&self, base: Pose2) -> ([f64; 3], f64) {
+    /// The sensor's position (x, y, z) in the world when the chair is at `base`, and its
+    /// heading there as (sin, cos).
+    fn pose_in_world(&self, base: Pose2, lasers: &Lasers) -> ([f64; 3], [f64; 2]) {
         let (s, c) = base.theta.sin_cos();
         let (mx, my) = (f64::from(self.mount.x), f64::from(self.mount.y));
+        let [sy, cy] = lasers.yaw;
         (
             [
                 base.x + c * mx - s * my,
                 base.y + s * mx + c * my,
                 f64::from(self.mount.z),
             ],
-            base.theta + f64::from(self.mount.yaw),
+            [s * cy + c * sy, c * cy - s * sy],
         )
     }
 
@@ -168,19 +185,29 @@ impl LidarModel {
         col: &mut Column,
         out: &mut Vec<CloudPoint>,
     ) -> [(f32, u8); 16] {
-        let (origin, heading) = self.pose_in_world(base);
+        let (origin, [sh, ch]) = self.pose_in_world(base, lasers);
         let az = self.azimuth(c);
         // A beam from its offset origin reaches height o/cos ω + s·tan ω at s out.
         let z0 = |id: usize, offset: f64| origin[2] + offset / lasers.cos_e[id];
-        let cast = |az: f64, fan: &Fan, col: &mut Column| {
-            let (s, co) = (heading + az).sin_cos();
+        // The column's direction in the world: the heading turned by the azimuth.
+        let cast = |[saz, caz]: [f64; 2], fan: &Fan, col: &mut Column| {
             let at = [origin[0], origin[1]];
-            scene.grid.column(scene.world, fan, at, [co, s], extra, col);
+            let dir = [ch * caz - sh * saz, sh * caz + ch * saz];
+            scene.grid.column(scene.world, fan, at, dir, extra, col);
         };
         // Without per-laser timing every laser of the column fires along one azimuth.
         let column_dir = (!self.exact_firing).then(|| {
-            cast(az, &lasers.fan(self.max_range_m, 0..16, |_| origin[2]), col);
-            az.sin_cos()
+            let dir = lasers
+                .columns
+                .get(c)
+                .copied()
+                .unwrap_or_else(|| sin_cos(az));
+            cast(
+                dir,
+                &lasers.fan(self.max_range_m, 0..16, |_| origin[2]),
+                col,
+            );
+            dir
         });
         // The head turns clockwise while the lasers fire.
         let turn_per_laser = FIRING_INTERVAL_S / self.column_interval_s() * std::f64::consts::TAU
@@ -191,7 +218,7 @@ impl LidarModel {
                 let az = az - id as f64 * turn_per_laser;
                 let offset = lasers.offset[id];
                 cast(
-                    az,
+                    sin_cos(az),
                     &lasers.fan(self.max_range_m, id..id + 1, |_| z0(id, offset)),
                     col,
                 );
@@ -212,7 +239,7 @@ impl LidarModel {
                 continue;
             }
             *slot = (range as f32, hit.reflectivity);
-            let (saz, caz) = column_dir.unwrap_or_else(|| az.sin_cos());
+            let [saz, caz] = column_dir.unwrap_or_else(|| sin_cos(az));
             let h = range * cos_e - offset * sin_e;
             out.push(CloudPoint {
                 x: (h * caz) as f32,
@@ -235,7 +262,7 @@ impl LidarModel {
         stamp: f64,
         rng: &mut Rng,
     ) -> PointCloud {
-        let lasers = Lasers::default();
+        let lasers = Lasers::of(self);
         let mut col = Column::default();
         let mut points = Vec::with_capacity(self.columns * 16);
         let dt = self.column_interval_s();

@@ -125,7 +125,7 @@ impl Sim {
             chair: Chair::new(cfg.chair, scenario.start),
             steps: 0,
             lidar: LidarState {
-                lasers: Lasers::default(),
+                lasers: Lasers::of(&cfg.lidar),
                 column: Column::default(),
                 revolution_start_s: 0.0,
                 next_column: 0,
