@@ -44,10 +44,8 @@ impl Default for CarveConfig {
 const BINS: usize = 1800;
 
 /// A revolution as a range image: per azimuth bin and ring (in the sensor's frame at its
-/// firing), the return's horizontal range (m; NaN where none) and its slope (height over
-/// horizontal range: the elevation's tangent, which orders rays as the elevation does
-/// without an arctangent per return). A bin's rings lie side by side, as a point's lookup
-/// reads them.
+/// firing), the return's horizontal range (m; NaN where none) and its elevation (rad). A
+/// bin's rings lie side by side, as a point's lookup reads them.
 pub struct RangeImage {
     rings: usize,
     cells: Vec<[f32; 2]>,
@@ -58,6 +56,21 @@ pub struct RangeImage {
 fn bin_of(azimuth: f64) -> usize {
     let turn = azimuth.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
     ((turn * BINS as f64) as usize).min(BINS - 1)
+}
+
+/// The bin of the bearing of (x, y): `bin_of(y.atan2(x))` exactly, from the inline
+/// [`bearing`] (within 2·10⁻⁸ rad of it), with libm's arctangent only where that is this
+/// near a bin's edge (about one return in 30,000).
+fn bin_toward(y: f64, x: f64) -> usize {
+    const EDGE: f64 = 1e-7;
+    let a = bearing(y, x);
+    let at = a.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * BINS as f64;
+    let off = at - at.round();
+    if off.abs() < EDGE * BINS as f64 / std::f64::consts::TAU {
+        bin_of(y.atan2(x))
+    } else {
+        bin_of(a)
+    }
 }
 
 impl RangeImage {
@@ -78,8 +91,8 @@ impl RangeImage {
             if !(range.is_finite() && range > 0.0) {
                 continue;
             }
-            let b = bin_of(bearing(f64::from(p.y), f64::from(p.x)));
-            image.cells[b * rings + usize::from(p.ring)] = [range, p.z / range];
+            let b = bin_toward(f64::from(p.y), f64::from(p.x));
+            image.cells[b * rings + usize::from(p.ring)] = [range, p.z.atan2(range)];
             image.times[b] = p.t;
         }
         image
@@ -93,17 +106,16 @@ impl RangeImage {
     }
 
     /// True when the rays toward `p` (x, y in the sensor's frame then) — within
-    /// `cfg.lateral_m` across, at a slope between `slopes` (height over horizontal range)
-    /// — passed it: at least `cfg.rays` of them, and most, ended more than `cfg.beyond_m`
-    /// beyond it. Rays that ended short of it (the rider in front of it) count against: it
-    /// stays.
-    pub fn passed(&self, p: [f64; 2], slopes: [f64; 2], cfg: &CarveConfig) -> bool {
-        let (beyond, all) = self.rays_toward(p, slopes, cfg);
+    /// `cfg.lateral_m` across, at an elevation between `elevations` — passed it: at least
+    /// `cfg.rays` of them, and most, ended more than `cfg.beyond_m` beyond it. Rays that
+    /// ended short of it (the rider in front of it) count against: it stays.
+    pub fn passed(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> bool {
+        let (beyond, all) = self.rays_toward(p, elevations, cfg);
         beyond >= cfg.rays && 2 * beyond > all
     }
 
     /// Of the rays toward `p`: (those that ended beyond it, all of them).
-    fn rays_toward(&self, p: [f64; 2], slopes: [f64; 2], cfg: &CarveConfig) -> (usize, usize) {
+    fn rays_toward(&self, p: [f64; 2], elevations: [f64; 2], cfg: &CarveConfig) -> (usize, usize) {
         let d = p[0].hypot(p[1]);
         if d <= 0.0 {
             return (0, 0);
@@ -112,13 +124,13 @@ impl RangeImage {
         let per_bin = std::f64::consts::TAU / BINS as f64;
         // At most half a turn either way, whatever the settings.
         let half = (((cfg.lateral_m / d) / per_bin).floor() as i64).min(BINS as i64 / 2);
-        let centre = bin_of(bearing(p[1], p[0])) as i64;
+        let centre = bin_toward(p[1], p[0]) as i64;
         let far = d + cfg.beyond_m;
         for k in centre - half..=centre + half {
             let b = k.rem_euclid(BINS as i64) as usize;
-            for &[range, slope] in &self.cells[b * self.rings..(b + 1) * self.rings] {
-                let s = f64::from(slope);
-                if range.is_finite() && s >= slopes[0] && s <= slopes[1] {
+            for &[range, elevation] in &self.cells[b * self.rings..(b + 1) * self.rings] {
+                let e = f64::from(elevation);
+                if range.is_finite() && e >= elevations[0] && e <= elevations[1] {
                     all += 1;
                     beyond += usize::from(f64::from(range) > far);
                 }
@@ -187,12 +199,30 @@ mod tests {
         assert!(!image.passed([0.015, 1.48], level, &cfg));
         // Behind the pole, hidden: the rays ended short of it, so it stays.
         assert!(!image.passed([0.0, 1.8], level, &cfg));
-        // Only rays at the point's height count: a point seen 0.7–0.8 m up, 1 m away, is
-        // above every ring there (±15° reaches 0.27 m).
+        // Only rays at the point's height count: a point seen 1 m up, 1 m away, is above
+        // every ring there (±15° reaches 0.27 m).
         assert_eq!(image.rays_toward([1.0, 0.0], [0.7, 0.8], &cfg), (0, 0));
         // When the sensor looked toward a bearing.
         let t = image.time_at(std::f64::consts::PI).unwrap();
         assert!((t - 0.05).abs() < 1e-3, "{t}");
+    }
+
+    #[test]
+    fn a_bearing_s_bin_is_the_arctangent_s_even_at_a_bin_s_edge() {
+        let per_bin = std::f64::consts::TAU / BINS as f64;
+        let mut checked = 0;
+        for k in 0..BINS {
+            // Each edge, a hair either side of it, and the bin's middle, at three ranges.
+            for off in [-1e-9, -3e-8, 0.0, 3e-8, 1e-9, 0.5 * per_bin] {
+                let a = k as f64 * per_bin + off;
+                for r in [0.3, 4.0, 90.0] {
+                    let (y, x) = (r * a.sin(), r * a.cos());
+                    assert_eq!(bin_toward(y, x), bin_of(y.atan2(x)), "({y}, {x})");
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, BINS * 18);
     }
 
     #[test]

@@ -24,7 +24,7 @@ use conav_protocol::{PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
 use crate::cycle::Inputs;
-use crate::geometry::{bearing, transform_point, Rigid2};
+use crate::geometry::{transform_point, Rigid2};
 use crate::perception::carve::{CarveConfig, RangeImage};
 use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{obstacle_points, ObstacleConfig, View};
@@ -310,7 +310,7 @@ impl Perception {
             }
             let rough = in_lidar(&middle, c.at, c.z[0]);
             let pose = image
-                .time_at(bearing(rough[1], rough[0]))
+                .time_at(rough[1].atan2(rough[0]))
                 .map_or(middle, |t| Rigid2::of(pose_at(cloud.stamp + t)));
             let [lo, hi] =
                 [c.z[0] - cfg.band_m, c.z[1] + cfg.band_m].map(|z| in_lidar(&pose, c.at, z));
@@ -318,7 +318,8 @@ impl Perception {
             if d < min_range {
                 return true;
             }
-            !image.passed([lo[0], lo[1]], [lo[2] / d, hi[2] / d], cfg)
+            let elevations = [lo[2].atan2(d), hi[2].atan2(d)];
+            !image.passed([lo[0], lo[1]], elevations, cfg)
         });
     }
 
