@@ -12,8 +12,6 @@
 use conav_protocol::PointCloud;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::bearing;
-
 /// When rays clear a remembered point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CarveConfig {
@@ -58,19 +56,12 @@ fn bin_of(azimuth: f64) -> usize {
     ((turn * BINS as f64) as usize).min(BINS - 1)
 }
 
-/// The bin of the bearing of (x, y): `bin_of(y.atan2(x))` exactly, from the inline
-/// [`bearing`] (within 2·10⁻⁸ rad of it), with libm's arctangent only where that is this
-/// near a bin's edge (about one return in 30,000).
+/// The bin of the bearing of (x, y), by libm's arctangent. (The inline
+/// [`crate::geometry::bearing`] would be cheaper, but the simulated VLP-16 fires its
+/// columns at exact multiples of the bins' width, on their edges, where only the exact
+/// arctangent gives the bin it always gave: see docs/architecture.md.)
 fn bin_toward(y: f64, x: f64) -> usize {
-    const EDGE: f64 = 1e-7;
-    let a = bearing(y, x);
-    let at = a.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * BINS as f64;
-    let off = at - at.round();
-    if off.abs() < EDGE * BINS as f64 / std::f64::consts::TAU {
-        bin_of(y.atan2(x))
-    } else {
-        bin_of(a)
-    }
+    bin_of(y.atan2(x))
 }
 
 impl RangeImage {
@@ -205,24 +196,6 @@ mod tests {
         // When the sensor looked toward a bearing.
         let t = image.time_at(std::f64::consts::PI).unwrap();
         assert!((t - 0.05).abs() < 1e-3, "{t}");
-    }
-
-    #[test]
-    fn a_bearing_s_bin_is_the_arctangent_s_even_at_a_bin_s_edge() {
-        let per_bin = std::f64::consts::TAU / BINS as f64;
-        let mut checked = 0;
-        for k in 0..BINS {
-            // Each edge, a hair either side of it, and the bin's middle, at three ranges.
-            for off in [-1e-9, -3e-8, 0.0, 3e-8, 1e-9, 0.5 * per_bin] {
-                let a = k as f64 * per_bin + off;
-                for r in [0.3, 4.0, 90.0] {
-                    let (y, x) = (r * a.sin(), r * a.cos());
-                    assert_eq!(bin_toward(y, x), bin_of(y.atan2(x)), "({y}, {x})");
-                    checked += 1;
-                }
-            }
-        }
-        assert_eq!(checked, BINS * 18);
     }
 
     #[test]

@@ -309,14 +309,14 @@ impl Participant {
             (w + (0.5 * comfort).max(SQUEEZE_M), reach.min(2.0)),
             (w + SQUEEZE_M, reach.min(1.2)),
         ];
-        let near = self.relative(pose, reach + w + comfort.max(SQUEEZE_M));
+        let near = Around::of(&self.relative(pose, reach + w + comfort.max(SQUEEZE_M)));
         let mut chosen = None;
         let mut farthest = (0.0, f64::NEG_INFINITY);
         for (half, reach) in tries {
             let mut best: Option<(f64, f64)> = None;
             for k in 0..RAYS {
                 let a = -FOV_RAD + 2.0 * FOV_RAD * k as f64 / (RAYS - 1) as f64;
-                let free = free_among(&near, pose.theta + a, half, reach);
+                let free = near.free(pose.theta + a, half, reach);
                 if free > farthest.1 {
                     farthest = (a, free);
                 }
@@ -439,13 +439,123 @@ impl Participant {
 /// (relative to it) is in the way, up to `reach`.
 fn free_among(points: &[[f64; 2]], heading: f64, half: f64, reach: f64) -> f64 {
     let (s, c) = heading.sin_cos();
-    let mut free = reach;
-    for d in points {
-        let along = c * d[0] + s * d[1];
-        let across = -s * d[0] + c * d[1];
-        if along > 0.0 && along < free && across.abs() < half {
-            free = along;
+    points
+        .iter()
+        .fold(reach, |free, d| in_the_way(d, [s, c], half, free))
+}
+
+/// `free`, or less where the point `d` (relative to the body) is in the way along the
+/// heading whose (sin, cos) is `sc`.
+#[inline]
+fn in_the_way(d: &[f64; 2], [s, c]: [f64; 2], half: f64, free: f64) -> f64 {
+    let along = c * d[0] + s * d[1];
+    let across = -s * d[0] + c * d[1];
+    if along > 0.0 && along < free && across.abs() < half {
+        along
+    } else {
+        free
+    }
+}
+
+/// Points around the chair, arranged for many [`free_among`] questions at once (a decision
+/// asks 363): those within `CLOSE_M` of the centre, and the rest by bearing, so that a
+/// question looks only at the bearings from which a point can be in its way. The answers
+/// are `free_among`'s to the bit: the least distance along is the same whatever the order.
+struct Around {
+    close: Vec<[f64; 2]>,
+    /// (bearing, point), by bearing in [−π, π].
+    far: Vec<(f64, [f64; 2])>,
+}
+
+impl Around {
+    const CLOSE_M: f64 = 1.5;
+
+    fn of(points: &[[f64; 2]]) -> Self {
+        let (mut close, mut far) = (Vec::new(), Vec::new());
+        for d in points {
+            if d[0] * d[0] + d[1] * d[1] < Self::CLOSE_M * Self::CLOSE_M {
+                close.push(*d);
+            } else {
+                far.push((d[1].atan2(d[0]), *d));
+            }
+        }
+        far.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Self { close, far }
+    }
+
+    /// `free_among(points, heading, half, reach)`.
+    fn free(&self, heading: f64, half: f64, reach: f64) -> f64 {
+        use std::f64::consts::{PI, TAU};
+        let sc = {
+            let (s, c) = heading.sin_cos();
+            [s, c]
+        };
+        let mut free = self
+            .close
+            .iter()
+            .fold(reach, |free, d| in_the_way(d, sc, half, free));
+        let mut look = |from: f64, to: f64| {
+            let lo = self.far.partition_point(|(b, _)| *b < from);
+            let hi = self.far.partition_point(|(b, _)| *b <= to);
+            for (_, d) in &self.far[lo..hi.max(lo)] {
+                free = in_the_way(d, sc, half, free);
+            }
+        };
+        // A point r ≥ CLOSE_M out is ahead within `half` across only if its bearing is
+        // within asin(half / r) of the heading; the margin is far above the rounding.
+        if half >= Self::CLOSE_M {
+            look(-PI, PI);
+        } else {
+            let spread = (half / Self::CLOSE_M).asin() + 1e-6;
+            let h = wrap_angle(heading);
+            let (from, to) = (h - spread, h + spread);
+            if from < -PI {
+                look(from + TAU, PI);
+                look(-PI, to);
+            } else if to > PI {
+                look(from, PI);
+                look(-PI, to - TAU);
+            } else {
+                look(from, to);
+            }
+        }
+        free
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_arranged_points_answer_as_the_plain_walk_does_to_the_bit() {
+        let mut rng = Rng::new(7);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+        for _ in 0..40 {
+            // A corridor's walls, a few loose points, some right beside the chair.
+            let mut points: Vec<[f64; 2]> = (0..300)
+                .map(|i| {
+                    let x = -6.0 + 0.04 * i as f64;
+                    [x, if i % 2 == 0 { 0.75 } else { -0.75 }]
+                })
+                .collect();
+            for _ in 0..200 {
+                points.push([u(-8.0, 8.0), u(-8.0, 8.0)]);
+            }
+            for _ in 0..20 {
+                points.push([u(-1.6, 1.6), u(-1.6, 1.6)]);
+            }
+            let around = Around::of(&points);
+            for _ in 0..200 {
+                let heading = u(-12.0, 12.0);
+                let half = u(0.05, 2.0);
+                let reach = u(0.5, 9.0);
+                assert_eq!(
+                    around.free(heading, half, reach).to_bits(),
+                    free_among(&points, heading, half, reach).to_bits(),
+                    "heading {heading}, half {half}, reach {reach}"
+                );
+            }
         }
     }
-    free
 }
