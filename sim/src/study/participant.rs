@@ -391,14 +391,16 @@ impl Participant {
         if to_goal < 1.0 {
             return false;
         }
-        let front = self.free_along(pose, 0.0, 0.5 * self.geometry.width_m, SIGHT_M)
+        // What was seen, relative to the chair, once for the three looks.
+        let seen = self.relative(pose, f64::INFINITY);
+        let front = free_among(&seen, pose.theta, 0.5 * self.geometry.width_m, SIGHT_M)
             - 0.5 * self.geometry.length_m;
         let side = [-1.0f64, 1.0]
             .iter()
             .map(|sign| {
-                self.free_along(
-                    pose,
-                    sign * std::f64::consts::FRAC_PI_2,
+                free_among(
+                    &seen,
+                    pose.theta + sign * std::f64::consts::FRAC_PI_2,
                     0.5 * self.geometry.length_m,
                     SIGHT_M,
                 )
