@@ -10,6 +10,8 @@
 
 use conav_protocol::{CloudPoint, Mount, PointCloud, Pose2};
 
+use conav_robot::geometry::Rigid2;
+
 use crate::geometry::{Column, Fan, Solid};
 use crate::rng::Rng;
 use crate::solid_grid::Scene;
@@ -155,14 +157,15 @@ impl LidarModel {
 
     /// The sensor's position (x, y, z) in the world when the chair is at `base`, and its
     /// heading there as (sin, cos).
-    fn pose_in_world(&self, base: Pose2, lasers: &Lasers) -> ([f64; 3], [f64; 2]) {
-        let (s, c) = base.theta.sin_cos();
+    fn pose_in_world(&self, base: &Rigid2, lasers: &Lasers) -> ([f64; 3], [f64; 2]) {
+        let [s, c] = base.sin_cos();
+        let [bx, by] = base.position();
         let (mx, my) = (f64::from(self.mount.x), f64::from(self.mount.y));
         let [sy, cy] = lasers.yaw;
         (
             [
-                base.x + c * mx - s * my,
-                base.y + s * mx + c * my,
+                bx + c * mx - s * my,
+                by + s * mx + c * my,
                 f64::from(self.mount.z),
             ],
             [s * cy + c * sy, c * cy - s * sy],
@@ -177,7 +180,7 @@ impl LidarModel {
         &self,
         scene: Scene<'_>,
         extra: &[Solid],
-        base: Pose2,
+        base: &Rigid2,
         c: usize,
         t_offset: f64,
         lasers: &Lasers,
@@ -263,6 +266,7 @@ impl LidarModel {
         rng: &mut Rng,
     ) -> PointCloud {
         let lasers = Lasers::of(self);
+        let base = Rigid2::of(base);
         let mut col = Column::default();
         let mut points = Vec::with_capacity(self.columns * 16);
         let dt = self.column_interval_s();
@@ -270,7 +274,7 @@ impl LidarModel {
             self.cast_column(
                 scene,
                 extra,
-                base,
+                &base,
                 c,
                 c as f64 * dt,
                 &lasers,

@@ -9,6 +9,7 @@
 use conav_protocol::{
     CloudPoint, DepthImage, Event, EventKind, Odometry, PointCloud, Pose2, Severity, Twist2,
 };
+use conav_robot::geometry::{wrap_angle, Rigid2};
 use conav_robot::hal::{
     Camera as CameraHal, Clock, Drive, EncoderReading, Encoders, Imu, ImuSample, Lidar,
 };
@@ -281,6 +282,7 @@ impl Sim {
         let col_dt = lm.column_interval_s();
         let after = self.chair.pose;
         let extra = self.self_body(before);
+        let (start, turn) = (Rigid2::of(before), wrap_angle(after.theta - before.theta));
         let lidar = &mut self.lidar;
         loop {
             let t_col = lidar.revolution_start_s + lidar.next_column as f64 * col_dt;
@@ -288,11 +290,17 @@ impl Sim {
                 break;
             }
             let f = ((t_col - t0) / (t1 - t0)).clamp(0.0, 1.0);
-            let pose = conav_robot::geometry::interpolate(before, after, f);
+            // The pose the step's fraction f along, its heading turned from the step's
+            // start rather than worked out anew for every column.
+            let pose = Rigid2::from_sin_cos(
+                before.x + f * (after.x - before.x),
+                before.y + f * (after.y - before.y),
+                Rigid2::turned(start.sin_cos(), f * turn),
+            );
             let returns = lm.cast_column(
                 Scene::new(&self.world, &self.grid),
                 &extra,
-                pose,
+                &pose,
                 lidar.next_column,
                 t_col - lidar.revolution_start_s,
                 &lidar.lasers,
