@@ -127,11 +127,6 @@ impl Rigid2 {
         Self { x, y, sin, cos }
     }
 
-    /// The position (x, y).
-    pub fn position(&self) -> [f64; 2] {
-        [self.x, self.y]
-    }
-
     /// The heading's (sin, cos).
     pub fn sin_cos(&self) -> [f64; 2] {
         [self.sin, self.cos]

@@ -159,15 +159,10 @@ impl LidarModel {
     /// heading there as (sin, cos).
     fn pose_in_world(&self, base: &Rigid2, lasers: &Lasers) -> ([f64; 3], [f64; 2]) {
         let [s, c] = base.sin_cos();
-        let [bx, by] = base.position();
-        let (mx, my) = (f64::from(self.mount.x), f64::from(self.mount.y));
+        let [x, y] = base.apply([f64::from(self.mount.x), f64::from(self.mount.y)]);
         let [sy, cy] = lasers.yaw;
         (
-            [
-                bx + c * mx - s * my,
-                by + s * mx + c * my,
-                f64::from(self.mount.z),
-            ],
+            [x, y, f64::from(self.mount.z)],
             [s * cy + c * sy, c * cy - s * sy],
         )
     }
