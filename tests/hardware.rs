@@ -3,7 +3,7 @@
 //! pseudo-terminals, nothing in-process between them.
 
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use conav_drivers::velodyne::{PacketWriter, DATA_PORT};
 use conav_drivers::{LidarSetup, Vlp16};
@@ -316,4 +316,69 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
         .expect("the board shown lost, the chair held");
     drop(chair.robot);
     drop(chair.sim);
+}
+
+/// A rider's stick is answered on the motor board's wire as it arrives, not at the chair's
+/// next cycle: with the cycle slowed to 2 Hz, each turn of the stick, sent just after a
+/// cycle (its odometry heard), reaches the board long before the next, half a second off.
+/// (How long the answer takes at the real 50 Hz is the bench's: `cargo bench --bench
+/// joystick`.)
+#[tokio::test(flavor = "multi_thread")]
+async fn a_riders_stick_reaches_the_motor_board_on_arrival_not_at_the_next_cycle() {
+    use crate::support::board::{turning, BoardChair};
+    use futures_util::{SinkExt, StreamExt};
+
+    let mut chair = BoardChair::start(env!("CARGO_BIN_EXE_conav").as_ref(), 2.0).unwrap();
+    let session = connect(&chair.endpoint).await;
+    let odom: Collector<Odometry> = Collector::subscribe(&session, "conav/bench/state/odom").await;
+    let (socket, _) =
+        tokio_tungstenite::connect_async_with_config(chair.rider_ws.as_str(), None, true)
+            .await
+            .unwrap();
+    let (mut send, mut frames) = socket.split();
+    tokio::spawn(async move { while let Some(Ok(_)) = frames.next().await {} });
+    let mut turn = 0.3;
+    for flip in 0..4 {
+        // The stick streamed at 20 Hz until the board hears a steady turn its way.
+        let started = Instant::now();
+        let steady = loop {
+            send.send(turning(turn)).await.unwrap();
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            chair.drain();
+            if let Some(w) = chair.steady().filter(|w| w.signum() == turn.signum()) {
+                break w;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(15),
+                "flip {flip}: the board heard no steady turn: {:?}",
+                chair.heard.iter().rev().take(5).collect::<Vec<_>>()
+            );
+        };
+        let cycles = odom.count();
+        let after_cycle = Instant::now();
+        while odom.count() == cycles {
+            assert!(after_cycle.elapsed() < Duration::from_secs(3), "no cycle");
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+        chair.drain();
+        let from = chair.heard.len();
+        turn = -turn;
+        let sent = Instant::now();
+        send.send(turning(turn)).await.unwrap();
+        let answered = loop {
+            tokio::time::sleep(Duration::from_millis(2)).await;
+            chair.drain();
+            if let Some(at) = chair.answer(from, sent, steady, turn) {
+                break at.duration_since(sent);
+            }
+            assert!(
+                sent.elapsed() < Duration::from_secs(2),
+                "flip {flip}: no answer"
+            );
+        };
+        assert!(
+            answered < Duration::from_millis(250),
+            "flip {flip}: answered after {answered:?}, as at the next cycle, not on arrival"
+        );
+    }
 }

@@ -384,6 +384,8 @@ pub struct Bus {
     plan_global: Publisher<'static>,
     plan_local: Publisher<'static>,
     inbound: mpsc::Receiver<Inbound>,
+    /// Told when a command arrives, so that a main loop can answer it before the next cycle.
+    arrived: Arc<tokio::sync::Notify>,
     /// For the ROS 2 node's subscriptions, which feed the same inbox.
     commands_tx: mpsc::Sender<Inbound>,
     ros2: Option<ros2::Ros2>,
@@ -486,6 +488,8 @@ impl Bus {
 
         let (tx, inbound) = mpsc::channel();
         let commands_tx = tx.clone();
+        let arrived = Arc::new(tokio::sync::Notify::new());
+        let tell = arrived.clone();
         let cmd_key = keys::command_wildcard(&chair);
         let commands = session
             .declare_subscriber(cmd_key.clone())
@@ -510,6 +514,7 @@ impl Bus {
                 };
                 // The receiver only goes away with the bus itself.
                 let _ = tx.send(msg);
+                tell.notify_one();
             })
             .await
             .map_err(|e| BusError::Declare {
@@ -539,6 +544,7 @@ impl Bus {
             plan_global,
             plan_local,
             inbound,
+            arrived,
             commands_tx,
             ros2: None,
             refusals: Mutex::new(Refusals::default()),
@@ -563,6 +569,12 @@ impl Bus {
     pub async fn join_ros2(&mut self, opts: Ros2Options) -> Result<(), BusError> {
         self.ros2 = Some(ros2::Ros2::open(&self.session, opts, &self.commands_tx).await?);
         Ok(())
+    }
+
+    /// Returns when a command has arrived on `cmd/*` since the last return (at once when one
+    /// came in the meantime); [`Bus::take_commands`] then takes it.
+    pub async fn arrival(&self) {
+        self.arrived.notified().await;
     }
 
     /// Everything that arrived since the last call; rejections are published as events

@@ -5,6 +5,11 @@
 //! the node produced and sleeps until the next period. On a real chair the cycle is
 //! `conav_robot::cycle(&mut node, &mut hal, commands)`; in `conav sim` it is the harness's
 //! step, and `speed` runs simulated time faster or slower than the wall clock.
+//!
+//! Between cycles a real chair's loop waits in [`Runner::wait`]: a command that arrives is
+//! answered at once (the node's `answer`, sent to the drive) and kept for the next cycle,
+//! which takes it as it would have, so a rider's stick reaches the wheels without waiting
+//! up to a period for the cycle.
 
 use std::time::Duration;
 
@@ -19,6 +24,8 @@ pub struct Runner {
     speed: f64,
     start: Instant,
     cycles: u64,
+    /// Commands that arrived and were answered since the last cycle, in order.
+    early: Vec<Command>,
 }
 
 impl Runner {
@@ -30,6 +37,7 @@ impl Runner {
             speed,
             start: Instant::now(),
             cycles: 0,
+            early: Vec::new(),
         }
     }
 
@@ -42,10 +50,36 @@ impl Runner {
         cycle: impl FnOnce(Vec<Command>) -> Outputs,
     ) -> Result<Outputs, BusError> {
         let inbox = bus.take_commands(now_s).await?;
-        let out = cycle(inbox.commands);
+        let mut commands = std::mem::take(&mut self.early);
+        commands.extend(inbox.commands);
+        let out = cycle(commands);
         bus.publish(&out).await?;
         self.cycles += 1;
         Ok(out)
+    }
+
+    /// Waits until the next cycle is due. Each command that arrives meanwhile is handed to
+    /// `answer` with the time `now` gives when it is taken (rejections already published),
+    /// and kept for the next cycle.
+    pub async fn wait(
+        &mut self,
+        bus: &Bus,
+        now: impl Fn() -> f64,
+        mut answer: impl FnMut(f64, &Command),
+    ) -> Result<(), BusError> {
+        let due = self.next_deadline();
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep_until(due) => return Ok(()),
+                _ = bus.arrival() => {
+                    let at = now();
+                    for command in bus.take_commands(at).await?.commands {
+                        answer(at, &command);
+                        self.early.push(command);
+                    }
+                }
+            }
+        }
     }
 
     /// When the next cycle is due.

@@ -369,7 +369,10 @@ impl Encoders for ChairHal {
 impl Drive for ChairHal {
     fn send(&mut self, command: Twist2) {
         if let Some(b) = &self.board {
-            b.lock().0.link.command(command);
+            b.write_now(|p| {
+                p.link.command(command);
+                p.link.take_outbox()
+            });
         }
     }
 }

@@ -1,6 +1,8 @@
 //! Serial devices (the IMU, the motor board): a port opened with errors that say what to do,
 //! and a thread per device that reads it, hands the bytes to the device's protocol, writes
-//! what the protocol asks, and reopens the port when it goes.
+//! what the protocol asks, and reopens the port when it goes. What must not wait for the
+//! thread's next read (a drive command) is written at once from the caller's thread
+//! ([`SerialDevice::write_now`]); one lock orders every write.
 
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,7 +30,8 @@ pub enum SerialError {
     },
 }
 
-/// How long a read waits for bytes: the longest a written command waits behind it.
+/// How long a read waits for bytes: the longest the protocol's own output (not what
+/// [`SerialDevice::write_now`] writes) waits behind it.
 const READ_TIMEOUT: Duration = Duration::from_millis(5);
 /// How often a lost port is tried again.
 const REOPEN_EVERY: Duration = Duration::from_millis(500);
@@ -86,11 +89,16 @@ pub struct PortState {
     pub reopened: u64,
 }
 
+type Writer = Arc<Mutex<Option<serialport::TTYPort>>>;
+
 /// One serial device: its thread, its protocol behind a lock.
 pub struct SerialDevice<P: Protocol> {
     pub path: String,
     pub baud: u32,
     shared: Arc<Mutex<(P, PortState)>>,
+    /// The open port's writing handle, None while it is not open. Every write holds it, and
+    /// takes it before `shared`, so that bytes reach the wire in the order they were made.
+    writer: Writer,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -100,18 +108,21 @@ impl<P: Protocol> SerialDevice<P> {
     /// error here: the thread keeps trying, and [`SerialDevice::state`] says why.
     pub fn start(path: &str, baud: u32, protocol: P, clock: ChairClock) -> Self {
         let shared = Arc::new(Mutex::new((protocol, PortState::default())));
+        let writer: Writer = Arc::new(Mutex::new(None));
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
-            let (shared, stop, path) = (shared.clone(), stop.clone(), path.to_owned());
+            let (shared, writer, stop) = (shared.clone(), writer.clone(), stop.clone());
+            let path = path.to_owned();
             std::thread::Builder::new()
                 .name(format!("serial {path}"))
-                .spawn(move || run(&path, baud, &shared, &stop, clock))
+                .spawn(move || run(&path, baud, &shared, &writer, &stop, clock))
                 .ok()
         };
         Self {
             path: path.to_owned(),
             baud,
             shared,
+            writer,
             stop,
             thread,
         }
@@ -120,6 +131,20 @@ impl<P: Protocol> SerialDevice<P> {
     /// The protocol and the port's state, locked.
     pub fn lock(&self) -> MutexGuard<'_, (P, PortState)> {
         self.shared.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Hands the protocol to `make`, and writes the bytes it returns now, from this thread,
+    /// rather than after the device thread's next read. Nothing is written while the port is
+    /// not open (the protocol knows it is lost); a write that fails is the device thread's
+    /// to find and report, on its next read or write.
+    pub fn write_now(&self, make: impl FnOnce(&mut P) -> Vec<u8>) {
+        let mut writer = lock(&self.writer);
+        let bytes = make(&mut self.lock().0);
+        if let (Some(port), false) = (writer.as_mut(), bytes.is_empty()) {
+            if port.write_all(&bytes).is_ok() {
+                self.lock().1.bytes_out += bytes.len() as u64;
+            }
+        }
     }
 }
 
@@ -132,14 +157,15 @@ impl<P: Protocol> Drop for SerialDevice<P> {
     }
 }
 
-fn lock<P>(shared: &Mutex<(P, PortState)>) -> MutexGuard<'_, (P, PortState)> {
-    shared.lock().unwrap_or_else(|p| p.into_inner())
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 fn run<P: Protocol>(
     path: &str,
     baud: u32,
     shared: &Mutex<(P, PortState)>,
+    writer: &Mutex<Option<serialport::TTYPort>>,
     stop: &AtomicBool,
     clock: ChairClock,
 ) {
@@ -147,8 +173,19 @@ fn run<P: Protocol>(
     let mut out = Vec::new();
     let mut opened_once = false;
     while !stop.load(Ordering::Relaxed) {
-        let mut port = match open(path, baud) {
-            Ok(p) => p,
+        let opened = open(path, baud).and_then(|p| {
+            let w = p.try_clone_native().map_err(|e| SerialError::Other {
+                path: path.to_owned(),
+                baud,
+                detail: format!("cannot open it a second time for writing: {e}"),
+            })?;
+            Ok((p, w))
+        });
+        let mut port = match opened {
+            Ok((p, w)) => {
+                *lock(writer) = Some(w);
+                p
+            }
             Err(e) => {
                 let why = e.to_string();
                 let mut g = lock(shared);
@@ -175,7 +212,7 @@ fn run<P: Protocol>(
                 return;
             }
             if !out.is_empty() {
-                if let Err(e) = port.write_all(&out) {
+                if let Some(Err(e)) = lock(writer).as_mut().map(|w| w.write_all(&out)) {
                     break format!("writing {path}: {e}");
                 }
                 lock(shared).1.bytes_out += out.len() as u64;
@@ -189,13 +226,25 @@ fn run<P: Protocol>(
                 Err(e) => break format!("reading {path}: {e}"),
             };
             let now = clock.now_s();
+            // The writer first, as every write takes it: what the protocol makes now is
+            // written before anything made after it.
+            let mut w = lock(writer);
             let mut g = lock(shared);
             if n > 0 {
                 g.1.bytes_in += n as u64;
                 g.0.received(&buf[..n], now);
             }
             g.0.tick(now, &mut out);
+            drop(g);
+            if !out.is_empty() {
+                if let Some(Err(e)) = w.as_mut().map(|w| w.write_all(&out)) {
+                    break format!("writing {path}: {e}");
+                }
+                lock(shared).1.bytes_out += out.len() as u64;
+                out.clear();
+            }
         };
+        *lock(writer) = None;
         drop(port);
         let mut g = lock(shared);
         g.0.port_lost(&why);

@@ -10,13 +10,13 @@
 //! latch → localise → perceive → arbitrate → plan → solve → guard → report. The guard runs
 //! last and on every path.
 
-use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Place, Pose2};
+use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Place, Pose2, Twist2};
 
 use crate::config::NodeConfig;
 use crate::cycle::{read_inputs, Inputs, Outputs};
 use crate::hal::Hal;
 use crate::stages::guard::Watch;
-use crate::stages::health::Needs;
+use crate::stages::health::{Needs, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::plan::{MapData, Planner};
 use crate::stages::report::{self, Reporter, Results};
@@ -29,6 +29,17 @@ pub struct Node {
     reporter: Reporter,
     /// While mapping: the operator's marks, the destinations of the map the chair builds.
     marks: Vec<Place>,
+    /// What the last cycle found, for commands answered before the next.
+    last: Option<LastCycle>,
+}
+
+/// The last cycle's time, watchdogs' verdict and localisation: what a command that arrives
+/// before the next cycle is answered from ([`Node::answer`]).
+#[derive(Debug, Clone, Copy)]
+struct LastCycle {
+    now: f64,
+    verdict: Verdict,
+    localised: bool,
 }
 
 impl Node {
@@ -71,6 +82,7 @@ impl Node {
             stages,
             reporter,
             marks: Vec::new(),
+            last: None,
         }
     }
 
@@ -100,6 +112,11 @@ impl Node {
         let watch = Watch::of(&s.perception, &verdict, latched);
         let guarded = s.guard.check(now, solved.command, watch, &mut events);
         s.guarded(now, intent, guarded);
+        self.last = Some(LastCycle {
+            now,
+            verdict,
+            localised: located.localised,
+        });
         let results = Results {
             inputs,
             latched,
@@ -111,6 +128,43 @@ impl Node {
             events,
         };
         self.reporter.outputs(&self.stages, results)
+    }
+
+    /// The drive command that answers `command`, arrived at `now` between two cycles, to be
+    /// sent at once rather than at the next cycle: a rider's stick in manual mode (the same
+    /// stages as a cycle, from its owner to the guard, on the last cycle's watchdogs and
+    /// obstacles), or zero for an e-stop. None for anything else, in shared and autonomous
+    /// mode (the MPC answers at its next solve), before the first cycle, or for a stick that
+    /// is refused.
+    ///
+    /// Nothing changes: the caller hands `command` to the next cycle, which takes it as
+    /// usual, so a recording of the cycles replays as it ran. The stick is rate-limited from
+    /// the command in force over the time since the last cycle, so what the drive hears
+    /// stays within one cycle's change of the command the next cycle sends.
+    pub fn answer(&self, now: f64, command: &Command) -> Option<Twist2> {
+        let last = self.last?;
+        let (cfg, s) = (&self.cfg, &self.stages);
+        let cmd = match command {
+            Command::Estop(e) if e.engaged => return Some(Twist2::default()),
+            Command::Joy(cmd) => cmd,
+            _ => return None,
+        };
+        let mut owner = s.owner.clone();
+        let joy = owner.admit(cmd, now, &cfg.drive, &mut Vec::new())?;
+        let verdict = Verdict {
+            joystick: Some(joy),
+            rider_link_lost: false,
+            ..last.verdict
+        };
+        let mut latch = s.latch.clone();
+        latch.joystick(joy, &cfg.drive);
+        let latched = latch.latched();
+        let intent = s.arbiter.intent(&verdict, latched, last.localised, 0.0);
+        let dt = (now - last.now).clamp(0.0, cfg.period_s);
+        let proposed = s.controller.answer(intent, dt)?;
+        let watch = Watch::of(&s.perception, &verdict, latched);
+        let guarded = s.guard.clone().check(now, proposed, watch, &mut Vec::new());
+        Some(guarded.command)
     }
 
     /// Routes one command to the stage that owns it.
@@ -261,6 +315,77 @@ mod tests {
         let waited = stopped_at.expect("stopped") - last_message;
         let timeout = NodeConfig::default().health.joystick_timeout_s;
         assert!(waited > timeout && waited <= timeout + 0.021, "{waited}");
+    }
+
+    #[test]
+    fn a_stick_between_cycles_is_answered_at_once_as_the_cycles_go_and_changes_nothing() {
+        let (mut a, mut b) = (node(), node());
+        assert_eq!(a.answer(0.01, &fwd()), None, "no cycle yet");
+        let mut t = 0.0;
+        let mut going = Twist2::default();
+        for _ in 0..50 {
+            t += 0.02;
+            going = a.step(at(t, vec![fwd()])).command;
+            b.step(at(t, vec![fwd()]));
+        }
+        assert!(going.v > 0.5);
+        // Released 5 ms after a cycle: the answer brakes by 5 ms of deceleration.
+        let release = Command::joy(0.0, 0.0);
+        let answer = a.answer(t + 0.005, &release).expect("answered");
+        let brake = a.cfg.drive.max_decel_mps2;
+        assert!(
+            (going.v - answer.v - brake * 0.005).abs() < 1e-12,
+            "{answer:?}"
+        );
+        // Late in the period it brakes by no more than a cycle's worth.
+        let late = a.answer(t + 0.5, &release).unwrap();
+        assert!((going.v - late.v - brake * a.cfg.period_s).abs() < 1e-12);
+        // The next cycle takes the same command and does what it would have done.
+        let next = a.step(at(t + 0.02, vec![release.clone()]));
+        let other = b.step(at(t + 0.02, vec![release]));
+        assert_eq!(
+            crate::fingerprint::fingerprint(&next),
+            crate::fingerprint::fingerprint(&other)
+        );
+        assert!(next.command.v < answer.v && next.command.v >= late.v - 1e-12);
+    }
+
+    #[test]
+    fn between_cycles_an_estop_is_a_stop_and_a_strangers_stick_or_silent_wheels_drive_nothing() {
+        let mut n = node();
+        let stick = |source: &str, forward: f64| {
+            Command::Joy(conav_protocol::JoyCommand {
+                forward,
+                turn: 0.0,
+                source: Some(source.into()),
+                release: false,
+            })
+        };
+        for k in 1..=50 {
+            n.step(at(0.02 * f64::from(k), vec![stick("tablet", 1.0)]));
+        }
+        let t = 1.0 + 0.004;
+        assert!(n
+            .answer(t, &stick("tablet", 1.0))
+            .is_some_and(|c| c.v > 0.5));
+        assert_eq!(n.answer(t, &stick("laptop", 0.5)), None, "held by another");
+        let estop = Command::Estop(Estop { engaged: true });
+        assert_eq!(n.answer(t, &estop), Some(Twist2::default()));
+        assert_eq!(n.answer(t, &Command::Estop(Estop { engaged: false })), None);
+        assert_eq!(n.answer(t, &Command::Mode(Mode::Manual)), None);
+        // The encoders fall silent: the cycles stop the chair, and so does every answer.
+        for k in 51..=80 {
+            let inputs = Inputs {
+                now: 0.02 * f64::from(k),
+                commands: vec![stick("tablet", 1.0)],
+                ..Inputs::default()
+            };
+            n.step(inputs);
+        }
+        assert_eq!(
+            n.answer(1.6 + 0.004, &stick("tablet", 1.0)),
+            Some(Twist2::default())
+        );
     }
 
     #[test]

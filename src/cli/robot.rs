@@ -16,7 +16,6 @@ use conav_drivers::ChairClock;
 use conav_protocol::{CycleTiming, DeviceStatus, EventKind, Severity, Twist2};
 use conav_robot::hal::Drive;
 use conav_robot::Node;
-use tokio::time::sleep_until;
 use tracing::{info, warn};
 
 use super::{positive, start_ui, HttpArgs};
@@ -261,8 +260,14 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         if goal.as_mut().is_some_and(|g| g.done(&out, now)) {
             break;
         }
+        // Until the next cycle, a rider's stick (or an e-stop) is answered as it arrives.
+        let answer = |at: f64, command: &conav_protocol::Command| {
+            if let Some(twist) = node.answer(at, command) {
+                hal.send(twist);
+            }
+        };
         tokio::select! {
-            _ = sleep_until(runner.next_deadline()) => {}
+            waited = runner.wait(&bus, || clock.now_s(), answer) => waited?,
             _ = &mut shutdown => break,
         }
     }

@@ -89,6 +89,17 @@ impl Arbiter {
         latched: Latched,
         localised: bool,
     ) -> Intent {
+        let eta = if self.mode == Mode::Shared {
+            self.blend.eta(now)
+        } else {
+            0.0
+        };
+        self.intent(health, latched, localised, eta)
+    }
+
+    /// Who drives, as [`Arbiter::decide`] says, with the blend weight `eta` given: nothing
+    /// changes (a command answered between cycles asks it too).
+    pub fn intent(&self, health: &Verdict, latched: Latched, localised: bool, eta: f64) -> Intent {
         // The rider's stick may drive only while fresh, with no e-stop and after neutral.
         let rider = health
             .joystick
@@ -102,7 +113,7 @@ impl Arbiter {
             _ if !health.lidar_ok || !localised || latched.awaiting_resume => Intent::Stop,
             (Mode::Shared, Some(j)) => Intent::Track {
                 user: Some(joystick_to_twist(j, &self.drive)),
-                eta: self.blend.eta(now),
+                eta,
             },
             (Mode::Autonomous, _) => Intent::Track {
                 user: None,

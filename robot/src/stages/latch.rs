@@ -98,6 +98,11 @@ impl EstopLatch {
                 "the rider's input link was lost in autonomous mode: stopped; resume the goal to go on",
             ));
         }
+        self.latched()
+    }
+
+    /// What the latch holds now.
+    pub fn latched(&self) -> Latched {
         Latched {
             engaged: self.engaged,
             awaiting_neutral: self.awaiting_neutral,

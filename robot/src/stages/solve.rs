@@ -185,6 +185,18 @@ impl Controller {
         }
     }
 
+    /// The command `intent` asks for `dt_s` after this cycle, without solving and without
+    /// changing anything: the rider's stick rate-limited from the command in force, or a
+    /// stop. None while tracking: the MPC answers at its next solve.
+    pub fn answer(&self, intent: Intent, dt_s: f64) -> Option<Twist2> {
+        let mut command = self.command;
+        match intent {
+            Intent::Manual(target) => Some(command.step(target, &self.drive, dt_s)),
+            Intent::Stop => Some(command.halt()),
+            Intent::Track { .. } => None,
+        }
+    }
+
     /// The guard's verdict: when it changed the command, what it let through is the command
     /// in force.
     pub fn guarded(&mut self, guarded: Guarded) {
