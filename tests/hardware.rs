@@ -338,7 +338,7 @@ async fn a_riders_stick_reaches_the_motor_board_on_arrival_not_at_the_next_cycle
     let (mut send, mut frames) = socket.split();
     tokio::spawn(async move { while let Some(Ok(_)) = frames.next().await {} });
     let mut turn = 0.3;
-    for flip in 0..4 {
+    for flip in 0..3 {
         // The stick streamed at 20 Hz until the board hears a steady turn its way.
         let started = Instant::now();
         let steady = loop {

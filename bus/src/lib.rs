@@ -349,6 +349,22 @@ fn describe(opts: &SessionOptions) -> String {
     parts.join(", ")
 }
 
+/// A source of commands inside the chair's process (a gamepad, on its thread): what it
+/// sends arrives as a command from Zenoh does, and wakes [`Bus::arrival`].
+#[derive(Clone)]
+pub struct LocalCommands {
+    tx: mpsc::Sender<Inbound>,
+    arrived: Arc<tokio::sync::Notify>,
+}
+
+impl LocalCommands {
+    pub fn send(&self, command: Command) {
+        // The receiver only goes away with the bus itself.
+        let _ = self.tx.send(Inbound::Command(command));
+        self.arrived.notify_one();
+    }
+}
+
 /// What arrived since the last call of [`Bus::take_commands`].
 #[derive(Debug, Default)]
 pub struct Inbox {
@@ -571,7 +587,15 @@ impl Bus {
         Ok(())
     }
 
-    /// Returns when a command has arrived on `cmd/*` since the last return (at once when one
+    /// A sender for commands from inside the process, taken with those from Zenoh.
+    pub fn local(&self) -> LocalCommands {
+        LocalCommands {
+            tx: self.commands_tx.clone(),
+            arrived: self.arrived.clone(),
+        }
+    }
+
+    /// Returns when a command has arrived on `cmd/*` (or from [`Bus::local`]) since the last return (at once when one
     /// came in the meantime); [`Bus::take_commands`] then takes it.
     pub async fn arrival(&self) {
         self.arrived.notified().await;

@@ -154,9 +154,6 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     };
     let clock = ChairClock::start();
     let mut hal = chair.start_devices(clock);
-    let gamepad = chair
-        .gamepad
-        .map(|deadzone| conav_drivers::gamepad::Gamepad::start(deadzone, clock));
     let sources = [&chair.lidar, &chair.imu, &chair.board].map(|s| s.describe());
     let mut monitor = Monitor::new(
         chair.node.health.lidar_timeout_s,
@@ -180,6 +177,12 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         None
     };
     let mut bus = Bus::open(session, chair.id.clone()).await?;
+    // Each move of the pad's stick goes in as it happens, to be answered before the cycle.
+    let gamepad = chair.gamepad.map(|deadzone| {
+        let local = bus.local();
+        let moved = move |m| local.send(conav_protocol::Command::Joy(m));
+        conav_drivers::gamepad::Gamepad::start(deadzone, clock, moved)
+    });
     if let Some(opts) = args.ros2.options(chair.node.drive, false) {
         bus.join_ros2(opts).await?;
     }
@@ -261,9 +264,20 @@ pub async fn run(args: RobotArgs) -> Result<()> {
             break;
         }
         // Until the next cycle, a rider's stick (or an e-stop) is answered as it arrives.
+        // The board's link carries about 100 drive commands a second at 57,600 baud, and the
+        // cycle sends 50: one answer at most between two cycles (an e-stop always), and none
+        // that repeats what the drive was last told.
+        let mut told = out.command;
+        let mut answered = false;
         let answer = |at: f64, command: &conav_protocol::Command| {
-            if let Some(twist) = node.answer(at, command) {
+            let Some(twist) = node.answer(at, command) else {
+                return;
+            };
+            let estop = matches!(command, conav_protocol::Command::Estop(_));
+            if twist != told && (!answered || estop) {
                 hal.send(twist);
+                told = twist;
+                answered = true;
             }
         };
         tokio::select! {
