@@ -16,7 +16,7 @@ pub mod runner;
 pub use error::{zenoh_error, BusError};
 pub use ros2::Ros2Options;
 
-use flow::{Inbound, Pacer};
+use flow::{Inbound, Inlet, Pacer};
 
 use std::sync::{mpsc, Arc, Mutex};
 
@@ -352,16 +352,11 @@ fn describe(opts: &SessionOptions) -> String {
 /// A source of commands inside the chair's process (a gamepad, on its thread): what it
 /// sends arrives as a command from Zenoh does, and wakes [`Bus::arrival`].
 #[derive(Clone)]
-pub struct LocalCommands {
-    tx: mpsc::Sender<Inbound>,
-    arrived: Arc<tokio::sync::Notify>,
-}
+pub struct LocalCommands(Inlet);
 
 impl LocalCommands {
     pub fn send(&self, command: Command) {
-        // The receiver only goes away with the bus itself.
-        let _ = self.tx.send(Inbound::Command(command));
-        self.arrived.notify_one();
+        self.0.put(Inbound::Command(command));
     }
 }
 
@@ -402,8 +397,8 @@ pub struct Bus {
     inbound: mpsc::Receiver<Inbound>,
     /// Told when a command arrives, so that a main loop can answer it before the next cycle.
     arrived: Arc<tokio::sync::Notify>,
-    /// For the ROS 2 node's subscriptions, which feed the same inbox.
-    commands_tx: mpsc::Sender<Inbound>,
+    /// For the ROS 2 node's subscriptions and local sources, which feed the same inbox.
+    inlet: Inlet,
     ros2: Option<ros2::Ros2>,
     refusals: Mutex<Refusals>,
     status_pacer: Pacer,
@@ -502,10 +497,8 @@ impl Bus {
         )
         .await?;
 
-        let (tx, inbound) = mpsc::channel();
-        let commands_tx = tx.clone();
-        let arrived = Arc::new(tokio::sync::Notify::new());
-        let tell = arrived.clone();
+        let (inlet, inbound, arrived) = Inlet::new();
+        let tx = inlet.clone();
         let cmd_key = keys::command_wildcard(&chair);
         let commands = session
             .declare_subscriber(cmd_key.clone())
@@ -528,9 +521,7 @@ impl Bus {
                     },
                     Err(e) => rejected(e.to_string()),
                 };
-                // The receiver only goes away with the bus itself.
-                let _ = tx.send(msg);
-                tell.notify_one();
+                tx.put(msg);
             })
             .await
             .map_err(|e| BusError::Declare {
@@ -561,7 +552,7 @@ impl Bus {
             plan_local,
             inbound,
             arrived,
-            commands_tx,
+            inlet,
             ros2: None,
             refusals: Mutex::new(Refusals::default()),
             status_pacer: Pacer::new(STATUS_RATE_HZ),
@@ -583,16 +574,13 @@ impl Bus {
     /// published as ROS 2 topics, and RViz2's goal and pose estimate and a `/cmd_vel` come
     /// in as commands, checked and refused as the `cmd/*` ones are.
     pub async fn join_ros2(&mut self, opts: Ros2Options) -> Result<(), BusError> {
-        self.ros2 = Some(ros2::Ros2::open(&self.session, opts, &self.commands_tx).await?);
+        self.ros2 = Some(ros2::Ros2::open(&self.session, opts, &self.inlet).await?);
         Ok(())
     }
 
     /// A sender for commands from inside the process, taken with those from Zenoh.
     pub fn local(&self) -> LocalCommands {
-        LocalCommands {
-            tx: self.commands_tx.clone(),
-            arrived: self.arrived.clone(),
-        }
+        LocalCommands(self.inlet.clone())
     }
 
     /// Returns when a command has arrived on `cmd/*` (or from [`Bus::local`]) since the last return (at once when one

@@ -4,7 +4,7 @@
 //! `/cmd_vel` as commands. Conversions live in `conav_protocol::ros2`; docs/ros2.md lists
 //! the topics and their QoS.
 
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use conav_protocol::ros2::graph::{cache_key, check_name, gid, EndpointKind};
@@ -24,7 +24,7 @@ use zenoh::query::Queryable;
 use zenoh::{Session, Wait};
 
 use crate::error::{zenoh_error, BusError};
-use crate::flow::{Inbound, Pacer};
+use crate::flow::{Inbound, Inlet, Pacer};
 
 /// How the chair joins a ROS 2 graph.
 #[derive(Debug, Clone)]
@@ -234,7 +234,7 @@ impl Declarer<'_> {
     async fn subscription(
         &mut self,
         name: &str,
-        tx: mpsc::Sender<Inbound>,
+        tx: Inlet,
         decode: impl Fn(&[u8]) -> Result<Command, String> + Send + Sync + 'static,
     ) -> Result<Subscriber<()>, BusError> {
         let topic = taken(&self.opts.namespace, name).ok_or_else(|| BusError::Declare {
@@ -268,8 +268,7 @@ impl Declarer<'_> {
                         error: bounded(&error, MAX_ECHO_BYTES),
                     },
                 };
-                // The receiver only goes away with the bus itself.
-                let _ = tx.send(inbound);
+                tx.put(inbound);
             })
             .await
             .map_err(|e| BusError::Declare {
@@ -323,7 +322,7 @@ impl Ros2 {
     pub(crate) async fn open(
         session: &Session,
         opts: Ros2Options,
-        tx: &mpsc::Sender<Inbound>,
+        tx: &Inlet,
     ) -> Result<Self, BusError> {
         opts.check().map_err(|detail| BusError::Config {
             key: "ros2",
