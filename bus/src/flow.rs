@@ -11,8 +11,8 @@ pub(crate) enum Inbound {
     Rejected { key: String, error: String },
 }
 
-/// Where every source's commands go in (Zenoh's `cmd/*`, the ROS 2 topics, a gamepad's
-/// thread): the bus's inbox, and a wake-up for a main loop waiting between cycles.
+/// Where every source's commands go in (Zenoh's `cmd/*`, the ROS 2 topics): the bus's
+/// inbox, and a wake-up for a main loop waiting between cycles.
 #[derive(Clone)]
 pub(crate) struct Inlet {
     tx: mpsc::Sender<Inbound>,

@@ -349,17 +349,6 @@ fn describe(opts: &SessionOptions) -> String {
     parts.join(", ")
 }
 
-/// A source of commands inside the chair's process (a gamepad, on its thread): what it
-/// sends arrives as a command from Zenoh does, and wakes [`Bus::arrival`].
-#[derive(Clone)]
-pub struct LocalCommands(Inlet);
-
-impl LocalCommands {
-    pub fn send(&self, command: Command) {
-        self.0.put(Inbound::Command(command));
-    }
-}
-
 /// What arrived since the last call of [`Bus::take_commands`].
 #[derive(Debug, Default)]
 pub struct Inbox {
@@ -397,7 +386,7 @@ pub struct Bus {
     inbound: mpsc::Receiver<Inbound>,
     /// Told when a command arrives, so that a main loop can answer it before the next cycle.
     arrived: Arc<tokio::sync::Notify>,
-    /// For the ROS 2 node's subscriptions and local sources, which feed the same inbox.
+    /// For the ROS 2 node's subscriptions, which feed the same inbox.
     inlet: Inlet,
     ros2: Option<ros2::Ros2>,
     refusals: Mutex<Refusals>,
@@ -578,13 +567,8 @@ impl Bus {
         Ok(())
     }
 
-    /// A sender for commands from inside the process, taken with those from Zenoh.
-    pub fn local(&self) -> LocalCommands {
-        LocalCommands(self.inlet.clone())
-    }
-
-    /// Returns when a command has arrived on `cmd/*` (or from [`Bus::local`]) since the last return (at once when one
-    /// came in the meantime); [`Bus::take_commands`] then takes it.
+    /// Returns when a command has arrived (on `cmd/*`, or a ROS 2 topic) since the last
+    /// return, at once when one came in the meantime; [`Bus::take_commands`] then takes it.
     pub async fn arrival(&self) {
         self.arrived.notified().await;
     }

@@ -7,9 +7,7 @@
 //! right. Within the deadzone the stick is at rest. The pad sends while the stick is out of
 //! the deadzone, and for a moment after it comes back, so the rest is heard. Then it falls
 //! silent, and the node's lease lets another source take the stick. A disconnected pad is a
-//! released stick: one message at rest, handing the stick over. Besides the cycle's poll,
-//! each move of the stick is handed on as it happens ([`Gamepad::start`]'s `moved`), so
-//! that the chair answers it before the next cycle.
+//! released stick: one message at rest, handing the stick over.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -62,10 +60,7 @@ impl PadMapper {
         self.connected.as_deref()
     }
 
-    /// Takes one event; the stick's message when it moved the stick (out of the deadzone,
-    /// within it, or back to rest) on a connected pad.
-    pub fn event(&mut self, event: PadEvent, now: f64) -> Option<JoyCommand> {
-        let before = self.stick();
+    pub fn event(&mut self, event: PadEvent, now: f64) {
         let clean = |v: f64| {
             if v.is_finite() {
                 v.clamp(-1.0, 1.0)
@@ -88,19 +83,6 @@ impl PadMapper {
         if self.active() {
             self.last_active_s = Some(now);
         }
-        let after = self.stick();
-        (self.connected.is_some() && after != before).then(|| JoyCommand {
-            forward: after.0,
-            turn: after.1,
-            source: Some(SOURCE.into()),
-            release: false,
-        })
-    }
-
-    /// The stick as the messages carry it: (forward, turn), zero within the deadzone.
-    fn stick(&self) -> (f64, f64) {
-        let shape = |v: f64| if v.abs() < self.deadzone { 0.0 } else { v };
-        (shape(self.y), -shape(self.x))
     }
 
     fn active(&self) -> bool {
@@ -121,11 +103,11 @@ impl PadMapper {
         if self.active() {
             self.last_active_s = Some(now);
         }
+        let shape = |v: f64| if v.abs() < self.deadzone { 0.0 } else { v };
         let recent = self.last_active_s.is_some_and(|t| now - t <= TRAILING_S);
-        let (forward, turn) = self.stick();
         (self.connected.is_some() && recent).then(|| JoyCommand {
-            forward,
-            turn,
+            forward: shape(self.y),
+            turn: -shape(self.x),
             source: Some(SOURCE.into()),
             release: false,
         })
@@ -145,11 +127,7 @@ impl Gamepad {
     /// Without the `gamepad` feature (gilrs needs libudev to build), no pad is read and the
     /// problem says how to build one in.
     #[cfg(not(feature = "gamepad"))]
-    pub fn start(
-        deadzone: f64,
-        _clock: crate::ChairClock,
-        _moved: impl Fn(JoyCommand) + Send + 'static,
-    ) -> Self {
+    pub fn start(deadzone: f64, _clock: crate::ChairClock) -> Self {
         Self {
             mapper: Arc::new(Mutex::new(PadMapper::new(deadzone))),
             problem: Some(
@@ -162,14 +140,8 @@ impl Gamepad {
         }
     }
 
-    /// Reads the pads on a thread of their own; `moved` is told each move of the stick as
-    /// it happens (on that thread).
     #[cfg(feature = "gamepad")]
-    pub fn start(
-        deadzone: f64,
-        clock: crate::ChairClock,
-        moved: impl Fn(JoyCommand) + Send + 'static,
-    ) -> Self {
+    pub fn start(deadzone: f64, clock: crate::ChairClock) -> Self {
         use std::time::Duration;
         let mapper = Arc::new(Mutex::new(PadMapper::new(deadzone)));
         let stop = Arc::new(AtomicBool::new(false));
@@ -190,8 +162,8 @@ impl Gamepad {
                         }
                     };
                     for (_, pad) in gilrs.gamepads() {
-                        let connected = PadEvent::Connected(pad.name().to_owned());
-                        lock(&mapper).event(connected, clock.now_s());
+                        lock(&mapper)
+                            .event(PadEvent::Connected(pad.name().to_owned()), clock.now_s());
                     }
                     while !stop.load(Ordering::Relaxed) {
                         let Some(ev) = gilrs.next_event_blocking(Some(Duration::from_millis(50)))
@@ -211,10 +183,7 @@ impl Gamepad {
                             }
                             _ => continue,
                         };
-                        let message = lock(&mapper).event(event, clock.now_s());
-                        if let Some(m) = message {
-                            moved(m);
-                        }
+                        lock(&mapper).event(event, clock.now_s());
                     }
                 })
                 .ok()
@@ -286,24 +255,6 @@ mod tests {
             None,
             "then it falls silent: the lease can lapse"
         );
-    }
-
-    #[test]
-    fn each_move_of_the_stick_is_told_as_it_happens_and_jitter_at_rest_is_not() {
-        let mut m = PadMapper::new(0.1);
-        assert_eq!(m.event(PadEvent::LeftY(0.3), 0.0), None, "no pad");
-        m.event(PadEvent::Connected("pad".into()), 0.0);
-        let j = m.event(PadEvent::LeftY(0.8), 0.1).unwrap();
-        assert_eq!((j.forward, j.turn, j.release), (0.8, 0.0, false));
-        assert_eq!(j.source.as_deref(), Some(SOURCE));
-        let j = m.event(PadEvent::LeftX(0.5), 0.11).unwrap();
-        assert_eq!((j.forward, j.turn), (0.8, -0.5));
-        assert!(m.event(PadEvent::LeftX(0.5), 0.12).is_none(), "no move");
-        let j = m.event(PadEvent::LeftY(0.02), 0.2).unwrap();
-        assert_eq!((j.forward, j.turn), (0.0, -0.5), "forward back to rest");
-        m.event(PadEvent::LeftX(0.0), 0.3);
-        assert_eq!(m.event(PadEvent::LeftX(0.04), 0.4), None, "jitter at rest");
-        assert_eq!(m.event(PadEvent::LeftY(-0.03), 0.4), None);
     }
 
     #[test]

@@ -177,12 +177,10 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         None
     };
     let mut bus = Bus::open(session, chair.id.clone()).await?;
-    // Each move of the pad's stick goes in as it happens, to be answered before the cycle.
-    let gamepad = chair.gamepad.map(|deadzone| {
-        let local = bus.local();
-        let moved = move |m| local.send(conav_protocol::Command::Joy(m));
-        conav_drivers::gamepad::Gamepad::start(deadzone, clock, moved)
-    });
+    // The pad's stick is polled at each cycle (one sample a cycle, as η's count expects).
+    let gamepad = chair
+        .gamepad
+        .map(|deadzone| conav_drivers::gamepad::Gamepad::start(deadzone, clock));
     if let Some(opts) = args.ros2.options(chair.node.drive, false) {
         bus.join_ros2(opts).await?;
     }
