@@ -218,6 +218,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     tokio::pin!(shutdown);
     let start = clock.now_s();
     let mut handover: Vec<f64> = Vec::new();
+    let mut early_answers: u64 = 0;
     let mut goal = args.goal.as_deref().map(super::GoalRun::new);
     loop {
         let now = clock.now_s();
@@ -276,6 +277,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
                 hal.send(twist);
                 told = twist;
                 answered = true;
+                early_answers += 1;
             }
         };
         tokio::select! {
@@ -302,6 +304,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     };
     println!(
         "conav robot: stopped after {:.1} s; cycle p50 {:.2} ms, p99 {:.2} ms, {} overrun(s); \
+         {early_answers} command(s) answered between cycles; \
          LiDAR packet to node p50 {:.2} ms, p99 {:.2} ms over {} revolutions",
         clock.now_s() - start,
         summary.p50_ms,
