@@ -139,12 +139,8 @@ impl<P: Protocol> SerialDevice<P> {
     /// to find and report, on its next read or write.
     pub fn write_now(&self, make: impl FnOnce(&mut P) -> Vec<u8>) {
         let mut writer = lock(&self.writer);
-        let bytes = make(&mut self.lock().0);
-        if let (Some(port), false) = (writer.as_mut(), bytes.is_empty()) {
-            if port.write_all(&bytes).is_ok() {
-                self.lock().1.bytes_out += bytes.len() as u64;
-            }
-        }
+        let mut bytes = make(&mut self.lock().0);
+        let _ = flush(&mut writer, &mut bytes, &self.shared, &self.path);
     }
 }
 
@@ -155,6 +151,23 @@ impl<P: Protocol> Drop for SerialDevice<P> {
             let _ = t.join();
         }
     }
+}
+
+/// Writes `out` on the open port's writing handle (nothing while it is not open), counts
+/// the bytes and empties it; why not, when the write failed.
+fn flush<P>(
+    port: &mut Option<serialport::TTYPort>,
+    out: &mut Vec<u8>,
+    shared: &Mutex<(P, PortState)>,
+    path: &str,
+) -> Result<(), String> {
+    if let (Some(w), false) = (port.as_mut(), out.is_empty()) {
+        w.write_all(out)
+            .map_err(|e| format!("writing {path}: {e}"))?;
+        lock(shared).1.bytes_out += out.len() as u64;
+    }
+    out.clear();
+    Ok(())
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -211,12 +224,9 @@ fn run<P: Protocol>(
             if stop.load(Ordering::Relaxed) {
                 return;
             }
-            if !out.is_empty() {
-                if let Some(Err(e)) = lock(writer).as_mut().map(|w| w.write_all(&out)) {
-                    break format!("writing {path}: {e}");
-                }
-                lock(shared).1.bytes_out += out.len() as u64;
-                out.clear();
+            // What the port's opening asked for.
+            if let Err(why) = flush(&mut lock(writer), &mut out, shared, path) {
+                break why;
             }
             let n = match port.read(&mut buf) {
                 Ok(0) => 0,
@@ -236,12 +246,8 @@ fn run<P: Protocol>(
             }
             g.0.tick(now, &mut out);
             drop(g);
-            if !out.is_empty() {
-                if let Some(Err(e)) = w.as_mut().map(|w| w.write_all(&out)) {
-                    break format!("writing {path}: {e}");
-                }
-                lock(shared).1.bytes_out += out.len() as u64;
-                out.clear();
+            if let Err(why) = flush(&mut w, &mut out, shared, path) {
+                break why;
             }
         };
         *lock(writer) = None;
