@@ -154,6 +154,9 @@ pub async fn run(args: RobotArgs) -> Result<()> {
     };
     let clock = ChairClock::start();
     let mut hal = chair.start_devices(clock);
+    let gamepad = chair
+        .gamepad
+        .map(|deadzone| conav_drivers::gamepad::Gamepad::start(deadzone, clock));
     let sources = [&chair.lidar, &chair.imu, &chair.board].map(|s| s.describe());
     let mut monitor = Monitor::new(
         chair.node.health.lidar_timeout_s,
@@ -177,10 +180,6 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         None
     };
     let mut bus = Bus::open(session, chair.id.clone()).await?;
-    // The pad's stick is polled at each cycle (one sample a cycle, as η's count expects).
-    let gamepad = chair
-        .gamepad
-        .map(|deadzone| conav_drivers::gamepad::Gamepad::start(deadzone, clock));
     if let Some(opts) = args.ros2.options(chair.node.drive, false) {
         bus.join_ros2(opts).await?;
     }
