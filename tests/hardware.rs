@@ -320,8 +320,8 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
 
 /// A rider's stick is answered on the motor board's wire as it arrives, not at the chair's
 /// next cycle: with the cycle slowed to 2 Hz, each turn of the stick, sent just after a
-/// cycle (its odometry heard), reaches the board long before the next, half a second off.
-/// (How long the answer takes at the real 50 Hz is the bench's: `cargo bench --bench
+/// cycle (its odometry heard), reaches the board long before the next, half a second off;
+/// so does a stop when the rider presses the E-STOP. (How long the answer takes at the real 50 Hz is the bench's: `cargo bench --bench
 /// joystick`.)
 #[tokio::test(flavor = "multi_thread")]
 async fn a_riders_stick_reaches_the_motor_board_on_arrival_not_at_the_next_cycle() {
@@ -381,4 +381,33 @@ async fn a_riders_stick_reaches_the_motor_board_on_arrival_not_at_the_next_cycle
             "flip {flip}: answered after {answered:?}, as at the next cycle, not on arrival"
         );
     }
+    // The E-STOP, pressed just after a cycle while the chair turns: a stop on the wire at once.
+    let cycles = odom.count();
+    while odom.count() == cycles {
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    chair.drain();
+    let from = chair.heard.len();
+    let estop = serde_json::json!({"type": "cmd", "chair": "bench", "topic": "cmd/estop",
+        "payload": {"engaged": true}});
+    let sent = Instant::now();
+    send.send(estop.to_string().into()).await.unwrap();
+    let stopped = loop {
+        tokio::time::sleep(Duration::from_millis(2)).await;
+        chair.drain();
+        let stop = chair.heard[from..]
+            .iter()
+            .find(|(at, w)| *at >= sent && *w == 0.0);
+        if let Some((at, _)) = stop {
+            break at.duration_since(sent);
+        }
+        assert!(
+            sent.elapsed() < Duration::from_secs(2),
+            "the E-STOP was not obeyed"
+        );
+    };
+    assert!(
+        stopped < Duration::from_millis(250),
+        "the E-STOP reached the board after {stopped:?}, as at the next cycle"
+    );
 }
