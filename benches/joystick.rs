@@ -81,7 +81,8 @@ async fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         let answer = loop {
             tokio::time::sleep(Duration::from_millis(1)).await;
             chair.drain();
-            if let Some(at) = chair.answer(from, sent, steady, turn) {
+            // A turn rate that moved from the steady one toward the new turn.
+            if let Some(at) = chair.first(from, sent, |w| (w - steady) * turn.signum() > 0.0) {
                 break Some(at);
             }
             if sent.elapsed() > Duration::from_millis(500) {

@@ -318,6 +318,37 @@ async fn a_silent_lidar_then_a_silent_board_each_stop_the_chair_with_an_event_na
     drop(chair.sim);
 }
 
+/// Returns once the chair's next cycle has been heard (its odometry).
+async fn next_cycle(odom: &Collector<Odometry>) {
+    let (cycles, since) = (odom.count(), Instant::now());
+    while odom.count() == cycles {
+        assert!(since.elapsed() < Duration::from_secs(3), "no cycle");
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+}
+
+/// How long after `sent` the board heard a command (from the `from`th on) whose turn rate
+/// `answers`; `what` was sent, and fails the test when nothing answers it within 2 s.
+async fn heard_after(
+    chair: &mut crate::support::board::BoardChair,
+    from: usize,
+    sent: Instant,
+    what: &str,
+    answers: impl Fn(f64) -> bool,
+) -> Duration {
+    loop {
+        tokio::time::sleep(Duration::from_millis(2)).await;
+        chair.drain();
+        if let Some(at) = chair.first(from, sent, &answers) {
+            return at.duration_since(sent);
+        }
+        assert!(
+            sent.elapsed() < Duration::from_secs(2),
+            "{what}: not obeyed"
+        );
+    }
+}
+
 /// A rider's stick is answered on the motor board's wire as it arrives, not at the chair's
 /// next cycle: with the cycle slowed to 2 Hz, each turn of the stick, sent just after a
 /// cycle (its odometry heard), reaches the board long before the next, half a second off;
@@ -354,58 +385,28 @@ async fn a_riders_stick_reaches_the_motor_board_on_arrival_not_at_the_next_cycle
                 chair.heard.iter().rev().take(5).collect::<Vec<_>>()
             );
         };
-        let cycles = odom.count();
-        let after_cycle = Instant::now();
-        while odom.count() == cycles {
-            assert!(after_cycle.elapsed() < Duration::from_secs(3), "no cycle");
-            tokio::time::sleep(Duration::from_millis(2)).await;
-        }
+        next_cycle(&odom).await;
         chair.drain();
         let from = chair.heard.len();
         turn = -turn;
         let sent = Instant::now();
         send.send(turning(turn)).await.unwrap();
-        let answered = loop {
-            tokio::time::sleep(Duration::from_millis(2)).await;
-            chair.drain();
-            if let Some(at) = chair.answer(from, sent, steady, turn) {
-                break at.duration_since(sent);
-            }
-            assert!(
-                sent.elapsed() < Duration::from_secs(2),
-                "flip {flip}: no answer"
-            );
-        };
+        let toward_the_turn = |w: f64| (w - steady) * turn.signum() > 0.0;
+        let answered = heard_after(&mut chair, from, sent, "a turn", toward_the_turn).await;
         assert!(
             answered < Duration::from_millis(250),
             "flip {flip}: answered after {answered:?}, as at the next cycle, not on arrival"
         );
     }
     // The E-STOP, pressed just after a cycle while the chair turns: a stop on the wire at once.
-    let cycles = odom.count();
-    while odom.count() == cycles {
-        tokio::time::sleep(Duration::from_millis(2)).await;
-    }
+    next_cycle(&odom).await;
     chair.drain();
     let from = chair.heard.len();
     let estop = serde_json::json!({"type": "cmd", "chair": "bench", "topic": "cmd/estop",
         "payload": {"engaged": true}});
     let sent = Instant::now();
     send.send(estop.to_string().into()).await.unwrap();
-    let stopped = loop {
-        tokio::time::sleep(Duration::from_millis(2)).await;
-        chair.drain();
-        let stop = chair.heard[from..]
-            .iter()
-            .find(|(at, w)| *at >= sent && *w == 0.0);
-        if let Some((at, _)) = stop {
-            break at.duration_since(sent);
-        }
-        assert!(
-            sent.elapsed() < Duration::from_secs(2),
-            "the E-STOP was not obeyed"
-        );
-    };
+    let stopped = heard_after(&mut chair, from, sent, "the E-STOP", |w| w == 0.0).await;
     assert!(
         stopped < Duration::from_millis(250),
         "the E-STOP reached the board after {stopped:?}, as at the next cycle"

@@ -166,13 +166,18 @@ impl BoardChair {
             .then_some(w)
     }
 
-    /// The first command heard at or after `sent` (from `from` on) whose turn rate moved
-    /// from `steady` toward the sign of `turn`.
-    pub fn answer(&self, from: usize, sent: Instant, steady: f64, turn: f64) -> Option<Instant> {
+    /// When the board first heard, at or after `sent` (from `from` on), a command whose turn
+    /// rate `answers`.
+    pub fn first(
+        &self,
+        from: usize,
+        sent: Instant,
+        answers: impl Fn(f64) -> bool,
+    ) -> Option<Instant> {
         self.heard
             .get(from..)?
             .iter()
-            .find(|(at, w)| *at >= sent && (*w - steady) * turn.signum() > 0.0)
+            .find(|(at, w)| *at >= sent && answers(*w))
             .map(|c| c.0)
     }
 }
