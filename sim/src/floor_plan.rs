@@ -128,6 +128,7 @@ pub fn scenario(grid: &OccupancyGrid, plan: FloorPlan) -> Result<Scenario, Scena
         destinations,
         training_area: None,
         moved_in: Vec::new(),
+        walkers: Vec::new(),
     })
 }
 

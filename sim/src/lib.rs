@@ -24,6 +24,7 @@ pub mod sensors;
 pub mod sim;
 pub mod solid_grid;
 pub mod study;
+pub mod walkers;
 
 pub use harness::Harness;
 pub use scenario::{resolve, Scenario};

@@ -12,6 +12,7 @@ use thiserror::Error;
 use toml::Spanned;
 
 use crate::geometry::{self_crossing, Outline, Solid, World, P2};
+use crate::walkers::WalkerSpec;
 
 /// Scenarios shipped with the simulator, by name.
 pub const BUILTIN: &[(&str, &str)] = &[
@@ -94,6 +95,36 @@ struct FileSpec {
     /// surveyed map lacks them, as it would lack a board wheeled in since.
     #[serde(default)]
     moved_in: Vec<String>,
+    /// People who walk (docs/scenarios.md).
+    #[serde(default, rename = "walker")]
+    walkers: Vec<Spanned<WalkerFileSpec>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WalkerFileSpec {
+    name: Option<String>,
+    path: Vec<P2>,
+    #[serde(default = "walking_speed")]
+    speed_mps: f64,
+    #[serde(default)]
+    start_s: f64,
+    #[serde(default = "body_radius")]
+    radius_m: f64,
+    #[serde(default = "body_height")]
+    height_m: f64,
+}
+
+fn walking_speed() -> f64 {
+    1.2
+}
+
+fn body_radius() -> f64 {
+    0.25
+}
+
+fn body_height() -> f64 {
+    1.75
 }
 
 #[derive(Debug, Deserialize)]
@@ -230,6 +261,8 @@ pub struct Scenario {
     pub training_area: Option<Area>,
     /// Objects (indices into `objects`) moved in since the building was surveyed.
     pub moved_in: Vec<usize>,
+    /// People who walk; not part of the building, so never surveyed.
+    pub walkers: Vec<WalkerSpec>,
 }
 
 impl Scenario {
@@ -241,6 +274,7 @@ impl Scenario {
         out.world.solids.retain(|s| !moved(s));
         out.world.drops.retain(|s| !moved(s));
         out.moved_in.clear();
+        out.walkers.clear();
         out
     }
 
@@ -317,6 +351,9 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         .map(|a| check.area(a))
         .transpose()?;
     let moved_in = check.moved_in(&spec.moved_in, &objects)?;
+    let walkers = (spec.walkers.iter().enumerate())
+        .map(|(i, w)| check.walker(i, w))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(Scenario {
         name: spec.name,
         description: spec.description,
@@ -327,6 +364,7 @@ pub fn parse(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         destinations,
         training_area,
         moved_in,
+        walkers,
     })
 }
 
@@ -415,6 +453,43 @@ impl Check<'_> {
             )),
             None => Ok(()),
         }
+    }
+
+    /// The `i`th walker, checked.
+    fn walker(&self, i: usize, w: &Spanned<WalkerFileSpec>) -> Result<WalkerSpec, ScenarioError> {
+        let span = w.span();
+        let spec = w.get_ref();
+        if spec.path.is_empty() {
+            return Err(self.invalid(&span, "path", "needs at least 1 point".into()));
+        }
+        let flat: Vec<f64> = spec.path.iter().flatten().copied().collect();
+        self.finite(&span, "path", &flat)?;
+        if flat.iter().any(|v| v.abs() > MAX_EXTENT_M) {
+            let problem = format!("points must lie within ±{MAX_EXTENT_M} m");
+            return Err(self.invalid(&span, "path", problem));
+        }
+        for (field, v, top) in [
+            ("speed_mps", spec.speed_mps, 3.0),
+            ("radius_m", spec.radius_m, 1.0),
+            ("height_m", spec.height_m, 3.0),
+        ] {
+            self.positive(&span, field, v)?;
+            if v > top {
+                return Err(self.invalid(&span, field, format!("must be <= {top}, got {v}")));
+            }
+        }
+        if !(spec.start_s.is_finite() && spec.start_s >= 0.0) {
+            let problem = format!("must be >= 0, got {}", spec.start_s);
+            return Err(self.invalid(&span, "start_s", problem));
+        }
+        Ok(WalkerSpec {
+            name: (spec.name.clone()).unwrap_or_else(|| format!("walker #{}", i + 1)),
+            path: spec.path.clone(),
+            speed_mps: spec.speed_mps,
+            start_s: spec.start_s,
+            radius_m: spec.radius_m,
+            height_m: spec.height_m,
+        })
     }
 
     fn ceiling(&self, ceiling_m: Option<f64>) -> Result<Option<f64>, ScenarioError> {

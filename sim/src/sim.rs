@@ -23,6 +23,7 @@ use crate::rng::Rng;
 use crate::scenario::{Object, Scenario, DROP_OFF};
 use crate::sensors::{EncoderModel, EncoderState, ImuModel, ImuState};
 use crate::solid_grid::{Scene, SolidGrid};
+use crate::walkers::{Crowd, Person, WalkerSpec};
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimConfig {
@@ -69,6 +70,9 @@ pub fn self_body_at(pose: Pose2) -> Solid {
     )
 }
 
+/// The object kind of a person who walks.
+pub const PERSON: &str = "person";
+
 struct LidarState {
     lasers: Lasers,
     column: Column,
@@ -109,6 +113,9 @@ pub struct Sim {
     rng_lidar: Rng,
     rng_imu: Rng,
     rng_encoders: Rng,
+    /// People who walk, and the stream their paces are drawn from.
+    crowd: Crowd,
+    rng_crowd: Rng,
 }
 
 impl Sim {
@@ -117,12 +124,18 @@ impl Sim {
         let (rng_chair, rng_lidar, mut rng_imu, rng_encoders) =
             (root.fork(), root.fork(), root.fork(), root.fork());
         let rng_camera = root.fork();
+        let mut rng_crowd = root.fork();
         let imu = ImuState::new(cfg.imu, &mut rng_imu);
+        let mut objects = scenario.objects.clone();
+        let crowd = Crowd::new(&scenario.walkers, objects.len(), &mut rng_crowd);
+        objects.extend(scenario.walkers.iter().map(|w| Object {
+            name: w.name.clone(),
+            kind: PERSON,
+        }));
         Self {
             cfg,
             world: scenario.world.clone(),
             grid: SolidGrid::of(&scenario.world),
-            objects: scenario.objects.clone(),
             chair: Chair::new(cfg.chair, scenario.start),
             steps: 0,
             lidar: LidarState {
@@ -142,7 +155,8 @@ impl Sim {
             }),
             imu,
             encoders: EncoderState::default(),
-            contacts: Contacts::new(scenario.objects.len()),
+            contacts: Contacts::new(objects.len()),
+            objects,
             events: Vec::new(),
             falls: 0,
             hit: Vec::new(),
@@ -151,6 +165,8 @@ impl Sim {
             rng_lidar,
             rng_imu,
             rng_encoders,
+            crowd,
+            rng_crowd,
         }
     }
 
@@ -246,11 +262,22 @@ impl Sim {
             model.height_m,
             &mut self.near,
         );
+        for s in self.crowd.solids() {
+            let f = self.footprint(proposed);
+            if s.overlaps(&f) && !self.hit.contains(&s.object) {
+                self.hit.push(s.object);
+            }
+            if s.overlaps(&grown) && !self.near.contains(&s.object) {
+                self.near.push(s.object);
+            }
+        }
         if self.hit.is_empty() {
             self.chair.commit(proposed);
         } else {
             self.chair.block();
         }
+        let chair_now = self.footprint(self.chair.pose);
+        self.crowd.step(t0, dt, &chair_now, &self.world);
         for obj in self.contacts.update(&self.hit, &self.near) {
             let (name, kind) = self
                 .objects
@@ -281,7 +308,8 @@ impl Sim {
         let lm = self.cfg.lidar;
         let col_dt = lm.column_interval_s();
         let after = self.chair.pose;
-        let extra = self.self_body(before);
+        let mut extra = self.self_body(before);
+        extra.extend_from_slice(self.crowd.solids());
         let (start, turn) = (Rigid2::of(before), wrap_angle(after.theta - before.theta));
         let lidar = &mut self.lidar;
         loop {
@@ -343,7 +371,18 @@ impl Sim {
         if stamp >= c.fail_from_s {
             return;
         }
-        c.done = Some(c.camera.capture(&self.world, self.chair.pose, stamp));
+        // People who walk are in the frame as they stand now (a copy of the world with
+        // them in it; the renderer's mesh follows whatever world it is given).
+        let with_people;
+        let world = if self.crowd.is_empty() {
+            &self.world
+        } else {
+            let mut w = self.world.clone();
+            w.solids.extend_from_slice(self.crowd.solids());
+            with_people = w;
+            &with_people
+        };
+        c.done = Some(c.camera.capture(world, self.chair.pose, stamp));
     }
 
     /// From now on, keeps each LiDAR column as measured for [`Sim::take_lidar_columns`]
@@ -395,6 +434,22 @@ impl Sim {
             .extend(crate::scenario::whiteboard(id, center, yaw, width));
         self.grid = SolidGrid::of(&self.world);
         self.contacts.track(self.objects.len());
+    }
+
+    /// Sends a person walking while the simulation runs.
+    pub fn add_walker(&mut self, spec: WalkerSpec) {
+        let id = self.objects.len();
+        self.objects.push(Object {
+            name: spec.name.clone(),
+            kind: PERSON,
+        });
+        self.crowd.add(spec, id, &mut self.rng_crowd);
+        self.contacts.track(self.objects.len());
+    }
+
+    /// Where the people who walk are now (ground truth, for scoring).
+    pub fn people(&self) -> Vec<Person> {
+        self.crowd.people()
     }
 
     /// The command the motors are following now (after the latency).
