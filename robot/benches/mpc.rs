@@ -23,10 +23,9 @@ fn obstacles() -> Vec<Obstacle> {
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
     (0..20)
-        .map(|_| Obstacle {
-            x: 2.0 + 28.0 * uniform(),
-            y: -1.0 + 2.0 * uniform(),
-            radius: 0.3,
+        .map(|_| {
+            let x = 2.0 + 28.0 * uniform();
+            Obstacle::moving([x, -1.0 + 2.0 * uniform()], 0.3, [0.0; 2])
         })
         .collect()
 }

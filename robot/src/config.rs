@@ -178,6 +178,9 @@ impl NodeConfig {
                 return Err("perception.carve.rays must be at least 1, got 0".into());
             }
         }
+        if let Some(people) = &self.perception.people {
+            people.check()?;
+        }
         if let Some([lo, hi]) = self.perception.obstacles.vertical_fov_deg {
             if !(lo.is_finite() && hi.is_finite() && -90.0 < lo && lo <= hi && hi < 90.0) {
                 return Err(format!(

@@ -20,7 +20,7 @@ use crate::stages::health::{Needs, Verdict};
 use crate::stages::localise::Localiser;
 use crate::stages::plan::{MapData, Planner};
 use crate::stages::report::{self, Reporter, Results};
-use crate::stages::solve::Controller;
+use crate::stages::solve::{Around, Controller};
 use crate::stages::Stages;
 
 pub struct Node {
@@ -106,9 +106,12 @@ impl Node {
         let intent = s.arbiter.decide(now, &verdict, latched, located.localised);
         let held = report::held(mode, &verdict, latched, located.localised);
         let planned = s.plan(now, &located, held.is_some(), intent, &mut events);
-        let obstacles = s.perception.remembered();
-        let solved =
-            (s.controller).run(now, intent, located.pose, &planned, obstacles, &mut events);
+        let people = s.perception.people_barriers(now);
+        let around = Around {
+            standing: s.perception.standing(),
+            people: &people,
+        };
+        let solved = (s.controller).run(now, intent, located.pose, &planned, around, &mut events);
         let watch = Watch::of(&s.perception, &verdict, latched);
         let guarded = s.guard.check(now, solved.command, watch, &mut events);
         s.guarded(now, intent, guarded);

@@ -221,7 +221,11 @@ impl Crowd {
                 let ahead = -(n[0] * e[0] + n[1] * e[1]);
                 let offset = sub(w.at, centre);
                 let lateral = offset[0] * right[0] + offset[1] * right[1];
-                let side = if lateral.abs() < 0.1 { 1.0 } else { lateral.signum() };
+                let side = if lateral.abs() < 0.1 {
+                    1.0
+                } else {
+                    lateral.signum()
+                };
                 let mut a = scale(n, push * weigh(n));
                 if ahead > 0.0 {
                     a = add(a, scale(right, side * push * ahead * f.aside));
@@ -262,12 +266,14 @@ impl Crowd {
             );
             let square = Rect::new(next, 0.0, w.spec.radius_m, w.spec.radius_m);
             let blocked = body.overlaps(chair)
-                || now.iter().enumerate().any(|(j, (at, r))| {
-                    j != i && dist(next, *at) < w.spec.radius_m + r
-                })
-                || world.solids.iter().any(|s| {
-                    s.z_min < w.spec.height_m && s.z_max > 0.05 && s.overlaps(&square)
-                });
+                || now
+                    .iter()
+                    .enumerate()
+                    .any(|(j, (at, r))| j != i && dist(next, *at) < w.spec.radius_m + r)
+                || world
+                    .solids
+                    .iter()
+                    .any(|s| s.z_min < w.spec.height_m && s.z_max > 0.05 && s.overlaps(&square));
             if blocked {
                 w.velocity = [0.0; 2];
             } else {

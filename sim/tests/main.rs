@@ -13,6 +13,7 @@ mod localisation;
 mod loop_closure;
 mod manual;
 mod navigation;
+mod people;
 mod replay;
 mod rider_link;
 mod safety;

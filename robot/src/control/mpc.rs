@@ -203,17 +203,47 @@ impl Pattern {
     }
 }
 
-/// One obstacle for a CBF row: centre (m) and radius (m; 0 for a LiDAR point).
+/// One obstacle for a CBF row: centre (m) and radius (m; 0 for a LiDAR point), and its
+/// velocity (m/s; zero for what stands): a moving one is predicted at constant velocity,
+/// each step's barrier to where it will be then.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Obstacle {
     pub x: f64,
     pub y: f64,
     pub radius: f64,
+    pub vx: f64,
+    pub vy: f64,
 }
 
 impl Obstacle {
     pub fn point(x: f64, y: f64) -> Self {
-        Self { x, y, radius: 0.0 }
+        Self {
+            x,
+            y,
+            radius: 0.0,
+            vx: 0.0,
+            vy: 0.0,
+        }
+    }
+
+    /// A disk of `radius` at (x, y) moving at (vx, vy).
+    pub fn moving(at: [f64; 2], radius: f64, velocity: [f64; 2]) -> Self {
+        Self {
+            x: at[0],
+            y: at[1],
+            radius,
+            vx: velocity[0],
+            vy: velocity[1],
+        }
+    }
+
+    /// Where it is `t` seconds into the horizon (exactly (x, y) for what stands).
+    pub fn at(&self, t: f64) -> [f64; 2] {
+        if self.vx == 0.0 && self.vy == 0.0 {
+            [self.x, self.y]
+        } else {
+            [self.x + self.vx * t, self.y + self.vy * t]
+        }
     }
 }
 
@@ -371,13 +401,14 @@ impl Mpc {
         for j in 0..m {
             let ob = obstacles.get(j);
             let side = match ob {
-                Some(o) if cfg.tangent_barriers => pass_side(xs, reference, o, r + o.radius),
+                Some(o) if cfg.tangent_barriers => pass_side(xs, reference, o, r + o.radius, dt),
                 _ => 0.0,
             };
             for k in 0..n {
                 let near = |o: &Obstacle, d: f64| {
                     let c = centre(xs[k + 1], d);
-                    (c[0] - o.x).powi(2) + (c[1] - o.y).powi(2)
+                    let at = o.at((k + 1) as f64 * dt);
+                    (c[0] - at[0]).powi(2) + (c[1] - at[1]).powi(2)
                 };
                 let disk = ob.map_or(0.0, |o| {
                     disks
@@ -386,11 +417,12 @@ impl Mpc {
                         .unwrap_or(0.0)
                 });
                 // (∂h/∂x, ∂h/∂y, ∂h/∂θ) and h at a nominal state.
-                let lin = |p: Pose2, along: f64| -> ([f64; 3], f64) {
+                let lin = |p: Pose2, along: f64, step: usize| -> ([f64; 3], f64) {
                     match ob {
                         Some(o) => {
                             let c = centre(p, disk);
-                            let v = [c[0] - o.x, c[1] - o.y];
+                            let at = o.at(step as f64 * dt);
+                            let v = [c[0] - at[0], c[1] - at[1]];
                             let dist = (v[0] * v[0] + v[1] * v[1]).sqrt().max(1e-6);
                             let mut nv = [v[0] / dist, v[1] / dist];
                             if side != 0.0 {
@@ -410,8 +442,8 @@ impl Mpc {
                     }
                 };
                 let heading = |i: usize| reference.get(i).map_or(xs[i].theta, |r| r.theta);
-                let (n0, h0) = lin(xs[k], heading(k));
-                let (n1, h1) = lin(xs[k + 1], heading(k + 1));
+                let (n0, h0) = lin(xs[k], heading(k), k);
+                let (n1, h1) = lin(xs[k + 1], heading(k + 1), k + 1);
                 // One circle (no spacing) has no θ terms: its rows are left as they were,
                 // so a recording made with it replays bit for bit.
                 let terms = if cfg.disk_spacing_m == 0.0 { 2 } else { 3 };
@@ -550,7 +582,11 @@ impl Mpc {
         let mut obs: Vec<Obstacle> = obstacles
             .iter()
             .copied()
-            .filter(|o| o.x.is_finite() && o.y.is_finite() && o.radius.is_finite())
+            .filter(|o| {
+                [o.x, o.y, o.radius, o.vx, o.vy]
+                    .iter()
+                    .all(|v| v.is_finite())
+            })
             .collect();
         obs.truncate(cfg.max_obstacles);
 
@@ -663,29 +699,35 @@ const TILT_BAND_M: f64 = 1.0;
 /// (a chair still stopped behind it); then the side the reference passes it on, left when
 /// it runs through the centre. 0 for an obstacle the reference keeps clear of: its
 /// barrier stays as it was.
-fn pass_side(xs: &[Pose2], reference: &[Pose2], o: &Obstacle, reach: f64) -> f64 {
-    let near = |p: &Pose2| (p.x - o.x).powi(2) + (p.y - o.y).powi(2);
+fn pass_side(xs: &[Pose2], reference: &[Pose2], o: &Obstacle, reach: f64, dt: f64) -> f64 {
+    // Each state against where the obstacle is at that step (a moving one's prediction).
+    let near = |i: usize, p: &Pose2| {
+        let at = o.at(i as f64 * dt);
+        (p.x - at[0]).powi(2) + (p.y - at[1]).powi(2)
+    };
     let closest = |ps: &[Pose2]| {
         ps.iter()
             .copied()
-            .min_by(|a, b| near(a).total_cmp(&near(b)))
+            .enumerate()
+            .min_by(|(i, a), (j, b)| near(*i, a).total_cmp(&near(*j, b)))
     };
-    let (Some(r), Some(x)) = (closest(reference), closest(xs)) else {
+    let (Some((ri, r)), Some((xi, x))) = (closest(reference), closest(xs)) else {
         return 0.0;
     };
-    if near(&r) >= reach * reach {
+    if near(ri, &r) >= reach * reach {
         return 0.0;
     }
-    let lateral = |p: Pose2| {
+    let lateral = |i: usize, p: Pose2| {
         let (s, c) = r.theta.sin_cos();
-        c * (p.y - o.y) - s * (p.x - o.x)
+        let at = o.at(i as f64 * dt);
+        c * (p.y - at[1]) - s * (p.x - at[0])
     };
     const DECIDED_M: f64 = 0.05;
-    let nominal = lateral(x);
+    let nominal = lateral(xi, x);
     if nominal.abs() > DECIDED_M {
         nominal.signum()
-    } else if lateral(r).abs() > DECIDED_M {
-        lateral(r).signum()
+    } else if lateral(ri, r).abs() > DECIDED_M {
+        lateral(ri, r).signum()
     } else {
         1.0
     }
@@ -842,11 +884,7 @@ mod tests {
     #[test]
     fn an_obstacle_straight_ahead_is_passed_on_a_side_not_waited_behind() {
         let cfg = MpcConfig::default();
-        let centred = Obstacle {
-            x: 3.0,
-            y: 0.0,
-            radius: 0.3,
-        };
+        let centred = Obstacle::moving([3.0, 0.0], 0.3, [0.0; 2]);
         let (x, y, closest) = head_on_run(true, centred);
         assert!(x > 6.0, "passed and went on: x = {x:.2}");
         assert!(y > 0.5, "by the left, a tie's side: y = {y:.2}");

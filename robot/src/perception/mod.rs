@@ -4,4 +4,5 @@ pub mod carve;
 pub mod depth;
 pub mod obstacles;
 pub mod scan;
+pub mod tracks;
 pub mod transform;

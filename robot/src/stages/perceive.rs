@@ -28,6 +28,7 @@ use crate::geometry::{transform_point, Rigid2};
 use crate::perception::carve::{CarveConfig, RangeImage};
 use crate::perception::depth::{depth_points, DepthConfig};
 use crate::perception::obstacles::{obstacle_points, ObstacleConfig, View};
+use crate::perception::tracks::{PeopleConfig, Track, Tracker};
 use crate::perception::transform::Rigid3;
 use crate::stages::localise::{Localiser, Located};
 
@@ -54,6 +55,11 @@ pub struct PerceptionConfig {
     /// once. Absent from older configurations and recordings: off.
     #[serde(default)]
     pub carve: Option<CarveConfig>,
+    /// People tracked from the LiDAR ([`crate::perception::tracks`]), with a static map
+    /// only: a person is not an obstacle the map lacks, and the MPC keeps its distance
+    /// from where each is going. Absent from older configurations and recordings: off.
+    #[serde(default)]
+    pub people: Option<PeopleConfig>,
 }
 
 /// Who saw a remembered cell (bit flags).
@@ -61,6 +67,10 @@ pub const SEEN_BY_LIDAR: u8 = 1;
 pub const SEEN_BY_CAMERA: u8 = 2;
 /// The camera saw the floor missing there.
 pub const SEEN_AS_DROP: u8 = 4;
+/// Seen on a person tracked: not part of what stands, and forgotten as soon as it is not
+/// seen again (`PERSON_KEEP_S`), for a person who walks on leaves nothing behind.
+pub const SEEN_ON_PERSON: u8 = 8;
+const PERSON_KEEP_S: f64 = 0.3;
 
 impl Default for PerceptionConfig {
     fn default() -> Self {
@@ -75,6 +85,7 @@ impl Default for PerceptionConfig {
             depth: DepthConfig::default(),
             unmapped_keep_s: 0.15,
             carve: Some(CarveConfig::default()),
+            people: Some(PeopleConfig::default()),
         }
     }
 }
@@ -110,6 +121,10 @@ pub struct Perception {
     drops_in_base: Vec<[f64; 2]>,
     /// The camera's last frame found the floor in its image.
     floor_seen: bool,
+    /// People, tracked while there is a static map.
+    tracker: Option<Tracker>,
+    /// The remembered points that are not a person: what stands.
+    standing: Vec<[f64; 2]>,
 }
 
 impl Perception {
@@ -125,6 +140,8 @@ impl Perception {
             points_in_base: Vec::new(),
             drops_in_base: Vec::new(),
             floor_seen: false,
+            tracker: cfg.people.map(Tracker::new),
+            standing: Vec::new(),
         }
     }
 
@@ -136,6 +153,10 @@ impl Perception {
         self.remembered.clear();
         self.seen_by.clear();
         self.news.clear();
+        self.standing.clear();
+        if let Some(t) = &mut self.tracker {
+            t.clear();
+        }
     }
 
     /// Takes a new static map (one the chair built further).
@@ -172,7 +193,8 @@ impl Perception {
                 fresh.extend(seen.obstacles.iter().map(|p| place(p, SEEN_BY_CAMERA)));
                 fresh.extend(seen.drops.iter().map(|p| place(p, SEEN_AS_DROP)));
             }
-            self.remember(fresh, cloud, localiser, map_from_base, now);
+            let depth_stamp = depth.map(|d| d.stamp);
+            self.remember(fresh, cloud, depth_stamp, localiser, map_from_base, now);
         }
         self.points_in_base.clear();
         self.drops_in_base.clear();
@@ -191,11 +213,28 @@ impl Perception {
         &mut self,
         fresh: Vec<([f64; 2], u8, f64)>,
         cloud: Option<&PointCloud>,
+        depth_stamp: Option<f64>,
         localiser: &Localiser,
         map_from_base: Pose2,
         now: f64,
     ) {
         let cell = self.cfg.memory_cell_m;
+        // What the tracker measures: this revolution's and frame's obstacle points that the
+        // static map does not explain (the camera's too: the rider hides the front on the
+        // LiDAR's far side, where the camera still looks).
+        let unexplained: Vec<[f64; 2]> = if self.tracker.is_some() && self.map.is_some() {
+            (fresh.iter())
+                .filter(|(p, by, _)| *by != SEEN_AS_DROP && !self.known(p))
+                .map(|(p, _, _)| *p)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let stamp = match (cloud, depth_stamp) {
+            (Some(c), _) => c.stamp + 0.5 * f64::from(c.scan_duration_s),
+            (None, Some(t)) => t,
+            (None, None) => now,
+        };
         for (p, by, z) in fresh {
             let key = (
                 crate::geometry::cell(p[0], cell),
@@ -226,6 +265,7 @@ impl Perception {
         if let (Some(cloud), Some(cfg)) = (cloud, self.cfg.carve) {
             self.carve(cloud, &cfg, localiser, map_from_base);
         }
+        self.track(stamp, &unexplained, map_from_base, now);
         let mapped = self.map.is_some();
         let keep_s = if mapped {
             self.cfg.memory_s
@@ -241,6 +281,9 @@ impl Perception {
             // What the LiDAR saw and cannot see now (a jamb beside the chair, nearer than
             // its least range; a whiteboard's feet below its lowest beam) is still there:
             // not seeing it is no news.
+            if c.by & SEEN_ON_PERSON != 0 {
+                return now - c.seen <= PERSON_KEEP_S;
+            }
             if let Some(sensor) = lidar_at.filter(|_| c.by & SEEN_BY_LIDAR != 0) {
                 let q = chair.apply_inverse(c.at);
                 if view
@@ -256,6 +299,19 @@ impl Perception {
         });
         self.remembered = self.memory.values().map(|c| c.at).collect();
         self.seen_by = self.memory.values().map(|c| c.by).collect();
+        let people = self.people(now);
+        let (body, clear) = self.person_reach();
+        let in_person = |p: &[f64; 2]| within(&people, p, body + clear);
+        let theirs = |p: &[f64; 2], by: u8| by & SEEN_ON_PERSON != 0 || in_person(p);
+        self.standing = if self.seen_by.iter().all(|b| b & SEEN_ON_PERSON == 0) && people.is_empty()
+        {
+            self.remembered.clone()
+        } else {
+            (self.remembered.iter().zip(&self.seen_by))
+                .filter(|(p, by)| !theirs(p, **by))
+                .map(|(p, _)| *p)
+                .collect()
+        };
         if !mapped {
             self.news.clear();
             return;
@@ -265,6 +321,7 @@ impl Perception {
             .iter()
             .zip(&self.seen_by)
             .filter(|(p, by)| **by & SEEN_AS_DROP != 0 || !self.known(p))
+            .filter(|(p, by)| !theirs(p, **by))
             .map(|(p, _)| *p)
             .collect();
         // A lone return is noise; something new shows up as a few points together.
@@ -323,6 +380,86 @@ impl Perception {
         });
     }
 
+    /// The tracker's update on this revolution's LiDAR points that the static map does not
+    /// explain (`unexplained`, in `map`); then what a person left behind is forgotten:
+    /// remembered LiDAR points inside a person's body now that were not seen now (their
+    /// own near side a revolution ago, where they have walked since).
+    fn track(&mut self, t: f64, unexplained: &[[f64; 2]], chair: Pose2, now: f64) {
+        if self.map.is_none() {
+            return;
+        }
+        let Some(tracker) = &mut self.tracker else {
+            return;
+        };
+        let sensor = self
+            .lidar_at
+            .map_or([chair.x, chair.y], |l| transform_point(chair, [l[0], l[1]]));
+        tracker.update(t, unexplained, sensor);
+        let people = self.people(now);
+        let (body, _) = self.person_reach();
+        // Seen now on a person: theirs; seen now elsewhere: not (what stands beside a
+        // person is theirs only while they are there). Inside a person now and not seen
+        // now: what they left (their near side before they were known to walk), forgotten.
+        self.memory.retain(|_, c| {
+            if c.by & SEEN_AS_DROP != 0 {
+                return true;
+            }
+            let inside = within(&people, &c.at, body);
+            if c.seen >= now {
+                if inside {
+                    c.by |= SEEN_ON_PERSON;
+                } else {
+                    c.by &= !SEEN_ON_PERSON;
+                }
+                true
+            } else {
+                !inside
+            }
+        });
+    }
+
+    /// How near a person's centre a point is theirs (m), and the extra kept clear of
+    /// standing obstacles round them (m).
+    fn person_reach(&self) -> (f64, f64) {
+        self.tracker
+            .as_ref()
+            .map_or((0.0, 0.0), |t| (t.config().body_radius_m + 0.1, 0.05))
+    }
+
+    /// The people tracked (confirmed, and seen to walk), predicted to `now`, in `map`.
+    pub fn people(&self, now: f64) -> Vec<Track> {
+        self.tracker.as_ref().map_or_else(Vec::new, |t| {
+            t.tracks(now)
+                .into_iter()
+                .filter(|x| x.confirmed && x.person)
+                .collect()
+        })
+    }
+
+    /// The people as the MPC keeps clear of them: a disk of their body and personal space
+    /// each, moving as they are.
+    pub fn people_barriers(&self, now: f64) -> Vec<crate::control::mpc::Obstacle> {
+        let Some(cfg) = self.people_config() else {
+            return Vec::new();
+        };
+        let radius = cfg.body_radius_m + cfg.personal_space_m;
+        (self.people(now).iter())
+            .map(|t| crate::control::mpc::Obstacle::moving(t.at, radius, t.velocity))
+            .collect()
+    }
+
+    /// Every track, people or not, predicted to `now` (for `state/tracks`).
+    pub fn tracks(&self, now: f64) -> Vec<Track> {
+        self.tracker
+            .as_ref()
+            .map_or_else(Vec::new, |t| t.tracks(now))
+    }
+
+    /// The settings the tracker runs with, when it runs.
+    pub fn people_config(&self) -> Option<&PeopleConfig> {
+        self.tracker.as_ref().map(Tracker::config)
+    }
+
     /// True when the static map has an obstacle within the tolerance of `p`.
     fn known(&self, p: &[f64; 2]) -> bool {
         let Some(grid) = &self.map else { return false };
@@ -340,6 +477,12 @@ impl Perception {
     /// The remembered obstacle points in `map`.
     pub fn remembered(&self) -> &[[f64; 2]] {
         &self.remembered
+    }
+
+    /// Of those, the ones that are not a person tracked: what stands, for the MPC's
+    /// barriers (people get their own, moving ones).
+    pub fn standing(&self) -> &[[f64; 2]] {
+        &self.standing
     }
 
     /// Of those, the ones the static map does not explain.
@@ -366,6 +509,13 @@ impl Perception {
     pub fn floor_seen(&self) -> bool {
         self.floor_seen
     }
+}
+
+/// True when `p` is within `reach` of one of `people`.
+fn within(people: &[Track], p: &[f64; 2], reach: f64) -> bool {
+    people
+        .iter()
+        .any(|t| (t.at[0] - p[0]).powi(2) + (t.at[1] - p[1]).powi(2) <= reach * reach)
 }
 
 #[cfg(test)]

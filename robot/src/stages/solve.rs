@@ -61,6 +61,14 @@ pub struct Solved {
 }
 
 /// What one solve tracks: the rider's rollout, the plan's, and the blend between them.
+/// What the MPC keeps clear of: the points that stand (in `map`), and the people, each
+/// a disk of their body and personal space with their velocity.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Around<'a> {
+    pub standing: &'a [[f64; 2]],
+    pub people: &'a [Obstacle],
+}
+
 struct Sources {
     user: Option<Vec<Pose2>>,
     global: Option<Vec<Pose2>>,
@@ -150,7 +158,7 @@ impl Controller {
         intent: Intent,
         map_from_base: Pose2,
         planned: &Planned,
-        obstacles_in_map: &[[f64; 2]],
+        around: Around,
         events: &mut Vec<Event>,
     ) -> Solved {
         if planned.fresh {
@@ -168,8 +176,7 @@ impl Controller {
                         global: planned.reference.clone(),
                         eta,
                     };
-                    let (command, plan) =
-                        self.solve(now, map_from_base, sources, obstacles_in_map, events);
+                    let (command, plan) = self.solve(now, map_from_base, sources, around, events);
                     local_plan = plan;
                     self.held = command.map(|c| (now, c));
                 }
@@ -210,7 +217,7 @@ impl Controller {
         now: f64,
         pose: Pose2,
         sources: Sources,
-        obstacles_in_map: &[[f64; 2]],
+        around: Around,
         events: &mut Vec<Event>,
     ) -> (Option<Twist2>, Option<LocalPlan>) {
         let Sources { user, global, eta } = sources;
@@ -230,7 +237,7 @@ impl Controller {
         // Plan from where the chair will be once the command in flight has acted.
         let start = mpc::step(pose, in_force, self.cfg.actuation_delay_s);
         let start = Pose2::new(start.x, start.y, wrap_angle(start.theta));
-        let barriers = self.barrier_points(start, obstacles_in_map);
+        let barriers = self.barrier_points(start, around);
         match self.mpc.solve(start, in_force, &reference, &barriers) {
             Ok(sol) => {
                 self.failing = false;
@@ -265,21 +272,39 @@ impl Controller {
     }
 
     /// Obstacle points for the MPC: within reach, nearest first, at most one per spacing.
-    fn barrier_points(&self, pose: Pose2, obstacles_in_map: &[[f64; 2]]) -> Vec<Obstacle> {
+    fn barrier_points(&self, pose: Pose2, around: Around) -> Vec<Obstacle> {
         let reach = self.cfg.obstacle_reach_m;
-        let mut near: Vec<(f64, [f64; 2])> = obstacles_in_map
+        // People first, nearest first, each where they will be when the solve's first
+        // step begins (after the actuation delay); a person walking toward the chair
+        // counts from farther off, by what the horizon brings them nearer.
+        let delay = self.cfg.actuation_delay_s;
+        let horizon_s = self.cfg.mpc.horizon as f64 * self.cfg.mpc.dt_s;
+        let mut people: Vec<(f64, Obstacle)> = (around.people.iter())
+            .map(|o| {
+                let at = [o.x + o.vx * delay, o.y + o.vy * delay];
+                let speed = o.vx.hypot(o.vy);
+                let d = (at[0] - pose.x).hypot(at[1] - pose.y) - o.radius;
+                (d, Obstacle::moving(at, o.radius, [o.vx, o.vy]), speed)
+            })
+            .filter(|(d, _, speed)| *d <= reach + speed * horizon_s)
+            .map(|(d, o, _)| (d, o))
+            .collect();
+        people.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut out: Vec<Obstacle> = people.into_iter().map(|(_, o)| o).collect();
+        out.truncate(self.cfg.mpc.max_obstacles / 2);
+        let mut near: Vec<(f64, [f64; 2])> = (around.standing)
             .iter()
             .map(|p| ((p[0] - pose.x).hypot(p[1] - pose.y), *p))
             .filter(|(d, _)| *d <= reach)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0));
         let spacing2 = self.cfg.obstacle_spacing_m.powi(2);
-        let mut out: Vec<Obstacle> = Vec::new();
+        let first = out.len();
         for (_, p) in near {
             if out.len() >= self.cfg.mpc.max_obstacles {
                 break;
             }
-            if out
+            if out[first..]
                 .iter()
                 .all(|o| (o.x - p[0]).powi(2) + (o.y - p[1]).powi(2) > spacing2)
             {
