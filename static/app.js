@@ -64,6 +64,7 @@ function onSample(topic, p) {
   else if (topic === "sensor/scan") state.scan = p;
   else if (topic === "plan/global") state.global = p;
   else if (topic === "plan/local") state.local = p;
+  else if (topic === "state/tracks") state.tracks = p;
   else if (topic.startsWith("event/")) {
     addAlert(p);
     if (p.kind === "relocalised") positionFound();

@@ -251,6 +251,29 @@ function arrow(x, y, theta, len, color, width = 3) {
   ctx.restore();
 }
 
+// What the chair tracks (`state/tracks`): a person as an amber disk of their size with an
+// arrow to where they will be in a second; anything else that is tracked (it has not been
+// seen to walk) as a grey ring. Returns how many people were drawn.
+function drawTracks(tracks, d) {
+  if (!Array.isArray(tracks?.tracks)) return 0;
+  let people = 0;
+  for (const t of tracks.tracks) {
+    const [px, py] = toPx(t.x, t.y);
+    const r = Math.max(5 * d, t.radius_m * view.scale);
+    ctx.beginPath(); ctx.arc(px, py, r, 0, 2 * Math.PI);
+    if (t.person) {
+      ctx.fillStyle = "rgba(217, 119, 6, 0.45)"; ctx.fill();
+      ctx.strokeStyle = "#b45309"; ctx.lineWidth = 2 * d; ctx.stroke();
+      const speed = Math.hypot(t.vx, t.vy);
+      if (speed > 0.1) arrow(t.x, t.y, Math.atan2(t.vy, t.vx), r + speed * view.scale, "#b45309", 3 * d);
+      people += 1;
+    } else {
+      ctx.strokeStyle = "#64748b"; ctx.lineWidth = 2 * d; ctx.stroke();
+    }
+  }
+  return people;
+}
+
 // The named destinations: a pin at each; on the rider's map a button above it (a tap sends
 // it as the goal; below it when that would cover the one beside it, and kept on the map),
 // elsewhere a label drawn above it.
@@ -345,7 +368,7 @@ function draw(now) {
     if (follow) centreOnChair();
     if (now - lastAt < FRAME_MS) return;
     const g = gesture;
-    const key = [state.status, state.scan, state.global, state.local, state.gridImage, state.gridImage?.version, state.trail.length,
+    const key = [state.status, state.scan, state.global, state.local, state.tracks, state.gridImage, state.gridImage?.version, state.trail.length,
       view.scale, view.x0, view.y0, size[0], size[1], g ? `${g.mode}${g.held}${g.ex},${g.ey}` : ""];
     if (lastKey && key.every((k, i) => k === lastKey[i])) return;
     lastKey = key; lastAt = now;
@@ -409,6 +432,7 @@ function drawFrame() {
         }
       }
     }
+    state.drawn.people = drawTracks(state.tracks, d);
     drawChair(s, d);
     state.drawn.chair = true;
   }

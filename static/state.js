@@ -10,7 +10,7 @@
 export const state = {
   connected: false, lastFrame: 0, source: null, chairs: [], chair: null,
   grid: null, gridImage: null, mapCells: null, status: null, pose: null, scan: null, global: null, local: null,
-  trail: [], events: [], sentJoy: 0, drawn: { chair: false, paths: 0 },
+  tracks: null, trail: [], events: [], sentJoy: 0, drawn: { chair: false, paths: 0 },
   started: null, distance: 0, stream: { on: false, source: null, why: "" },
 };
 window.conav = state;
@@ -31,6 +31,6 @@ export function recordStatus(s) {
 export function switchChair(chair) {
   Object.assign(state, {
     chair, grid: null, gridImage: null, mapCells: null, status: null, pose: null, scan: null, global: null, local: null,
-    trail: [], distance: 0,
+    tracks: null, trail: [], distance: 0,
   });
 }

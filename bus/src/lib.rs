@@ -24,7 +24,7 @@ use conav_protocol::grid::GRID_ENCODING;
 use conav_protocol::{
     bounded, cloud::CLOUD_ENCODING, decode_command, depth::DEPTH_ENCODING, encode, encode_cloud,
     encode_depth, encode_grid, key, keys, parse_key, ChairId, Command, Event, EventKind,
-    GlobalPlan, JsonMessage, LocalPlan, Odometry, PoseEstimate, Scan, Status, Topic,
+    GlobalPlan, JsonMessage, LocalPlan, Odometry, PoseEstimate, Scan, Status, Topic, Tracks,
     MAX_COMMAND_BYTES, MAX_ECHO_BYTES,
 };
 use tracing::warn;
@@ -378,6 +378,7 @@ pub struct Bus {
     pose: Publisher<'static>,
     status: Publisher<'static>,
     scan: Publisher<'static>,
+    tracks: Publisher<'static>,
     cloud: Publisher<'static>,
     depth: Publisher<'static>,
     grid: Publisher<'static>,
@@ -462,6 +463,7 @@ impl Bus {
         let odom = publisher(Topic::Odom, Odometry::encoding(), drop).await?;
         let pose = publisher(Topic::Pose, PoseEstimate::encoding(), drop).await?;
         let status = publisher(Topic::Status, Status::encoding(), drop).await?;
+        let tracks = publisher(Topic::Tracks, Tracks::encoding(), drop).await?;
         let scan = publisher(Topic::Scan, Scan::encoding(), drop).await?;
         let cloud = publisher(Topic::Cloud, CLOUD_ENCODING.into(), drop).await?;
         let depth = publisher(Topic::Depth, DEPTH_ENCODING.into(), drop).await?;
@@ -534,6 +536,7 @@ impl Bus {
             pose,
             status,
             scan,
+            tracks,
             cloud,
             depth,
             grid,
@@ -642,6 +645,9 @@ impl Bus {
         }
         if let Some(scan) = &out.scan {
             put(&self.scan, encode(scan)).await?;
+        }
+        if let Some(tracks) = &out.tracks {
+            put(&self.tracks, encode(tracks)).await?;
         }
         if let Some(cloud) = &out.cloud {
             put(&self.cloud, encode_cloud(cloud)).await?;

@@ -65,6 +65,8 @@ pub enum Topic {
     Pose,
     /// `state/status`: mode, safety state, watchdogs, 5 Hz.
     Status,
+    /// `state/tracks`: people and other things that move, tracked, 10 Hz.
+    Tracks,
     /// `sensor/scan`: a 2D projection of the LiDAR cloud for user interfaces, 10 Hz.
     Scan,
     /// `sensor/cloud`: the LiDAR cloud, binary, 10 Hz.
@@ -99,10 +101,11 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 17] = [
+    pub const FIXED: [Topic; 18] = [
         Topic::Odom,
         Topic::Pose,
         Topic::Status,
+        Topic::Tracks,
         Topic::Scan,
         Topic::Cloud,
         Topic::Depth,
@@ -133,6 +136,7 @@ impl Topic {
             Topic::Odom => "state/odom".into(),
             Topic::Pose => "state/pose".into(),
             Topic::Status => "state/status".into(),
+            Topic::Tracks => "state/tracks".into(),
             Topic::Scan => "sensor/scan".into(),
             Topic::Cloud => "sensor/cloud".into(),
             Topic::Depth => "sensor/depth".into(),
@@ -163,6 +167,7 @@ impl Topic {
             Topic::Odom
             | Topic::Pose
             | Topic::Status
+            | Topic::Tracks
             | Topic::Scan
             | Topic::Cloud
             | Topic::Depth

@@ -27,7 +27,8 @@ pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
     CycleTiming, DeviceStatus, Estop, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose,
     JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, PoseEstimate, PoseSource,
-    Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, Zone, UNNAMED_SOURCE,
+    Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, TrackedObject, Tracks, Zone,
+    UNNAMED_SOURCE,
 };
 pub use pose::{Pose2, Twist2};
 
@@ -81,6 +82,7 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Odom | Topic::Truth => Odometry::encoding(),
         Topic::Pose => PoseEstimate::encoding(),
         Topic::Status => Status::encoding(),
+        Topic::Tracks => Tracks::encoding(),
         Topic::Scan => Scan::encoding(),
         Topic::Cloud => cloud::CLOUD_ENCODING.into(),
         Topic::Depth => depth::DEPTH_ENCODING.into(),
@@ -108,6 +110,7 @@ pub fn json_schema_for(topic: &Topic) -> Option<(String, serde_json::Value)> {
         Topic::Odom | Topic::Truth => of::<Odometry>(),
         Topic::Pose => of::<PoseEstimate>(),
         Topic::Status => of::<Status>(),
+        Topic::Tracks => of::<Tracks>(),
         Topic::Scan => of::<Scan>(),
         Topic::Event(_) => of::<Event>(),
         Topic::Joy => of::<JoyCommand>(),
@@ -140,6 +143,7 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Odom | Topic::Truth => show::<Odometry>(payload),
         Topic::Pose => show::<PoseEstimate>(payload),
         Topic::Status => show::<Status>(payload),
+        Topic::Tracks => show::<Tracks>(payload),
         Topic::Scan => show::<Scan>(payload),
         Topic::Event(_) => show::<Event>(payload),
         Topic::Joy => show::<JoyCommand>(payload),

@@ -550,6 +550,59 @@ impl JsonMessage for ModeCommand {
     }
 }
 
+/// The most tracks one `state/tracks` message may carry.
+pub const MAX_TRACKS: usize = 500;
+
+/// `state/tracks`: what the robot tracks that moves or may move, in `map`, once a LiDAR
+/// revolution: confirmed tracks of things the static map does not explain, each with its
+/// velocity; `person` once it has been seen to walk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Tracks {
+    pub stamp: f64,
+    pub frame: String,
+    pub tracks: Vec<TrackedObject>,
+}
+
+/// One track.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TrackedObject {
+    /// Stable while the track lives; never reused.
+    pub id: u64,
+    /// Position (m) and velocity (m/s) in `frame`.
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    /// Position uncertainty (m, one σ, the larger axis).
+    pub sigma_m: f64,
+    /// It has walked: a person, kept at personal-space distance.
+    pub person: bool,
+    /// Its radius as the robot takes it (m).
+    pub radius_m: f64,
+}
+
+impl JsonMessage for Tracks {
+    const SCHEMA: &'static str = "conav.tracks";
+    const VERSION_REQUIRED: bool = true;
+    fn validate(&self) -> Result<(), DecodeError> {
+        finite("stamp", self.stamp)?;
+        if self.tracks.len() > MAX_TRACKS {
+            return Err(DecodeError::Field {
+                field: "tracks".into(),
+                problem: format!("{} tracks, at most {MAX_TRACKS}", self.tracks.len()),
+            });
+        }
+        for (i, t) in self.tracks.iter().enumerate() {
+            for (name, v) in [("x", t.x), ("y", t.y), ("vx", t.vx), ("vy", t.vy)] {
+                finite(&format!("tracks[{i}].{name}"), v)?;
+            }
+            in_range(&format!("tracks[{i}].sigma_m"), t.sigma_m, 0.0, 1e4)?;
+            in_range(&format!("tracks[{i}].radius_m"), t.radius_m, 0.0, 100.0)?;
+        }
+        Ok(())
+    }
+}
+
 /// The most points a published path or horizon may carry.
 pub const MAX_PATH_POINTS: usize = 20_000;
 

@@ -5,7 +5,7 @@
 
 use conav_protocol::{
     Command, DepthImage, Event, GlobalPlan, LocalPlan, OccupancyGrid, Odometry as OdomMsg,
-    PointCloud, PoseEstimate, Scan, Status, Twist2,
+    PointCloud, PoseEstimate, Scan, Status, Tracks, Twist2,
 };
 use serde::{Deserialize, Serialize};
 
@@ -45,6 +45,8 @@ pub struct Outputs {
     pub local_plan: Option<LocalPlan>,
     /// The pose in `map` and how it was found, at each LiDAR revolution.
     pub pose: Option<PoseEstimate>,
+    /// What moves, tracked, at each LiDAR revolution (with a map and the tracker on).
+    pub tracks: Option<Tracks>,
 }
 
 /// This cycle's inputs from real or simulated hardware: every sensor read once.

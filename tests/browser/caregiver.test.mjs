@@ -13,6 +13,8 @@
 import { test, after } from "node:test";
 import assert from "node:assert/strict";
 import { join } from "node:path";
+import { mkdtempSync, readFileSync, writeFileSync } from "node:fs";
+import { tmpdir } from "node:os";
 import { artifacts, launchBrowser, startSim as start, stopSim } from "./support.mjs";
 
 // Every sim started here, stopped at the end whatever happened.
@@ -292,6 +294,35 @@ test("the caregiver's live plots have data after a few seconds", { timeout: 6000
     assert.ok((await care.getAttribute("#plots", "aria-label")).length > 10);
   } finally {
     await care.close();
+  }
+});
+
+// The study's corridor with someone pacing across it 1.8 m ahead of the chair (the same
+// building, so the survey kept for the corridor serves).
+function corridorWithWalker() {
+  const dir = mkdtempSync(join(tmpdir(), "conav-walker-"));
+  const text = readFileSync(new URL("../../sim/scenarios/corridor.toml", import.meta.url), "utf8");
+  const across = Array.from({ length: 12 }, (_, i) => `[1.8, ${i % 2 ? -0.9 : 0.9}]`).join(", ");
+  const file = join(dir, "corridor-walker.toml");
+  writeFileSync(file, `${text}\n[[walker]]\nname = "someone pacing"\npath = [${across}]\nspeed_mps = 1.0\nstart_s = 1.0\n`);
+  return file;
+}
+
+test("a person walking in front of the chair is on the caregiver's map as a person, with the way they go", { timeout: 60000 }, async () => {
+  const sim = await startSim(["--chair", "w", "--scenario", corridorWithWalker(), "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0"]);
+  const br = await browser();
+  const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    await care.goto(sim.urls.caregiver);
+    await until(care, () => window.conav?.tracks?.tracks.some((t) => t.person) && window.conav.drawn.people >= 1, undefined, 30000);
+    const person = await care.evaluate(() => window.conav.tracks.tracks.find((t) => t.person));
+    assert.ok(Math.abs(person.x - 1.8) < 0.3 && Math.abs(person.y) < 1.2, `tracked at ${person.x}, ${person.y}`);
+    assert.ok(Math.hypot(person.vx, person.vy) > 0.3, `walking: ${person.vx}, ${person.vy}`);
+    assert.match(await care.textContent(".legend"), /a person walking/);
+    await care.screenshot({ path: join(artifacts, "caregiver-person.png") });
+  } finally {
+    await care.close();
+    await stopSim(sim);
   }
 });
 

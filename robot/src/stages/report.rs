@@ -3,7 +3,9 @@
 //! on ([`Results`]) and what they keep: odometry, the status, the scan for user interfaces,
 //! the map when it changed, the plans, the pose estimate and the events.
 
-use conav_protocol::{ChairId, Event, Mode, OccupancyGrid, Odometry, SafetyState, Scan, Status};
+use conav_protocol::{
+    ChairId, Event, Mode, OccupancyGrid, Odometry, SafetyState, Scan, Status, TrackedObject, Tracks,
+};
 
 use crate::chair::ChairGeometry;
 use crate::config::NodeConfig;
@@ -81,6 +83,7 @@ impl Reporter {
             ..
         } = results;
         let now = inputs.now;
+        let inputs_had_cloud = inputs.cloud.is_some();
         let perception = &stages.perception;
         let scan = inputs.cloud.as_ref().map(|c| Scan {
             camera: camera_only(perception, &located),
@@ -107,6 +110,7 @@ impl Reporter {
             global_plan: planned.path,
             local_plan: solved.local_plan,
             pose: located.estimate,
+            tracks: inputs_had_cloud.then(|| tracks(perception, now)).flatten(),
         }
     }
 
@@ -156,6 +160,31 @@ impl Reporter {
             cycle: None,
         }
     }
+}
+
+/// The confirmed tracks, for `state/tracks` (None when nothing is tracked: no map, or
+/// the tracker off).
+fn tracks(perception: &Perception, now: f64) -> Option<Tracks> {
+    let cfg = perception.people_config()?;
+    let tracks = (perception.tracks(now).into_iter())
+        .filter(|t| t.confirmed)
+        .take(conav_protocol::messages::MAX_TRACKS)
+        .map(|t| TrackedObject {
+            id: t.id,
+            x: t.at[0],
+            y: t.at[1],
+            vx: t.velocity[0],
+            vy: t.velocity[1],
+            sigma_m: t.sigma_m,
+            person: t.person,
+            radius_m: cfg.body_radius_m,
+        })
+        .collect();
+    Some(Tracks {
+        stamp: now,
+        frame: "map".into(),
+        tracks,
+    })
 }
 
 /// Why the chair is held still this cycle by something outside the planner, in the words a
