@@ -845,6 +845,42 @@ pose = { x = 3.0, y = 0.0 }
     }
 
     #[test]
+    fn walkers_are_read_with_their_defaults_and_refused_with_their_field() {
+        let text = format!("{MINIMAL}\n[[walker]]\nname = \"visitor\"\npath = [[2.0, 0.5], [0.0, 0.5]]\nstart_s = 2.0\n");
+        let s = parse(&text, "room.toml").unwrap();
+        assert_eq!(s.walkers.len(), 1);
+        let w = &s.walkers[0];
+        assert_eq!(
+            (
+                w.name.as_str(),
+                w.speed_mps,
+                w.start_s,
+                w.radius_m,
+                w.height_m
+            ),
+            ("visitor", 1.2, 2.0, 0.25, 1.75)
+        );
+        assert!(
+            s.as_surveyed().walkers.is_empty(),
+            "surveyed without people"
+        );
+        for (field, bad) in [
+            ("path", "path = []"),
+            ("path", "path = [[0.0, 1e9]]"),
+            ("speed_mps", "path = [[0.0, 0.5]]\nspeed_mps = 9.0"),
+            ("radius_m", "path = [[0.0, 0.5]]\nradius_m = -1.0"),
+            ("start_s", "path = [[0.0, 0.5]]\nstart_s = -1.0"),
+        ] {
+            let text = format!("{MINIMAL}\n[[walker]]\n{bad}\n");
+            let err = parse(&text, "room.toml").unwrap_err().to_string();
+            assert!(
+                err.starts_with(&format!("room.toml:12: field `{field}`")),
+                "{bad}: {err}"
+            );
+        }
+    }
+
+    #[test]
     fn a_world_too_large_to_map_is_refused_not_a_crash() {
         let err =
             refused("kind = \"box\"\ncenter = [0.0, 0.0]\nsize = [1e12, 1e12]\nz = [0.0, 1.0]");

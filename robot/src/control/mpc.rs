@@ -881,6 +881,47 @@ mod tests {
         (state.x, passing_y, closest)
     }
 
+    /// A person walking toward the chair at 1 m/s, 0.3 m to the left of its line, from 7 m
+    /// ahead; the MPC told of them each solve where they are now, moving (`predicted`) or
+    /// as if standing. The nearest the chair's circle came to their disk.
+    fn oncoming_run(predicted: bool) -> f64 {
+        let cfg = MpcConfig::default();
+        let mut mpc = Mpc::new(cfg);
+        let (mut state, mut command) = (Pose2::default(), Twist2::default());
+        let mut closest = f64::INFINITY;
+        let radius = 0.65;
+        for k in 0..80 {
+            let t = f64::from(k) * cfg.dt_s;
+            let at = [7.0 - 1.0 * t, 0.3];
+            let v = if predicted { [-1.0, 0.0] } else { [0.0; 2] };
+            let person = Obstacle::moving(at, radius, v);
+            let reference = straight_reference(&cfg, Pose2::new(state.x, 0.0, 0.0), 0.8);
+            let sol = mpc.solve(state, command, &reference, &[person]).unwrap();
+            command = sol.command;
+            state = step(state, command, cfg.dt_s);
+            let now = [7.0 - 1.0 * (t + cfg.dt_s), 0.3];
+            let d = (state.x - now[0]).hypot(state.y - now[1]);
+            closest = closest.min(d - radius - cfg.chair_radius_m);
+        }
+        closest
+    }
+
+    #[test]
+    fn a_person_coming_the_other_way_is_given_room_by_predicting_where_they_will_be() {
+        // Closing at 1.8 m/s, the disk of body and personal space (0.65 m) is entered by
+        // 4 cm with the prediction; taken as standing each solve, by 49 cm, the chair's
+        // circle into the body itself.
+        let (seen_moving, seen_standing) = (oncoming_run(true), oncoming_run(false));
+        assert!(
+            seen_moving >= -0.1,
+            "predicted: {seen_moving:.3} m into their personal space"
+        );
+        assert!(
+            seen_standing < seen_moving - 0.3,
+            "as if standing: {seen_standing:.3} m, predicted: {seen_moving:.3} m"
+        );
+    }
+
     #[test]
     fn an_obstacle_straight_ahead_is_passed_on_a_side_not_waited_behind() {
         let cfg = MpcConfig::default();

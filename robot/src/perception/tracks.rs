@@ -49,8 +49,6 @@ pub struct PeopleConfig {
     /// The gap the MPC keeps between the chair and a person's body (m): personal space,
     /// more than the margin it keeps from walls.
     pub personal_space_m: f64,
-    /// The MPC predicts a person this far ahead at most (s); beyond, they stand.
-    pub predict_s: f64,
 }
 
 impl Default for PeopleConfig {
@@ -68,7 +66,6 @@ impl Default for PeopleConfig {
             walked_m: 0.6,
             walking_mps: 0.3,
             personal_space_m: 0.4,
-            predict_s: 2.5,
         }
     }
 }
@@ -87,7 +84,6 @@ impl PeopleConfig {
             ("walked_m", self.walked_m, 10.0),
             ("walking_mps", self.walking_mps, 3.0),
             ("personal_space_m", self.personal_space_m, 3.0),
-            ("predict_s", self.predict_s, 10.0),
         ];
         for (name, v, top) in positive {
             if !(v.is_finite() && v > 0.0 && v <= top) {
