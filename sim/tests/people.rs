@@ -6,9 +6,10 @@
 
 use crate::support;
 
-use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
+use conav_protocol::grid::OccupancyGrid;
 use conav_protocol::{EventKind, Mode, Place, Pose2};
 use conav_robot::perception::tracks::PeopleConfig;
+use conav_robot::planning::floors;
 use conav_robot::stages::plan::MapData;
 use conav_robot::NodeConfig;
 use conav_sim::floor_plan::{self, FloorPlan};
@@ -16,32 +17,21 @@ use conav_sim::walkers::WalkerSpec;
 use conav_sim::{Harness, SimConfig};
 use support::{chair, goto, mode, run, Script};
 
-const WALL_M: f64 = 0.15;
 const LENGTH_M: f64 = 20.0;
 const WIDTH_M: f64 = 4.0;
 
 /// A bare hall, 20 m × 4 m inside its walls, at 5 cm: the building's plan, which the robot
 /// is given as its map.
 fn hall() -> (OccupancyGrid, Vec<Place>) {
-    let (nx, ny) = (
-        ((LENGTH_M + 2.0 * WALL_M) / 0.05).round() as u32,
-        ((WIDTH_M + 2.0 * WALL_M) / 0.05).round() as u32,
-    );
-    let mut g = OccupancyGrid::new(0.05, nx, ny, [-WALL_M as f32, -WALL_M as f32, 0.0]);
-    let wall = (WALL_M / 0.05).round() as u32;
-    for y in 0..ny {
-        for x in 0..nx {
-            if x < wall || y < wall || x >= nx - wall || y >= ny - wall {
-                g.cells[(y * nx + x) as usize] = OCCUPIED;
-            }
-        }
-    }
     let mid = WIDTH_M / 2.0;
     let place = |name: &str, x: f64| Place {
         name: name.into(),
         pose: Pose2::new(x, mid, 0.0),
     };
-    (g, vec![place("start", 1.5), place("end", 18.0)])
+    (
+        floors::hall(LENGTH_M, WIDTH_M),
+        vec![place("start", 1.5), place("end", 18.0)],
+    )
 }
 
 /// What a drive with people showed.

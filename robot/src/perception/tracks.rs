@@ -174,10 +174,20 @@ impl Tracker {
     }
 
     /// One revolution at time `t`: `points` (in `map`) are those the static map does not
-    /// explain, seen from `sensor` (in `map`).
-    pub fn update(&mut self, t: f64, points: &[[f64; 2]], sensor: [f64; 2]) {
+    /// explain, seen from `sensor` (in `map`); a cluster is measured only where
+    /// `on_floor` says the map has free floor (nobody stands in a wall or beyond the map:
+    /// a slice of wall that the map does not quite explain, sliding along as the chair
+    /// passes, is not someone walking).
+    pub fn update(
+        &mut self,
+        t: f64,
+        points: &[[f64; 2]],
+        sensor: [f64; 2],
+        on_floor: impl Fn([f64; 2]) -> bool,
+    ) {
         let cfg = self.cfg;
-        let measurements = measurements(points, sensor, &cfg);
+        let mut measurements = measurements(points, sensor, &cfg);
+        measurements.retain(|z| on_floor(*z));
         for f in &mut self.filters {
             predict(f, t, cfg.accel_sigma_mps2);
         }
@@ -445,7 +455,7 @@ mod tests {
         for k in 0..30 {
             let s = f64::from(k) * 0.1;
             let c = [6.0 - 1.2 * s, 0.5];
-            t.update(s, &seen_body(c, sensor), sensor);
+            t.update(s, &seen_body(c, sensor), sensor, |_| true);
         }
         let tracks = t.tracks(2.9);
         assert_eq!(tracks.len(), 1, "{tracks:?}");
@@ -474,7 +484,7 @@ mod tests {
             if k == 7 {
                 points.extend(seen_body([2.0, -1.0], [0.6 * s, 0.0]));
             }
-            t.update(s, &points, [0.6 * s, 0.0]);
+            t.update(s, &points, [0.6 * s, 0.0], |_| true);
         }
         let tracks = t.tracks(3.9);
         assert_eq!(tracks.len(), 1, "{tracks:?}");
@@ -492,7 +502,7 @@ mod tests {
             let b = [3.8 + 1.0 * s, 2.0 - 1.0 * s];
             let mut points = seen_body(a, sensor);
             points.extend(seen_body(b, sensor));
-            t.update(s, &points, sensor);
+            t.update(s, &points, sensor, |_| true);
             let people: Vec<Track> = t.tracks(s).into_iter().filter(|x| x.person).collect();
             if people.len() == 2 && first.is_empty() {
                 first = people.clone();

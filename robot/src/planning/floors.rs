@@ -57,3 +57,24 @@ pub fn long_floor() -> OccupancyGrid {
     }
     g
 }
+
+/// A bare hall at 5 cm, `length_m` × `width_m` inside walls 15 cm thick; its inner floor
+/// runs from (0, 0) to (length, width).
+pub fn hall(length_m: f64, width_m: f64) -> OccupancyGrid {
+    const WALL_M: f64 = 0.15;
+    let r = 0.05;
+    let (nx, ny) = (
+        ((length_m + 2.0 * WALL_M) / r).round() as u32,
+        ((width_m + 2.0 * WALL_M) / r).round() as u32,
+    );
+    let mut g = OccupancyGrid::new(r as f32, nx, ny, [-WALL_M as f32, -WALL_M as f32, 0.0]);
+    let wall = (WALL_M / r).round() as u32;
+    for y in 0..ny {
+        for x in 0..nx {
+            if x < wall || y < wall || x >= nx - wall || y >= ny - wall {
+                g.cells[(y * nx + x) as usize] = OCCUPIED;
+            }
+        }
+    }
+    g
+}

@@ -394,7 +394,15 @@ impl Perception {
         let sensor = self
             .lidar_at
             .map_or([chair.x, chair.y], |l| transform_point(chair, [l[0], l[1]]));
-        tracker.update(t, unexplained, sensor);
+        let map = self.map.as_ref();
+        let on_floor = |p: [f64; 2]| {
+            map.and_then(|g| {
+                let (cx, cy) = g.cell_of(p[0], p[1])?;
+                g.cells.get((cy * g.width + cx) as usize).copied()
+            })
+            .is_some_and(|v| v < 50)
+        };
+        tracker.update(t, unexplained, sensor, on_floor);
         let people = self.people(now);
         let (body, _) = self.person_reach();
         // Seen now on a person: theirs; seen now elsewhere: not (what stands beside a
