@@ -117,6 +117,12 @@ impl View {
         })
     }
 
+    /// True when `p` (x, y in `base_link`) is nearer the sensor at `sensor` than it sees
+    /// at any height: the blind zone beside it.
+    pub fn too_near(&self, sensor: [f64; 3], p: [f64; 2]) -> bool {
+        (p[0] - sensor[0]).hypot(p[1] - sensor[1]) < self.min_d
+    }
+
     /// True when the sensor, mounted at `sensor` (in `base_link`), can see the point `p`
     /// (x, y, height in `base_link`) now: far enough, within its beams, and not behind the
     /// body.

@@ -277,13 +277,26 @@ impl Perception {
         let view = View::of(&self.cfg.obstacles);
         let lidar_at = self.lidar_at;
         let chair = Rigid2::of(map_from_base);
+        let people = self.people(now);
+        let (body, _) = self.person_reach();
         self.memory.retain(|_, c| {
+            // A person's point is kept while their track says they are still there, or
+            // while it lies in the blind zone beside the sensor (someone standing at the
+            // armrest); else it goes soon after it was last seen, so someone who walks on,
+            // seen or not, leaves nothing behind.
+            if c.by & SEEN_ON_PERSON != 0 {
+                let q = chair.apply_inverse(c.at);
+                let blind = c.by & SEEN_BY_LIDAR != 0
+                    && lidar_at
+                        .is_some_and(|sensor| view.as_ref().is_some_and(|v| v.too_near(sensor, q)));
+                if blind || within(&people, &c.at, body) {
+                    c.seen = now;
+                }
+                return now - c.seen <= PERSON_KEEP_S;
+            }
             // What the LiDAR saw and cannot see now (a jamb beside the chair, nearer than
             // its least range; a whiteboard's feet below its lowest beam) is still there:
             // not seeing it is no news.
-            if c.by & SEEN_ON_PERSON != 0 {
-                return now - c.seen <= PERSON_KEEP_S;
-            }
             if let Some(sensor) = lidar_at.filter(|_| c.by & SEEN_BY_LIDAR != 0) {
                 let q = chair.apply_inverse(c.at);
                 if view
@@ -405,9 +418,23 @@ impl Perception {
         tracker.update(t, unexplained, sensor, on_floor);
         let people = self.people(now);
         let (body, _) = self.person_reach();
+        let view = View::of(&self.cfg.obstacles);
+        let (lidar_at, base) = (self.lidar_at, Rigid2::of(chair));
+        // Where the LiDAR could have seen a point now (camera-only points: always).
+        let seeable = |c: &Cell| {
+            if c.by & SEEN_BY_LIDAR == 0 {
+                return true;
+            }
+            let q = base.apply_inverse(c.at);
+            match (lidar_at, view.as_ref()) {
+                (Some(sensor), Some(v)) => v.sees(sensor, [q[0], q[1], c.z[1]]),
+                _ => true,
+            }
+        };
         // Seen now on a person: theirs; seen now elsewhere: not (what stands beside a
-        // person is theirs only while they are there). Inside a person now and not seen
-        // now: what they left (their near side before they were known to walk), forgotten.
+        // person is theirs only while they are there). Inside a person now, and not seen
+        // now where it could have been: what they left (their near side before they were
+        // known to walk), forgotten.
         self.memory.retain(|_, c| {
             if c.by & SEEN_AS_DROP != 0 {
                 return true;
@@ -421,7 +448,7 @@ impl Perception {
                 }
                 true
             } else {
-                !inside
+                !inside || !seeable(c)
             }
         });
     }
@@ -599,6 +626,64 @@ mod tests {
             perception.update(&revolution(now, then, &[]), &localiser, &at(then));
         }
         perception.remembered().to_vec()
+    }
+
+    /// The near half of a person of radius 0.25 m at `c` (in `map`), as the armrest LiDAR
+    /// of a chair at `pose` returns it: every 5 cm of arc at the sensor's height and 15 cm
+    /// above, none nearer than its least range.
+    fn person_seen(c: [f64; 2], pose: Pose2) -> Vec<[f64; 3]> {
+        let sensor = transform_point(pose, [0.25, -0.36]);
+        let toward = (sensor[1] - c[1]).atan2(sensor[0] - c[0]);
+        let min = ObstacleConfig::default().min_range_m;
+        (-7..=7)
+            .map(|i| toward + f64::from(i) * 0.2)
+            .map(|a| [c[0] + 0.25 * a.cos(), c[1] + 0.25 * a.sin()])
+            .filter(|p| (p[0] - sensor[0]).hypot(p[1] - sensor[1]) >= min)
+            .flat_map(|p| [[p[0], p[1], 0.85], [p[0], p[1], 1.0]])
+            .collect()
+    }
+
+    /// The safety property of people's points: someone who walks up to the armrest and
+    /// stands there, nearer than the LiDAR sees, stays among what the collision monitor
+    /// watches long after the tracker has let them go.
+    #[test]
+    fn a_person_who_walks_up_to_the_armrest_stays_with_the_collision_monitor() {
+        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
+        let mut perception = Perception::new(PerceptionConfig::default(), Some(map));
+        let localiser = Localiser::new(
+            ChairGeometry::default(),
+            Pose2::default(),
+            LocaliseConfig::default(),
+        );
+        let at = |pose| Located {
+            pose,
+            estimate: None,
+            localised: true,
+            relocated: false,
+            built: None,
+        };
+        let chair = Pose2::default();
+        // From 3 m ahead to beside the armrest at 1 m/s, then standing there 5 s: nearer
+        // the sensor than it sees, so the last revolutions return nothing of them.
+        let beside = [0.25, -0.66];
+        for k in 0..80 {
+            let now = f64::from(k) * 0.1;
+            let x = (3.0 - now).max(beside[0]);
+            let seen = person_seen([x, beside[1]], chair);
+            perception.update(&revolution(now, chair, &seen), &localiser, &at(chair));
+            if k == 27 {
+                assert_eq!(perception.people(now).len(), 1, "tracked as a person");
+            }
+        }
+        // Five seconds on, the tracker has let them go (nothing measured for 1 s); the
+        // memory still holds them where the LiDAR cannot see, as it holds a jamb.
+        let kept = (perception.points_in_base().iter())
+            .filter(|p| (p[0] - beside[0]).hypot(p[1] - beside[1]) < 0.35)
+            .count();
+        assert!(
+            kept > 0,
+            "the collision monitor lost the person at the armrest"
+        );
     }
 
     #[test]
