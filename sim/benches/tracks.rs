@@ -50,6 +50,9 @@ struct Figures {
     in_view: usize,
     missed: usize,
     false_tracks: usize,
+    /// Of the false tracks, those with a person within 1 m (a second track on someone, or
+    /// one that lost them), and those on what stands (a track no person came within 1 m of).
+    near_someone: usize,
     revolutions: usize,
 }
 
@@ -94,6 +97,7 @@ fn run(seed: u64) -> Figures {
         in_view: 0,
         missed: 0,
         false_tracks: 0,
+        near_someone: 0,
         revolutions: 0,
     };
     // When each person came into view (s).
@@ -149,7 +153,18 @@ fn run(seed: u64) -> Figures {
                 }
             }
         }
-        f.false_tracks += track_paired.iter().filter(|p| !**p).count();
+        for (j, t) in tracks.iter().enumerate() {
+            if track_paired[j] {
+                continue;
+            }
+            f.false_tracks += 1;
+            if people
+                .iter()
+                .any(|p| (p.at[0] - t.at[0]).hypot(p.at[1] - t.at[1]) <= 1.0)
+            {
+                f.near_someone += 1;
+            }
+        }
     }
     f
 }
@@ -179,7 +194,8 @@ fn main() {
         let mut f = run(seed);
         println!(
             "seed {seed}: position error median {:.3} m, p95 {:.3} m ({} pairs); missed {} of \
-             {} people-revolutions in view ({:.1} %); {} false person tracks in {} revolutions",
+             {} people-revolutions in view ({:.1} %); {} false person tracks in {} revolutions \
+             ({} with someone within 1 m)",
             quantile(&mut f.errors, 0.5),
             quantile(&mut f.errors, 0.95),
             f.errors.len(),
@@ -188,6 +204,7 @@ fn main() {
             100.0 * f.missed as f64 / f.in_view.max(1) as f64,
             f.false_tracks,
             f.revolutions,
+            f.near_someone,
         );
     }
 }

@@ -15,8 +15,8 @@
 //! 4. A measurement left over starts a tentative track (velocity unknown, ±1 m/s); a
 //!    track hit `confirm_hits` times is confirmed; one not hit for `coast_s` (a
 //!    tentative one: two revolutions) is dropped.
-//! 5. A confirmed track becomes a person, for good, once it has walked: `walked_m` from
-//!    where it was first seen, at `walking_mps` or more. A board wheeled in and standing
+//! 5. A confirmed track becomes a person, for good, once it has walked: `walked_m` within
+//!    `walk_window_s`, at `walking_mps` or more. A board wheeled in and standing
 //!    there stays a track that is not a person: it is an obstacle the map lacks, for the
 //!    planner, as before.
 //!
@@ -43,8 +43,11 @@ pub struct PeopleConfig {
     pub confirm_hits: u32,
     /// A confirmed track unseen this long is dropped (s).
     pub coast_s: f64,
-    /// A confirmed track is a person once it has moved this far (m) at this speed (m/s).
+    /// A confirmed track is a person once it has moved this far (m) within this long (s),
+    /// at this speed (m/s): a steady walk, not the drift of a standing thing's estimate
+    /// as the chair sees more or less of it.
     pub walked_m: f64,
+    pub walk_window_s: f64,
     pub walking_mps: f64,
     /// The gap the MPC keeps between the chair and a person's body (m): personal space,
     /// more than the margin it keeps from walls.
@@ -64,6 +67,7 @@ impl Default for PeopleConfig {
             confirm_hits: 3,
             coast_s: 1.0,
             walked_m: 0.6,
+            walk_window_s: 1.5,
             walking_mps: 0.3,
             personal_space_m: 0.4,
         }
@@ -82,6 +86,7 @@ impl PeopleConfig {
             ("gate", self.gate, 100.0),
             ("coast_s", self.coast_s, 30.0),
             ("walked_m", self.walked_m, 10.0),
+            ("walk_window_s", self.walk_window_s, 30.0),
             ("walking_mps", self.walking_mps, 3.0),
             ("personal_space_m", self.personal_space_m, 3.0),
         ];
@@ -125,8 +130,32 @@ struct Filter {
     t: f64,
     hits: u32,
     seen_s: f64,
-    first_at: [f64; 2],
+    /// Where it was measured to be (corrected), over the last `walk_window_s`.
+    trail: Vec<(f64, [f64; 2])>,
     person: bool,
+}
+
+impl Filter {
+    /// Takes measurement `z` at `t`: the correction, the count, the trail; and whether it
+    /// has now walked (`walked_m` within `walk_window_s`, at `walking_mps` or more).
+    fn measured(&mut self, t: f64, z: [f64; 2], r: f64, cfg: &PeopleConfig) {
+        correct(self, z, r);
+        self.hits += 1;
+        self.seen_s = t;
+        let at = [self.x[0], self.x[1]];
+        self.trail.retain(|(s, _)| t - s <= cfg.walk_window_s);
+        self.trail.push((t, at));
+        let moved = self
+            .trail
+            .first()
+            .map_or(0.0, |(_, p)| (at[0] - p[0]).hypot(at[1] - p[1]));
+        if self.hits >= cfg.confirm_hits
+            && moved >= cfg.walked_m
+            && self.x[2].hypot(self.x[3]) >= cfg.walking_mps
+        {
+            self.person = true;
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -175,7 +204,7 @@ impl Tracker {
 
     /// One revolution at time `t`: `points` (in `map`) are those the static map does not
     /// explain, seen from `sensor` (in `map`); a cluster is measured only where
-    /// `on_floor` says the map has free floor (nobody stands in a wall or beyond the map:
+    /// `on_floor` says the map has free floor for a body (nobody stands in a wall or beyond the map:
     /// a slice of wall that the map does not quite explain, sliding along as the chair
     /// passes, is not someone walking).
     pub fn update(
@@ -213,17 +242,7 @@ impl Tracker {
             }
             taken_f[i] = true;
             taken_z[j] = true;
-            let f = &mut self.filters[i];
-            correct(f, measurements[j], r);
-            f.hits += 1;
-            f.seen_s = t;
-            let moved = (f.x[0] - f.first_at[0]).hypot(f.x[1] - f.first_at[1]);
-            if f.hits >= cfg.confirm_hits
-                && moved >= cfg.walked_m
-                && f.x[2].hypot(f.x[3]) >= cfg.walking_mps
-            {
-                f.person = true;
-            }
+            self.filters[i].measured(t, measurements[j], r, &cfg);
         }
         // A confirmed track that lost its way while unseen (a person behind the rider turns
         // or stops) takes a measurement left over near where it was predicted, rather
@@ -241,10 +260,7 @@ impl Tracker {
             if let Some((i, _)) = nearest {
                 taken_f[i] = true;
                 taken_z[j] = true;
-                let f = &mut self.filters[i];
-                correct(f, *z, r);
-                f.hits += 1;
-                f.seen_s = t;
+                self.filters[i].measured(t, *z, r, &cfg);
             }
         }
         let confirm = cfg.confirm_hits;
@@ -273,7 +289,7 @@ impl Tracker {
                 t,
                 hits: 1,
                 seen_s: t,
-                first_at: *z,
+                trail: vec![(t, *z)],
                 person: false,
             });
             self.next_id += 1;

@@ -19,7 +19,7 @@
 
 use std::collections::BTreeMap;
 
-use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
+use conav_protocol::grid::{OccupancyGrid, OCCUPIED, UNKNOWN};
 use conav_protocol::{PointCloud, Pose2};
 use serde::{Deserialize, Serialize};
 
@@ -408,12 +408,32 @@ impl Perception {
             .lidar_at
             .map_or([chair.x, chair.y], |l| transform_point(chair, [l[0], l[1]]));
         let map = self.map.as_ref();
+        // Free floor at the centre, and no wall nearer it than a body's radius (less 5 cm
+        // for the map's own offset): a slice of wall is not someone walking along it.
+        let reach = tracker.config().body_radius_m - 0.05;
         let on_floor = |p: [f64; 2]| {
-            map.and_then(|g| {
-                let (cx, cy) = g.cell_of(p[0], p[1])?;
-                g.cells.get((cy * g.width + cx) as usize).copied()
+            map.is_some_and(|g| {
+                let Some((cx, cy)) = g.cell_of(p[0], p[1]) else {
+                    return false;
+                };
+                let n = (reach / f64::from(g.resolution_m)).floor().max(0.0) as i64;
+                let (w, h) = (i64::from(g.width), i64::from(g.height));
+                let value = |x: i64, y: i64| {
+                    if x < 0 || y < 0 || x >= w || y >= h {
+                        None
+                    } else {
+                        g.cells.get((y * w + x) as usize).copied()
+                    }
+                };
+                let (cx, cy) = (i64::from(cx), i64::from(cy));
+                value(cx, cy).is_some_and(|v| v < 50)
+                    && (-n..=n).all(|dy| {
+                        (-n..=n).all(|dx| {
+                            dx * dx + dy * dy > n * n
+                                || value(cx + dx, cy + dy).is_none_or(|v| v < 50 || v == UNKNOWN)
+                        })
+                    })
             })
-            .is_some_and(|v| v < 50)
         };
         tracker.update(t, unexplained, sensor, on_floor);
         let people = self.people(now);
