@@ -209,3 +209,38 @@ fn a_person_overtaking_is_given_room_autonomous() {
 fn a_person_overtaking_is_given_room_shared() {
     check("overtaking", overtaking(), Mode::Shared, OVERTAKEN_GAP_M);
 }
+
+/// Nobody walks in the study corridor: driven from `start` to `end` through its
+/// whiteboards and past its two manikins, the chair takes nothing for a person (a standing
+/// thing's estimate drifts as the chair sees more or less of it; a wall's slice slides).
+#[test]
+fn in_the_study_corridor_with_nobody_walking_nothing_is_taken_for_a_person() {
+    let corridor = conav_sim::resolve("corridor").unwrap();
+    let mut h = conav_sim::mapping::on_survey(&corridor, chair("nobody"), 3);
+    let script = Script::new()
+        .at(2.0, mode(Mode::Autonomous))
+        .at(2.0, goto("end"));
+    let (mut people, mut reached) = (Vec::new(), false);
+    while h.sim.time_s() < 90.0 {
+        let until = h.sim.time_s() + 0.02;
+        let step = run(&mut h, &script, until, support::reached);
+        let now = h.sim.time_s();
+        people.extend(
+            h.node
+                .perception()
+                .people(now)
+                .into_iter()
+                .map(|t| (now, t)),
+        );
+        if step.done_at.is_some() {
+            reached = true;
+            break;
+        }
+    }
+    assert!(reached, "never reached end");
+    assert!(
+        people.is_empty(),
+        "taken for people: {:?}",
+        &people[..people.len().min(3)]
+    );
+}

@@ -130,32 +130,49 @@ struct Filter {
     t: f64,
     hits: u32,
     seen_s: f64,
-    /// Where it was measured to be (corrected), over the last `walk_window_s`.
+    /// Where it was measured to be, over the last `walk_window_s`.
     trail: Vec<(f64, [f64; 2])>,
     person: bool,
 }
 
 impl Filter {
     /// Takes measurement `z` at `t`: the correction, the count, the trail; and whether it
-    /// has now walked (`walked_m` within `walk_window_s`, at `walking_mps` or more).
+    /// has now walked (steadily, `walked_m` within `walk_window_s`, at `walking_mps` or
+    /// more).
     fn measured(&mut self, t: f64, z: [f64; 2], r: f64, cfg: &PeopleConfig) {
         correct(self, z, r);
         self.hits += 1;
         self.seen_s = t;
-        let at = [self.x[0], self.x[1]];
         self.trail.retain(|(s, _)| t - s <= cfg.walk_window_s);
-        self.trail.push((t, at));
-        let moved = self
-            .trail
-            .first()
-            .map_or(0.0, |(_, p)| (at[0] - p[0]).hypot(at[1] - p[1]));
+        self.trail.push((t, z));
         if self.hits >= cfg.confirm_hits
-            && moved >= cfg.walked_m
+            && walked_steadily(&self.trail, cfg)
             && self.x[2].hypot(self.x[3]) >= cfg.walking_mps
         {
             self.person = true;
         }
     }
+}
+
+/// True when the measurements of `trail` (time, position) went `walked_m` or more, at
+/// least `STEADY_POINTS` of them, each within `STEADY_M` of where a steady walk from the
+/// first to the last would have been then: a walk, not a jump (a cluster that took in
+/// something beside it, or lost it) nor a drift back and forth.
+fn walked_steadily(trail: &[(f64, [f64; 2])], cfg: &PeopleConfig) -> bool {
+    const STEADY_POINTS: usize = 8;
+    const STEADY_M: f64 = 0.15;
+    let (Some(&(t0, a)), Some(&(t1, b))) = (trail.first(), trail.last()) else {
+        return false;
+    };
+    let far = (b[0] - a[0]).hypot(b[1] - a[1]) >= cfg.walked_m;
+    if trail.len() < STEADY_POINTS || t1 <= t0 || !far {
+        return false;
+    }
+    trail.iter().all(|(t, p)| {
+        let f = (t - t0) / (t1 - t0);
+        let on = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+        (p[0] - on[0]).hypot(p[1] - on[1]) <= STEADY_M
+    })
 }
 
 #[derive(Debug, Clone, Default)]
