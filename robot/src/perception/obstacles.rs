@@ -123,6 +123,12 @@ impl View {
         (p[0] - sensor[0]).hypot(p[1] - sensor[1]) < self.min_d
     }
 
+    /// True when the body (the rider, the seat) stands between the sensor at `sensor` and
+    /// `p` (x, y, height in `base_link`): in the rider's shadow.
+    pub fn shadowed(&self, sensor: [f64; 3], p: [f64; 3]) -> bool {
+        meets_box(sensor, p, &self.body, 1.0)
+    }
+
     /// True when the sensor, mounted at `sensor` (in `base_link`), can see the point `p`
     /// (x, y, height in `base_link`) now: far enough, within its beams, and not behind the
     /// body.

@@ -281,14 +281,19 @@ impl Perception {
         let (body, _) = self.person_reach();
         self.memory.retain(|_, c| {
             // A person's point is kept while their track says they are still there, or
-            // while it lies in the blind zone beside the sensor (someone standing at the
-            // armrest); else it goes soon after it was last seen, so someone who walks on,
-            // seen or not, leaves nothing behind.
+            // while it lies where the LiDAR cannot see (beside the sensor, behind the
+            // rider); else it goes soon after it was last seen, so someone who walks on
+            // where the LiDAR looks leaves nothing behind.
             if c.by & SEEN_ON_PERSON != 0 {
                 let q = chair.apply_inverse(c.at);
+                // Nearer than the LiDAR sees, or behind the rider from it: a person there
+                // cannot be seen leaving, so is kept as a jamb would be.
                 let blind = c.by & SEEN_BY_LIDAR != 0
-                    && lidar_at
-                        .is_some_and(|sensor| view.as_ref().is_some_and(|v| v.too_near(sensor, q)));
+                    && lidar_at.is_some_and(|sensor| {
+                        view.as_ref().is_some_and(|v| {
+                            v.too_near(sensor, q) || v.shadowed(sensor, [q[0], q[1], c.z[0]])
+                        })
+                    });
                 if blind || within(&people, &c.at, body) {
                     c.seen = now;
                 }
@@ -650,24 +655,27 @@ mod tests {
 
     /// The near half of a person of radius 0.25 m at `c` (in `map`), as the armrest LiDAR
     /// of a chair at `pose` returns it: every 5 cm of arc at the sensor's height and 15 cm
-    /// above, none nearer than its least range.
+    /// above, where it can see (not nearer than its least range, nor behind the rider).
     fn person_seen(c: [f64; 2], pose: Pose2) -> Vec<[f64; 3]> {
         let sensor = transform_point(pose, [0.25, -0.36]);
         let toward = (sensor[1] - c[1]).atan2(sensor[0] - c[0]);
-        let min = ObstacleConfig::default().min_range_m;
+        let view = View::of(&ObstacleConfig::default()).expect("a field of view");
         (-7..=7)
             .map(|i| toward + f64::from(i) * 0.2)
             .map(|a| [c[0] + 0.25 * a.cos(), c[1] + 0.25 * a.sin()])
-            .filter(|p| (p[0] - sensor[0]).hypot(p[1] - sensor[1]) >= min)
             .flat_map(|p| [[p[0], p[1], 0.85], [p[0], p[1], 1.0]])
+            .filter(|p| {
+                let q = point_relative(pose, [p[0], p[1]]);
+                view.sees([0.25, -0.36, 0.85], [q[0], q[1], p[2]])
+            })
             .collect()
     }
 
-    /// The safety property of people's points: someone who walks up to the armrest and
-    /// stands there, nearer than the LiDAR sees, stays among what the collision monitor
-    /// watches long after the tracker has let them go.
-    #[test]
-    fn a_person_who_walks_up_to_the_armrest_stays_with_the_collision_monitor() {
+    /// Walks a person from 3 m ahead at 1 m/s to `stop` (in `map`; the chair at the
+    /// origin), along y = `stop`'s, where they stand; a second after they arrive the chair
+    /// turns in place to `heading` over a second, and stands so until 8 s. How many of the
+    /// points the memory keeps (what the collision monitor watches) are theirs at the end.
+    fn kept_after_standing_at(stop: [f64; 2], heading: f64) -> usize {
         let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
         let mut perception = Perception::new(PerceptionConfig::default(), Some(map));
         let localiser = Localiser::new(
@@ -682,27 +690,48 @@ mod tests {
             relocated: false,
             built: None,
         };
-        let chair = Pose2::default();
-        // From 3 m ahead to beside the armrest at 1 m/s, then standing there 5 s: nearer
-        // the sensor than it sees, so the last revolutions return nothing of them.
-        let beside = [0.25, -0.66];
+        let arrive = 3.0 - stop[0];
+        let mut tracked = false;
         for k in 0..80 {
             let now = f64::from(k) * 0.1;
-            let x = (3.0 - now).max(beside[0]);
-            let seen = person_seen([x, beside[1]], chair);
+            let turned = ((now - arrive - 1.0).clamp(0.0, 1.0)) * heading;
+            let chair = Pose2::new(0.0, 0.0, turned);
+            let x = (3.0 - now).max(stop[0]);
+            let seen = person_seen([x, stop[1]], chair);
             perception.update(&revolution(now, chair, &seen), &localiser, &at(chair));
-            if k == 27 {
-                assert_eq!(perception.people(now).len(), 1, "tracked as a person");
+            if (now - (arrive - 0.2)).abs() < 0.05 {
+                tracked = perception.people(now).len() == 1;
             }
         }
-        // Five seconds on, the tracker has let them go (nothing measured for 1 s); the
-        // memory still holds them where the LiDAR cannot see, as it holds a jamb.
-        let kept = (perception.points_in_base().iter())
-            .filter(|p| (p[0] - beside[0]).hypot(p[1] - beside[1]) < 0.35)
-            .count();
+        assert!(tracked, "tracked as a person as they came");
+        assert_eq!(
+            perception.remembered().len(),
+            perception.points_in_base().len() + perception.drops_in_base().len()
+        );
+        (perception.remembered().iter())
+            .filter(|p| (p[0] - stop[0]).hypot(p[1] - stop[1]) < 0.35)
+            .count()
+    }
+
+    /// The safety property of people's points: someone who stands where the LiDAR cannot
+    /// see them (at the armrest, nearer than it sees; behind the rider from it, once the
+    /// chair has turned) stays among what the collision monitor watches long after the
+    /// tracker has let them go (nothing measured for 1 s).
+    #[test]
+    fn a_person_who_walks_up_to_the_armrest_stays_with_the_collision_monitor() {
         assert!(
-            kept > 0,
-            "the collision monitor lost the person at the armrest"
+            kept_after_standing_at([0.25, -0.66], 0.0) > 0,
+            "lost at the armrest"
+        );
+    }
+
+    #[test]
+    fn a_person_the_chair_turns_away_from_into_the_riders_shadow_stays_with_it() {
+        // Standing at the front left corner, in view; the chair turns 61° right, and they
+        // are beside the rider, wholly behind them from the right-armrest LiDAR.
+        assert!(
+            kept_after_standing_at([0.6, 0.57], -1.06) > 0,
+            "lost beside the rider"
         );
     }
 
