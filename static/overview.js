@@ -135,6 +135,7 @@ function onSample(chair, topic, p) {
   if (topic === "state/status") onStatus(c, p);
   else if (topic === "state/pose") { c.pose = p; c.dirty = true; }
   else if (topic === "plan/global") { c.global = p; c.dirty = true; }
+  else if (topic === "state/tracks") { c.tracks = p; c.dirty = true; }
   else if (topic.startsWith("event/")) onEvent(c, p);
 }
 
@@ -384,6 +385,15 @@ function drawMap(c) {
     ctx.beginPath(); ctx.strokeStyle = "#2563eb"; ctx.lineWidth = 2 * devicePixelRatio;
     pts.forEach((p, i) => { const [x, y] = Array.isArray(p) ? px(p[0], p[1]) : px(p.x, p.y); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
     ctx.stroke();
+  }
+  // People the chair tracks: amber dots of their size.
+  c.people = 0;
+  for (const t of Array.isArray(c.tracks?.tracks) ? c.tracks.tracks : []) {
+    if (!t.person) continue;
+    const [tx, ty] = px(t.x, t.y);
+    ctx.beginPath(); ctx.arc(tx, ty, Math.max(3 * devicePixelRatio, t.radius_m * scale), 0, 2 * Math.PI);
+    ctx.fillStyle = "#d97706"; ctx.fill();
+    c.people += 1;
   }
   if (!pose) return true;
   const [x, y] = px(pose.x, pose.y);

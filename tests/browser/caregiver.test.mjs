@@ -320,6 +320,9 @@ test("a person walking in front of the chair is on the caregiver's map as a pers
     assert.ok(Math.hypot(person.vx, person.vy) > 0.3, `walking: ${person.vx}, ${person.vy}`);
     assert.match(await care.textContent(".legend"), /a person walking/);
     await care.screenshot({ path: join(artifacts, "caregiver-person.png") });
+    // The overview's small map of the chair shows them too.
+    await care.goto(overviewUrl(sim.urls.caregiver));
+    await until(care, () => window.conavOverview.cards.get("w")?.people >= 1, undefined, 20000);
   } finally {
     await care.close();
     await stopSim(sim);
