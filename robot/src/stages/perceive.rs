@@ -265,11 +265,7 @@ impl Perception {
         if let (Some(cloud), Some(cfg)) = (cloud, self.cfg.carve) {
             self.carve(cloud, &cfg, localiser, map_from_base);
         }
-        let looked = Looked {
-            lidar: cloud.is_some(),
-            camera: depth_stamp.is_some(),
-        };
-        self.track(stamp, &unexplained, map_from_base, now, looked);
+        self.track(stamp, &unexplained, map_from_base, now);
         let mapped = self.map.is_some();
         let keep_s = if mapped {
             self.cfg.memory_s
@@ -406,7 +402,7 @@ impl Perception {
     /// explain (`unexplained`, in `map`); then what a person left behind is forgotten:
     /// remembered LiDAR points inside a person's body now that were not seen now (their
     /// own near side a revolution ago, where they have walked since).
-    fn track(&mut self, t: f64, unexplained: &[[f64; 2]], chair: Pose2, now: f64, looked: Looked) {
+    fn track(&mut self, t: f64, unexplained: &[[f64; 2]], chair: Pose2, now: f64) {
         if self.map.is_none() {
             return;
         }
@@ -449,14 +445,10 @@ impl Perception {
         let (body, _) = self.person_reach();
         let view = View::of(&self.cfg.obstacles);
         let (lidar_at, base) = (self.lidar_at, Rigid2::of(chair));
-        // Where a sensor that delivered this cycle could have seen a point now: the LiDAR
-        // where it sees (its revolution came), the camera (its frame came) anywhere.
+        // Where the LiDAR could have seen a point now (camera-only points: always).
         let seeable = |c: &Cell| {
             if c.by & SEEN_BY_LIDAR == 0 {
-                return looked.camera;
-            }
-            if !looked.lidar {
-                return false;
+                return true;
             }
             let q = base.apply_inverse(c.at);
             match (lidar_at, view.as_ref()) {
@@ -579,13 +571,6 @@ impl Perception {
     }
 }
 
-/// Which sensors delivered this cycle: what they did not see now, they looked for.
-#[derive(Debug, Clone, Copy)]
-struct Looked {
-    lidar: bool,
-    camera: bool,
-}
-
 /// True when `p` is within `reach` of one of `people`.
 fn within(people: &[Track], p: &[f64; 2], reach: f64) -> bool {
     people
@@ -595,7 +580,7 @@ fn within(people: &[Track], p: &[f64; 2], reach: f64) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::{CloudPoint, DepthImage, Intrinsics, Mount};
+    use conav_protocol::{CloudPoint, Mount};
 
     use super::*;
     use crate::chair::ChairGeometry;
@@ -726,61 +711,6 @@ mod tests {
         (perception.remembered().iter())
             .filter(|p| (p[0] - stop[0]).hypot(p[1] - stop[1]) < 0.35)
             .count()
-    }
-
-    /// A camera frame between two revolutions is no news of what the LiDAR saw: a person
-    /// walking, seen on the last revolution, is still among what the collision monitor
-    /// watches after a cycle that brought only a frame (one that sees nothing).
-    #[test]
-    fn a_camera_frame_between_revolutions_does_not_take_a_person_away() {
-        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
-        let mut perception = Perception::new(PerceptionConfig::default(), Some(map));
-        let localiser = Localiser::new(
-            ChairGeometry::default(),
-            Pose2::default(),
-            LocaliseConfig::default(),
-        );
-        let at = Located {
-            pose: Pose2::default(),
-            estimate: None,
-            localised: true,
-            relocated: false,
-            built: None,
-        };
-        let near = |p: &Perception, c: [f64; 2]| {
-            (p.points_in_base().iter())
-                .filter(|q| (q[0] - c[0]).hypot(q[1] - c[1]) < 0.35)
-                .count()
-        };
-        let mut person = [0.0; 2];
-        for k in 0..20 {
-            let now = f64::from(k) * 0.1;
-            person = [4.0 - now, 0.5];
-            let seen = person_seen(person, Pose2::default());
-            perception.update(&revolution(now, Pose2::default(), &seen), &localiser, &at);
-        }
-        assert_eq!(perception.people(1.9).len(), 1, "tracked as a person");
-        let before = near(&perception, person);
-        assert!(before > 0);
-        let frame = Inputs {
-            now: 1.93,
-            depth: Some(DepthImage {
-                stamp: 1.93,
-                width: 8,
-                height: 8,
-                intrinsics: Intrinsics {
-                    fx: 4.0,
-                    fy: 4.0,
-                    cx: 4.0,
-                    cy: 4.0,
-                },
-                depth_mm: vec![0; 64],
-                ..DepthImage::default()
-            }),
-            ..Inputs::default()
-        };
-        perception.update(&frame, &localiser, &at);
-        assert_eq!(near(&perception, person), before, "lost at a camera frame");
     }
 
     /// The safety property of people's points: someone who stands where the LiDAR cannot
