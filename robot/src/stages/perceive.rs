@@ -619,6 +619,28 @@ mod tests {
         }
     }
 
+    /// Perception on a 10 m square of free floor, and a localiser at the origin.
+    fn mapped(cfg: PerceptionConfig) -> (Perception, Localiser) {
+        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
+        let localiser = Localiser::new(
+            ChairGeometry::default(),
+            Pose2::default(),
+            LocaliseConfig::default(),
+        );
+        (Perception::new(cfg, Some(map)), localiser)
+    }
+
+    /// The chair localised at `pose`.
+    fn at(pose: Pose2) -> Located {
+        Located {
+            pose,
+            estimate: None,
+            localised: true,
+            relocated: false,
+            built: None,
+        }
+    }
+
     /// Sees `seen` once from the origin, then stands at `then` for 15 s of revolutions that
     /// return nothing; what is remembered at the end (in `map`).
     fn after_15_s(obstacles: ObstacleConfig, seen: &[[f64; 3]], then: Pose2) -> Vec<[f64; 2]> {
@@ -626,20 +648,7 @@ mod tests {
             obstacles,
             ..PerceptionConfig::default()
         };
-        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
-        let mut perception = Perception::new(cfg, Some(map));
-        let localiser = Localiser::new(
-            ChairGeometry::default(),
-            Pose2::default(),
-            LocaliseConfig::default(),
-        );
-        let at = |pose| Located {
-            pose,
-            estimate: None,
-            localised: true,
-            relocated: false,
-            built: None,
-        };
+        let (mut perception, localiser) = mapped(cfg);
         perception.update(
             &revolution(0.0, Pose2::default(), seen),
             &localiser,
@@ -676,20 +685,7 @@ mod tests {
     /// turns in place to `heading` over a second, and stands so until 8 s. How many of the
     /// points the memory keeps (what the collision monitor watches) are theirs at the end.
     fn kept_after_standing_at(stop: [f64; 2], heading: f64) -> usize {
-        let map = OccupancyGrid::new(0.05, 200, 200, [-5.0, -5.0, 0.0]);
-        let mut perception = Perception::new(PerceptionConfig::default(), Some(map));
-        let localiser = Localiser::new(
-            ChairGeometry::default(),
-            Pose2::default(),
-            LocaliseConfig::default(),
-        );
-        let at = |pose| Located {
-            pose,
-            estimate: None,
-            localised: true,
-            relocated: false,
-            built: None,
-        };
+        let (mut perception, localiser) = mapped(PerceptionConfig::default());
         let arrive = 3.0 - stop[0];
         let mut tracked = false;
         for k in 0..80 {
