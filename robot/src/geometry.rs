@@ -101,6 +101,19 @@ pub fn point_relative(a_from_b: Pose2, point_in_a: [f64; 2]) -> [f64; 2] {
     Rigid2::of(a_from_b).apply_inverse(point_in_a)
 }
 
+/// The point of segment `a`–`b` nearest `p`: its fraction along the segment (0 at `a`; 0
+/// for a segment of no length) and its distance from `p`.
+pub fn nearest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let len2 = d[0] * d[0] + d[1] * d[1];
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (t, (a[0] + t * d[0] - p[0]).hypot(a[1] + t * d[1] - p[1]))
+}
+
 /// `a_from_b` with its rotation's sine and cosine worked out once, for the many points
 /// one pose places (a libm `sin_cos` per point cost more than the rest of the placing).
 #[derive(Debug, Clone, Copy)]

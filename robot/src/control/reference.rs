@@ -80,15 +80,8 @@ impl PathTracker {
                 break;
             }
             let (a, b) = (self.points[i], self.points[i + 1]);
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let len2 = d[0] * d[0] + d[1] * d[1];
-            let t = if len2 > 0.0 {
-                (((at.x - a[0]) * d[0] + (at.y - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let p = [a[0] + t * d[0], a[1] + t * d[1]];
-            let dist = (p[0] - at.x).hypot(p[1] - at.y);
+            let len2 = (b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2);
+            let (t, dist) = crate::geometry::nearest_on_segment([at.x, at.y], a, b);
             if dist < best.2 {
                 best = (i, t, dist);
                 // Count only the path after the match.

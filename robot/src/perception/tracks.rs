@@ -223,17 +223,22 @@ impl Tracker {
     /// explain, seen from `sensor` (in `map`); a cluster is measured only where
     /// `on_floor` says the map has free floor for a body (nobody stands in a wall or beyond the map:
     /// a slice of wall that the map does not quite explain, sliding along as the chair
-    /// passes, is not someone walking).
+    /// passes, is not someone walking). Returns, for each of `points`, whether it belongs
+    /// to a person: to a cluster measured on a person's track.
     pub fn update(
         &mut self,
         t: f64,
         points: &[[f64; 2]],
         sensor: [f64; 2],
         on_floor: impl Fn([f64; 2]) -> bool,
-    ) {
+    ) -> Vec<bool> {
         let cfg = self.cfg;
-        let mut measurements = measurements(points, sensor, &cfg);
-        measurements.retain(|z| on_floor(*z));
+        let (measurements, members): (Vec<[f64; 2]>, Vec<Vec<usize>>) =
+            (clusters(points, sensor, &cfg).into_iter())
+                .filter(|(z, _)| on_floor(*z))
+                .unzip();
+        // Which track each measurement went to (by id).
+        let mut went = vec![None; measurements.len()];
         for f in &mut self.filters {
             predict(f, t, cfg.accel_sigma_mps2);
         }
@@ -259,6 +264,7 @@ impl Tracker {
             }
             taken_f[i] = true;
             taken_z[j] = true;
+            went[j] = Some(self.filters[i].id);
             self.filters[i].measured(t, measurements[j], r, &cfg);
         }
         // A confirmed track that lost its way while unseen (a person behind the rider turns
@@ -277,6 +283,7 @@ impl Tracker {
             if let Some((i, _)) = nearest {
                 taken_f[i] = true;
                 taken_z[j] = true;
+                went[j] = Some(self.filters[i].id);
                 self.filters[i].measured(t, *z, r, &cfg);
             }
         }
@@ -311,11 +318,26 @@ impl Tracker {
             });
             self.next_id += 1;
         }
+        let mut theirs = vec![false; points.len()];
+        let person = |id: u64| self.filters.iter().any(|f| f.id == id && f.person);
+        for (j, id) in went.iter().enumerate() {
+            if id.is_some_and(person) {
+                for &i in &members[j] {
+                    theirs[i] = true;
+                }
+            }
+        }
+        theirs
     }
 }
 
-/// The clusters of `points` that are a person's size, as body centres.
-fn measurements(points: &[[f64; 2]], sensor: [f64; 2], cfg: &PeopleConfig) -> Vec<[f64; 2]> {
+/// The clusters of `points` that are a person's size: each as its body's centre and the
+/// indices of its points.
+fn clusters(
+    points: &[[f64; 2]],
+    sensor: [f64; 2],
+    cfg: &PeopleConfig,
+) -> Vec<([f64; 2], Vec<usize>)> {
     let link = cfg.cluster_m;
     // Points by cell of the link's size, sorted: a point's neighbours are in the 3 × 3
     // cells around its own.
@@ -385,7 +407,7 @@ fn measurements(points: &[[f64; 2]], sensor: [f64; 2], cfg: &PeopleConfig) -> Ve
         let away = [c[0] - sensor[0], c[1] - sensor[1]];
         let d = away[0].hypot(away[1]).max(1e-6);
         let shift = 2.0 / std::f64::consts::PI * cfg.body_radius_m;
-        out.push([c[0] + shift * away[0] / d, c[1] + shift * away[1] / d]);
+        out.push(([c[0] + shift * away[0] / d, c[1] + shift * away[1] / d], members));
     }
     out
 }
@@ -485,11 +507,19 @@ mod tests {
     fn a_person_walking_is_tracked_with_their_velocity_and_called_a_person() {
         let mut t = Tracker::new(PeopleConfig::default());
         let sensor = [0.0, 0.0];
+        let mut theirs = Vec::new();
         for k in 0..30 {
             let s = f64::from(k) * 0.1;
             let c = [6.0 - 1.2 * s, 0.5];
-            t.update(s, &seen_body(c, sensor), sensor, |_| true);
+            let mut points = seen_body(c, sensor);
+            points.push([2.0, -1.5]);
+            theirs.push(t.update(s, &points, sensor, |_| true));
         }
+        // Their points are a person's once they have walked, the lone return never.
+        assert!(theirs[1].iter().all(|p| !p), "{:?}", theirs[1]);
+        let last = theirs.last().cloned().unwrap_or_default();
+        assert!(last[..last.len() - 1].iter().all(|p| *p), "{last:?}");
+        assert_eq!(last.last(), Some(&false));
         let tracks = t.tracks(2.9);
         assert_eq!(tracks.len(), 1, "{tracks:?}");
         let tr = tracks[0];
@@ -517,7 +547,8 @@ mod tests {
             if k == 7 {
                 points.extend(seen_body([2.0, -1.0], [0.6 * s, 0.0]));
             }
-            t.update(s, &points, [0.6 * s, 0.0], |_| true);
+            let theirs = t.update(s, &points, [0.6 * s, 0.0], |_| true);
+            assert!(theirs.iter().all(|p| !p), "a standing thing is no person's");
         }
         let tracks = t.tracks(3.9);
         assert_eq!(tracks.len(), 1, "{tracks:?}");

@@ -17,7 +17,7 @@
 //! Without a static map there is nothing to remember against: the memory then keeps only
 //! the latest revolution and frame (`unmapped_keep_s`).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED, UNKNOWN};
 use conav_protocol::{PointCloud, Pose2};
@@ -236,10 +236,7 @@ impl Perception {
             (None, None) => now,
         };
         for (p, by, z) in fresh {
-            let key = (
-                crate::geometry::cell(p[0], cell),
-                crate::geometry::cell(p[1], cell),
-            );
+            let key = memory_key(&p, cell);
             // Who saw a cell accumulates: one the camera saw as missing floor stays a
             // drop-off until it is forgotten. The height is the LiDAR's.
             let entry = self.memory.entry(key).or_insert(Cell {
@@ -265,7 +262,11 @@ impl Perception {
         if let (Some(cloud), Some(cfg)) = (cloud, self.cfg.carve) {
             self.carve(cloud, &cfg, localiser, map_from_base);
         }
-        self.track(stamp, &unexplained, map_from_base, now);
+        let looked = Looked {
+            lidar: cloud.is_some(),
+            camera: depth_stamp.is_some(),
+        };
+        self.track(stamp, &unexplained, map_from_base, now, looked);
         let mapped = self.map.is_some();
         let keep_s = if mapped {
             self.cfg.memory_s
@@ -402,7 +403,7 @@ impl Perception {
     /// explain (`unexplained`, in `map`); then what a person left behind is forgotten:
     /// remembered LiDAR points inside a person's body now that were not seen now (their
     /// own near side a revolution ago, where they have walked since).
-    fn track(&mut self, t: f64, unexplained: &[[f64; 2]], chair: Pose2, now: f64) {
+    fn track(&mut self, t: f64, unexplained: &[[f64; 2]], chair: Pose2, now: f64, looked: Looked) {
         if self.map.is_none() {
             return;
         }
@@ -440,15 +441,28 @@ impl Perception {
                     })
             })
         };
-        tracker.update(t, unexplained, sensor, on_floor);
+        let theirs = tracker.update(t, unexplained, sensor, on_floor);
+        // The cells of a person's points this cycle: theirs, wherever the track's estimate
+        // of their centre lies (a person passing near the chair is seen in part, and their
+        // estimate lags).
+        let cell = self.cfg.memory_cell_m;
+        let on_person: BTreeSet<(i64, i64)> = (unexplained.iter().zip(&theirs))
+            .filter(|(_, t)| **t)
+            .map(|(p, _)| memory_key(p, cell))
+            .collect();
         let people = self.people(now);
         let (body, _) = self.person_reach();
         let view = View::of(&self.cfg.obstacles);
         let (lidar_at, base) = (self.lidar_at, Rigid2::of(chair));
-        // Where the LiDAR could have seen a point now (camera-only points: always).
+        // Where a sensor that delivered this cycle could have seen a point now: the LiDAR
+        // where it sees (its revolution came), the camera (its frame came) anywhere. A
+        // frame between revolutions is no news of what only the LiDAR saw.
         let seeable = |c: &Cell| {
             if c.by & SEEN_BY_LIDAR == 0 {
-                return true;
+                return looked.camera;
+            }
+            if !looked.lidar {
+                return false;
             }
             let q = base.apply_inverse(c.at);
             match (lidar_at, view.as_ref()) {
@@ -457,23 +471,22 @@ impl Perception {
             }
         };
         // Seen now on a person: theirs; seen now elsewhere: not (what stands beside a
-        // person is theirs only while they are there). Inside a person now, and not seen
-        // now where it could have been: what they left (their near side before they were
-        // known to walk), forgotten.
-        self.memory.retain(|_, c| {
+        // person is theirs only while they are there). Walked through by a person since it
+        // was last seen, and not seen now where it could have been: what they left (their
+        // near side before they were known to walk), forgotten.
+        self.memory.retain(|k, c| {
             if c.by & SEEN_AS_DROP != 0 {
                 return true;
             }
-            let inside = within(&people, &c.at, body);
             if c.seen >= now {
-                if inside {
+                if on_person.contains(k) || within(&people, &c.at, body) {
                     c.by |= SEEN_ON_PERSON;
                 } else {
                     c.by &= !SEEN_ON_PERSON;
                 }
                 true
             } else {
-                !inside || !seeable(c)
+                !seeable(c) || !swept(&people, &c.at, body, now - c.seen)
             }
         });
     }
@@ -571,6 +584,36 @@ impl Perception {
     }
 }
 
+/// The obstacle memory's cell of `p`, cells `cell` m square.
+fn memory_key(p: &[f64; 2], cell: f64) -> (i64, i64) {
+    (
+        crate::geometry::cell(p[0], cell),
+        crate::geometry::cell(p[1], cell),
+    )
+}
+
+/// Which sensors delivered this cycle: what they did not see now, they looked for.
+#[derive(Debug, Clone, Copy)]
+struct Looked {
+    lidar: bool,
+    camera: bool,
+}
+
+/// How far back a person's walk is followed for what they left behind (s).
+const SWEPT_BACK_S: f64 = 0.5;
+
+/// True when one of `people` came within `reach` of `p` in the last `since` seconds (at
+/// most `SWEPT_BACK_S`), walking at their velocity now: the stretch they covered, not only
+/// where they are. Between two looks of one sensor a person at walking pace moves about a
+/// third of a body, so what they stood on at the first look lies behind them at the second.
+fn swept(people: &[Track], p: &[f64; 2], reach: f64, since: f64) -> bool {
+    let back = since.clamp(0.0, SWEPT_BACK_S);
+    people.iter().any(|t| {
+        let a = [t.at[0] - t.velocity[0] * back, t.at[1] - t.velocity[1] * back];
+        crate::geometry::nearest_on_segment(*p, a, t.at).1 <= reach
+    })
+}
+
 /// True when `p` is within `reach` of one of `people`.
 fn within(people: &[Track], p: &[f64; 2], reach: f64) -> bool {
     people
@@ -580,7 +623,7 @@ fn within(people: &[Track], p: &[f64; 2], reach: f64) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use conav_protocol::{CloudPoint, Mount};
+    use conav_protocol::{CloudPoint, DepthImage, Intrinsics, Mount};
 
     use super::*;
     use crate::chair::ChairGeometry;
@@ -707,6 +750,59 @@ mod tests {
         (perception.remembered().iter())
             .filter(|p| (p[0] - stop[0]).hypot(p[1] - stop[1]) < 0.35)
             .count()
+    }
+
+    /// A camera frame between two revolutions is no news of what the LiDAR saw: a person
+    /// walking, seen on the last revolution, is still among what the collision monitor
+    /// watches after a cycle that brought only a frame (one that sees nothing); and the
+    /// next revolution still takes away what they left behind.
+    #[test]
+    fn a_camera_frame_between_revolutions_does_not_take_a_person_away() {
+        let (mut perception, localiser) = mapped(PerceptionConfig::default());
+        let here = at(Pose2::default());
+        let near = |p: &Perception, c: [f64; 2], r: f64| {
+            (p.points_in_base().iter())
+                .filter(|q| (q[0] - c[0]).hypot(q[1] - c[1]) < r)
+                .count()
+        };
+        let walk = |now: f64| [4.0 - now, 0.5];
+        for k in 0..20 {
+            let now = f64::from(k) * 0.1;
+            let seen = person_seen(walk(now), Pose2::default());
+            perception.update(&revolution(now, Pose2::default(), &seen), &localiser, &here);
+        }
+        assert_eq!(perception.people(1.9).len(), 1, "tracked as a person");
+        let before = near(&perception, walk(1.9), 0.35);
+        assert!(before > 0);
+        let frame = Inputs {
+            now: 1.93,
+            depth: Some(DepthImage {
+                stamp: 1.93,
+                width: 8,
+                height: 8,
+                intrinsics: Intrinsics {
+                    fx: 4.0,
+                    fy: 4.0,
+                    cx: 4.0,
+                    cy: 4.0,
+                },
+                depth_mm: vec![0; 64],
+                ..DepthImage::default()
+            }),
+            ..Inputs::default()
+        };
+        perception.update(&frame, &localiser, &here);
+        assert_eq!(near(&perception, walk(1.9), 0.35), before, "lost at a camera frame");
+        // The next revolution: their near side of 0.1 s ago, now inside them, is gone; and
+        // nothing of the walk is left behind them.
+        let seen = person_seen(walk(2.0), Pose2::default());
+        perception.update(&revolution(2.0, Pose2::default(), &seen), &localiser, &here);
+        assert_eq!(near(&perception, walk(2.0), 0.2), 0, "their old near side is kept");
+        assert_eq!(
+            near(&perception, walk(2.0), 0.4),
+            perception.remembered().len(),
+            "a trail is left"
+        );
     }
 
     /// The safety property of people's points: someone who stands where the LiDAR cannot
