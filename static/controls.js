@@ -6,7 +6,8 @@
 // the rider and the caregiver: it only ever engages; releasing is a separate two-step
 // control (Release E-STOP…, then a confirm shown for 5 s). Set position, for the rider and
 // the caregiver: the next tap or drag on the map says where the chair is (cmd/initial_pose)
-// instead of giving a goal; Escape cancels it. The chair selector, for everyone.
+// instead of giving a goal; Escape cancels it. Who rides, for the caregiver: a rider's id
+// (cmd/rider) and a two-step reset of their learned blend. The chair selector, for everyone.
 // Buttons show what the robot's status says, not what was pressed.
 
 import { state, switchChair } from "./state.js";
@@ -28,6 +29,7 @@ let noteTimer = 0;
 /** Wires the controls the page still has (app.js removed the others for the role). */
 export function setupControls(role) {
   if (role === "rider") setupRider();
+  if (role === "caregiver") setupRiderProfile();
   if (role !== "viewer") setupMap(role);
   // The E-STOP never releases, whatever the last status said.
   const estop = $("estop");
@@ -58,6 +60,49 @@ function hideConfirm() {
   release.setAttribute("aria-expanded", "false");
 }
 
+// Who rides (the caregiver's): Set rider sends cmd/rider; resetting their blend takes two
+// presses, the second within 5 s, and names the rider the status says rides.
+let resetTimer = 0;
+function setupRiderProfile() {
+  const form = $("rider-form"), reset = $("rider-reset"), confirm = $("rider-reset-confirm");
+  const hideReset = () => {
+    clearTimeout(resetTimer);
+    if (document.activeElement === confirm) reset.focus();
+    confirm.hidden = true;
+    reset.setAttribute("aria-expanded", "false");
+  };
+  form.onsubmit = (e) => {
+    e.preventDefault();
+    const rider = $("rider-id").value.trim();
+    const say = $("rider-say");
+    if (!/^[A-Za-z0-9._-]{1,64}$/.test(rider)) { say.textContent = "A rider is 1 to 64 letters, digits, '-', '_' or '.': not set."; return; }
+    say.textContent = send("cmd/rider", { rider }) ? `Sent: ${rider} rides.` : "Not connected: rider not set.";
+  };
+  reset.onclick = () => {
+    clearTimeout(resetTimer);
+    confirm.hidden = false;
+    confirm.textContent = `Yes, reset ${reset.dataset.rider}'s blending`;
+    reset.setAttribute("aria-expanded", "true");
+    resetTimer = setTimeout(hideReset, CONFIRM_MS);
+  };
+  confirm.onclick = () => {
+    if (send("cmd/rider", { rider: reset.dataset.rider, reset: true })) hideReset();
+  };
+}
+
+/** The rider's blend as the status says it (the caregiver's page). */
+function showBlend(b) {
+  const out = $("blend"), reset = $("rider-reset");
+  if (!out) return;
+  if (!b) { out.textContent = "No rider named: every rider blends alike."; reset.disabled = true; return; }
+  const learned = b.blend.overrides === 0 ? "the chair's fixed blend" : `learned from ${b.blend.overrides} override${b.blend.overrides === 1 ? "" : "s"}`;
+  const text = `${b.rider}: λ ${b.blend.lambda.toFixed(3)}, window ${b.blend.window_s.toFixed(2)} s, ${learned}` +
+    (b.learning ? "." : " (learning is off on this chair: every rider blends with the fixed one).");
+  if (out.textContent !== text) out.textContent = text;
+  reset.disabled = false;
+  reset.dataset.rider = b.rider;
+}
+
 /** Fills the chair selector, the shown chair selected. */
 export function showChairs(chairs) {
   $("chair").replaceChildren(...chairs.map((c) => new Option(c, c, false, c === state.chair)));
@@ -71,6 +116,7 @@ export function showControls(s) {
     $("estop-release").hidden = !s.estop;
     if (!s.estop) hideConfirm();
   }
+  showBlend(s.blend);
   if ($("resume")) $("resume").hidden = !(s.awaiting_resume && s.goal && s.goal.state === "active");
   document.querySelectorAll("[data-mode]").forEach((b) => b.setAttribute("aria-pressed", String(b.dataset.mode === s.mode)));
   const dests = $("dests");

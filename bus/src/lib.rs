@@ -10,6 +10,7 @@
 
 pub mod error;
 mod flow;
+pub mod riders;
 pub mod ros2;
 pub mod runner;
 

@@ -17,6 +17,7 @@ use conav_protocol::Command;
 use conav_robot::Outputs;
 use tokio::time::Instant;
 
+use crate::riders::Riders;
 use crate::{Bus, BusError};
 
 pub struct Runner {
@@ -26,6 +27,8 @@ pub struct Runner {
     cycles: u64,
     /// Commands that arrived and were answered since the last cycle, in order.
     early: Vec<Command>,
+    /// The riders' blends: handed to each `cmd/rider`, kept as the node learns them.
+    riders: Riders,
 }
 
 impl Runner {
@@ -38,7 +41,13 @@ impl Runner {
             start: Instant::now(),
             cycles: 0,
             early: Vec::new(),
+            riders: Riders::in_memory(),
         }
+    }
+
+    /// Keeps the riders' blends in `riders` (a file) rather than for this process only.
+    pub fn with_riders(self, riders: Riders) -> Self {
+        Self { riders, ..self }
     }
 
     /// One cycle: the commands that arrived (rejections already published as events) into
@@ -52,7 +61,15 @@ impl Runner {
         let inbox = bus.take_commands(now_s).await?;
         let mut commands = std::mem::take(&mut self.early);
         commands.extend(inbox.commands);
+        for c in &mut commands {
+            self.riders.fill(c);
+        }
         let out = cycle(commands);
+        if let Some((rider, blend)) = &out.keep_blend {
+            if let Err(e) = self.riders.keep(rider, *blend) {
+                tracing::warn!("{e}: the blend learned for {rider} is kept in memory only");
+            }
+        }
         bus.publish(&out).await?;
         self.cycles += 1;
         Ok(out)

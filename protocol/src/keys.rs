@@ -91,6 +91,8 @@ pub enum Topic {
     Preferences,
     /// `cmd/initial_pose`: where the chair is in `map`, set by a person.
     InitialPose,
+    /// `cmd/rider`: who rides now (their learned blend), set by a caregiver.
+    Rider,
     /// `event/<kind>`: something happened (a collision, a watchdog stop, …).
     Event(EventKind),
     /// `alive`: the liveliness token of a running chair.
@@ -101,7 +103,7 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic that is not parameterised, in documentation order.
-    pub const FIXED: [Topic; 18] = [
+    pub const FIXED: [Topic; 19] = [
         Topic::Odom,
         Topic::Pose,
         Topic::Status,
@@ -118,6 +120,7 @@ impl Topic {
         Topic::Estop,
         Topic::Preferences,
         Topic::InitialPose,
+        Topic::Rider,
         Topic::Alive,
         Topic::Truth,
     ];
@@ -149,6 +152,7 @@ impl Topic {
             Topic::Estop => "cmd/estop".into(),
             Topic::Preferences => "cmd/preferences".into(),
             Topic::InitialPose => "cmd/initial_pose".into(),
+            Topic::Rider => "cmd/rider".into(),
             Topic::Event(kind) => format!("event/{}", kind.as_str()),
             Topic::Alive => "alive".into(),
             Topic::Truth => "sim/truth".into(),
@@ -163,7 +167,8 @@ impl Topic {
             | Topic::Mode
             | Topic::Estop
             | Topic::Preferences
-            | Topic::InitialPose => Direction::Command,
+            | Topic::InitialPose
+            | Topic::Rider => Direction::Command,
             Topic::Odom
             | Topic::Pose
             | Topic::Status

@@ -25,10 +25,10 @@ pub use grid::{decode_grid, encode_grid, OccupancyGrid};
 pub use json::{bounded, decode, encode, JsonMessage};
 pub use keys::{key, parse_key, ChairId, Direction, KeyError, Topic};
 pub use messages::{
-    CycleTiming, DeviceStatus, Estop, GlobalPlan, GoalCommand, GoalState, GoalStatus, InitialPose,
-    JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place, PoseEstimate, PoseSource,
-    Preferences, SafetyState, Scan, SlamMode, SolverReport, Status, TrackedObject, Tracks, Zone,
-    UNNAMED_SOURCE,
+    rider_id_ok, BlendStatus, CycleTiming, DeviceStatus, Estop, GlobalPlan, GoalCommand, GoalState,
+    GoalStatus, InitialPose, JoyCommand, Joystick, LocalPlan, Mode, ModeCommand, Odometry, Place,
+    PoseEstimate, PoseSource, Preferences, RiderBlend, RiderCommand, RiderSession, SafetyState,
+    Scan, SlamMode, SolverReport, Status, TrackedObject, Tracks, Zone, UNNAMED_SOURCE,
 };
 pub use pose::{Pose2, Twist2};
 
@@ -55,6 +55,7 @@ pub enum Command {
     Goal(GoalCommand),
     Preferences(Preferences),
     InitialPose(InitialPose),
+    Rider(RiderSession),
 }
 
 /// Decodes the payload of a command key (at most [`MAX_COMMAND_BYTES`]).
@@ -72,6 +73,13 @@ pub fn decode_command(topic: &Topic, payload: &[u8]) -> Result<Command, DecodeEr
         Topic::Goal => decode::<GoalCommand>(payload).map(Command::Goal),
         Topic::Preferences => decode::<Preferences>(payload).map(Command::Preferences),
         Topic::InitialPose => decode::<InitialPose>(payload).map(Command::InitialPose),
+        Topic::Rider => decode::<RiderCommand>(payload).map(|r| {
+            Command::Rider(RiderSession {
+                rider: r.rider,
+                reset: r.reset,
+                kept: None,
+            })
+        }),
         other => Err(DecodeError::Unsupported(other.suffix())),
     }
 }
@@ -93,6 +101,7 @@ pub fn encoding_for(topic: &Topic) -> Option<String> {
         Topic::Goal => GoalCommand::encoding(),
         Topic::Preferences => Preferences::encoding(),
         Topic::InitialPose => InitialPose::encoding(),
+        Topic::Rider => RiderCommand::encoding(),
         Topic::PlanGlobal => GlobalPlan::encoding(),
         Topic::PlanLocal => LocalPlan::encoding(),
         Topic::Grid => grid::GRID_ENCODING.into(),
@@ -119,6 +128,7 @@ pub fn json_schema_for(topic: &Topic) -> Option<(String, serde_json::Value)> {
         Topic::Goal => of::<GoalCommand>(),
         Topic::Preferences => of::<Preferences>(),
         Topic::InitialPose => of::<InitialPose>(),
+        Topic::Rider => of::<RiderCommand>(),
         Topic::PlanGlobal => of::<GlobalPlan>(),
         Topic::PlanLocal => of::<LocalPlan>(),
         Topic::Grid | Topic::Cloud | Topic::Depth | Topic::Alive => None,
@@ -152,6 +162,7 @@ pub fn describe(topic: &Topic, payload: &[u8]) -> Result<serde_json::Value, Deco
         Topic::Goal => show::<GoalCommand>(payload),
         Topic::Preferences => show::<Preferences>(payload),
         Topic::InitialPose => show::<InitialPose>(payload),
+        Topic::Rider => show::<RiderCommand>(payload),
         Topic::PlanGlobal => show::<GlobalPlan>(payload),
         Topic::PlanLocal => show::<LocalPlan>(payload),
         Topic::Grid => {

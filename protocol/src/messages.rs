@@ -268,6 +268,9 @@ pub struct Status {
     /// falls behind shows here.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycle: Option<CycleTiming>,
+    /// Whose blend shared control runs with, once a rider is named (`cmd/rider`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blend: Option<BlendStatus>,
 }
 
 /// One device of a real chair.
@@ -533,6 +536,80 @@ impl JsonMessage for GoalCommand {
         }
         Ok(())
     }
+}
+
+/// `cmd/rider`: who rides now (a caregiver's choice), so that shared control blends with
+/// the λ and window learned for them; `reset: true` also sets theirs back to the chair's
+/// fixed blend. A rider id is 1 to 64 letters, digits, `-`, `_` or `.`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RiderCommand {
+    pub rider: String,
+    #[serde(default)]
+    pub reset: bool,
+}
+
+/// True for a valid rider id.
+pub fn rider_id_ok(id: &str) -> bool {
+    (1..=64).contains(&id.len())
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+impl JsonMessage for RiderCommand {
+    const SCHEMA: &'static str = "conav.rider";
+    const VERSION_REQUIRED: bool = false;
+    fn validate(&self) -> Result<(), DecodeError> {
+        if !rider_id_ok(&self.rider) {
+            return Err(DecodeError::Field {
+                field: "rider".into(),
+                problem: "1 to 64 letters, digits, '-', '_' or '.'".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The blend a rider's shared control runs with, learned from how often and how long they
+/// override the plan (see docs/shared-control.md): kept with the rider's profile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RiderBlend {
+    /// λ of η = 1 − exp(−λ·k).
+    pub lambda: f64,
+    /// The window that k counts deflected samples over (s).
+    pub window_s: f64,
+    /// The overrides it was learned from (0: the chair's fixed blend).
+    pub overrides: u32,
+}
+
+impl RiderBlend {
+    /// Checks a stored or received blend: λ in (0, 10], the window in (0, 60] s.
+    pub fn validate(&self, field: &str) -> Result<(), DecodeError> {
+        in_range(&format!("{field}.lambda"), self.lambda, 1e-6, 10.0)?;
+        in_range(&format!("{field}.window_s"), self.window_s, 1e-3, 60.0)
+    }
+}
+
+/// A rider's session as the node takes it (`cmd/rider` with the blend the main loop kept
+/// for them, if it kept one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RiderSession {
+    pub rider: String,
+    #[serde(default)]
+    pub reset: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kept: Option<RiderBlend>,
+}
+
+/// `state/status`'s word on the blend: whose, and what it is now.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct BlendStatus {
+    pub rider: String,
+    /// Whether it learns (the chair's setting `blend.learn.on`).
+    pub learning: bool,
+    pub blend: RiderBlend,
 }
 
 /// `cmd/mode`: switch between manual, shared and autonomous driving.

@@ -75,6 +75,7 @@ impl NodeConfig {
             }
         };
         positive("period_s", self.period_s, 1.0)?;
+        self.blend.check()?;
         positive("localise.history_s", self.localise.history_s, 10.0)?;
         positive(
             "localise.lio.scan_voxel_m",

@@ -5,7 +5,7 @@
 
 use conav_protocol::{
     Command, DepthImage, Event, GlobalPlan, LocalPlan, OccupancyGrid, Odometry as OdomMsg,
-    PointCloud, PoseEstimate, Scan, Status, Tracks, Twist2,
+    PointCloud, PoseEstimate, RiderBlend, Scan, Status, Tracks, Twist2,
 };
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +47,10 @@ pub struct Outputs {
     pub pose: Option<PoseEstimate>,
     /// What moves, tracked, at each LiDAR revolution (with a map and the tracker on).
     pub tracks: Option<Tracks>,
+    /// A rider's blend to keep with their profile, when it changed this cycle (they were
+    /// named, theirs was reset, or an override taught it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_blend: Option<(String, RiderBlend)>,
 }
 
 /// This cycle's inputs from real or simulated hardware: every sensor read once.

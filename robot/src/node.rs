@@ -15,6 +15,7 @@ use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Place, Pose2, Twi
 use crate::config::NodeConfig;
 use crate::cycle::{read_inputs, Inputs, Outputs};
 use crate::hal::Hal;
+use crate::stages::arbitrate::Intent;
 use crate::stages::guard::Watch;
 use crate::stages::health::{Needs, Verdict};
 use crate::stages::localise::Localiser;
@@ -91,7 +92,11 @@ impl Node {
         let now = inputs.now;
         let mut events = Vec::new();
         self.stages.owner.expire(now);
+        let mut keep_blend = None;
         for command in inputs.commands.iter().cloned() {
+            if let Command::Rider(session) = &command {
+                keep_blend = Some(self.stages.arbiter.set_rider(session));
+            }
             self.take(command, now, &mut events);
         }
         let (cfg, s) = (&self.cfg, &mut self.stages);
@@ -106,6 +111,13 @@ impl Node {
         let intent = s.arbiter.decide(now, &verdict, latched, located.localised);
         let held = report::held(mode, &verdict, latched, located.localised);
         let planned = s.plan(now, &located, held.is_some(), intent, &mut events);
+        // The plan leads the rider: shared mode, their stick alive, a path followed.
+        let following = (s.planner.as_ref())
+            .is_some_and(|p| matches!(p.phase(), Some(crate::stages::plan::Phase::Following(_))));
+        let leads = matches!(intent, Intent::Track { user: Some(_), .. }) && following;
+        if let Some(learned) = s.arbiter.led(now, leads) {
+            keep_blend = Some(learned);
+        }
         let people = s.perception.people_barriers(now);
         let around = Around {
             standing: s.perception.standing(),
@@ -130,7 +142,10 @@ impl Node {
             guarded,
             events,
         };
-        self.reporter.outputs(&self.stages, results)
+        Outputs {
+            keep_blend,
+            ..self.reporter.outputs(&self.stages, results)
+        }
     }
 
     /// The drive command that answers `command`, arrived at `now` between two cycles, to be
@@ -203,6 +218,8 @@ impl Node {
                 None => events.push(EventKind::ModeRefused.at(now, "goals need a map")),
             },
             Command::InitialPose(p) => s.localiser.set_pose(now, p.pose, events),
+            // Taken in `step`, before the others: its blend is an output.
+            Command::Rider(_) => {}
             Command::Preferences(prefs) => match &mut s.planner {
                 Some(p) => p.set_preferences(prefs),
                 None => events.push(EventKind::ModeRefused.at(now, "preferences need a map")),

@@ -3,6 +3,7 @@
 
 mod support;
 
+mod blending;
 mod building;
 mod built_map;
 mod camera;

@@ -6,33 +6,15 @@
 
 use crate::support;
 
-use conav_protocol::grid::OccupancyGrid;
-use conav_protocol::{EventKind, Mode, Place, Pose2};
+use conav_protocol::{EventKind, Mode, Pose2};
 use conav_robot::perception::tracks::PeopleConfig;
-use conav_robot::planning::floors;
-use conav_robot::stages::plan::MapData;
 use conav_robot::NodeConfig;
-use conav_sim::floor_plan::{self, FloorPlan};
 use conav_sim::walkers::WalkerSpec;
 use conav_sim::{Harness, SimConfig};
 use support::{chair, goto, mode, run, Script};
 
 const LENGTH_M: f64 = 20.0;
 const WIDTH_M: f64 = 4.0;
-
-/// A bare hall, 20 m × 4 m inside its walls, at 5 cm: the building's plan, which the robot
-/// is given as its map.
-fn hall() -> (OccupancyGrid, Vec<Place>) {
-    let mid = WIDTH_M / 2.0;
-    let place = |name: &str, x: f64| Place {
-        name: name.into(),
-        pose: Pose2::new(x, mid, 0.0),
-    };
-    (
-        floors::hall(LENGTH_M, WIDTH_M),
-        vec![place("start", 1.5), place("end", 18.0)],
-    )
-}
 
 /// What a drive with people showed.
 struct Met {
@@ -54,20 +36,8 @@ fn gap(s: Pose2, p: [f64; 2], radius: f64) -> f64 {
 }
 
 fn drive(name: &str, walkers: Vec<WalkerSpec>, m: Mode) -> Met {
-    let (grid, places) = hall();
-    let plan = FloorPlan {
-        name: format!("hall-{name}"),
-        source: format!("people.rs ({name})"),
-        wall_height_m: 2.0,
-        start: None,
-        places: places.clone(),
-    };
-    let mut scenario = floor_plan::scenario(&grid, plan).expect("the hall");
+    let (mut scenario, map) = support::hall(&format!("hall-{name}"), LENGTH_M, WIDTH_M);
     scenario.walkers = walkers;
-    let map = MapData {
-        grid,
-        destinations: places,
-    };
     let cfg = NodeConfig::default();
     let mut h = Harness::with_map(&scenario, chair("hall"), 7, SimConfig::default(), cfg, map);
     let mut script = Script::new().at(1.0, mode(m)).at(1.0, goto("end"));

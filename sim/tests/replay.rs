@@ -3,7 +3,7 @@
 
 use crate::support;
 
-use conav_protocol::Mode;
+use conav_protocol::{Command, Mode, RiderBlend, RiderSession};
 use conav_robot::record::Recording;
 use conav_sim::mapping::on_survey;
 use conav_sim::resolve;
@@ -50,7 +50,18 @@ fn a_manual_run_replays_bit_for_bit() {
 
 #[test]
 fn a_shared_run_replays_bit_for_bit() {
+    // A rider named with the blend kept for them: the blend is an input the recording holds.
+    let rider = Command::Rider(RiderSession {
+        rider: "anna".into(),
+        reset: false,
+        kept: Some(RiderBlend {
+            lambda: 0.3,
+            window_s: 2.0,
+            overrides: 4,
+        }),
+    });
     let script = Script::new()
+        .at(1.0, rider)
         .at(2.0, mode(Mode::Shared))
         .at(2.0, goto("end"))
         .joy(0.0, 4.0, 0.0, 0.0)

@@ -365,3 +365,11 @@ impl GoalRun {
         }
     }
 }
+
+/// The riders' profiles `--riders` names (none: this process only).
+pub fn riders(path: Option<&std::path::Path>) -> anyhow::Result<conav_bus::riders::Riders> {
+    Ok(match path {
+        Some(p) => conav_bus::riders::Riders::open(p).map_err(anyhow::Error::msg)?,
+        None => conav_bus::riders::Riders::in_memory(),
+    })
+}

@@ -43,6 +43,10 @@ pub struct RobotArgs {
     goal: Option<String>,
     #[command(flatten)]
     ros2: super::Ros2Args,
+    /// Keep the riders' learned blends (`cmd/rider`, `blend.learn`) in this JSON file, read
+    /// at start and written as they change; without it they last as long as the process.
+    #[arg(long, value_name = "FILE.json")]
+    riders: Option<PathBuf>,
 }
 
 /// The cycle's wall-clock time over the last minute.
@@ -212,7 +216,7 @@ pub async fn run(args: RobotArgs) -> Result<()> {
 
     let period = chair.node.period_s;
     let mut timing = Timing::new(period);
-    let mut runner = Runner::new(period, 1.0);
+    let mut runner = Runner::new(period, 1.0).with_riders(super::riders(args.riders.as_deref())?);
     let shutdown = super::wait_for_shutdown();
     tokio::pin!(shutdown);
     let start = clock.now_s();

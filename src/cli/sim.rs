@@ -40,6 +40,15 @@ pub struct SimArgs {
     /// Run without the web UI.
     #[arg(long)]
     headless: bool,
+    /// Keep the riders' learned blends (`cmd/rider`, `blend.learn`) in this JSON file, read
+    /// at start and written as they change; without it they last as long as the process.
+    #[arg(long, value_name = "FILE.json")]
+    riders: Option<std::path::PathBuf>,
+    /// A setting of the robot's (`blend.learn.on=true`) or, under `sim.`, of the
+    /// simulator's (`sim.chair.command_latency_s=0.3`), as a study arm takes them
+    /// (repeatable; docs/configuration.md lists the robot's).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    settings: Vec<String>,
     #[command(flatten)]
     http: HttpArgs,
     /// Drive on a map file the robot built (`conav map build`). Without it (and without
@@ -96,6 +105,8 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .map(|d| positive("--duration", d))
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
+    let configured = conav_sim::study::arms::parse_arm(&format!("sim:{}", args.settings.join(",")))
+        .map_err(|e| anyhow::anyhow!("--set: {}", e.trim_start_matches("arm sim: ")))?;
     let scenario = args.world.scenario()?;
     if args.devices.is_some() {
         super::devices::check(
@@ -152,10 +163,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         _ => None,
     };
     let mut bus = Bus::open(session, chair.clone()).await?;
-    if let Some(opts) = args
-        .ros2
-        .options(conav_robot::NodeConfig::default().drive, true)
-    {
+    if let Some(opts) = args.ros2.options(configured.node.drive, true) {
         bus.join_ros2(opts).await?;
     }
     let source = match &args.map {
@@ -181,8 +189,8 @@ pub async fn run(args: SimArgs) -> Result<()> {
         &scenario,
         chair.clone(),
         args.seed,
-        conav_sim::SimConfig::default(),
-        conav_robot::NodeConfig::default(),
+        configured.sim,
+        configured.node,
         source,
     );
     if args.pose_unknown {
@@ -230,7 +238,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         super::print_urls(ui, &args.http)?;
     }
 
-    let mut runner = Runner::new(period, speed);
+    let mut runner = Runner::new(period, speed).with_riders(super::riders(args.riders.as_deref())?);
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     let mut goal = args.goal.as_deref().map(super::GoalRun::new);

@@ -7,6 +7,7 @@
 // driven to `training` has its trip in the table, and the CSV the page links to gives the
 // distance and the time the page itself saw (the pose path and the status stamps from the
 // goal under way to reached) within 5 %. The live plots have data after a few seconds.
+// Who rides: the caregiver names a rider and resets the blend learned for them.
 // Every sim is started by the test that needs it and stopped after; screenshots go to
 // target/browser-artifacts/.
 
@@ -294,6 +295,44 @@ test("the caregiver's live plots have data after a few seconds", { timeout: 6000
     assert.ok((await care.getAttribute("#plots", "aria-label")).length > 10);
   } finally {
     await care.close();
+  }
+});
+
+// Who rides: the caregiver names a rider whose blend the chair kept (a riders file), the
+// page shows what was learned for them, a reset takes two presses and is kept in the file;
+// a rider's page may not name one, and a bad id is answered in words.
+test("the caregiver names who rides, sees the blend learned for them, and resets it in two presses", { timeout: 60000 }, async () => {
+  const dir = mkdtempSync(join(tmpdir(), "conav-riders-"));
+  const file = join(dir, "riders.json");
+  writeFileSync(file, JSON.stringify({ format: "conav.riders", version: 1, riders: { anna: { lambda: 0.3, window_s: 2.0, overrides: 9 } } }));
+  const sim = await startSim(["--chair", "r", "--riders", file, "--set", "blend.learn.on=true", "--listen", "tcp/127.0.0.1:0", "--http", "127.0.0.1:0"]);
+  const br = await browser();
+  const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    await care.goto(sim.urls.caregiver);
+    await until(care, () => window.conav?.status?.stamp > 0);
+    assert.match(await care.textContent("#blend"), /No rider named/);
+    assert.ok(await care.isDisabled("#rider-reset"), "nothing to reset yet");
+    await care.fill("#rider-id", "not a name!");
+    await care.click("#rider-form button[type=submit]");
+    assert.match(await care.textContent("#rider-say"), /1 to 64 letters.*not set/);
+    await care.fill("#rider-id", "anna");
+    await care.press("#rider-id", "Enter");
+    await until(care, () => window.conav.status.blend?.rider === "anna");
+    await until(care, () => document.getElementById("blend").textContent === "anna: λ 0.300, window 2.00 s, learned from 9 overrides.");
+    await care.click("#rider-reset");
+    assert.equal(await care.textContent("#rider-reset-confirm"), "Yes, reset anna's blending");
+    await care.click("#rider-reset-confirm");
+    await until(care, () => window.conav.status.blend?.blend.overrides === 0);
+    assert.equal(await care.textContent("#blend"), "anna: λ 0.150, window 1.00 s, the chair's fixed blend.");
+    assert.ok(await care.isHidden("#rider-reset-confirm"));
+    const kept = JSON.parse(readFileSync(file, "utf8"));
+    assert.deepEqual(kept.riders.anna, { lambda: 0.15, window_s: 1.0, overrides: 0 }, "the reset is kept");
+    await assert.rejects(riderSend(care, sim.urls.rider, [["r", "cmd/rider", { rider: "bob" }]]), /may not send cmd\/rider/);
+    await care.screenshot({ path: join(artifacts, "caregiver-rider.png") });
+  } finally {
+    await care.close();
+    await stopSim(sim);
   }
 });
 

@@ -12,7 +12,7 @@ use conav_protocol::Topic;
 pub enum Role {
     /// May drive, set goals and modes, and engage the e-stop.
     Rider,
-    /// Sees everything, may engage the e-stop, may not drive.
+    /// Sees everything, may engage the e-stop and say who rides, may not drive.
     Caregiver,
     /// Sees.
     Viewer,
@@ -36,9 +36,10 @@ impl Role {
     /// May this role send a command on `topic`?
     pub fn may_send(self, topic: &Topic) -> bool {
         match self {
-            Role::Rider => topic.is_command(),
-            // A caregiver may stop the chair and say where it is, never drive it.
-            Role::Caregiver => matches!(topic, Topic::Estop | Topic::InitialPose),
+            // A rider drives; who rides (and their learned blend) is a caregiver's to set.
+            Role::Rider => topic.is_command() && *topic != Topic::Rider,
+            // A caregiver may stop the chair, say where it is and who rides, never drive it.
+            Role::Caregiver => matches!(topic, Topic::Estop | Topic::InitialPose | Topic::Rider),
             Role::Viewer => false,
         }
     }
@@ -137,6 +138,8 @@ mod tests {
         assert!(!Role::Caregiver.may_send(&Topic::Joy) && Role::Caregiver.may_send(&Topic::Estop));
         assert!(!Role::Viewer.may_send(&Topic::Estop));
         assert!(!Role::Rider.may_send(&Topic::Odom));
+        assert!(Role::Caregiver.may_send(&Topic::Rider) && !Role::Rider.may_send(&Topic::Rider));
+        assert!(!Role::Viewer.may_send(&Topic::Rider));
         let set = Tokens::generate_or(|r| {
             (r == Role::Caregiver).then(|| "care-token-0123456789".to_string())
         })

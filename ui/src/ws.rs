@@ -147,7 +147,7 @@ async fn handle_text(
         .map(|(_, t)| t)
         .ok()
         .filter(Topic::is_command)
-        .ok_or_else(|| error_frame(400, &format!("field `topic`: {suffix:?} is not a command (cmd/joy, cmd/goal, cmd/mode, cmd/estop, cmd/preferences, cmd/initial_pose)")))?;
+        .ok_or_else(|| error_frame(400, &format!("field `topic`: {suffix:?} is not a command (cmd/joy, cmd/goal, cmd/mode, cmd/estop, cmd/preferences, cmd/initial_pose, cmd/rider)")))?;
     if !role.may_send(&topic) {
         warn!(%role, %key, "refused: the role may not send this");
         return Err(error_frame(403, &format!("a {role} may not send {suffix}")));

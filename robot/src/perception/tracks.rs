@@ -407,7 +407,10 @@ fn clusters(
         let away = [c[0] - sensor[0], c[1] - sensor[1]];
         let d = away[0].hypot(away[1]).max(1e-6);
         let shift = 2.0 / std::f64::consts::PI * cfg.body_radius_m;
-        out.push(([c[0] + shift * away[0] / d, c[1] + shift * away[1] / d], members));
+        out.push((
+            [c[0] + shift * away[0] / d, c[1] + shift * away[1] / d],
+            members,
+        ));
     }
     out
 }

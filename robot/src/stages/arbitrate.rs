@@ -6,10 +6,12 @@
 //! an engaged e-stop means stop; the LiDAR must be alive for the MPC to drive, and after an
 //! e-stop release the MPC waits for the rider to renew or resume the goal.
 
-use conav_protocol::{Event, EventKind, Joystick, Mode, Twist2};
+use conav_protocol::{
+    BlendStatus, Event, EventKind, Joystick, Mode, RiderBlend, RiderSession, Twist2,
+};
 
 use crate::chair::DriveLimits;
-use crate::control::blend::{Blend, BlendConfig};
+use crate::control::blend::{Blend, BlendConfig, Learner};
 use crate::stages::health::Verdict;
 use crate::stages::latch::Latched;
 use crate::teleop::joystick_to_twist;
@@ -37,6 +39,17 @@ pub struct Arbiter {
     mode: Mode,
     drive: DriveLimits,
     blend: Blend,
+    cfg: BlendConfig,
+    /// Who rides (`cmd/rider`) and what their blend learns, once named.
+    rider: Option<Rider>,
+    /// The plan led at the last cycle (shared mode, a path followed).
+    leads: bool,
+}
+
+#[derive(Debug, Clone)]
+struct Rider {
+    id: String,
+    learner: Learner,
 }
 
 impl Arbiter {
@@ -45,7 +58,54 @@ impl Arbiter {
             mode: Mode::Manual,
             drive,
             blend: Blend::new(blend),
+            cfg: blend,
+            rider: None,
+            leads: false,
         }
+    }
+
+    /// Takes `cmd/rider`: who rides now, with the blend kept for them (or theirs reset to the
+    /// fixed one). With learning off every rider blends with the fixed one. Returns the
+    /// rider's blend to keep.
+    pub fn set_rider(&mut self, session: &RiderSession) -> (String, RiderBlend) {
+        let fixed = self.cfg.fixed();
+        let l = &self.cfg.learn;
+        let blend = match session.kept {
+            Some(k) if !session.reset => RiderBlend {
+                lambda: k.lambda.clamp(l.lambda_min, l.lambda_max),
+                window_s: k.window_s.clamp(l.window_min_s, l.window_max_s),
+                overrides: k.overrides,
+            },
+            _ => fixed,
+        };
+        self.blend.tune(if l.on { blend } else { fixed });
+        self.rider = Some(Rider {
+            id: session.rider.clone(),
+            learner: Learner::new(*l, blend),
+        });
+        (session.rider.clone(), blend)
+    }
+
+    /// Whose blend, for `state/status`.
+    pub fn blend_status(&self) -> Option<BlendStatus> {
+        self.rider.as_ref().map(|r| BlendStatus {
+            rider: r.id.clone(),
+            learning: self.cfg.learn.on,
+            blend: r.learner.blend(),
+        })
+    }
+
+    /// Once a cycle, after the plan: whether it led. The rider's blend when an override
+    /// just taught it something (to keep with their profile).
+    pub fn led(&mut self, now: f64, leads: bool) -> Option<(String, RiderBlend)> {
+        self.leads = leads;
+        let r = self.rider.as_mut().filter(|_| self.cfg.learn.on)?;
+        if !r.learner.tick(now, leads) {
+            return None;
+        }
+        let blend = r.learner.blend();
+        self.blend.tune(blend);
+        Some((r.id.clone(), blend))
     }
 
     pub fn mode(&self) -> Mode {
@@ -78,6 +138,11 @@ impl Arbiter {
     /// A joystick sample, for η.
     pub fn joystick(&mut self, joy: Joystick, now: f64) {
         self.blend.record(joy, now);
+        if self.leads && self.blend.deflected(joy) {
+            if let Some(r) = self.rider.as_mut().filter(|_| self.cfg.learn.on) {
+                r.learner.sample(now);
+            }
+        }
     }
 
     /// Stage 5: who drives, from the watchdogs' verdict, the latch, and whether the chair

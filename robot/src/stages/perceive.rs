@@ -609,7 +609,10 @@ const SWEPT_BACK_S: f64 = 0.5;
 fn swept(people: &[Track], p: &[f64; 2], reach: f64, since: f64) -> bool {
     let back = since.clamp(0.0, SWEPT_BACK_S);
     people.iter().any(|t| {
-        let a = [t.at[0] - t.velocity[0] * back, t.at[1] - t.velocity[1] * back];
+        let a = [
+            t.at[0] - t.velocity[0] * back,
+            t.at[1] - t.velocity[1] * back,
+        ];
         crate::geometry::nearest_on_segment(*p, a, t.at).1 <= reach
     })
 }
@@ -792,12 +795,20 @@ mod tests {
             ..Inputs::default()
         };
         perception.update(&frame, &localiser, &here);
-        assert_eq!(near(&perception, walk(1.9), 0.35), before, "lost at a camera frame");
+        assert_eq!(
+            near(&perception, walk(1.9), 0.35),
+            before,
+            "lost at a camera frame"
+        );
         // The next revolution: their near side of 0.1 s ago, now inside them, is gone; and
         // nothing of the walk is left behind them.
         let seen = person_seen(walk(2.0), Pose2::default());
         perception.update(&revolution(2.0, Pose2::default(), &seen), &localiser, &here);
-        assert_eq!(near(&perception, walk(2.0), 0.2), 0, "their old near side is kept");
+        assert_eq!(
+            near(&perception, walk(2.0), 0.2),
+            0,
+            "their old near side is kept"
+        );
         assert_eq!(
             near(&perception, walk(2.0), 0.4),
             perception.remembered().len(),

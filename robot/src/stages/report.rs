@@ -111,6 +111,7 @@ impl Reporter {
             local_plan: solved.local_plan,
             pose: located.estimate,
             tracks: inputs_had_cloud.then(|| tracks(perception, now)).flatten(),
+            keep_blend: None,
         }
     }
 
@@ -158,6 +159,7 @@ impl Reporter {
             clearance_m: clearance(stages.perception.points_in_base(), &self.geometry),
             devices: Vec::new(),
             cycle: None,
+            blend: stages.arbiter.blend_status(),
         }
     }
 }

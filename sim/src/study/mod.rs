@@ -17,7 +17,9 @@ pub mod summary;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use conav_protocol::{ChairId, Command, GoalCommand, JoyCommand, Mode, Pose2};
+use conav_protocol::{
+    ChairId, Command, GoalCommand, JoyCommand, Mode, Pose2, RiderBlend, RiderSession,
+};
 use conav_robot::NodeConfig;
 
 use crate::geometry::{Rect, World};
@@ -72,6 +74,14 @@ pub struct Trial {
     pub id: TrialId,
     pub measures: Measures,
     pub samples: Vec<Sample>,
+    /// The participant's blend as the trial left it, where the arm learns it
+    /// (`blend.learn.on`): what their next trial starts from.
+    pub blend: Option<RiderBlend>,
+}
+
+/// The rider id a participant rides as, where the arm learns their blend.
+pub fn rider_of(participant: u32) -> String {
+    format!("participant-{participant}")
 }
 
 /// A study plan: who drives what, in which order.
@@ -133,8 +143,14 @@ impl Plan {
     }
 }
 
-/// Runs one trial.
-pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
+/// Runs one trial; `kept` is the participant's blend from their trial before, where the
+/// arm learns it.
+pub fn run_trial(
+    scenario: &Scenario,
+    plan: &Plan,
+    id: &TrialId,
+    kept: Option<RiderBlend>,
+) -> Trial {
     let arm = &plan.arms[id.arm];
     let seed = plan.trial_seed(id);
     let chair = ChairId::new("study").unwrap_or_else(|_| unreachable!("a valid id"));
@@ -164,7 +180,17 @@ pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
         goal,
         seed ^ 0xA5A5,
     );
-    let mut commands = vec![Command::Mode(id.mode)];
+    let learns = arm.node.blend.learn.on;
+    let mut blend = None;
+    let mut commands = Vec::new();
+    if learns {
+        commands.push(Command::Rider(RiderSession {
+            rider: rider_of(id.participant),
+            reset: false,
+            kept,
+        }));
+    }
+    commands.push(Command::Mode(id.mode));
     if id.mode != Mode::Manual {
         commands.push(Command::Goal(GoalCommand {
             pose: Some(goal),
@@ -199,6 +225,9 @@ pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
             next_stick += STICK_PERIOD_S;
         }
         let out = harness.step(std::mem::take(&mut commands));
+        if let Some((_, b)) = out.keep_blend {
+            blend = Some(b);
+        }
         let contact = out
             .events
             .iter()
@@ -222,6 +251,7 @@ pub fn run_trial(scenario: &Scenario, plan: &Plan, id: &TrialId) -> Trial {
         id: id.clone(),
         measures,
         samples,
+        blend: blend.or(kept).filter(|_| learns),
     }
 }
 
@@ -255,8 +285,9 @@ pub fn footprint_clearance(world: &World, pose: Pose2, length: f64, width: f64) 
     lo
 }
 
-/// Runs every trial of `plan` on `jobs` threads; each trial is deterministic for its seed,
-/// so the results are the same whatever `jobs` is. `done` is called after each trial.
+/// Runs every trial of `plan` on `jobs` threads, a participant's trials in an arm in order
+/// on one; each trial is deterministic for its seed (and the blend its participant's trial
+/// before left), so the results are the same whatever `jobs` is. `done` is called after each trial.
 pub fn run_all(
     scenario: &Scenario,
     plan: &Plan,
@@ -264,6 +295,17 @@ pub fn run_all(
     done: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<Trial> {
     let ids = plan.trials();
+    // A participant's trials in an arm are one session, driven in order: where the arm
+    // learns their blend, each trial starts from what the one before left.
+    let mut sessions: Vec<Vec<usize>> = Vec::new();
+    for (k, id) in ids.iter().enumerate() {
+        match sessions.last_mut() {
+            Some(s) if ids[s[0]].arm == id.arm && ids[s[0]].participant == id.participant => {
+                s.push(k);
+            }
+            _ => sessions.push(vec![k]),
+        }
+    }
     // The survey map is made once, before the threads share it.
     let _ = crate::mapping::surveyed(scenario);
     let next = AtomicUsize::new(0);
@@ -272,13 +314,19 @@ pub fn run_all(
     std::thread::scope(|s| {
         for _ in 0..jobs.max(1) {
             s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(id) = ids.get(k) else { break };
-                let trial = run_trial(scenario, plan, id);
-                if let Ok(mut r) = results.lock() {
-                    r[k] = Some(trial);
+                let n = next.fetch_add(1, Ordering::Relaxed);
+                let Some(session) = sessions.get(n) else {
+                    break;
+                };
+                let mut kept = None;
+                for &k in session {
+                    let trial = run_trial(scenario, plan, &ids[k], kept);
+                    kept = trial.blend;
+                    if let Ok(mut r) = results.lock() {
+                        r[k] = Some(trial);
+                    }
+                    done(finished.fetch_add(1, Ordering::Relaxed) + 1, ids.len());
                 }
-                done(finished.fetch_add(1, Ordering::Relaxed) + 1, ids.len());
             });
         }
     });

@@ -179,13 +179,21 @@ pub fn markdown_table(rows: &[Row]) -> String {
     out
 }
 
-/// One line per trial.
+/// One line per trial; the last two columns, where the arm learns the blend, are the
+/// participant's λ and window as the trial left them.
 pub fn trials_csv(trials: &[Trial], arms: &[String]) -> String {
-    let mut out = format!("arm,participant,mode,rep,order,{}\n", Measures::CSV_HEADER);
+    let mut out = format!(
+        "arm,participant,mode,rep,order,{},blend_lambda,blend_window_s\n",
+        Measures::CSV_HEADER
+    );
     for t in trials {
+        let blend = t.blend.map_or_else(
+            || ",".to_owned(),
+            |b| format!("{:.4},{:.3}", b.lambda, b.window_s),
+        );
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{blend}",
             arms.get(t.id.arm).map_or("?", String::as_str),
             t.id.participant + 1,
             mode_name(t.id.mode),

@@ -5,7 +5,11 @@ use conav_protocol::{
     ChairId, Command, Estop, Event, EventKind, GoalCommand, GoalState, JoyCommand, Joystick, Mode,
     Pose2,
 };
+use conav_robot::planning::floors;
+use conav_robot::stages::plan::MapData;
 use conav_robot::Outputs;
+use conav_sim::floor_plan::{self, FloorPlan};
+use conav_sim::scenario::Scenario;
 use conav_sim::Harness;
 
 /// Commands at given simulated times, and joystick streams at 20 Hz, as a rider or the UI
@@ -222,4 +226,31 @@ pub fn speeds(h: &mut Harness, script: &Script, until_s: f64) -> (Run, Vec<(f64,
         all.events.extend(r.events);
     }
     (all, v)
+}
+
+/// A bare hall of `length` × `width` m inside its walls, at 5 cm, named `name`: the world
+/// made from its plan, and the plan as the robot's map, with `start` 1.5 m and `end` 2 m
+/// from its ends, midway across.
+pub fn hall(name: &str, length: f64, width: f64) -> (Scenario, MapData) {
+    let place = |name: &str, x: f64| conav_protocol::Place {
+        name: name.into(),
+        pose: Pose2::new(x, width / 2.0, 0.0),
+    };
+    let places = vec![place("start", 1.5), place("end", length - 2.0)];
+    let grid = floors::hall(length, width);
+    let plan = FloorPlan {
+        name: name.into(),
+        source: format!("the tests' hall ({name})"),
+        wall_height_m: 2.0,
+        start: None,
+        places: places.clone(),
+    };
+    let scenario = floor_plan::scenario(&grid, plan).expect("the hall");
+    (
+        scenario,
+        MapData {
+            grid,
+            destinations: places,
+        },
+    )
 }
