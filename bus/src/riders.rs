@@ -1,7 +1,7 @@
 //! Riders' profiles: the blend each rider's shared control learned (`cmd/rider`), kept in a
 //! JSON file so that it outlives the process.
 //!
-//! ```json
+//! ```text
 //! {"format": "conav.riders", "version": 1,
 //!  "riders": {"anna": {"lambda": 0.21, "window_s": 1.4, "overrides": 17}}}
 //! ```
