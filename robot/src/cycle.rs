@@ -10,6 +10,7 @@ use conav_protocol::{
 use serde::{Deserialize, Serialize};
 
 use crate::hal::{EncoderReading, Hal, ImuSample};
+use crate::slam::lidar_odometry::{ClosureDone, ClosureWork, Handed};
 
 /// What the node receives in one cycle.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -24,6 +25,14 @@ pub struct Inputs {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth: Option<DepthImage>,
     pub commands: Vec<Command>,
+    /// The loop closure (by id) whose result the main loop hands in this cycle, to be
+    /// adopted at the next revolution (`localise.keyframes.off_cycle`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adopt_loop: Option<u64>,
+    /// Its result, as the main loop's worker made it; without it (a replay) the node
+    /// solves it itself, to the same result.
+    #[serde(skip)]
+    pub solved_loop: Option<Handed<ClosureDone>>,
 }
 
 /// What the node produces in one cycle.
@@ -51,6 +60,10 @@ pub struct Outputs {
     /// named, theirs was reset, or an override taught it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub keep_blend: Option<(String, RiderBlend)>,
+    /// A loop closure to solve off the cycle, found this cycle: hand its id back in
+    /// `Inputs::adopt_loop` with the result once a worker has it.
+    #[serde(skip)]
+    pub loop_work: Option<Handed<ClosureWork>>,
 }
 
 /// This cycle's inputs from real or simulated hardware: every sensor read once.
@@ -64,5 +77,6 @@ pub fn read_inputs(hal: &mut impl Hal, commands: Vec<Command>) -> Inputs {
         cloud: hal.take_cloud(),
         depth: hal.take_depth(),
         commands,
+        ..Inputs::default()
     }
 }

@@ -27,5 +27,5 @@ pub mod wheel_odometry;
 pub use chair::{ChairGeometry, DriveLimits};
 pub use config::NodeConfig;
 pub use cycle::{read_inputs, Inputs, Outputs};
-pub use node::{cycle, Node};
+pub use node::{cycle, cycle_solving, Node};
 pub use stages::plan::MapData;

@@ -15,6 +15,7 @@ use conav_protocol::{ChairId, Command, Event, EventKind, Mode, Place, Pose2, Twi
 use crate::config::NodeConfig;
 use crate::cycle::{read_inputs, Inputs, Outputs};
 use crate::hal::Hal;
+use crate::slam::closures::Closures;
 use crate::stages::arbitrate::Intent;
 use crate::stages::guard::Watch;
 use crate::stages::health::{Needs, Verdict};
@@ -277,6 +278,22 @@ impl Node {
 pub fn cycle(node: &mut Node, hal: &mut impl Hal, commands: Vec<Command>) -> Outputs {
     let out = node.step(read_inputs(hal, commands));
     hal.send(out.command);
+    out
+}
+
+/// [`cycle`], with loop closures solved off the cycle by `closures` (a mapping node with
+/// `localise.keyframes.off_cycle`): the one ready handed in, the one found handed out.
+pub fn cycle_solving(
+    node: &mut Node,
+    hal: &mut impl Hal,
+    commands: Vec<Command>,
+    closures: &mut Closures,
+) -> Outputs {
+    let mut inputs = read_inputs(hal, commands);
+    closures.hand_in(&mut inputs);
+    let out = node.step(inputs);
+    hal.send(out.command);
+    closures.take(&out);
     out
 }
 

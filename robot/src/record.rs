@@ -487,6 +487,8 @@ mod tests {
                     ..Default::default()
                 }),
                 commands: vec![Command::joy(0.1 * f64::from(k), -0.3)],
+                adopt_loop: (k == 7).then_some(3),
+                solved_loop: None,
             });
         }
         rec

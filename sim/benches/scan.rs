@@ -71,13 +71,7 @@ fn memory_update(c: &mut Criterion) {
     let body = [self_body_at(pose)];
     let mut rng = Rng::new(7);
     let localiser = Localiser::new(ChairGeometry::default(), pose, LocaliseConfig::default());
-    let located = Located {
-        pose,
-        estimate: None,
-        localised: true,
-        relocated: false,
-        built: None,
-    };
+    let located = Located::at(pose);
     let revolution = |now: f64, rng: &mut Rng| Inputs {
         now,
         cloud: Some(lidar.full_scan(scene, &body, pose, now, rng)),

@@ -4,6 +4,7 @@
 use conav_protocol::{ChairId, Command, Odometry};
 use conav_robot::hal::Drive;
 use conav_robot::record::{fingerprint, Header, Recording};
+use conav_robot::slam::closures::Closures;
 use conav_robot::{read_inputs, Inputs, MapData, Node, NodeConfig, Outputs};
 
 use crate::scenario::Scenario;
@@ -18,6 +19,11 @@ pub struct Harness {
     header: Header,
     /// The map the node started with (None: it builds its own as it drives).
     map: Option<MapData>,
+    /// Who solves the node's loop closures off the cycle, when it maps with
+    /// `localise.keyframes.off_cycle`.
+    closures: Option<Closures>,
+    /// Each cycle's wall time in the node (s), while timed (for benches).
+    timings: Option<Vec<f64>>,
 }
 
 /// How the node learns its building: never from the scenario itself. (The map a survey
@@ -93,7 +99,27 @@ impl Harness {
             recording: None,
             header,
             map,
+            closures: None,
+            timings: None,
         }
+    }
+
+    /// Times every cycle of the node from now on (its wall time, for benches).
+    pub fn timed(mut self) -> Self {
+        self.timings = Some(Vec::new());
+        self
+    }
+
+    /// The cycles' wall times so far (s), when timed.
+    pub fn take_timings(&mut self) -> Vec<f64> {
+        self.timings.take().unwrap_or_default()
+    }
+
+    /// Loop closures found off the cycle (the node's `localise.keyframes.off_cycle`) are
+    /// solved by `closures` and handed back to it.
+    pub fn solving_closures(mut self, closures: Closures) -> Self {
+        self.closures = Some(closures);
+        self
     }
 
     /// The node is not told where the chair starts on its map: it searches the whole map
@@ -150,7 +176,11 @@ impl Harness {
     /// One node cycle on what the sensors have now, then the world moves one period on.
     /// The simulator's events (collisions) join the cycle's events.
     pub fn step(&mut self, commands: Vec<Command>) -> Outputs {
-        let inputs = read_inputs(&mut self.sim, commands);
+        let mut inputs = read_inputs(&mut self.sim, commands);
+        if let Some(c) = &mut self.closures {
+            c.hand_in(&mut inputs);
+        }
+        let started = self.timings.is_some().then(std::time::Instant::now);
         let mut out = match &mut self.recording {
             Some(rec) => {
                 let kept = inputs.clone();
@@ -160,6 +190,12 @@ impl Harness {
             }
             None => self.node.step(inputs),
         };
+        if let (Some(t), Some(at)) = (&mut self.timings, started) {
+            t.push(at.elapsed().as_secs_f64());
+        }
+        if let Some(c) = &mut self.closures {
+            c.take(&out);
+        }
         self.sim.send(out.command);
         for _ in 0..self.substeps {
             self.sim.step();

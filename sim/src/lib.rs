@@ -26,6 +26,6 @@ pub mod solid_grid;
 pub mod study;
 pub mod walkers;
 
-pub use harness::Harness;
+pub use harness::{Harness, MapSource};
 pub use scenario::{resolve, Scenario};
 pub use sim::{Sim, SimConfig};

@@ -172,7 +172,7 @@ pub fn build_map_with(
     route: &[String],
     limit_s: f64,
     cfg: NodeConfig,
-    mut progress: impl FnMut(Progress),
+    progress: impl FnMut(Progress),
 ) -> Option<BuiltMap> {
     let route: Vec<Place> = if route.is_empty() {
         scenario
@@ -188,8 +188,7 @@ pub fn build_map_with(
             .collect()
     };
     let chair = ChairId::new("mapper").ok()?;
-    let (geometry, limits) = (cfg.geometry, cfg.drive);
-    let mut h = Harness::build(
+    let h = Harness::build(
         scenario,
         chair,
         seed,
@@ -197,6 +196,21 @@ pub fn build_map_with(
         cfg,
         MapSource::Mapping,
     );
+    map_on(h, scenario, &route, limit_s, progress).map(|(built, _)| built)
+}
+
+/// The drive of [`build_map_with`] on harness `h` (a mapping node, built as the caller
+/// needs it: recording, solving its closures off the cycle), through `route`; the map it
+/// built and the harness as the drive left it.
+pub fn map_on(
+    mut h: Harness,
+    scenario: &Scenario,
+    route: &[Place],
+    limit_s: f64,
+    mut progress: impl FnMut(Progress),
+) -> Option<(BuiltMap, Harness)> {
+    let cfg = *h.node.config();
+    let (geometry, limits) = (cfg.geometry, cfg.drive);
     let mut operator = Operator::new(scenario, geometry, limits, OperatorConfig::default());
     let (mut distance_m, mut last) = (0.0, h.truth().pose);
     let (mut reached, mut collisions) = (0, 0);
@@ -281,7 +295,7 @@ pub fn build_map_with(
     let graph = h.node.localiser().keyframes();
     let loop_closures = graph.map_or(0, KeyframeMap::loops);
     let (keyframes, edges) = graph.map(stored_graph).unwrap_or_default();
-    Some(BuiltMap {
+    let built = BuiltMap {
         grid,
         destinations: scenario.destinations.clone(),
         distance_m,
@@ -295,7 +309,8 @@ pub fn build_map_with(
         end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
         end_estimate: est,
         end_truth: truth,
-    })
+    };
+    Some((built, h))
 }
 
 /// A harness on the map a survey drive of `scenario` built ([`surveyed`]: driven once per

@@ -148,14 +148,19 @@ pub async fn run(args: RobotArgs) -> Result<()> {
         }
         None => {
             info!("no map file: the chair maps as it drives");
+            // Its loop closures are solved on a worker thread, not in the cycle.
+            let mut cfg = chair.node;
+            cfg.localise.keyframes.off_cycle = true;
             Node::mapping(
                 chair.id.clone(),
-                chair.node,
+                cfg,
                 Vec::new(),
                 chair.initial_pose.unwrap_or_default(),
             )
         }
     };
+    let mut closures =
+        conav_robot::slam::closures::Closures::worker().context("the loop closures' thread")?;
     let clock = ChairClock::start();
     let mut hal = chair.start_devices(clock);
     let gamepad = chair
@@ -246,7 +251,8 @@ pub async fn run(args: RobotArgs) -> Result<()> {
             .tick(&mut bus, now, |mut commands| {
                 commands.extend(pad.map(conav_protocol::Command::Joy));
                 commands.extend(asked);
-                let mut out = conav_robot::cycle(&mut node, &mut hal, commands);
+                let mut out =
+                    conav_robot::cycle_solving(&mut node, &mut hal, commands, &mut closures);
                 out.events
                     .extend(device_events(now, &changes, &notes, &refusals));
                 out.status.devices = reports;

@@ -185,14 +185,23 @@ pub async fn run(args: SimArgs) -> Result<()> {
             MapSource::Given(survey.map)
         }
     };
+    let mapping = matches!(source, MapSource::Mapping);
+    let mut node_cfg = configured.node;
+    // Mapping as it drives: its loop closures solved on a worker thread, not in the cycle.
+    node_cfg.localise.keyframes.off_cycle |= mapping;
     let mut harness = Harness::build(
         &scenario,
         chair.clone(),
         args.seed,
         configured.sim,
-        configured.node,
+        node_cfg,
         source,
     );
+    if node_cfg.localise.keyframes.off_cycle {
+        harness = harness.solving_closures(
+            conav_robot::slam::closures::Closures::worker().context("the loop closures' thread")?,
+        );
+    }
     if args.pose_unknown {
         harness = harness.position_unknown();
         info!("the robot is not told where the chair starts: it searches its map");

@@ -10,6 +10,8 @@
 //! graph is optimised (a loop edge that disagrees with the rest is dropped), and the map is
 //! rebuilt on the corrected poses.
 
+use std::sync::Arc;
+
 use conav_protocol::grid::OCCUPIED;
 use conav_protocol::{OccupancyGrid, Pose2};
 use nalgebra::Vector3;
@@ -58,6 +60,11 @@ pub struct KeyframeConfig {
     /// A loop edge still this far off after optimising (χ², 3 degrees of freedom) is
     /// dropped as a false match.
     pub loop_gate_chi2: f64,
+    /// Solve a closure (optimise the graph, project the grid again) off the control cycle,
+    /// on a worker the main loop runs, and adopt it at the revolution after its result is
+    /// handed in; off: within the revolution that found the loop.
+    #[serde(default)]
+    pub off_cycle: bool,
 }
 
 impl Default for KeyframeConfig {
@@ -81,6 +88,7 @@ impl Default for KeyframeConfig {
             loop_sigma_m: 0.05,
             loop_sigma_rad: 0.01,
             loop_gate_chi2: 25.0,
+            off_cycle: false,
         }
     }
 }
@@ -97,6 +105,56 @@ pub struct Keyframe {
     pub sensor: [f32; 3],
 }
 
+/// A loop found and verified at keyframe `to`, against the submap round keyframe `from`:
+/// the pose graph with its loop edge, to be optimised and the grid projected again from
+/// the keyframes at their new poses. That is the costly part of a closure (it grows with
+/// the path), so it can be solved off the control cycle ([`LoopJob::solve`]) and adopted
+/// later ([`KeyframeMap::adopt`]).
+#[derive(Debug, Clone)]
+pub struct LoopJob {
+    /// Counts the jobs of one keyframe map from 1.
+    pub id: u64,
+    pub from: usize,
+    pub to: usize,
+    pub fit: f64,
+    graph: PoseGraph,
+    /// The keyframes 0..=`to`.
+    frames: Vec<Arc<Keyframe>>,
+    gate_chi2: f64,
+}
+
+/// A solved [`LoopJob`]: the optimised graph, or None where a loop edge disagreed with
+/// the rest (the closure is not taken).
+#[derive(Debug, Clone)]
+pub struct LoopSolved {
+    pub id: u64,
+    pub graph: Option<PoseGraph>,
+}
+
+impl LoopJob {
+    /// Optimises the graph and, where it holds, projects `occupancy` again from every
+    /// keyframe at its optimised pose (`body`: the chair's box, free where it stood). A
+    /// pure function of the job: the same on a worker thread as in the cycle.
+    pub fn solve(&self, occupancy: &mut OccupancyMap, body: [f64; 4]) -> LoopSolved {
+        let mut graph = self.graph.clone();
+        let (_, dropped) = graph.optimise_consistent(10, self.gate_chi2);
+        if !dropped.is_empty() {
+            return LoopSolved {
+                id: self.id,
+                graph: None,
+            };
+        }
+        occupancy.clear();
+        for (frame, &pose) in self.frames.iter().zip(&graph.nodes) {
+            project(occupancy, frame, pose, body);
+        }
+        LoopSolved {
+            id: self.id,
+            graph: Some(graph),
+        }
+    }
+}
+
 /// A loop closure: the keyframes it joined, how well the scan fit, and how far the newest
 /// keyframe moved when the graph was optimised.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,12 +169,15 @@ pub struct LoopClosure {
 #[derive(Debug, Clone)]
 pub struct KeyframeMap {
     cfg: KeyframeConfig,
-    frames: Vec<Keyframe>,
+    frames: Vec<Arc<Keyframe>>,
     graph: PoseGraph,
     travelled_m: f64,
     loops: usize,
     last_loop_at: Option<usize>,
     band: [f64; 2],
+    /// The last job's id, and whether a job is out (no loop is looked for meanwhile).
+    jobs: u64,
+    pending: Option<u64>,
 }
 
 impl KeyframeMap {
@@ -130,11 +191,17 @@ impl KeyframeMap {
             loops: 0,
             last_loop_at: None,
             band,
+            jobs: 0,
+            pending: None,
         }
     }
 
     pub fn len(&self) -> usize {
         self.frames.len()
+    }
+
+    pub fn config(&self) -> &KeyframeConfig {
+        &self.cfg
     }
 
     pub fn is_empty(&self) -> bool {
@@ -150,7 +217,7 @@ impl KeyframeMap {
         &self.graph
     }
 
-    pub fn frames(&self) -> &[Keyframe] {
+    pub fn frames(&self) -> &[Arc<Keyframe>] {
         &self.frames
     }
 
@@ -164,13 +231,14 @@ impl KeyframeMap {
     }
 
     /// Adds a keyframe at `pose` with its scan (`base_link`: the returns kept for the grid
-    /// and the sensor's position), and closes a loop if it finds one.
+    /// and the sensor's position); a loop to close, if it finds and verifies one (none is
+    /// looked for while a job is out).
     pub fn add(
         &mut self,
         pose: Pose2,
         cloud: &[Vector3<f64>],
         sensor: Vector3<f64>,
-    ) -> Option<LoopClosure> {
+    ) -> Option<LoopJob> {
         let cfg = self.cfg;
         if let Some(&last) = self.graph.nodes.last() {
             let step = relative(last, pose);
@@ -192,7 +260,7 @@ impl KeyframeMap {
             .filter(|p| (self.band[0]..=self.band[1]).contains(&p.z))
             .map(|p| [p.x as f32, p.y as f32])
             .collect();
-        self.frames.push(Keyframe {
+        self.frames.push(Arc::new(Keyframe {
             travelled_m: self.travelled_m,
             band,
             cloud: cloud
@@ -200,16 +268,16 @@ impl KeyframeMap {
                 .map(|p| [p.x as f32, p.y as f32, p.z as f32])
                 .collect(),
             sensor: [sensor.x as f32, sensor.y as f32, sensor.z as f32],
-        });
+        }));
         self.graph.nodes.push(pose);
-        self.close_loop()
+        self.find_loop()
     }
 
-    /// Looks for a loop at the newest keyframe; closes it when verified.
-    fn close_loop(&mut self) -> Option<LoopClosure> {
+    /// Looks for a loop at the newest keyframe; the job that closes it, when verified.
+    fn find_loop(&mut self) -> Option<LoopJob> {
         let cfg = self.cfg;
         let k = self.frames.len() - 1;
-        if !cfg.close_loops {
+        if !cfg.close_loops || self.pending.is_some() {
             return None;
         }
         if self.last_loop_at.is_some_and(|at| k < at + cfg.loop_every) {
@@ -229,8 +297,8 @@ impl KeyframeMap {
             .min_by(|a, b| a.1.total_cmp(&b.1))?
             .0;
         let (found, fit) = self.verify(candidate, k)?;
-        let before = self.graph.clone();
-        self.graph.edges.push(Edge {
+        let mut graph = self.graph.clone();
+        graph.edges.push(Edge {
             from: candidate,
             to: k,
             measured: relative(self.graph.nodes[candidate], found),
@@ -241,21 +309,60 @@ impl KeyframeMap {
             ],
             is_loop: true,
         });
-        let (_, dropped) = self.graph.optimise_consistent(10, cfg.loop_gate_chi2);
         self.last_loop_at = Some(k);
-        if !dropped.is_empty() {
-            self.graph = before;
-            return None;
-        }
-        self.loops += 1;
-        let moved = self.graph.nodes[k];
-        let c = compose(moved, inverse(here));
-        Some(LoopClosure {
+        self.jobs += 1;
+        self.pending = Some(self.jobs);
+        Some(LoopJob {
+            id: self.jobs,
             from: candidate,
             to: k,
             fit,
-            correction: Pose2::new(c.x, c.y, wrap_angle(c.theta)),
+            graph,
+            frames: self.frames.clone(),
+            gate_chi2: cfg.loop_gate_chi2,
         })
+    }
+
+    /// The job out, if one is.
+    pub fn pending(&self) -> Option<u64> {
+        self.pending
+    }
+
+    /// Takes `solved` (of `job`, the job out): the graph as optimised, the keyframes added
+    /// since moved with the newest it held. The closure, when it held (None where its
+    /// loop edge was dropped, or for a job that is not the one out).
+    pub fn adopt(&mut self, job: &LoopJob, solved: &LoopSolved) -> Option<LoopClosure> {
+        if self.pending != Some(job.id) || solved.id != job.id {
+            return None;
+        }
+        self.pending = None;
+        let optimised = solved.graph.as_ref()?;
+        let k = job.to;
+        let c = compose(optimised.nodes[k], inverse(self.graph.nodes[k]));
+        let c = Pose2::new(c.x, c.y, wrap_angle(c.theta));
+        // The edges the job's graph had before its loop edge, then those added since.
+        let since = job.graph.edges.len() - 1;
+        let mut graph = optimised.clone();
+        graph
+            .nodes
+            .extend(self.graph.nodes[k + 1..].iter().map(|p| compose(c, *p)));
+        graph.edges.extend_from_slice(&self.graph.edges[since..]);
+        self.graph = graph;
+        self.loops += 1;
+        Some(LoopClosure {
+            from: job.from,
+            to: k,
+            fit: job.fit,
+            correction: c,
+        })
+    }
+
+    /// Folds the keyframes after `to` into `occupancy` at their poses (the grid a job
+    /// projected again holds keyframes 0..=`to`).
+    pub fn project_after(&self, to: usize, occupancy: &mut OccupancyMap, body: [f64; 4]) {
+        for (frame, &pose) in self.frames.iter().zip(&self.graph.nodes).skip(to + 1) {
+            project(occupancy, frame, pose, body);
+        }
     }
 
     /// Matches keyframe `k`'s wall returns against the submap around keyframe `j`; the
@@ -294,22 +401,19 @@ impl KeyframeMap {
         let (pose, fit) = search(&field, &scan, self.graph.nodes[k], &check)?;
         (fit >= cfg.verify_fit).then_some((pose, fit))
     }
+}
 
-    /// The grid projected again from every keyframe at its optimised pose; `body`: the
-    /// chair's box in `base_link`, free where the chair stood.
-    pub fn reproject(&self, occupancy: &mut OccupancyMap, body: [f64; 4]) {
-        occupancy.clear();
-        for (frame, &pose) in self.frames.iter().zip(&self.graph.nodes) {
-            occupancy.clear_body(pose, body);
-            let wide = |p: [f32; 3]| p.map(f64::from);
-            integrate(
-                occupancy,
-                pose,
-                frame.cloud.iter().map(|p| wide(*p)),
-                wide(frame.sensor),
-            );
-        }
-    }
+/// Folds keyframe `frame`, taken at `pose`, into `occupancy`: the chair's box (`body`)
+/// free, then its scan.
+fn project(occupancy: &mut OccupancyMap, frame: &Keyframe, pose: Pose2, body: [f64; 4]) {
+    occupancy.clear_body(pose, body);
+    let wide = |p: [f32; 3]| p.map(f64::from);
+    integrate(
+        occupancy,
+        pose,
+        frame.cloud.iter().map(|p| wide(*p)),
+        wide(frame.sensor),
+    );
 }
 
 /// Folds a scan (`base_link`: returns and the sensor's position) into `occupancy`, the

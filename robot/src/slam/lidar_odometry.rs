@@ -5,12 +5,14 @@
 //! map is built from the registered scans. Where a scan cannot be trusted (too few
 //! matches), the prediction stands and the map is not fed.
 
+use std::sync::Arc;
+
 use conav_protocol::{OccupancyGrid, PointCloud, Pose2};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::anywhere::{spread, PlaceIndex, Search};
 use super::config::LioConfig;
-use super::keyframes::{integrate, KeyframeConfig, KeyframeMap, LoopClosure};
+use super::keyframes::{integrate, KeyframeConfig, KeyframeMap, LoopClosure, LoopJob, LoopSolved};
 use super::map_check::{fit, refine, search, CheckConfig};
 use super::map_match::{match_scan, DistanceField, MatchConfig};
 use super::occupancy::{OccupancyConfig, OccupancyMap};
@@ -42,8 +44,11 @@ pub struct ScanReport {
     pub trusted: bool,
     /// On a given map: the share of the band's returns on the map's walls at the pose.
     pub map_fit: Option<f64>,
-    /// While mapping: the loop this revolution's keyframe closed.
+    /// While mapping: the loop this revolution closed (found at its keyframe, or adopted
+    /// from a job solved off the cycle).
     pub loop_closure: Option<LoopClosure>,
+    /// A loop found at this revolution's keyframe, to be solved off the cycle.
+    pub loop_work: Option<Handed<ClosureWork>>,
     /// The correspondence threshold used (m).
     pub threshold_m: f64,
 }
@@ -66,6 +71,58 @@ pub struct LidarOdometry {
     threshold: AdaptiveThreshold,
     /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
     last: Option<(f64, Pose2, Pose2)>,
+    /// Off the cycle: the closure out, its result once handed in (adopted at the next
+    /// revolution), and the last trusted revolution's points for the local map (`base_link`)
+    /// to start again from there.
+    work: Option<Handed<ClosureWork>>,
+    done: Option<Handed<ClosureDone>>,
+    last_points: Vec<Vector3<f64>>,
+}
+
+/// A value handed between the cycle and the main loop by reference (its equality: the
+/// same value), for what a recording does not hold.
+#[derive(Debug)]
+pub struct Handed<T>(pub Arc<T>);
+
+impl<T> Clone for Handed<T> {
+    fn clone(&self) -> Self {
+        Self(Arc::clone(&self.0))
+    }
+}
+
+impl<T> PartialEq for Handed<T> {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+/// A loop closure's costly part, for a worker: the job, the chair's box, the grid's
+/// settings.
+#[derive(Debug, Clone)]
+pub struct ClosureWork {
+    pub job: LoopJob,
+    body: [f64; 4],
+    grid: OccupancyConfig,
+}
+
+/// What a worker made of a [`ClosureWork`]: the graph optimised and the grid projected
+/// again (the same whoever made it).
+#[derive(Debug, Clone)]
+pub struct ClosureDone {
+    pub solved: LoopSolved,
+    occupancy: OccupancyMap,
+}
+
+impl ClosureWork {
+    pub fn id(&self) -> u64 {
+        self.job.id
+    }
+
+    pub fn solve(&self) -> ClosureDone {
+        let mut occupancy = OccupancyMap::new(self.grid);
+        let solved = self.job.solve(&mut occupancy, self.body);
+        ClosureDone { solved, occupancy }
+    }
 }
 
 /// The planar part of a rigid transform.
@@ -94,7 +151,47 @@ impl LidarOdometry {
                 cfg.max_range_m,
             ),
             last: None,
+            work: None,
+            done: None,
+            last_points: Vec::new(),
         }
+    }
+
+    /// The closure out, when one is: `done` is its result (None: solve it now, as a replay
+    /// does), adopted at the next revolution. False when it is not the one out.
+    pub fn hand_in(&mut self, id: u64, done: Option<Handed<ClosureDone>>) -> bool {
+        let Some(work) = self.work.as_ref().filter(|w| w.0.id() == id) else {
+            return false;
+        };
+        let done = done
+            .filter(|d| d.0.solved.id == id)
+            .unwrap_or_else(|| Handed(Arc::new(work.0.solve())));
+        self.done = Some(done);
+        true
+    }
+
+    /// Takes the closure handed in: the graph, the grid (with the keyframes since), the
+    /// last pose and the local map move with it. The correction, where it held.
+    fn adopt(&mut self, self_body: [f64; 4]) -> Option<LoopClosure> {
+        let done = self.done.take()?;
+        let work = self.work.take()?;
+        let (occupancy, keyframes) = self.occupancy.as_mut()?;
+        let closed = keyframes.adopt(&work.0.job, &done.0.solved)?;
+        // The grid the worker made, moved in where nothing else holds it (a big map).
+        *occupancy = Arc::try_unwrap(done.0).map_or_else(|d| d.occupancy.clone(), |d| d.occupancy);
+        keyframes.project_after(work.0.job.to, occupancy, self_body);
+        let c = closed.correction;
+        if let Some((t, pose, odom)) = self.last {
+            let moved = compose(c, pose);
+            self.last = Some((t, moved, odom));
+            self.map = VoxelMap::of(&self.cfg);
+            let at = lift(moved);
+            let again: Vec<Vector3<f64>> = (self.last_points.iter())
+                .map(|p| (at * Point3::from(*p)).coords)
+                .collect();
+            self.map.add(&again);
+        }
+        Some(closed)
     }
 
     /// The prediction's information (1/σ²) for a step of `moved_m` and `turned_rad`.
@@ -217,6 +314,7 @@ impl LidarOdometry {
             .or_else(|| self.field.as_ref().map(|(f, _, _)| f.resolution_m()));
         let scan = preprocess(cloud, &odom_at, self_body, &self.cfg, grid_m);
         let odom_end = odom_at(scan.end_s)?;
+        let adopted = self.adopt(self_body);
         let predicted = match self.last {
             Some((_, map_pose, odom_pose)) => compose(map_pose, relative(odom_pose, odom_end)),
             None => compose(map_from_odom, odom_end),
@@ -242,7 +340,8 @@ impl LidarOdometry {
             weakest: 0.0,
             trusted: true,
             map_fit: None,
-            loop_closure: None,
+            loop_closure: adopted,
+            loop_work: None,
             threshold_m,
         };
         if !self.map.is_empty() {
@@ -295,17 +394,34 @@ impl LidarOdometry {
             if let Some((occupancy, keyframes)) = &mut self.occupancy {
                 let m = &cloud.base_from_lidar;
                 let sensor = Vector3::new(f64::from(m.x), f64::from(m.y), f64::from(m.z));
-                let closed = if keyframes.wants(report.map_from_base) {
+                let job = if keyframes.wants(report.map_from_base) {
                     keyframes.add(report.map_from_base, &scan.plan_points, sensor)
                 } else {
                     None
                 };
+                let off_cycle = keyframes.config().off_cycle;
+                // In the cycle: the graph optimised and the grid projected again now.
+                let closed = job.as_ref().filter(|_| !off_cycle).and_then(|job| {
+                    let solved = job.solve(occupancy, self_body);
+                    keyframes.adopt(job, &solved)
+                });
+                if let Some(job) = job.filter(|_| off_cycle) {
+                    let work = Handed(Arc::new(ClosureWork {
+                        job,
+                        body: self_body,
+                        grid: occupancy.config(),
+                    }));
+                    report.loop_work = Some(work.clone());
+                    self.work = Some(work);
+                }
+                if off_cycle {
+                    self.last_points.clone_from(&scan.map_points);
+                }
                 match closed {
                     Some(c) => {
-                        // The graph moved: the grid is projected again from every
+                        // The graph moved: the grid was projected again from every
                         // keyframe, and the estimate (with the local map, rebuilt from
                         // the next revolution) moves with the newest keyframe.
-                        keyframes.reproject(occupancy, self_body);
                         report.map_from_base = compose(c.correction, report.map_from_base);
                         report.loop_closure = Some(c);
                         self.map = VoxelMap::of(&self.cfg);

@@ -11,6 +11,7 @@
 //! odometry mapped offline).
 
 pub mod anywhere;
+pub mod closures;
 pub mod config;
 pub mod envelope;
 pub mod keyframes;

@@ -107,6 +107,11 @@ impl OccupancyMap {
         self.chunks.clear();
     }
 
+    /// Its settings: an empty map like it is `OccupancyMap::new(map.config())`.
+    pub fn config(&self) -> OccupancyConfig {
+        self.cfg
+    }
+
     fn cell(&self, x: f64, y: f64) -> (i64, i64) {
         let r = self.cfg.resolution_m;
         (crate::geometry::cell(x, r), crate::geometry::cell(y, r))

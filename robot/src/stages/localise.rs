@@ -19,6 +19,7 @@ use crate::geometry::{inverse, wrap_angle};
 use crate::hal::{EncoderReading, ImuSample};
 use crate::slam::anywhere::{Hypotheses, Search, Verdict};
 use crate::slam::keyframes::KeyframeConfig;
+use crate::slam::lidar_odometry::{ClosureWork, Handed};
 use crate::slam::map_check::CheckConfig;
 use crate::slam::map_match::MatchConfig;
 use crate::slam::occupancy::OccupancyConfig;
@@ -100,6 +101,24 @@ pub struct Located {
     pub relocated: bool,
     /// While mapping, every `adopt_grid_s`: the grid built so far, to become the map.
     pub built: Option<OccupancyGrid>,
+    /// While mapping off the cycle: a loop found at this revolution, for the main loop's
+    /// worker to solve (its id comes back in `Inputs::adopt_loop`).
+    pub loop_work: Option<Handed<ClosureWork>>,
+}
+
+impl Located {
+    /// The chair localised at `pose`, and nothing else this cycle (for tests and benches
+    /// of the stages after this one).
+    pub fn at(pose: Pose2) -> Self {
+        Self {
+            pose,
+            estimate: None,
+            localised: true,
+            relocated: false,
+            built: None,
+            loop_work: None,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -211,8 +230,13 @@ impl Localiser {
     ) -> Located {
         let now = inputs.now;
         self.update(now, inputs.encoders, &inputs.imu);
+        if let (Some(id), Some(lio)) = (inputs.adopt_loop, self.lio.as_mut()) {
+            lio.hand_in(id, inputs.solved_loop.clone());
+        }
+        let mut loop_work = None;
         let estimate = inputs.cloud.as_ref().map(|cloud| {
             let report = self.register(now, cloud, self_body, events).cloned();
+            loop_work = report.as_ref().and_then(|r| r.loop_work.clone());
             PoseEstimate {
                 stamp: now,
                 frame: "map".into(),
@@ -236,6 +260,7 @@ impl Localiser {
             localised: !self.lost,
             relocated: std::mem::take(&mut self.jumped),
             built: self.adoption_due(now),
+            loop_work,
         }
     }
 

@@ -678,13 +678,7 @@ mod tests {
 
     /// The chair localised at `pose`.
     fn at(pose: Pose2) -> Located {
-        Located {
-            pose,
-            estimate: None,
-            localised: true,
-            relocated: false,
-            built: None,
-        }
+        Located::at(pose)
     }
 
     /// Sees `seen` once from the origin, then stands at `then` for 15 s of revolutions that

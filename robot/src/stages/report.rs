@@ -112,6 +112,7 @@ impl Reporter {
             pose: located.estimate,
             tracks: inputs_had_cloud.then(|| tracks(perception, now)).flatten(),
             keep_blend: None,
+            loop_work: located.loop_work,
         }
     }
 
