@@ -101,7 +101,9 @@ impl Recording {
     }
 
     /// Adds one cycle: its inputs and the fingerprint of the outputs the node made.
-    pub fn push(&mut self, inputs: Inputs, outputs: u64) {
+    pub fn push(&mut self, mut inputs: Inputs, outputs: u64) {
+        // A closure's result is not recorded (a replay solves it again): not kept either.
+        inputs.solved_loop = None;
         self.cycles.push(inputs);
         self.outputs.push(outputs);
     }

@@ -13,7 +13,7 @@ use std::time::Instant;
 use conav_protocol::ChairId;
 use conav_robot::slam::closures::Closures;
 use conav_robot::NodeConfig;
-use conav_sim::mapping::map_on;
+use conav_sim::mapping::{map_on, places};
 use conav_sim::{resolve, Harness, MapSource, SimConfig};
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -37,16 +37,7 @@ fn drive(off_cycle: bool) {
     if off_cycle {
         h = h.solving_closures(Closures::worker().expect("a thread"));
     }
-    let route: Vec<_> = ["b", "c", "end", "start", "b"]
-        .iter()
-        .map(|n| {
-            ring.destinations
-                .iter()
-                .find(|d| d.name == *n)
-                .unwrap()
-                .clone()
-        })
-        .collect();
+    let route = places(&ring, &["b", "c", "end", "start", "b"]);
     let started = Instant::now();
     let (built, mut h) = map_on(h, &ring, &route, 120.0, |_| {}).expect("a map");
     let wall = started.elapsed().as_secs_f64();

@@ -182,10 +182,7 @@ pub fn build_map_with(
             .cloned()
             .collect()
     } else {
-        route
-            .iter()
-            .filter_map(|n| scenario.destinations.iter().find(|d| d.name == *n).cloned())
-            .collect()
+        places(scenario, route)
     };
     let chair = ChairId::new("mapper").ok()?;
     let h = Harness::build(
@@ -197,6 +194,17 @@ pub fn build_map_with(
         MapSource::Mapping,
     );
     map_on(h, scenario, &route, limit_s, progress).map(|(built, _)| built)
+}
+
+/// `scenario`'s destinations named in `names`, in that order (unknown names left out).
+pub fn places(scenario: &Scenario, names: &[impl AsRef<str>]) -> Vec<Place> {
+    (names.iter())
+        .filter_map(|n| {
+            (scenario.destinations.iter())
+                .find(|d| d.name == n.as_ref())
+                .cloned()
+        })
+        .collect()
 }
 
 /// The drive of [`build_map_with`] on harness `h` (a mapping node, built as the caller

@@ -6,7 +6,7 @@
 use conav_protocol::ChairId;
 use conav_robot::slam::closures::Closures;
 use conav_robot::NodeConfig;
-use conav_sim::mapping::{build_map_with, map_on, BuiltMap};
+use conav_sim::mapping::{build_map_with, map_on, places, BuiltMap};
 use conav_sim::{resolve, Harness, MapSource, SimConfig};
 
 const ROUTE: [&str; 5] = ["b", "c", "end", "start", "b"];
@@ -42,16 +42,7 @@ fn a_loop_solved_off_the_cycle_takes_the_drift_out_and_replays_bit_for_bit() {
     )
     .recording()
     .solving_closures(Closures::after(5));
-    let route: Vec<_> = ROUTE
-        .iter()
-        .map(|n| {
-            ring.destinations
-                .iter()
-                .find(|d| d.name == *n)
-                .unwrap()
-                .clone()
-        })
-        .collect();
+    let route = places(&ring, &ROUTE);
     let (built, mut h) = map_on(h, &ring, &route, 120.0, |_| {}).expect("a map");
     let without = built.odometry_end_error_m().expect("keyframes");
     eprintln!(
