@@ -1,12 +1,16 @@
 //! Loop closure on the ring: driven once round and on, with a local map too small to hold
 //! the whole building (as in one larger than the LiDAR's reach), the odometry drifts; the
 //! keyframes' pose graph finds the loop when the chair comes back to the start, and the
-//! corrected pose and map are back on the building.
+//! corrected pose and map are back on the building. One drive (they cost 20 s each): with
+//! the closures solved off the cycle, as `conav robot` and `conav sim` map, which goes
+//! through the same solve and adoption as the cycle's own, later. (Handed back at the next
+//! cycle, the drive is the cycle's own to the millimetre: 0.162 m and 0.023 m, 11 closures;
+//! `cargo bench -p conav-sim --bench closures` drives both.)
 
 use conav_protocol::ChairId;
 use conav_robot::slam::closures::Closures;
 use conav_robot::NodeConfig;
-use conav_sim::mapping::{build_map_with, map_on, places, BuiltMap};
+use conav_sim::mapping::{map_on, places};
 use conav_sim::{resolve, Harness, MapSource, SimConfig};
 
 const ROUTE: [&str; 5] = ["b", "c", "end", "start", "b"];
@@ -17,16 +21,11 @@ fn config() -> NodeConfig {
     cfg
 }
 
-fn drive() -> BuiltMap {
-    let ring = resolve("ring").unwrap();
-    let route: Vec<String> = ROUTE.map(String::from).to_vec();
-    build_map_with(&ring, 81, &route, 120.0, config(), |_| {}).expect("a map")
-}
-
-/// Off the control cycle: the same drive, each closure found handed back to the node a
-/// tenth of a second (5 cycles) after, as a worker's result would come, and adopted at the
-/// revolution after that. The drift is taken out as in the cycle, and the recording (which
-/// names the cycle each closure was handed back at) replays bit for bit.
+/// Each closure found is handed back to the node a tenth of a second (5 cycles) after, as a
+/// worker's result would come, and adopted at the revolution after that. The drift is taken
+/// out (the end compared with the drive's own keyframes' sequential edges chained: the end
+/// on the odometry alone), and the recording, which names the cycle each closure was handed
+/// back at, replays bit for bit.
 #[test]
 fn a_loop_solved_off_the_cycle_takes_the_drift_out_and_replays_bit_for_bit() {
     let ring = resolve("ring").unwrap();
@@ -68,27 +67,5 @@ fn a_loop_solved_off_the_cycle_takes_the_drift_out_and_replays_bit_for_bit() {
     assert_eq!(
         first_difference, None,
         "outputs differ from cycle {first_difference:?}"
-    );
-}
-
-#[test]
-fn the_loop_is_closed_and_the_drift_taken_out() {
-    // One drive, compared with itself: the end on the odometry alone is its keyframes'
-    // sequential edges chained. (A second drive with loop closure off cost as much again
-    // and drifted along another path.)
-    let with = drive();
-    let without = with.odometry_end_error_m().expect("keyframes");
-    eprintln!(
-        "ring, once round and on ({:.1} m): end error {:.3} m on the odometry alone, {:.3} m with {} closure(s), {} keyframes",
-        with.distance_m, without, with.end_error_m, with.loop_closures, with.keyframes.len()
-    );
-    assert_eq!(with.reached, 5);
-    assert!(with.loop_closures >= 1, "a loop closed");
-    // What it must show: the closures take a large part of the drift out.
-    assert!(
-        with.end_error_m < 0.7 * without,
-        "{:.3} m against {:.3} m",
-        with.end_error_m,
-        without
     );
 }

@@ -72,11 +72,11 @@ pub struct LidarOdometry {
     /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
     last: Option<(f64, Pose2, Pose2)>,
     /// Off the cycle: the closure out, its result once handed in (adopted at the next
-    /// revolution), and the last trusted revolution's points for the local map (`base_link`)
-    /// to start again from there.
+    /// revolution), and the last trusted revolution's pose and points (`base_link`), for
+    /// the local map to start again from there.
     work: Option<Handed<ClosureWork>>,
     done: Option<Handed<ClosureDone>>,
-    last_points: Vec<Vector3<f64>>,
+    last_points: (Pose2, Vec<Vector3<f64>>),
 }
 
 /// A value handed between the cycle and the main loop by reference (its equality: the
@@ -153,7 +153,7 @@ impl LidarOdometry {
             last: None,
             work: None,
             done: None,
-            last_points: Vec::new(),
+            last_points: (Pose2::default(), Vec::new()),
         }
     }
 
@@ -182,11 +182,11 @@ impl LidarOdometry {
         keyframes.project_after(work.0.job.to, occupancy, self_body);
         let c = closed.correction;
         if let Some((t, pose, odom)) = self.last {
-            let moved = compose(c, pose);
-            self.last = Some((t, moved, odom));
+            self.last = Some((t, compose(c, pose), odom));
             self.map = VoxelMap::of(&self.cfg);
-            let at = lift(moved);
-            let again: Vec<Vector3<f64>> = (self.last_points.iter())
+            let (seen_at, points) = &self.last_points;
+            let at = lift(compose(c, *seen_at));
+            let again: Vec<Vector3<f64>> = (points.iter())
                 .map(|p| (at * Point3::from(*p)).coords)
                 .collect();
             self.map.add(&again);
@@ -415,7 +415,8 @@ impl LidarOdometry {
                     self.work = Some(work);
                 }
                 if off_cycle {
-                    self.last_points.clone_from(&scan.map_points);
+                    self.last_points.0 = report.map_from_base;
+                    self.last_points.1.clone_from(&scan.map_points);
                 }
                 match closed {
                     Some(c) => {
