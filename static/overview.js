@@ -207,8 +207,18 @@ function put(c, sel, text) {
   c.q(sel).textContent = text;
 }
 
+// An e-stop the status stream shows engaging raises the alarm as its event does: a status
+// comes five times a second, so one lost event sample does not leave a caregiver unwarned.
+// Whichever comes first sounds; the other, within ESTOP_ONCE_MS, only shows.
+const ESTOP_ONCE_MS = 3000;
 function onStatus(c, s) {
+  const engaged = Boolean(s.estop) && c.status !== null && c.status !== undefined && !c.status.estop;
   c.status = s;
+  if (engaged && performance.now() - (c.estopRaisedAt ?? -Infinity) > ESTOP_ONCE_MS) {
+    c.estopRaisedAt = performance.now();
+    showLast(c, `${labelOf("estop")}: e-stop engaged`, true);
+    raise(c, { kind: "estop", message: "e-stop engaged", severity: "critical" });
+  }
   c.statusAt = performance.now();
   c.dirty = true;
   if (c.stale) {
@@ -249,7 +259,13 @@ function onEvent(c, e) {
   if (e.severity !== "info" || !c.last) showLast(c, text, e.severity === "critical");
   // Replayed by the bridge from before this page looked: shown, not sounded.
   const fresh = c.status && typeof e.stamp === "number" && e.stamp >= c.status.stamp - REPLAY_S;
-  if (fresh && isAlarm(e, c)) raise(c, e);
+  if (fresh && isAlarm(e, c)) {
+    if (e.kind === "estop") {
+      if (performance.now() - (c.estopRaisedAt ?? -Infinity) <= ESTOP_ONCE_MS) return;
+      c.estopRaisedAt = performance.now();
+    }
+    raise(c, e);
+  }
 }
 
 function showLast(c, text, critical = false) {

@@ -70,8 +70,11 @@ impl Arbiter {
     pub fn set_rider(&mut self, session: &RiderSession) -> (String, RiderBlend) {
         let fixed = self.cfg.fixed();
         let l = &self.cfg.learn;
+        // A kept blend from a file is checked where it is read; one from elsewhere (a
+        // recording) that is not a number is not taken.
+        let usable = |k: &RiderBlend| k.lambda.is_finite() && k.window_s.is_finite();
         let blend = match session.kept {
-            Some(k) if !session.reset => RiderBlend {
+            Some(k) if !session.reset && usable(&k) => RiderBlend {
                 lambda: k.lambda.clamp(l.lambda_min, l.lambda_max),
                 window_s: k.window_s.clamp(l.window_min_s, l.window_max_s),
                 overrides: k.overrides,
