@@ -30,6 +30,11 @@ pub struct AccuracyArgs {
     /// draw), each finding itself by the search of the whole map from one revolution.
     #[arg(long, value_name = "N")]
     anywhere: Option<usize>,
+    /// A setting of the robot's (`localise.lio.max_points_per_voxel=40`) or, under `sim.`,
+    /// of the simulator's (`sim.lidar.noise_std_m=0.01`), as a study arm takes them
+    /// (repeatable). The surveyed map stays the default survey's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    settings: Vec<String>,
 }
 
 /// One run's figures.
@@ -41,26 +46,31 @@ struct Figures {
     collisions: usize,
     /// The built grid's occupied cells against the scenario's solids: precision, recall.
     map: Option<(f64, f64)>,
+    /// The estimate's mean offset from the truth along the chair's heading and to its left.
+    offset_m: (f64, f64),
 }
 
-fn run(
-    scenario: &conav_sim::Scenario,
-    seed: u64,
-    (lidar, matching): (bool, bool),
+/// What every run of one `conav accuracy` shares.
+struct Drives<'a> {
+    scenario: &'a conav_sim::Scenario,
     limit_s: f64,
     verbose: bool,
-    map: Option<&conav_robot::MapData>,
-) -> Result<Figures> {
-    let mut cfg = NodeConfig::default();
+    map: Option<&'a conav_robot::MapData>,
+    node: NodeConfig,
+    sim: SimConfig,
+}
+
+fn run(d: &Drives<'_>, seed: u64, (lidar, matching): (bool, bool)) -> Result<Figures> {
+    let (scenario, limit_s, verbose, map) = (d.scenario, d.limit_s, d.verbose, d.map);
+    let mut cfg = d.node;
     cfg.localise.lidar_odometry = lidar;
     cfg.localise.map_matching = matching;
     cfg.localise.build_grid = lidar;
     let chair = ChairId::new("eval")?;
+    let simcfg = d.sim;
     let mut h = match map {
-        Some(m) => Harness::with_map(scenario, chair, seed, SimConfig::default(), cfg, m.clone()),
-        None => {
-            conav_sim::mapping::on_survey_with(scenario, chair, seed, SimConfig::default(), cfg)
-        }
+        Some(m) => Harness::with_map(scenario, chair, seed, simcfg, cfg, m.clone()),
+        None => conav_sim::mapping::on_survey_with(scenario, chair, seed, simcfg, cfg),
     };
     let goal = Command::Goal(GoalCommand {
         destination: Some("end".into()),
@@ -70,6 +80,9 @@ fn run(
     let mut last = h.truth().pose;
     let mut reached = false;
     let mut collisions = 0;
+    // The estimate's offset from the truth in the chair's frame, summed: along its heading
+    // and to its left. A steady lean shows here where the RMSE only grows.
+    let (mut along, mut across) = (0.0, 0.0);
     while h.sim.time_s() < limit_s {
         let t = h.sim.time_s();
         // Two seconds at rest first: the gyro's bias is learned with the wheels still.
@@ -78,6 +91,9 @@ fn run(
         } else {
             Vec::new()
         };
+        // The truth at the instant the cycle's estimate is for (before the simulator steps
+        // on to the next cycle: 20 ms, 1.4 cm at 0.7 m/s).
+        let truth = h.truth().pose;
         let out = h.step(commands);
         if verbose {
             for e in out
@@ -93,9 +109,11 @@ fn run(
             .iter()
             .filter(|e| e.kind == conav_protocol::EventKind::Collision)
             .count();
-        let truth = h.truth().pose;
         let est = out.status.pose;
-        sq += (est.x - truth.x).powi(2) + (est.y - truth.y).powi(2);
+        let (ex, ey) = (est.x - truth.x, est.y - truth.y);
+        sq += ex * ex + ey * ey;
+        along += ex * truth.theta.cos() + ey * truth.theta.sin();
+        across += -ex * truth.theta.sin() + ey * truth.theta.cos();
         n += 1;
         distance_m += (truth.x - last.x).hypot(truth.y - last.y);
         last = truth;
@@ -129,6 +147,7 @@ fn run(
         reached,
         distance_m,
         ate_rmse_m: (sq / n.max(1) as f64).sqrt(),
+        offset_m: (along / n.max(1) as f64, across / n.max(1) as f64),
         end_error_m: (est.x - truth.x).hypot(est.y - truth.y),
         collisions,
     })
@@ -149,7 +168,13 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         }
         None => None,
     };
+    let configured =
+        conav_sim::study::arms::parse_arm(&format!("accuracy:{}", args.settings.join(",")))
+            .map_err(|e| anyhow::anyhow!("--set: {}", e.trim_start_matches("arm accuracy: ")))?;
     if let Some(starts) = args.anywhere {
+        if !args.settings.is_empty() {
+            bail!("--set applies to the drives; --anywhere searches with the default settings");
+        }
         if starts == 0 {
             bail!("--anywhere must be at least 1");
         }
@@ -159,29 +184,32 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         };
         return super::anywhere::run(&scenario, &map, starts, args.seeds[0]);
     }
-    println!("seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions  map precision / recall");
+    let drives = Drives {
+        scenario: &scenario,
+        limit_s: args.limit,
+        verbose: args.verbose,
+        map: map.as_ref(),
+        node: configured.node,
+        sim: configured.sim,
+    };
+    println!("seed  localisation        reached  distance  ATE RMSE  end error  drift    collisions  offset along / across  map precision / recall");
     for &seed in &args.seeds {
         for (mode, name) in [
             ((false, false), "wheels + gyro"),
             ((true, false), "LiDAR-inertial"),
             ((true, true), "LIO + map matching"),
         ] {
-            let f = run(
-                &scenario,
-                seed,
-                mode,
-                args.limit,
-                args.verbose,
-                map.as_ref(),
-            )?;
+            let f = run(&drives, seed, mode)?;
             println!(
-                "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {:<10}  {}",
+                "{seed:<5} {name:<19} {:<8} {:>6.2} m  {:>6.3} m  {:>7.3} m  {:>5.2} %  {:<10}  {:+.3} m / {:+.3} m     {}",
                 if f.reached { "yes" } else { "no" },
                 f.distance_m,
                 f.ate_rmse_m,
                 f.end_error_m,
                 100.0 * f.end_error_m / f.distance_m.max(1e-9),
                 f.collisions,
+                f.offset_m.0,
+                f.offset_m.1,
                 f.map.map_or_else(
                     || "—".to_owned(),
                     |(p, r)| format!("{:.1} % / {:.1} %", 100.0 * p, 100.0 * r)

@@ -9,9 +9,14 @@ pub struct LioConfig {
     /// Returns farther than this are dropped (m): indoors nothing useful lies beyond, and
     /// far points are few and noisy.
     pub max_range_m: f64,
-    /// The scan is thinned to one point per cube of this side before registration (m):
-    /// about 2,000 points a revolution in the corridor, enough to constrain six degrees.
+    /// The scan is thinned to one point per cube of this side before registration (m),
+    /// the centroid of the returns in it: about 2,000 points a revolution in the
+    /// corridor, enough to constrain six degrees.
     pub scan_voxel_m: f64,
+    /// Which of a cube's returns stands for it after thinning (`first`, or `centroid`;
+    /// docs/architecture.md has what each does to the estimate).
+    #[serde(default)]
+    pub thinning: ThinBy,
     /// The local map's voxels (m): each holds a plane fitted to its points; 0.4 m resolves a
     /// whiteboard's face and a wall's corner apart.
     pub map_voxel_m: f64,
@@ -58,6 +63,7 @@ impl Default for LioConfig {
             min_range_m: 0.5,
             max_range_m: 30.0,
             scan_voxel_m: 0.2,
+            thinning: ThinBy::First,
             map_voxel_m: 0.4,
             max_points_per_voxel: 20,
             map_radius_m: 30.0,
@@ -76,4 +82,19 @@ impl Default for LioConfig {
             single_ring: false,
         }
     }
+}
+
+/// Which return stands for a cube of the scan after thinning.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThinBy {
+    /// The first return to land in it (KISS-ICP's choice), in firing order.
+    #[default]
+    First,
+    /// The centroid of its returns (PCL's voxel grid, as FAST-LIO and LIO-SAM thin). With
+    /// range noise the first return of a cube that a surface only grazes is a tail of that
+    /// noise, and keeping it pulls each surface toward the cubes' faces; the centroid does
+    /// not. In the corridor the odometry's lean across it (3–5 cm) goes, and on the ring
+    /// with an 8 m local map its closures take out less of the drift (docs/architecture.md).
+    Centroid,
 }

@@ -6,12 +6,12 @@
 //! measured between the point's firing time and the end (the gyro's rotation over the
 //! sweep, the wheels' distance). Without it a turning chair's walls smear and bend.
 
-use crate::hashing::CellSet;
+use crate::hashing::{CellMap, CellSet};
 
 use conav_protocol::{PointCloud, Pose2};
 use nalgebra::{Isometry3, Vector3};
 
-use super::config::LioConfig;
+use super::config::{LioConfig, ThinBy};
 use crate::geometry::{cell, compose, inverse};
 use crate::perception::transform::Rigid3;
 
@@ -47,20 +47,13 @@ pub fn preprocess(
     let end_from_odom = odom_at(end_s).map(inverse);
     let [bx0, bx1, by0, by1] = self_body;
     let (min2, max2) = (cfg.min_range_m.powi(2), cfg.max_range_m.powi(2));
-    // One cell set per thinning, sized for the whole revolution (no rehash on the way);
-    // the registration's cells are pairs of the map's (a point new to a coarse cell is new
-    // to its fine one), so only a fine cell's first point is looked up twice.
     let n = cloud.points.len();
-    let mut seen = CellSet::with_capacity_and_hasher(n / 4, Default::default());
-    let mut seen_fine = CellSet::with_capacity_and_hasher(n / 2, Default::default());
+    let mut thin = Thinning::new(cfg.thinning, n, 0.5 * cfg.scan_voxel_m);
     let mut seen_plan = CellSet::with_capacity_and_hasher(
         if grid_m.is_some() { n / 2 } else { 0 },
         Default::default(),
     );
     let mut plan_points = Vec::new();
-    let mut points = Vec::new();
-    let mut map_points = Vec::new();
-    let fine_m = 0.5 * cfg.scan_voxel_m;
     let mut deskew = Deskew::new(cloud.stamp, end_from_odom, &odom_at);
     for p in &cloud.points {
         let local = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
@@ -73,17 +66,7 @@ pub fn preprocess(
             continue;
         }
         let at_end = deskew.carry(f64::from(p.t), q);
-        let fine = [
-            cell(at_end.x, fine_m),
-            cell(at_end.y, fine_m),
-            cell(at_end.z, fine_m),
-        ];
-        if seen_fine.insert(pack(fine)) {
-            map_points.push(at_end);
-            if seen.insert(pack(fine.map(|v| v.div_euclid(2)))) {
-                points.push(at_end);
-            }
-        }
+        thin.add(at_end);
         if let Some(grid_m) = grid_m {
             let band = (at_end.z / 0.5).floor().clamp(-1.0, 4.0) as i64;
             if seen_plan.insert(pack([cell(at_end.x, grid_m), cell(at_end.y, grid_m), band])) {
@@ -91,11 +74,120 @@ pub fn preprocess(
             }
         }
     }
+    let (points, map_points) = thin.finish();
     Scan {
         end_s,
         points,
         map_points,
         plan_points,
+    }
+}
+
+/// The two thinnings of a revolution (the map's cubes of `fine_m`, the registration's of
+/// twice that), as [`ThinBy`] says.
+enum Thinning {
+    /// One cell set per thinning, sized for the whole revolution (no rehash on the way);
+    /// the registration's cells are pairs of the map's (a point new to a coarse cell is
+    /// new to its fine one), so only a fine cell's first point is looked up twice.
+    First {
+        fine_m: f64,
+        seen: CellSet<u64>,
+        seen_fine: CellSet<u64>,
+        points: Vec<Vector3<f64>>,
+        map_points: Vec<Vector3<f64>>,
+    },
+    /// Each fine cube's sum of returns and their count, in the order first met; the
+    /// coarse cubes' centroids are made from the fine ones' at the end.
+    Centroid {
+        fine_m: f64,
+        index: CellMap<u64, u32>,
+        cubes: Vec<([i64; 3], Vector3<f64>, f64)>,
+    },
+}
+
+impl Thinning {
+    fn new(by: ThinBy, n: usize, fine_m: f64) -> Self {
+        match by {
+            ThinBy::First => Self::First {
+                fine_m,
+                seen: CellSet::with_capacity_and_hasher(n / 4, Default::default()),
+                seen_fine: CellSet::with_capacity_and_hasher(n / 2, Default::default()),
+                points: Vec::new(),
+                map_points: Vec::new(),
+            },
+            ThinBy::Centroid => Self::Centroid {
+                fine_m,
+                index: CellMap::with_capacity_and_hasher(n / 2, Default::default()),
+                cubes: Vec::with_capacity(n / 2),
+            },
+        }
+    }
+
+    fn add(&mut self, p: Vector3<f64>) {
+        match self {
+            Self::First {
+                fine_m,
+                seen,
+                seen_fine,
+                points,
+                map_points,
+            } => {
+                let fine = [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)];
+                if seen_fine.insert(pack(fine)) {
+                    map_points.push(p);
+                    if seen.insert(pack(fine.map(|v| v.div_euclid(2)))) {
+                        points.push(p);
+                    }
+                }
+            }
+            Self::Centroid {
+                fine_m,
+                index,
+                cubes,
+            } => {
+                let key = [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)];
+                let next = cubes.len() as u32;
+                let at = *index.entry(pack(key)).or_insert(next);
+                match cubes.get_mut(at as usize) {
+                    Some(c) => {
+                        c.1 += p;
+                        c.2 += 1.0;
+                    }
+                    None => cubes.push((key, p, 1.0)),
+                }
+            }
+        }
+    }
+
+    /// The registration's points and the map's.
+    fn finish(self) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        match self {
+            Self::First {
+                points, map_points, ..
+            } => (points, map_points),
+            Self::Centroid { cubes, .. } => {
+                let map_points = cubes.iter().map(|(_, sum, k)| sum / *k).collect();
+                let mut index = CellMap::<u64, u32>::with_capacity_and_hasher(
+                    cubes.len() / 2,
+                    Default::default(),
+                );
+                let mut coarse: Vec<(Vector3<f64>, f64)> = Vec::with_capacity(cubes.len() / 2);
+                for (key, sum, k) in &cubes {
+                    let next = coarse.len() as u32;
+                    let at = *index
+                        .entry(pack(key.map(|v| v.div_euclid(2))))
+                        .or_insert(next);
+                    match coarse.get_mut(at as usize) {
+                        Some(c) => {
+                            c.0 += sum;
+                            c.1 += k;
+                        }
+                        None => coarse.push((*sum, *k)),
+                    }
+                }
+                (coarse.iter().map(|(sum, k)| sum / *k).collect(), map_points)
+            }
+        }
     }
 }
 
@@ -236,5 +328,83 @@ mod tests {
             .points
             .iter()
             .all(|p| p.norm() > 0.5 && p.norm() < 30.0));
+    }
+
+    /// A wall 3.05 m ahead, seen by a sensor at the origin with 3 cm of range noise along
+    /// its rays: the centroids keep one point per cube, as the first returns do, and the
+    /// cubes on the wall (not those that only the noise's tail reached) stand much nearer
+    /// to it.
+    #[test]
+    fn centroids_keep_every_cube_and_average_the_range_noise_out() {
+        let mut points = Vec::new();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..100 {
+            for j in 0..40 {
+                // Off the cubes' faces, five rows and columns of returns to a cube.
+                let (y, z) = (-0.99 + 0.02 * f64::from(i), 0.21 + 0.02 * f64::from(j));
+                let ray = Vector3::new(3.05, y, z);
+                // Box–Muller: a normal draw of the range error.
+                let noise = 0.03
+                    * (-2.0 * uniform().max(1e-12).ln()).sqrt()
+                    * (std::f64::consts::TAU * uniform()).cos();
+                let p = ray * (1.0 + noise / ray.norm());
+                points.push(CloudPoint {
+                    x: p.x as f32,
+                    y: p.y as f32,
+                    z: p.z as f32,
+                    ..CloudPoint::default()
+                });
+            }
+        }
+        let cloud = PointCloud {
+            stamp: 0.0,
+            scan_duration_s: 0.1,
+            base_from_lidar: Mount::default(),
+            points,
+        };
+        let thinned = |thinning| {
+            let cfg = LioConfig {
+                thinning,
+                ..LioConfig::default()
+            };
+            preprocess(&cloud, |_| None, [0.0; 4], &cfg, None)
+        };
+        let (first, centroid) = (thinned(ThinBy::First), thinned(ThinBy::Centroid));
+        // Over the cubes the wall runs through (x from 3.0 to 3.2 for the registration's,
+        // to 3.1 for the map's), away from its edges (where the noise spills a return or two
+        // into cubes of their own).
+        let off_the_wall = |pts: &[Vector3<f64>], to: f64| {
+            let on: Vec<f64> = (pts.iter())
+                .filter(|p| {
+                    (3.0..to).contains(&p.x) && p.y.abs() < 0.8 && (0.4..0.8).contains(&p.z)
+                })
+                .map(|p| (p.x - 3.05).powi(2))
+                .collect();
+            (on.iter().sum::<f64>() / on.len() as f64).sqrt()
+        };
+        assert_eq!(first.points.len(), centroid.points.len());
+        assert_eq!(first.map_points.len(), centroid.map_points.len());
+        let (a, b) = (
+            off_the_wall(&first.points, 3.2),
+            off_the_wall(&centroid.points, 3.2),
+        );
+        assert!(
+            a > 0.015 && b < 0.3 * a,
+            "first returns {a:.4} m, centroids {b:.4} m"
+        );
+        let (a, b) = (
+            off_the_wall(&first.map_points, 3.1),
+            off_the_wall(&centroid.map_points, 3.1),
+        );
+        assert!(
+            a > 0.015 && b < 0.5 * a,
+            "first returns {a:.4} m, centroids {b:.4} m"
+        );
     }
 }
