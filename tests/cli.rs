@@ -53,6 +53,37 @@ fn unknown_scenario_and_unreadable_file_are_clear_errors() {
     );
 }
 
+/// `conav accuracy --set` takes the robot's and the simulator's settings as a study arm
+/// does, and refuses a wrong one by its name before any drive.
+#[test]
+fn accuracy_refuses_a_setting_it_does_not_know_by_its_name() {
+    for (set, says) in [
+        (
+            "localise.lio.thinning=middle",
+            "localise.lio.thinning: unknown variant `middle`",
+        ),
+        ("sim.lidar.noise=0", "no such setting \"noise\""),
+        ("localise.lio.scan_voxel_m", "is not KEY=VALUE"),
+    ] {
+        let out = conav(&["accuracy", "--seed", "1", "--set", set]);
+        assert!(!out.status.success(), "{set}");
+        assert!(stderr(&out).contains(says), "{set}: {}", stderr(&out));
+    }
+    let out = conav(&[
+        "accuracy",
+        "--anywhere",
+        "3",
+        "--set",
+        "localise.lio.thinning=centroid",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("--set applies to the drives"),
+        "{}",
+        stderr(&out)
+    );
+}
+
 #[test]
 fn a_bad_scenario_file_names_its_line_and_field() {
     let dir = std::env::temp_dir().join(format!("conav-cli-{}", std::process::id()));
