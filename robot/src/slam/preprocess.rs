@@ -96,13 +96,41 @@ enum Thinning {
         points: Vec<Vector3<f64>>,
         map_points: Vec<Vector3<f64>>,
     },
-    /// Each fine cube's sum of returns and their count, in the order first met; the
-    /// coarse cubes' centroids are made from the fine ones' at the end.
-    Centroid {
-        fine_m: f64,
-        index: CellMap<u64, u32>,
-        cubes: Vec<([i64; 3], Vector3<f64>, f64)>,
-    },
+    /// Each fine cube's returns summed; the coarse cubes' centroids are made from the
+    /// fine ones' at the end.
+    Centroid { fine_m: f64, fine: Sums },
+}
+
+/// Cubes' sums of returns and their counts, in the order each cube was first met.
+struct Sums {
+    index: CellMap<u64, u32>,
+    cubes: Vec<([i64; 3], Vector3<f64>, f64)>,
+}
+
+impl Sums {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            index: CellMap::with_capacity_and_hasher(n, Default::default()),
+            cubes: Vec::with_capacity(n),
+        }
+    }
+
+    /// Adds `k` returns summing to `sum` to cube `key`.
+    fn add(&mut self, key: [i64; 3], sum: Vector3<f64>, k: f64) {
+        let next = self.cubes.len() as u32;
+        let at = *self.index.entry(pack(key)).or_insert(next);
+        match self.cubes.get_mut(at as usize) {
+            Some(c) => {
+                c.1 += sum;
+                c.2 += k;
+            }
+            None => self.cubes.push((key, sum, k)),
+        }
+    }
+
+    fn centroids(&self) -> Vec<Vector3<f64>> {
+        self.cubes.iter().map(|(_, sum, k)| sum / *k).collect()
+    }
 }
 
 impl Thinning {
@@ -117,8 +145,7 @@ impl Thinning {
             },
             ThinBy::Centroid => Self::Centroid {
                 fine_m,
-                index: CellMap::with_capacity_and_hasher(n / 2, Default::default()),
-                cubes: Vec::with_capacity(n / 2),
+                fine: Sums::with_capacity(n / 2),
             },
         }
     }
@@ -140,21 +167,12 @@ impl Thinning {
                     }
                 }
             }
-            Self::Centroid {
-                fine_m,
-                index,
-                cubes,
-            } => {
-                let key = [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)];
-                let next = cubes.len() as u32;
-                let at = *index.entry(pack(key)).or_insert(next);
-                match cubes.get_mut(at as usize) {
-                    Some(c) => {
-                        c.1 += p;
-                        c.2 += 1.0;
-                    }
-                    None => cubes.push((key, p, 1.0)),
-                }
+            Self::Centroid { fine_m, fine } => {
+                fine.add(
+                    [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)],
+                    p,
+                    1.0,
+                );
             }
         }
     }
@@ -165,27 +183,12 @@ impl Thinning {
             Self::First {
                 points, map_points, ..
             } => (points, map_points),
-            Self::Centroid { cubes, .. } => {
-                let map_points = cubes.iter().map(|(_, sum, k)| sum / *k).collect();
-                let mut index = CellMap::<u64, u32>::with_capacity_and_hasher(
-                    cubes.len() / 2,
-                    Default::default(),
-                );
-                let mut coarse: Vec<(Vector3<f64>, f64)> = Vec::with_capacity(cubes.len() / 2);
-                for (key, sum, k) in &cubes {
-                    let next = coarse.len() as u32;
-                    let at = *index
-                        .entry(pack(key.map(|v| v.div_euclid(2))))
-                        .or_insert(next);
-                    match coarse.get_mut(at as usize) {
-                        Some(c) => {
-                            c.0 += sum;
-                            c.1 += k;
-                        }
-                        None => coarse.push((*sum, *k)),
-                    }
+            Self::Centroid { fine, .. } => {
+                let mut coarse = Sums::with_capacity(fine.cubes.len() / 2);
+                for (key, sum, k) in &fine.cubes {
+                    coarse.add(key.map(|v| v.div_euclid(2)), *sum, *k);
                 }
-                (coarse.iter().map(|(sum, k)| sum / *k).collect(), map_points)
+                (coarse.centroids(), fine.centroids())
             }
         }
     }
@@ -376,9 +379,8 @@ mod tests {
             preprocess(&cloud, |_| None, [0.0; 4], &cfg, None)
         };
         let (first, centroid) = (thinned(ThinBy::First), thinned(ThinBy::Centroid));
-        // Over the cubes the wall runs through (x from 3.0 to 3.2 for the registration's,
-        // to 3.1 for the map's), away from its edges (where the noise spills a return or two
-        // into cubes of their own).
+        // Over the cubes the wall runs through, away from its edges (where the noise spills
+        // a return or two into cubes of their own).
         let off_the_wall = |pts: &[Vector3<f64>], to: f64| {
             let on: Vec<f64> = (pts.iter())
                 .filter(|p| {
@@ -390,21 +392,19 @@ mod tests {
         };
         assert_eq!(first.points.len(), centroid.points.len());
         assert_eq!(first.map_points.len(), centroid.map_points.len());
-        let (a, b) = (
-            off_the_wall(&first.points, 3.2),
-            off_the_wall(&centroid.points, 3.2),
-        );
-        assert!(
-            a > 0.015 && b < 0.3 * a,
-            "first returns {a:.4} m, centroids {b:.4} m"
-        );
-        let (a, b) = (
-            off_the_wall(&first.map_points, 3.1),
-            off_the_wall(&centroid.map_points, 3.1),
-        );
-        assert!(
-            a > 0.015 && b < 0.5 * a,
-            "first returns {a:.4} m, centroids {b:.4} m"
-        );
+        // The registration's cubes (x from 3.0 to 3.2), then the map's (to 3.1).
+        type Of = fn(&Scan) -> &[Vector3<f64>];
+        let checks: [(Of, f64, f64); 2] =
+            [(|s| &s.points, 3.2, 0.3), (|s| &s.map_points, 3.1, 0.5)];
+        for (of, to, at_most) in checks {
+            let (a, b) = (
+                off_the_wall(of(&first), to),
+                off_the_wall(of(&centroid), to),
+            );
+            assert!(
+                a > 0.015 && b < at_most * a,
+                "first returns {a:.4} m, centroids {b:.4} m"
+            );
+        }
     }
 }
