@@ -129,7 +129,7 @@ fn run(d: &Drives<'_>, seed: u64, (lidar, matching): (bool, bool)) -> Result<Fig
     }
     let est = h.node.pose();
     let truth = h.truth().pose;
-    let model = SimConfig::default().chair;
+    let model = d.sim.chair;
     let true_grid = rasterize(
         &scenario.world,
         0.05,

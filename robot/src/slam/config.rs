@@ -9,9 +9,9 @@ pub struct LioConfig {
     /// Returns farther than this are dropped (m): indoors nothing useful lies beyond, and
     /// far points are few and noisy.
     pub max_range_m: f64,
-    /// The scan is thinned to one point per cube of this side before registration (m),
-    /// the centroid of the returns in it: about 2,000 points a revolution in the
-    /// corridor, enough to constrain six degrees.
+    /// The scan is thinned to one point per cube of this side before registration (m; the
+    /// map's cubes are half of it): about 2,000 points a revolution in the corridor,
+    /// enough to constrain six degrees.
     pub scan_voxel_m: f64,
     /// Which of a cube's returns stands for it after thinning (`first`, or `centroid`;
     /// docs/architecture.md has what each does to the estimate).
@@ -91,10 +91,9 @@ pub enum ThinBy {
     /// The first return to land in it (KISS-ICP's choice), in firing order.
     #[default]
     First,
-    /// The centroid of its returns (PCL's voxel grid, as FAST-LIO and LIO-SAM thin). With
-    /// range noise the first return of a cube that a surface only grazes is a tail of that
-    /// noise, and keeping it pulls each surface toward the cubes' faces; the centroid does
-    /// not. In the corridor the odometry's lean across it (3–5 cm) goes, and on the ring
-    /// with an 8 m local map its closures take out less of the drift (docs/architecture.md).
+    /// The centroid of its returns (PCL's voxel grid, as FAST-LIO and LIO-SAM thin). A
+    /// first return carries the sensor's whole range noise, a centroid a fraction of it:
+    /// in the corridor the odometry's lean across it (3–4 cm) goes, and on the ring with an
+    /// 8 m local map its closures take out less of the drift (docs/architecture.md).
     Centroid,
 }
