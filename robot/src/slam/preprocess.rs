@@ -151,15 +151,16 @@ impl Thinning {
     }
 
     fn add(&mut self, p: Vector3<f64>) {
+        let (Self::First { fine_m, .. } | Self::Centroid { fine_m, .. }) = self;
+        let fine = [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)];
         match self {
             Self::First {
-                fine_m,
                 seen,
                 seen_fine,
                 points,
                 map_points,
+                ..
             } => {
-                let fine = [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)];
                 if seen_fine.insert(pack(fine)) {
                     map_points.push(p);
                     if seen.insert(pack(fine.map(|v| v.div_euclid(2)))) {
@@ -167,13 +168,7 @@ impl Thinning {
                     }
                 }
             }
-            Self::Centroid { fine_m, fine } => {
-                fine.add(
-                    [cell(p.x, *fine_m), cell(p.y, *fine_m), cell(p.z, *fine_m)],
-                    p,
-                    1.0,
-                );
-            }
+            Self::Centroid { fine: sums, .. } => sums.add(fine, p, 1.0),
         }
     }
 
