@@ -1,6 +1,6 @@
 //! `conav study` end to end on a building of its own (not the corridor): every output file,
-//! a participant's trials the same bytes for the same seed whatever `--jobs` is and however
-//! many take part, `conav study score` giving a
+//! a participant's trial the same for the same seed whatever `--jobs` is, however many take
+//! part and whichever other modes run, `conav study score` giving a
 //! trajectory the same measures, and bad arguments refused before any trial runs.
 
 use std::path::Path;
@@ -52,9 +52,11 @@ fn conav(args: &[&str]) -> Output {
         .expect("conav runs")
 }
 
-fn study(scenario: &Path, out: &Path, participants: &str, jobs: &str) -> Output {
+fn study(scenario: &Path, out: &Path, participants: &str, jobs: &str, modes: &str) -> Output {
     conav(&[
         "study",
+        "--modes",
+        modes,
         "--participants",
         participants,
         "--reps",
@@ -78,7 +80,7 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
     std::fs::write(&scenario, HALL).unwrap();
 
     let (a, b) = (dir.join("a"), dir.join("b"));
-    let out = study(&scenario, &a, "2", "2");
+    let out = study(&scenario, &a, "2", "2", "manual,shared,autonomous");
     assert!(
         out.status.success(),
         "{}",
@@ -118,25 +120,33 @@ fn a_short_study_runs_end_to_end_and_is_the_same_whatever_the_jobs() {
         "the report has the tests between modes: {report}"
     );
 
-    // One thread, and the first participant alone: their trials the same bytes (a trial's
-    // seed and person come from the study's seed and the participant's index, never from
-    // the thread that ran it or from how many took part).
-    let out = study(&scenario, &b, "1", "1");
+    // One thread, the first participant alone, and one mode of three: their shared trial
+    // the same bytes but its place in the session (`order`, the fifth column: a trial's
+    // seed and person come from the study's seed, the participant's index and the mode,
+    // never from the thread that ran it, from how many took part, or from which other
+    // modes ran).
+    let out = study(&scenario, &b, "1", "1", "shared");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let alone = std::fs::read_to_string(b.join("trials.csv")).unwrap();
-    let first: Vec<&str> = trials
+    let but_order = |line: &str| {
+        let mut fields: Vec<&str> = line.split(',').collect();
+        fields.remove(4);
+        fields.join(",")
+    };
+    let first: Vec<String> = trials
         .lines()
-        .filter(|l| l.starts_with("default,1,"))
+        .filter(|l| l.starts_with("default,1,shared,"))
+        .map(but_order)
         .collect();
-    assert_eq!(first.len(), 3, "{trials}");
+    assert_eq!(first.len(), 1, "{trials}");
     assert_eq!(
-        alone.lines().skip(1).collect::<Vec<_>>(),
+        alone.lines().skip(1).map(but_order).collect::<Vec<_>>(),
         first,
-        "the first participant's trials differ between --jobs 2 and --jobs 1"
+        "the first participant's shared trial differs between --jobs 2 with three modes and --jobs 1 with one"
     );
     assert_eq!(alone.lines().next(), trials.lines().next(), "the header");
 
