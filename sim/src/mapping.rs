@@ -124,7 +124,7 @@ pub const SURVEY_SEED: u64 = 0x5eed;
 
 /// Raised whenever the survey drive or the robot's mapping changes what a survey builds, so
 /// that maps kept from before are surveyed again.
-pub const SURVEY_REVISION: u32 = 5;
+pub const SURVEY_REVISION: u32 = 6;
 
 /// The operator's joystick period (s): 20 Hz, as the UI streams it.
 const STICK_PERIOD_S: f64 = 0.05;

@@ -71,12 +71,10 @@ pub struct LidarOdometry {
     threshold: AdaptiveThreshold,
     /// The last revolution's end: its time, `map_from_base`, `odom_from_base`.
     last: Option<(f64, Pose2, Pose2)>,
-    /// Off the cycle: the closure out, its result once handed in (adopted at the next
-    /// revolution), and the last trusted revolution's pose and points (`base_link`), for
-    /// the local map to start again from there.
+    /// Off the cycle: the closure out, and its result once handed in (adopted at the next
+    /// revolution).
     work: Option<Handed<ClosureWork>>,
     done: Option<Handed<ClosureDone>>,
-    last_points: (Pose2, Vec<Vector3<f64>>),
 }
 
 /// A value handed between the cycle and the main loop by reference (its equality: the
@@ -153,7 +151,6 @@ impl LidarOdometry {
             last: None,
             work: None,
             done: None,
-            last_points: (Pose2::default(), Vec::new()),
         }
     }
 
@@ -183,13 +180,7 @@ impl LidarOdometry {
         let c = closed.correction;
         if let Some((t, pose, odom)) = self.last {
             self.last = Some((t, compose(c, pose), odom));
-            self.map = VoxelMap::of(&self.cfg);
-            let (seen_at, points) = &self.last_points;
-            let at = lift(compose(c, *seen_at));
-            let again: Vec<Vector3<f64>> = (points.iter())
-                .map(|p| (at * Point3::from(*p)).coords)
-                .collect();
-            self.map.add(&again);
+            self.map = self.map.moved(&lift(c));
         }
         Some(closed)
     }
@@ -414,25 +405,16 @@ impl LidarOdometry {
                     report.loop_work = Some(work.clone());
                     self.work = Some(work);
                 }
-                if off_cycle {
-                    self.last_points.0 = report.map_from_base;
-                    self.last_points.1.clone_from(&scan.map_points);
-                }
                 match closed {
                     Some(c) => {
                         // The graph moved: the grid was projected again from every
-                        // keyframe, and the estimate (with the local map, rebuilt from
-                        // the next revolution) moves with the newest keyframe.
+                        // keyframe, and the estimate and the whole local map move with the
+                        // newest keyframe (the map keeps what it held: started again from
+                        // one revolution, the odometry after a closure would drift as it
+                        // does at the start).
                         report.map_from_base = compose(c.correction, report.map_from_base);
                         report.loop_closure = Some(c);
-                        self.map = VoxelMap::of(&self.cfg);
-                        let moved = lift(report.map_from_base);
-                        let again: Vec<Vector3<f64>> = scan
-                            .map_points
-                            .iter()
-                            .map(|p| (moved * Point3::from(*p)).coords)
-                            .collect();
-                        self.map.add(&again);
+                        self.map = self.map.moved(&lift(c.correction));
                     }
                     // Every revolution joins the grid; a projection again (after a loop
                     // closure) has the keyframes' alone, which cover the same ground.

@@ -104,6 +104,24 @@ impl VoxelMap {
         }
     }
 
+    /// The same points moved by `t` (a loop closure's correction): the map rebuilt from
+    /// them, voxel by voxel in key order, so the same map gives the same bits.
+    pub fn moved(&self, t: &nalgebra::Isometry3<f64>) -> VoxelMap {
+        let mut keys: Vec<&[i32; 3]> = self.voxels.keys().collect();
+        keys.sort_unstable();
+        let points: Vec<Vector3<f64>> = keys
+            .into_iter()
+            .flat_map(|k| &self.voxels[k].points)
+            .map(|p| t.transform_vector(p) + t.translation.vector)
+            .collect();
+        let mut map = VoxelMap {
+            voxels: Voxels::default(),
+            ..*self
+        };
+        map.add(&points);
+        map
+    }
+
     /// Forgets voxels farther than `radius_m` from `center`.
     pub fn remove_far(&mut self, center: &Vector3<f64>, radius_m: f64) {
         let r2 = radius_m * radius_m;
@@ -321,5 +339,50 @@ mod tests {
         assert!(map
             .nearest_plane(&Vector3::new(0.5, 0.2, 0.2), 0.5)
             .is_none());
+    }
+
+    /// A loop closure's correction moves the whole local map: the wall is where the
+    /// correction puts it, made of the map's points moved, and the same map moved the same
+    /// way gives the same planes (replay).
+    #[test]
+    fn a_moved_map_holds_its_walls_where_the_correction_puts_them() {
+        let mut map = VoxelMap::new(0.4, 20, 0.1);
+        let wall: Vec<Vector3<f64>> = (0..400)
+            .map(|i| Vector3::new(2.0, 0.02 * f64::from(i % 20), 0.02 * f64::from(i / 20)))
+            .collect();
+        map.add(&wall);
+        let t = nalgebra::Isometry3::new(Vector3::new(0.3, -0.2, 0.0), Vector3::new(0.0, 0.0, 0.1));
+        let moved = map.moved(&t);
+        // Each point it holds is one the map held, moved (a voxel full after the move
+        // takes no more, as when the points first came).
+        let held: Vec<Vector3<f64>> = map.voxels.values().flat_map(|v| v.points.clone()).collect();
+        let points: Vec<&Vector3<f64>> = moved.voxels.values().flat_map(|v| &v.points).collect();
+        assert!(
+            points.len() >= held.len() / 2,
+            "{} of {}",
+            points.len(),
+            held.len()
+        );
+        for p in points {
+            assert!(
+                held.iter()
+                    .any(|h| ((t * nalgebra::Point3::from(*h)).coords - p).norm() < 1e-9),
+                "{p:?} is no point of the map moved"
+            );
+        }
+        let q = t * nalgebra::Point3::new(1.9, 0.2, 0.2);
+        let (plane, d) = moved.nearest_plane(&q.coords, 0.5).unwrap();
+        assert!((d.abs() - 0.1).abs() < 0.02, "{d}");
+        let normal = t.rotation * Vector3::x();
+        assert!(plane.normal.dot(&normal).abs() > 0.99, "{:?}", plane.normal);
+        // Where the wall was before the move, nothing is.
+        assert!(moved
+            .nearest_plane(&Vector3::new(2.0, -0.2, 0.2), 0.05)
+            .is_none());
+        let again = map.moved(&t);
+        assert_eq!(
+            again.nearest_plane(&q.coords, 0.5),
+            moved.nearest_plane(&q.coords, 0.5)
+        );
     }
 }
