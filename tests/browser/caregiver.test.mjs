@@ -7,7 +7,8 @@
 // driven to `training` has its trip in the table, and the CSV the page links to gives the
 // distance and the time the page itself saw (the pose path and the status stamps from the
 // goal under way to reached) within 5 %. The live plots have data after a few seconds.
-// Who rides: the caregiver names a rider and resets the blend learned for them.
+// Who rides: the caregiver names a rider and resets the blend learned for them; nothing of
+// the panel shows around the E-STOP.
 // Every sim is started by the test that needs it and stopped after; screenshots go to
 // target/browser-artifacts/.
 
@@ -311,6 +312,23 @@ test("the caregiver names who rides, sees the blend learned for them, and resets
   try {
     await care.goto(sim.urls.caregiver);
     await until(care, () => window.conav?.status?.stamp > 0);
+    // Nothing of the panel shows around the E-STOP (the help under "Who rides" once did,
+    // at this size): over its box only the button or the bar it sits on, the panel
+    // scrolled to its top and to its end.
+    for (const end of [false, true]) {
+      const under = await care.evaluate((end) => {
+        const aside = document.querySelector("aside");
+        aside.scrollTop = end ? aside.scrollHeight : 0;
+        const e = document.getElementById("estop"), r = e.getBoundingClientRect();
+        const seen = [];
+        for (let i = 0; i <= 6; i++) for (let j = 0; j <= 6; j++) {
+          const hit = document.elementFromPoint(r.left + (r.width * i) / 6, r.top + (r.height * j) / 6);
+          if (hit && hit !== e && !e.contains(hit) && hit !== document.body) seen.push(hit.id || hit.tagName);
+        }
+        return seen;
+      }, end);
+      assert.deepEqual(under, [], `scrolled to its ${end ? "end" : "top"}, the panel shows around the E-STOP: ${under}`);
+    }
     assert.match(await care.textContent("#blend"), /No rider named/);
     assert.ok(await care.isDisabled("#rider-reset"), "nothing to reset yet");
     await care.fill("#rider-id", "not a name!");
