@@ -376,9 +376,9 @@ mod tests {
         let normal = t.rotation * Vector3::x();
         assert!(plane.normal.dot(&normal).abs() > 0.99, "{:?}", plane.normal);
         // Where the wall was before the move, nothing is.
-        assert!(moved
-            .nearest_plane(&Vector3::new(2.0, -0.2, 0.2), 0.05)
-            .is_none());
+        let was = Vector3::new(2.0, 0.2, 0.2);
+        assert!(map.nearest_plane(&was, 0.05).is_some());
+        assert!(moved.nearest_plane(&was, 0.05).is_none());
         let again = map.moved(&t);
         assert_eq!(
             again.nearest_plane(&q.coords, 0.5),
