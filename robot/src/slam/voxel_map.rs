@@ -324,13 +324,19 @@ mod tests {
         assert!(fit_vertical_plane(&corner, 0.3).is_none());
     }
 
-    #[test]
-    fn the_nearest_plane_is_found_across_voxels() {
+    /// A map of one wall: 0.4 m square at x = 2 m, a point every 2 cm.
+    fn wall_map() -> VoxelMap {
         let mut map = VoxelMap::new(0.4, 20, 0.1);
         let wall: Vec<Vector3<f64>> = (0..400)
             .map(|i| Vector3::new(2.0, 0.02 * f64::from(i % 20), 0.02 * f64::from(i / 20)))
             .collect();
         map.add(&wall);
+        map
+    }
+
+    #[test]
+    fn the_nearest_plane_is_found_across_voxels() {
+        let map = wall_map();
         let (plane, d) = map
             .nearest_plane(&Vector3::new(1.9, 0.2, 0.2), 0.5)
             .unwrap();
@@ -346,11 +352,7 @@ mod tests {
     /// way gives the same planes (replay).
     #[test]
     fn a_moved_map_holds_its_walls_where_the_correction_puts_them() {
-        let mut map = VoxelMap::new(0.4, 20, 0.1);
-        let wall: Vec<Vector3<f64>> = (0..400)
-            .map(|i| Vector3::new(2.0, 0.02 * f64::from(i % 20), 0.02 * f64::from(i / 20)))
-            .collect();
-        map.add(&wall);
+        let map = wall_map();
         let t = nalgebra::Isometry3::new(Vector3::new(0.3, -0.2, 0.0), Vector3::new(0.0, 0.0, 0.1));
         let moved = map.moved(&t);
         // Each point it holds is one the map held, moved (a voxel full after the move
