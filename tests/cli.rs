@@ -19,6 +19,13 @@ fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// `conav args` fails, and its error says `says`.
+fn refused(args: &[&str], says: &str) {
+    let out = conav(args);
+    assert!(!out.status.success(), "{args:?} succeeded");
+    assert!(stderr(&out).contains(says), "{args:?}: {}", stderr(&out));
+}
+
 /// A loopback port that nothing listens on (bound, then released).
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -38,18 +45,15 @@ fn unknown_scenario_and_unreadable_file_are_clear_errors() {
         "{err}"
     );
 
-    let out = conav(&[
-        "sim",
-        "--scenario",
-        "/nonexistent/course.toml",
-        "--duration",
-        "1",
-    ]);
-    assert!(!out.status.success());
-    assert!(
-        stderr(&out).contains("/nonexistent/course.toml: cannot read"),
-        "{}",
-        stderr(&out)
+    refused(
+        &[
+            "sim",
+            "--scenario",
+            "/nonexistent/course.toml",
+            "--duration",
+            "1",
+        ],
+        "/nonexistent/course.toml: cannot read",
     );
 }
 
@@ -65,22 +69,17 @@ fn accuracy_refuses_a_setting_it_does_not_know_by_its_name() {
         ("sim.lidar.noise=0", "no such setting \"noise\""),
         ("localise.lio.scan_voxel_m", "is not KEY=VALUE"),
     ] {
-        let out = conav(&["accuracy", "--seed", "1", "--set", set]);
-        assert!(!out.status.success(), "{set}");
-        assert!(stderr(&out).contains(says), "{set}: {}", stderr(&out));
+        refused(&["accuracy", "--seed", "1", "--set", set], says);
     }
-    let out = conav(&[
-        "accuracy",
-        "--anywhere",
-        "3",
-        "--set",
-        "localise.lio.thinning=centroid",
-    ]);
-    assert!(!out.status.success());
-    assert!(
-        stderr(&out).contains("--set applies to the drives"),
-        "{}",
-        stderr(&out)
+    refused(
+        &[
+            "accuracy",
+            "--anywhere",
+            "3",
+            "--set",
+            "localise.lio.thinning=centroid",
+        ],
+        "--set applies to the drives",
     );
 }
 
