@@ -238,8 +238,10 @@ async fn refused_commands_echo_little_nested_keys_are_answered_and_floods_are_co
         )
         .await
         .unwrap();
+    // Behind 11 MB of junk, which the chair's process takes in first: seconds on a loaded
+    // machine (5 s was once too few there).
     rejected
-        .wait_for(Duration::from_secs(5), |e| {
+        .wait_for(Duration::from_secs(15), |e| {
             e.message.contains("cmd/estop/extra")
         })
         .await
