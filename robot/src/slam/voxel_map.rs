@@ -107,11 +107,11 @@ impl VoxelMap {
     /// The same points moved by `t` (a loop closure's correction): the map rebuilt from
     /// them, voxel by voxel in key order, so the same map gives the same bits.
     pub fn moved(&self, t: &nalgebra::Isometry3<f64>) -> VoxelMap {
-        let mut keys: Vec<&[i32; 3]> = self.voxels.keys().collect();
-        keys.sort_unstable();
-        let points: Vec<Vector3<f64>> = keys
+        let mut voxels: Vec<(&[i32; 3], &Voxel)> = self.voxels.iter().collect();
+        voxels.sort_unstable_by_key(|(key, _)| **key);
+        let points: Vec<Vector3<f64>> = voxels
             .into_iter()
-            .flat_map(|k| &self.voxels[k].points)
+            .flat_map(|(_, v)| &v.points)
             .map(|p| t.transform_vector(p) + t.translation.vector)
             .collect();
         let mut map = VoxelMap {
