@@ -93,6 +93,9 @@ fn search(
     };
     let mut cost = vec![f32::INFINITY; n];
     let mut came = vec![u32::MAX; n];
+    // Expanded cells: the first time a cell comes off the heap its cost is the least it
+    // can have (the heuristic is consistent), so it is never expanded again.
+    let mut closed = vec![false; n];
     let mut heap = BinaryHeap::new();
     let Some((s_at, s_h)) = place(s % w, s / w) else {
         return Err(PlanError::Unreachable);
@@ -103,11 +106,11 @@ fn search(
         let c = cm.center_of(i);
         (c[0] - start[0]).hypot(c[1] - start[1]) <= ESCAPE_RADIUS_M
     };
-    while let Some(Reverse((f_bits, i))) = heap.pop() {
+    while let Some(Reverse((_, i))) = heap.pop() {
         let i = i as usize;
         let (cx, cy) = (i % w, i / w);
         // Every cell pushed has its place.
-        let (i_at, i_h) = place(cx, cy).unwrap_or((s_at, s_h));
+        let i_at = place(cx, cy).map_or(s_at, |p| p.0);
         if i == g {
             let mut path = vec![g];
             let (mut cell, mut cell_at) = (g, i_at);
@@ -119,10 +122,10 @@ fn search(
             path.reverse();
             return Ok(path);
         }
-        let here = cost[i_at];
-        if f32::from_bits(f_bits) > here + i_h + 1e-4 {
-            continue; // a stale entry
+        if std::mem::replace(&mut closed[i_at], true) {
+            continue; // expanded already: a stale entry
         }
+        let here = cost[i_at];
         let mut free_here = [false; 4];
         for (layer, free) in free_here.iter_mut().enumerate() {
             *free = !cm.blocked(i, layer);
@@ -143,6 +146,9 @@ fn search(
             let Some((j_at, j_h)) = place(jx, jy) else {
                 continue;
             };
+            if closed[j_at] {
+                continue;
+            }
             let len = if dx != 0 && dy != 0 {
                 r * std::f32::consts::SQRT_2
             } else {
