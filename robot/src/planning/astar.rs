@@ -55,6 +55,13 @@ impl Band {
     }
 }
 
+/// A heap entry: the cell's f (the cost so far plus the heuristic, never negative, so its
+/// bits order as the numbers do) above the cell's index, which breaks ties. One word
+/// compares in one instruction where the pair took two.
+fn key(f: f32, cell: usize) -> u64 {
+    (u64::from(f.to_bits()) << 32) | cell as u64
+}
+
 /// The cells of the cheapest path from `start` to `goal` (map points), searching only the
 /// fine cells of `band`, when one is given.
 ///
@@ -101,13 +108,13 @@ fn search(
         return Err(PlanError::Unreachable);
     };
     cost[s_at] = 0.0;
-    heap.push(Reverse((s_h.to_bits(), s as u32)));
+    heap.push(Reverse(key(s_h, s)));
     let escape = |i: usize| {
         let c = cm.center_of(i);
         (c[0] - start[0]).hypot(c[1] - start[1]) <= ESCAPE_RADIUS_M
     };
-    while let Some(Reverse((_, i))) = heap.pop() {
-        let i = i as usize;
+    while let Some(Reverse(k)) = heap.pop() {
+        let i = (k & u64::from(u32::MAX)) as usize;
         let (cx, cy) = (i % w, i / w);
         // Every cell pushed has its place.
         let i_at = place(cx, cy).map_or(s_at, |p| p.0);
@@ -158,7 +165,7 @@ fn search(
             if c < cost[j_at] {
                 cost[j_at] = c;
                 came[j_at] = i as u32;
-                heap.push(Reverse(((c + j_h).to_bits(), j as u32)));
+                heap.push(Reverse(key(c + j_h, j)));
             }
         }
     }
