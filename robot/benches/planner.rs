@@ -3,7 +3,8 @@
 //! - a plan across a 100 m × 40 m floor at 5 cm (2000 × 800 cells), corner to corner;
 //! - on a campus building, 150 m × 220 m at 5 cm (13.2 M cells): a plan between corridor
 //!   crossings 100+ m apart, the costmap's update for a board the chair sees (the window
-//!   it changes, as a re-plan takes it), and building the costmap whole (once per map).
+//!   it changes, as a re-plan takes it), and building the costmap whole (once per map);
+//!   the time the coarse copy's landmarks take to make is printed.
 
 use std::time::Instant;
 
@@ -41,6 +42,12 @@ fn campus_plan(c: &mut Criterion) {
         costmap.width,
         costmap.height,
         built.elapsed().as_secs_f64()
+    );
+    let made = Instant::now();
+    let marks = costmap.landmarks().map_or(0, |m| m.cells.len());
+    eprintln!(
+        "campus landmarks: {marks} made in {:.2} s (at the first plan)",
+        made.elapsed().as_secs_f64()
     );
     for (label, start, goal) in [
         ("110m", [13.35, 13.35], [73.35, 109.35]),

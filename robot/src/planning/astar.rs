@@ -7,7 +7,8 @@
 //!
 //! Each of the eight grid moves must leave the chair's footprint clear at that move's
 //! heading, at both ends. Moves cost their length times (1 + the preference cost of the cell
-//! entered); the octile distance is the heuristic, which never overestimates. The cell path
+//! entered); the octile distance is the heuristic, which never overestimates (on a big
+//! map's coarse copy, the landmarks' tighter bound, [`super::landmarks`]). The cell path
 //! is then pulled tight: a shortcut is taken only when the straight segment is clear for
 //! the chair and costs no more than the cells it replaces, so the rider's preferences
 //! survive the smoothing. Via points are visited in order.
@@ -18,6 +19,7 @@ use std::collections::BinaryHeap;
 use thiserror::Error;
 
 use super::costmap::{Costmap, COARSE_FACTOR, MOVES};
+use super::landmarks::Landmarks;
 
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum PlanError {
@@ -34,6 +36,9 @@ const ESCAPE_RADIUS_M: f64 = 0.35;
 
 /// Half-width of the band searched at full resolution around the coarse route (coarse cells).
 const BAND_CELLS: i64 = 4;
+
+/// How much a landmark bound is stretched to order ways of equal cost (see [`search`]).
+const LANDMARK_TIE_BREAK: f32 = 1e-3;
 
 /// The coarse cells a fine search may enter, each numbered (`u32::MAX`: not in the band),
 /// with the coarse copy's width. A fine search keeps its costs for those cells only, packed
@@ -58,21 +63,23 @@ impl Band {
 /// A heap entry: the cell's f (the cost so far plus the heuristic, never negative, so its
 /// bits order as the numbers do) above the cell's index, which breaks ties. One word
 /// compares in one instruction where the pair took two.
-fn key(f: f32, cell: usize) -> u64 {
+pub(super) fn key(f: f32, cell: usize) -> u64 {
     (u64::from(f.to_bits()) << 32) | cell as u64
 }
 
 /// The cells of the cheapest path from `start` to `goal` (map points), searching only the
-/// fine cells of `band`, when one is given.
+/// fine cells of `band`, when one is given, guided by `marks` (landmarks of `cm`) if any.
 ///
 /// The heuristic is the octile distance, which never overestimates (a coarse copy's cost
 /// to go, tried as a guide inside the band, is not consistent at the coarse cells' edges
-/// and made the search pop more cells, not fewer).
+/// and made the search pop more cells, not fewer), or on a big map's coarse copy the
+/// greater of it and the landmarks' bound ([`super::landmarks`]).
 fn search(
     cm: &Costmap,
     start: [f64; 2],
     goal: [f64; 2],
     band: Option<&Band>,
+    marks: Option<&Landmarks>,
 ) -> Result<Vec<usize>, PlanError> {
     let show = |p: [f64; 2]| format!("({:.2}, {:.2})", p[0], p[1]);
     let outside = |what, p: [f64; 2]| PlanError::OutsideMap { what, at: show(p) };
@@ -90,11 +97,18 @@ fn search(
     let place = |x: usize, y: usize| -> Option<(usize, f32)> {
         let (dx, dy) = (x.abs_diff(gx) as f32, y.abs_diff(gy) as f32);
         let octile = r * (dx.max(dy) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dy));
+        let h = match marks {
+            None => octile,
+            // Near-exact: of the many ways that cost the same (a building's corridors hold
+            // many), the one nearer the goal is opened first (the bound stretched by 1 in
+            // 1000 of itself), or all of them are.
+            Some(m) => octile.max(m.lower_bound(y * w + x, g)) * (1.0 + LANDMARK_TIE_BREAK),
+        };
         match band {
-            None => Some((y * w + x, octile)),
+            None => Some((y * w + x, h)),
             Some(b) => {
                 let k = b.coarse_slot(x, y)?;
-                Some((k * f * f + (y % f) * f + x % f, octile))
+                Some((k * f * f + (y % f) * f + x % f, h))
             }
         }
     };
@@ -197,16 +211,19 @@ fn shortcut(cm: &Costmap, cells: &[usize], start: [f64; 2], goal: [f64; 2]) -> V
     let mut out = vec![pts[0]];
     let mut i = 0;
     while i + 1 < pts.len() {
-        let mut best = i + 1;
-        for j in i + 2..pts.len() {
-            let (a, b) = (pts[i], pts[j]);
-            if (b[0] - a[0]).hypot(b[1] - a[1]) > MAX_SEGMENT_M || !cm.segment_free(a, b) {
-                break;
-            }
-            if cm.segment_cost(pts[i], pts[j]) <= cum[j] - cum[i] + 1e-6 {
-                best = j;
-            }
-        }
+        // The clear segments from i end at the first blocked one; of them, the farthest
+        // that costs no more is kept, so their costs are tried from the far end down.
+        let a = pts[i];
+        let clear = (i + 2..pts.len())
+            .find(|&j| {
+                let b = pts[j];
+                (b[0] - a[0]).hypot(b[1] - a[1]) > MAX_SEGMENT_M || !cm.segment_free(a, b)
+            })
+            .unwrap_or(pts.len());
+        let best = (i + 2..clear)
+            .rev()
+            .find(|&j| cm.segment_cost(a, pts[j]) <= cum[j] - cum[i] + 1e-6)
+            .unwrap_or(i + 1);
         out.push(pts[best]);
         i = best;
     }
@@ -217,13 +234,13 @@ fn shortcut(cm: &Costmap, cells: &[usize], start: [f64; 2], goal: [f64; 2]) -> V
 /// around it, then (only if that finds nothing) the whole map.
 fn coarse_to_fine(cm: &Costmap, start: [f64; 2], goal: [f64; 2]) -> Result<Vec<usize>, PlanError> {
     let Some(coarse) = cm.coarse() else {
-        return search(cm, start, goal, None);
+        return search(cm, start, goal, None, None);
     };
-    let route = match search(coarse, start, goal, None) {
+    let route = match search(coarse, start, goal, None, cm.landmarks()) {
         Ok(route) => route,
         // Optimistic: if even the coarse copy has no way, neither does the map; but let the
         // full search name the reason (goal blocked, outside, unreachable).
-        Err(_) => return search(cm, start, goal, None),
+        Err(_) => return search(cm, start, goal, None, None),
     };
     let mut band = Band {
         slot: vec![u32::MAX; coarse.width * coarse.height],
@@ -243,9 +260,9 @@ fn coarse_to_fine(cm: &Costmap, start: [f64; 2], goal: [f64; 2]) -> Result<Vec<u
             }
         }
     }
-    match search(cm, start, goal, Some(&band)) {
+    match search(cm, start, goal, Some(&band), None) {
         Ok(cells) => Ok(cells),
-        Err(PlanError::Unreachable) => search(cm, start, goal, None),
+        Err(PlanError::Unreachable) => search(cm, start, goal, None, None),
         Err(e) => Err(e),
     }
 }
@@ -414,6 +431,96 @@ mod tests {
             cost(&cm),
             cost(&known)
         );
+    }
+
+    /// The cost of a cell path of `cm` as the search counts it.
+    fn cost_of(cm: &Costmap, cells: &[usize]) -> f32 {
+        let r = cm.resolution_m as f32;
+        cells
+            .windows(2)
+            .map(|w| {
+                let diagonal =
+                    w[0] % cm.width != w[1] % cm.width && w[0] / cm.width != w[1] / cm.width;
+                let len = if diagonal {
+                    r * std::f32::consts::SQRT_2
+                } else {
+                    r
+                };
+                len * (1.0 + cm.extra_cost(w[1]))
+            })
+            .sum()
+    }
+
+    /// The landmarks of `cm` bound the cost from cells across the floor to `goal` (each
+    /// found by a search without them) and leave the coarse search's cost as it was.
+    fn landmarks_bound(cm: &Costmap, start: [f64; 2], goal: [f64; 2]) {
+        let marks = cm.landmarks().expect("a floor this big has landmarks");
+        let coarse = cm.coarse().unwrap();
+        let g = coarse.cell_of(goal).unwrap();
+        let mut tried = 0;
+        for k in 0..60 {
+            let p = [
+                2.0 + 1.6 * f64::from(k),
+                2.0 + 36.0 * f64::from(k % 7) / 6.0,
+            ];
+            let Ok(cells) = search(coarse, p, goal, None, None) else {
+                continue; // in a wall
+            };
+            let bound = marks.lower_bound(coarse.cell_of(p).unwrap(), g);
+            let cost = cost_of(coarse, &cells);
+            assert!(
+                bound <= cost + 1e-3,
+                "from {p:?}: bound {bound} over the cost {cost}"
+            );
+            tried += 1;
+        }
+        assert!(tried > 40, "{tried} starts");
+        let guided = search(coarse, start, goal, None, Some(marks)).unwrap();
+        let plain = search(coarse, start, goal, None, None).unwrap();
+        let (a, b) = (cost_of(coarse, &guided), cost_of(coarse, &plain));
+        assert!(
+            (a - b).abs() <= b * LANDMARK_TIE_BREAK,
+            "{a} guided, {b} without landmarks"
+        );
+    }
+
+    #[test]
+    fn landmarks_bound_the_cost_to_go_and_keep_the_least_cost() {
+        let mut cm = chair_costmap(&crate::planning::floors::long_floor());
+        let (start, goal) = ([2.0, 2.0], [98.0, 38.0]);
+        landmarks_bound(&cm, start, goal);
+        // A sensed board only adds cost: the tables stay, and still bound.
+        let board: Vec<[f64; 2]> = (0..30).map(|k| [50.0, 5.0 + 0.05 * f64::from(k)]).collect();
+        let made = std::ptr::from_ref(cm.landmarks().unwrap());
+        cm.set_sensed(&board);
+        assert!(
+            std::ptr::eq(made, cm.landmarks().unwrap()),
+            "the tables were made again"
+        );
+        landmarks_bound(&cm, start, goal);
+        cm.set_sensed(&[]);
+        assert!(
+            std::ptr::eq(made, cm.landmarks().unwrap()),
+            "the tables were made again"
+        );
+        // Preferences that cost less near walls make the old tables overestimate: they are
+        // made void, and made again under the new costs.
+        cm.set_preferences(Preferences {
+            wall_weight: 0.0,
+            ..Preferences::default()
+        });
+        landmarks_bound(&cm, start, goal);
+    }
+
+    #[test]
+    fn landmarks_are_not_made_while_a_sensed_obstacle_is_marked() {
+        let mut cm = chair_costmap(&crate::planning::floors::long_floor());
+        cm.set_sensed(&[[50.0, 5.0]]);
+        assert!(cm.landmarks().is_none());
+        cm.set_sensed(&[]);
+        assert!(cm.landmarks().is_some());
+        // A small map has none: it plans fast without them.
+        assert!(chair_costmap(&room(1.0, 1.2)).landmarks().is_none());
     }
 
     #[test]

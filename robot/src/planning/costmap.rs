@@ -12,8 +12,12 @@
 //! made again as the chair sees it (what it senses there is news to the map). Only the known
 //! map, occupied or uncertain, closes a way: "cut off" means the map shuts it.
 
+use std::sync::{Arc, OnceLock};
+
 use conav_protocol::grid::{OccupancyGrid, FREE, UNKNOWN};
 use conav_protocol::messages::Preferences;
+
+use super::landmarks::{self, Landmarks};
 
 /// Grid moves: (dx, dy, heading layer).
 pub const MOVES: [(i32, i32, usize); 8] = [
@@ -49,6 +53,9 @@ pub struct Costmap {
     sensed: Vec<[f64; 2]>,
     /// The optimistic coarse copy the planner searches first, kept in step with this map.
     coarse: Option<Box<Costmap>>,
+    /// A big map's coarse copy: the landmarks' tables its search is guided by, made at the
+    /// first plan that wants them, void once the map no longer bounds them.
+    landmarks: OnceLock<Option<Arc<Landmarks>>>,
 }
 
 /// True for a map cell the chair may not enter: occupied, or uncertain (seen, neither
@@ -172,6 +179,7 @@ impl Costmap {
             preferences: Preferences::default(),
             sensed: Vec::new(),
             coarse: None,
+            landmarks: OnceLock::new(),
         };
         cm.rebuild();
         cm
@@ -251,12 +259,35 @@ impl Costmap {
             preferences: self.preferences.clone(),
             sensed: Vec::new(),
             coarse: None,
+            landmarks: OnceLock::new(),
         }
     }
 
     /// The coarse copy (see [`Costmap::coarsened`]); a coarse copy has none of its own.
     pub fn coarse(&self) -> Option<&Costmap> {
         self.coarse.as_deref()
+    }
+
+    /// The landmarks the coarse copy is searched with, when it has
+    /// [`landmarks::MIN_CELLS`] cells or more (see [`Landmarks`]). Made here the first time
+    /// they are wanted after the map changed, taking a few searches of the coarse copy, and
+    /// only while no sensed obstacle is marked: tables made without one stay true when it
+    /// goes, where tables that took one as a wall would be void the moment it moved.
+    pub fn landmarks(&self) -> Option<&Landmarks> {
+        let coarse = self.coarse.as_deref()?;
+        if coarse.width * coarse.height < landmarks::MIN_CELLS {
+            return None;
+        }
+        if let Some(made) = coarse.landmarks.get() {
+            return made.as_deref();
+        }
+        if !self.sensed.is_empty() {
+            return None;
+        }
+        coarse
+            .landmarks
+            .get_or_init(|| Landmarks::new(coarse).map(Arc::new))
+            .as_deref()
     }
 
     /// Replaces the rider's preferences and recomputes the cost layer.
@@ -531,6 +562,7 @@ impl Costmap {
             self.coarse = Some(Box::new(self.coarsened(f)));
             return;
         };
+        let mut bounds = true;
         for cy in win.y0 / f..win.y1.div_ceil(f) {
             for cx in win.x0 / f..win.x1.div_ceil(f) {
                 let c = cy * coarse.width + cx;
@@ -548,9 +580,16 @@ impl Costmap {
                 for (layer, b) in coarse.blocked.iter_mut().zip(blocked) {
                     layer[c] = b;
                 }
+                if let Some(Some(marks)) = coarse.landmarks.get() {
+                    bounds &= marks.still_bounds(c, landmarks::blocked_bits(coarse, c), extra);
+                }
                 coarse.extra[c] = extra;
                 coarse.clearance[c] = clearance;
             }
+        }
+        if !bounds {
+            // A cell is freer or cheaper than the tables took it: made again when wanted.
+            coarse.landmarks = OnceLock::new();
         }
     }
 

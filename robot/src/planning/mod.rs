@@ -4,6 +4,7 @@
 pub mod astar;
 pub mod costmap;
 pub mod floors;
+pub mod landmarks;
 
 pub use astar::{plan, PlanError};
 pub use costmap::Costmap;
