@@ -5,6 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::chair::{ChairGeometry, DriveLimits};
 use crate::control::blend::BlendConfig;
+use crate::control::mpc::FIVE_DISKS;
+use crate::control::reference::TurnInPlace;
 use crate::perception::scan::ScanConfig;
 use crate::stages::guard::ZoneConfig;
 use crate::stages::health::HealthConfig;
@@ -63,6 +65,21 @@ impl Default for NodeConfig {
 }
 
 impl NodeConfig {
+    /// For buildings with 0.9 m doors, straight ahead and off 1.5 m corridors: the MPC's
+    /// footprint as five disks ([`FIVE_DISKS`]) with a 2 cm margin, 3.5 cm beside the
+    /// chair where the default circle asks 18 cm, and a sharp corner of the path turned on
+    /// in place where the chair's footprint can turn ([`TurnInPlace`]). Not the default:
+    /// in the study's corridor the turn in place costs the autonomous trial 14 s and some
+    /// shared ones their arrival (docs/architecture.md).
+    pub fn narrow_doors(mut self) -> Self {
+        let mpc = &mut self.control.mpc;
+        (mpc.chair_radius_m, mpc.disk_spacing_m) = FIVE_DISKS;
+        mpc.disk_count = 5;
+        mpc.margin_m = 0.02;
+        self.goal.turn_in_place = Some(TurnInPlace::default());
+        self
+    }
+
     /// Checks what the node's structure depends on (periods, horizons, cell and voxel
     /// sizes): settings read from a file (a recording's header) must not be able to crash
     /// it. The path of the first bad setting and why.
@@ -75,6 +92,13 @@ impl NodeConfig {
             }
         };
         positive("period_s", self.period_s, 1.0)?;
+        let disks = self.control.mpc.disk_count;
+        if !(1..=crate::control::mpc::MAX_DISKS).contains(&disks) {
+            return Err(format!(
+                "control.mpc.disk_count must be in 1..={}, got {disks}",
+                crate::control::mpc::MAX_DISKS
+            ));
+        }
         self.blend.check()?;
         positive("localise.history_s", self.localise.history_s, 10.0)?;
         positive(
@@ -171,6 +195,14 @@ impl NodeConfig {
             self.perception.obstacles.voxel_m,
             10.0,
         )?;
+        if let Some(turn) = &self.goal.turn_in_place {
+            positive(
+                "goal.turn_in_place.min_turn_rad",
+                turn.min_turn_rad,
+                std::f64::consts::PI,
+            )?;
+            positive("goal.turn_in_place.rate_radps", turn.rate_radps, 10.0)?;
+        }
         if let Some(carve) = &self.perception.carve {
             positive("perception.carve.beyond_m", carve.beyond_m, 1.0)?;
             positive("perception.carve.lateral_m", carve.lateral_m, 0.5)?;

@@ -1,17 +1,16 @@
 //! Doorways as real buildings have them, 0.9 m wide for a 0.64 m chair: one straight
 //! ahead, and one off a 1.5 m corridor that the chair reaches by a 90° turn (and leaves,
-//! from the room beyond, by one). With the MPC's footprint as three disks (`NARROW_DISKS`;
-//! the default one circle needs 1.08 m), in autonomous mode and in shared mode with the
-//! rider's stick at rest, and in manual mode, a person steering by joystick (the simulated
-//! operator) with the robot's collision monitor in force: the chair goes through with no
-//! collision, except where the MPC is held in the turn off the corridor (no contact there
-//! either). The clearance on each side is printed.
+//! from the room beyond, by one). With the robot configured for narrow doors
+//! (`NodeConfig::narrow_doors`: the MPC's footprint as five disks with a 2 cm margin, the
+//! default one circle needs 1.08 m; sharp corners turned on in place), in autonomous mode
+//! and in shared mode with the rider's stick at rest, and in manual mode, a person
+//! steering by joystick (the simulated operator) with the robot's collision monitor in
+//! force: the chair goes through with no collision. The clearance on each side is printed.
 
 use crate::support;
 
 use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
-use conav_protocol::{Command, EventKind, JoyCommand, Mode, Place, Pose2};
-use conav_robot::control::mpc::NARROW_DISKS;
+use conav_protocol::{Command, JoyCommand, Mode, Place, Pose2};
 use conav_robot::NodeConfig;
 use conav_sim::floor_plan::{self, FloorPlan};
 use conav_sim::mapping::on_survey_with;
@@ -96,29 +95,10 @@ fn from_footprint(s: Pose2, p: [f64; 2]) -> f64 {
     (lx - 0.435).max(0.0).hypot((ly - 0.32).max(0.0))
 }
 
-/// What a run must show: the chair through the door, or (where the chair is held in the
-/// door today) no contact and the chair saying it is held.
-#[derive(PartialEq)]
-enum Expect {
-    Through,
-    Untouched,
-}
-
-fn through(name: &str, geometry: (OccupancyGrid, Vec<Place>, Door), m: Mode) {
-    check(name, geometry, m, Expect::Through);
-}
-
-fn check(
-    name: &str,
-    (grid, places, door): (OccupancyGrid, Vec<Place>, Door),
-    m: Mode,
-    expect: Expect,
-) {
-    let mut cfg = NodeConfig::default();
-    (
-        cfg.control.mpc.chair_radius_m,
-        cfg.control.mpc.disk_spacing_m,
-    ) = NARROW_DISKS;
+/// The chair through the door in `m` within 90 s, with no collision; the clearance on
+/// each side printed.
+fn through(name: &str, (grid, places, door): (OccupancyGrid, Vec<Place>, Door), m: Mode) {
+    let cfg = NodeConfig::default().narrow_doors();
     let plan = FloorPlan {
         name: format!("door-{name}"),
         source: format!("doorways.rs ({name})"),
@@ -165,14 +145,6 @@ fn check(
         r.collisions()
     );
     assert!(a > 0.0 && b > 0.0, "{name}, {m:?}: {a} {b}");
-    if expect == Expect::Untouched && r.done_at.is_none() {
-        let said = r.events.iter().any(|e| {
-            e.kind == EventKind::NoProgress
-                || (e.kind == EventKind::Replanned && e.message.contains("held short"))
-        });
-        assert!(said, "{name}, {m:?}: held without a word: {:?}", r.kinds());
-        return;
-    }
     assert!(
         r.done_at.is_some(),
         "{name}, {m:?}: not through in 90 s, at {:?}: {:?}",
@@ -241,15 +213,15 @@ fn a_09_m_door_straight_ahead_in_every_mode() {
     through("straight", straight(), Mode::Manual);
 }
 
-/// The person steering goes through. The MPC, in autonomous and shared mode, is held in
-/// the turn: the jamb it turns past lies on the side the rider hides from the LiDAR, so the
-/// chair knows it from memory, whose points lie up to 2σ of the range noise short of it,
-/// and the collision monitor stops the turn the MPC plans (the chair within 4–9 cm of the
-/// jamb truly). It must not touch, and must say it is held.
+/// Off the corridor the chair turns 90° into the door: the planner moves the corner to
+/// where the footprint can turn (in the corridor, before the door, the leg through the
+/// door's middle), and the chair turns there in place before it goes on (a reference
+/// that only follows the path has the MPC start the turn early and wedge at 58° across
+/// the opening). Through in every mode.
 #[test]
 fn a_09_m_door_off_a_15_m_corridor_in_every_mode() {
-    check("turn", turn(), Mode::Autonomous, Expect::Untouched);
-    check("turn", turn(), Mode::Shared, Expect::Untouched);
+    through("turn", turn(), Mode::Autonomous);
+    through("turn", turn(), Mode::Shared);
     through("turn", turn(), Mode::Manual);
 }
 

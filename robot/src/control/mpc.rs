@@ -74,15 +74,21 @@ pub struct MpcConfig {
     pub gamma: f64,
     /// Obstacle slots: at most this many obstacle points become CBF rows.
     pub max_obstacles: usize,
-    /// The footprint in the barriers: three disks of this radius (m) along the heading,
-    /// `disk_spacing_m` apart (the middle one on the chair's centre; 0: one circle), and
-    /// the extra margin kept (m). Three disks of 0.36 m, 0.29 m apart ([`NARROW_DISKS`]),
-    /// cover the chair's 0.87 m × 0.64 m and pass a 0.8 m opening with the margin; the one
-    /// circle of the defaults, 0.5 m, needs 1.08 m.
+    /// The footprint in the barriers: `disk_count` disks of this radius (m) along the
+    /// heading, `disk_spacing_m` apart and centred on the chair's centre (spacing 0: one
+    /// circle), and the extra margin kept (m). Three disks of 0.36 m, 0.29 m apart
+    /// ([`NARROW_DISKS`]), cover the chair's 0.87 m × 0.64 m and pass a 0.8 m opening with
+    /// the margin; five of 0.335 m, 0.19 m apart ([`FIVE_DISKS`]), stand 1.5 cm beside
+    /// its sides where three stand 4 cm; the one circle of the defaults, 0.5 m, needs
+    /// 1.08 m.
     pub chair_radius_m: f64,
     /// Absent from configurations and recordings older than the disks: one circle.
     #[serde(default)]
     pub disk_spacing_m: f64,
+    /// How many disks (1 to [`MAX_DISKS`]). Absent from configurations and recordings
+    /// older than the count: three.
+    #[serde(default = "three_disks")]
+    pub disk_count: usize,
     pub margin_m: f64,
     /// Barriers tilted toward a side: an obstacle the reference runs into is passed on the
     /// side the chair is already on, else the side the reference passes it (left when it
@@ -107,6 +113,25 @@ pub struct MpcConfig {
 /// chair within 3 cm of the boards, where the simulated riders take over (docs/shared-control.md).
 pub const NARROW_DISKS: (f64, f64) = (0.36, 0.29);
 
+/// Five disks (radius, spacing; m): the chair's rectangle covered with 1.5 cm to spare
+/// beside it (the corners at the end disks' rims, the sides between disks at 0.321 m).
+pub const FIVE_DISKS: (f64, f64) = (0.335, 0.19);
+
+/// The most disks a footprint may have.
+pub const MAX_DISKS: usize = 9;
+
+fn three_disks() -> usize {
+    3
+}
+
+impl MpcConfig {
+    /// The disks' centres along the heading from the chair's centre (m), hindmost first.
+    pub fn disk_offsets(&self) -> impl Iterator<Item = f64> + '_ {
+        let n = self.disk_count.clamp(1, MAX_DISKS);
+        (0..n).map(move |i| (i as f64 - (n - 1) as f64 / 2.0) * self.disk_spacing_m)
+    }
+}
+
 impl Default for MpcConfig {
     fn default() -> Self {
         Self {
@@ -124,6 +149,7 @@ impl Default for MpcConfig {
             max_obstacles: 20,
             chair_radius_m: 0.45,
             disk_spacing_m: 0.0,
+            disk_count: 3,
             margin_m: 0.05,
             tangent_barriers: true,
             v_min: -0.3,
@@ -395,7 +421,7 @@ impl Mpc {
         // −∇h̄_{k+1}·s_{k+1} + (1−γ) ∇h̄_k·s_k − σ_k ≤ h̄_{k+1} − ∇h̄_{k+1}·s̄_{k+1} − (1−γ)(h̄_k − ∇h̄_k·s̄_k)
         let r = cfg.chair_radius_m + cfg.margin_m;
         let g = 1.0 - cfg.gamma;
-        let disks = [-cfg.disk_spacing_m, 0.0, cfg.disk_spacing_m];
+        let disks: Vec<f64> = cfg.disk_offsets().collect();
         let centre = |p: Pose2, d: f64| [p.x + d * p.theta.cos(), p.y + d * p.theta.sin()];
         let mut row = n_eq;
         for j in 0..m {
@@ -412,7 +438,8 @@ impl Mpc {
                 };
                 let disk = ob.map_or(0.0, |o| {
                     disks
-                        .into_iter()
+                        .iter()
+                        .copied()
                         .min_by(|a, b| near(o, *a).total_cmp(&near(o, *b)))
                         .unwrap_or(0.0)
                 });
@@ -964,10 +991,15 @@ mod tests {
     /// A 0.9 m doorway in a 15 cm wall at x = 2 m, its jambs and the wall's face beside
     /// them as barrier points, and a straight reference through it.
     fn doorway_run(cfg: MpcConfig) -> (f64, f64) {
+        door_run(cfg, 0.45)
+    }
+
+    /// As [`doorway_run`], through a door `half_m` either side of the chair's line.
+    fn door_run(cfg: MpcConfig, half_m: f64) -> (f64, f64) {
         let mut points = Vec::new();
         for side in [-1.0, 1.0] {
             for x in [2.0, 2.05, 2.1, 2.15] {
-                points.push(Obstacle::point(x, side * 0.45));
+                points.push(Obstacle::point(x, side * half_m));
             }
             for y in [0.6, 0.8, 1.0] {
                 points.push(Obstacle::point(2.0, side * y));
@@ -990,6 +1022,38 @@ mod tests {
             }
         }
         (state.x, closest)
+    }
+
+    #[test]
+    fn five_disks_pass_a_door_that_three_cannot() {
+        // 0.75 m: 5.5 cm beside the chair on each side. Five disks with a 2 cm margin ask
+        // 3.5 cm; three ask 6.
+        let (chair_radius_m, disk_spacing_m) = FIVE_DISKS;
+        let five = MpcConfig {
+            chair_radius_m,
+            disk_spacing_m,
+            disk_count: 5,
+            margin_m: 0.02,
+            ..MpcConfig::default()
+        };
+        assert_eq!(
+            five.disk_offsets().collect::<Vec<_>>(),
+            [-0.38, -0.19, 0.0, 0.19, 0.38]
+        );
+        let (x, closest) = door_run(five, 0.375);
+        assert!(x > 3.5, "stopped at x = {x:.2} m");
+        assert!(closest > 0.0, "within {closest:.3} m of a jamb");
+        let (chair_radius_m, disk_spacing_m) = NARROW_DISKS;
+        let three = MpcConfig {
+            chair_radius_m,
+            disk_spacing_m,
+            margin_m: 0.02,
+            ..MpcConfig::default()
+        };
+        // Three disks are the order the barriers were always written in.
+        assert_eq!(three.disk_offsets().collect::<Vec<_>>(), [-0.29, 0.0, 0.29]);
+        let (x, _) = door_run(three, 0.375);
+        assert!(x < 2.0, "three disks went through to x = {x:.2} m");
     }
 
     #[test]

@@ -287,6 +287,139 @@ pub fn plan(
     Ok(path)
 }
 
+/// How far a corner the chair cannot turn on is looked to be moved (m), in steps of …
+const MOVE_CORNER_M: f64 = 1.5;
+/// … this (m), and how many points of the path before or after it may be cut short.
+const MOVE_CORNER_STEP_M: f64 = 0.05;
+const MOVE_CORNER_POINTS: usize = 4;
+
+fn heading(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (b[1] - a[1]).atan2(b[0] - a[0])
+}
+
+/// Where `path` turns by more than `min_turn_rad` the chair turns in place
+/// (`control::reference::TurnInPlace`). A corner where it cannot, its footprint sweeping a
+/// wall on the way round, is moved to where it can: back along the leg that leaves it,
+/// joined by a clear straight segment to a point before it, or on along the leg that
+/// comes to it, joined to a point after it; the nearest such place, with the points
+/// between left out. (A door off a corridor, planned to diagonally, has its corners in
+/// the doorway, where a chair cannot turn: moved back along the line through the door,
+/// the chair turns in the corridor and drives through straight.) A corner that cannot be
+/// moved is left.
+pub fn turnable(cm: &Costmap, path: &[[f64; 2]], min_turn_rad: f64) -> Vec<[f64; 2]> {
+    let mut pts = path.to_vec();
+    let mut i = 1;
+    while i + 1 < pts.len() {
+        let (a, v, b) = (pts[i - 1], pts[i], pts[i + 1]);
+        if turns(cm, v, heading(a, v), heading(v, b), min_turn_rad) {
+            i += 1;
+            continue;
+        }
+        match moved_corner(cm, &pts, i, min_turn_rad) {
+            Some((keep, q, resume)) => {
+                let mut next = pts[..=keep].to_vec();
+                next.push(q);
+                next.extend_from_slice(&pts[resume..]);
+                pts = next;
+                i = keep + 2;
+            }
+            None => i += 1,
+        }
+    }
+    pts
+}
+
+/// True when the chair at `c` can turn from `from` to `to`: a gentle bend (the MPC rounds
+/// it), or a corner with room to turn on.
+fn turns(cm: &Costmap, c: [f64; 2], from: f64, to: f64, min_turn_rad: f64) -> bool {
+    crate::geometry::wrap_angle(to - from).abs() <= min_turn_rad || cm.turn_free(c, from, to)
+}
+
+/// How far across its leg a moved corner may be shifted to centre the leg (m).
+const CENTRE_M: f64 = 0.15;
+
+/// `q` shifted across the leg q → `b` (1 cm steps, within [`CENTRE_M`], where it still
+/// `fits`) to where the leg passes farthest from what blocks it: a corner moved back from
+/// a doorway, whose leg was pulled tight past one jamb, sends the chair through the middle.
+fn centred(cm: &Costmap, q: [f64; 2], b: [f64; 2], fits: impl Fn([f64; 2]) -> bool) -> [f64; 2] {
+    let d = [b[0] - q[0], b[1] - q[1]];
+    let len = d[0].hypot(d[1]).max(1e-9);
+    let across = [-d[1] / len, d[0] / len];
+    let clearance = |q: [f64; 2]| cm.segment_clearance(q, b, 1.0);
+    let reach = (CENTRE_M / 0.01).round() as i32;
+    let mut best = (clearance(q), q);
+    // Nearest shifts first, so that of equal clearances the least shift is kept.
+    for o in (1..=reach).flat_map(|o| [o, -o]) {
+        let s = f64::from(o) * 0.01;
+        let p = [q[0] + s * across[0], q[1] + s * across[1]];
+        let c = clearance(p);
+        if c > best.0 && fits(p) {
+            best = (c, p);
+        }
+    }
+    best.1
+}
+
+/// Where corner `i` of `pts` can go (see [`turnable`]): the last point kept before it, the
+/// corner, and the first point kept after it.
+fn moved_corner(
+    cm: &Costmap,
+    pts: &[[f64; 2]],
+    i: usize,
+    min_turn_rad: f64,
+) -> Option<(usize, [f64; 2], usize)> {
+    let (a, v, b) = (pts[i - 1], pts[i], pts[i + 1]);
+    let unit = |p: [f64; 2], q: [f64; 2]| {
+        let d = [q[0] - p[0], q[1] - p[1]];
+        let n = d[0].hypot(d[1]).max(1e-9);
+        [d[0] / n, d[1] / n]
+    };
+    let (out, inward) = (unit(v, b), unit(a, v));
+    let steps = (MOVE_CORNER_M / MOVE_CORNER_STEP_M).round() as usize;
+    let (mut back, mut on) = (true, true);
+    for k in 1..=steps {
+        let s = k as f64 * MOVE_CORNER_STEP_M;
+        // Back along the leg that leaves the corner, reached from a point before it.
+        let q = [v[0] - s * out[0], v[1] - s * out[1]];
+        back = back && cm.segment_free(q, b);
+        if back {
+            for j in (i.saturating_sub(MOVE_CORNER_POINTS)..i).rev() {
+                let p = pts[j];
+                let fits = |q: [f64; 2]| {
+                    let there = heading(p, q);
+                    cm.segment_free(p, q)
+                        && cm.segment_free(q, b)
+                        && turns(cm, q, there, heading(q, b), min_turn_rad)
+                        && (j == 0 || turns(cm, p, heading(pts[j - 1], p), there, min_turn_rad))
+                };
+                if fits(q) {
+                    return Some((j, centred(cm, q, b, fits), i + 1));
+                }
+            }
+        }
+        // On along the leg that comes to it, to a point after it.
+        let q = [v[0] + s * inward[0], v[1] + s * inward[1]];
+        on = on && cm.segment_free(a, q);
+        if on {
+            for j in i + 1..(i + 1 + MOVE_CORNER_POINTS).min(pts.len()) {
+                let n = pts[j];
+                let there = heading(q, n);
+                if cm.segment_free(q, n)
+                    && turns(cm, q, heading(a, q), there, min_turn_rad)
+                    && (j + 1 == pts.len()
+                        || turns(cm, n, there, heading(n, pts[j + 1]), min_turn_rad))
+                {
+                    return Some((i - 1, q, j));
+                }
+            }
+        }
+        if !back && !on {
+            break;
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use conav_protocol::grid::{OccupancyGrid, OCCUPIED};
@@ -521,6 +654,73 @@ mod tests {
         assert!(cm.landmarks().is_some());
         // A small map has none: it plans fast without them.
         assert!(chair_costmap(&room(1.0, 1.2)).landmarks().is_none());
+    }
+
+    /// A 1.5 m corridor along the south wall of a 10 m × 6 m floor at 5 cm, and in its
+    /// north wall (15 cm thick) a 0.9 m door at x = 6 to the room beyond.
+    fn door_off_a_corridor() -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(0.05, 200, 120, [0.0, 0.0, 0.0]);
+        for cy in 0..120u32 {
+            for cx in 0..200u32 {
+                let (x, y) = g.center_of(cx, cy);
+                let border = x < 0.15 || y < 0.15 || x > 9.85 || y > 5.85;
+                let wall = (1.65..1.8).contains(&y) && !(5.55..6.45).contains(&x);
+                if border || wall {
+                    g.cells[(cy * 200 + cx) as usize] = OCCUPIED;
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn a_corner_the_chair_cannot_turn_on_is_moved_to_where_it_can() {
+        let cm = chair_costmap(&door_off_a_corridor());
+        let (start, goal) = ([1.5, 0.9], [6.0, 4.2]);
+        let path = plan(&cm, start, goal, &[]).unwrap();
+        let min_turn = 0.5;
+        let corners = |p: &[[f64; 2]]| -> Vec<([f64; 2], bool)> {
+            p.windows(3)
+                .filter(|w| {
+                    crate::geometry::wrap_angle(heading(w[1], w[2]) - heading(w[0], w[1])).abs()
+                        > min_turn
+                })
+                .map(|w| {
+                    (
+                        w[1],
+                        cm.turn_free(w[1], heading(w[0], w[1]), heading(w[1], w[2])),
+                    )
+                })
+                .collect()
+        };
+        // Pulled tight, the path comes to the door on a diagonal and turns in the doorway,
+        // where the chair has no room to.
+        assert!(corners(&path).iter().any(|(_, free)| !free), "{path:?}");
+        let moved = turnable(&cm, &path, min_turn);
+        let turns = corners(&moved);
+        assert!(
+            !turns.is_empty() && turns.iter().all(|(_, free)| *free),
+            "{moved:?}"
+        );
+        // The last turn is in the corridor, and the way on goes through the door's middle.
+        let (last, _) = *turns.last().unwrap();
+        assert!(last[1] < 1.3, "{moved:?}");
+        let through = moved
+            .windows(2)
+            .find(|w| w[0][1] < 1.65 && w[1][1] > 1.8)
+            .unwrap();
+        let f = (1.72 - through[0][1]) / (through[1][1] - through[0][1]);
+        let x = through[0][0] + f * (through[1][0] - through[0][0]);
+        assert!(
+            (x - 6.0).abs() < 0.03,
+            "through the door at x = {x}: {moved:?}"
+        );
+        for w in moved.windows(2) {
+            assert!(cm.segment_free(w[0], w[1]), "{w:?}");
+        }
+        assert_eq!((moved[0], *moved.last().unwrap()), (start, goal));
+        // A path whose corners the chair can turn on is left as it is.
+        assert_eq!(turnable(&cm, &moved, min_turn), moved);
     }
 
     #[test]

@@ -48,6 +48,8 @@ pub struct Costmap {
     extra: Vec<f32>,
     /// The footprint at each heading as rows of cells: (dy, first dx, last dx).
     masks: [Vec<(i32, i32, i32)>; 4],
+    /// The chair's length and width and the margin kept around them (m).
+    footprint: [f64; 3],
     preferences: Preferences,
     /// The sensed obstacles marked on top of the static map (map points).
     sensed: Vec<[f64; 2]>,
@@ -176,6 +178,7 @@ impl Costmap {
             clearance: vec![CLEARANCE_CAP_M; w * h],
             extra: vec![0.0; w * h],
             masks,
+            footprint: [length, width, margin],
             preferences: Preferences::default(),
             sensed: Vec::new(),
             coarse: None,
@@ -256,6 +259,7 @@ impl Costmap {
             clearance,
             extra,
             masks: std::array::from_fn(|_| Vec::new()),
+            footprint: self.footprint,
             preferences: self.preferences.clone(),
             sensed: Vec::new(),
             coarse: None,
@@ -591,6 +595,50 @@ impl Costmap {
             // A cell is freer or cheaper than the tables took it: made again when wanted.
             coarse.landmarks = OnceLock::new();
         }
+    }
+
+    /// True when the chair standing at `c` (a map point) can turn in place from heading
+    /// `from` to `to` the short way round: its footprint, grown by the margin, meets no
+    /// blocking cell at any heading on the way (5° apart, both ends included).
+    pub fn turn_free(&self, c: [f64; 2], from: f64, to: f64) -> bool {
+        let [length, width, margin] = self.footprint;
+        let Some(i) = self.cell_of(c) else {
+            return false;
+        };
+        let (cx, cy) = ((i % self.width) as i64, (i / self.width) as i64);
+        let span = crate::geometry::wrap_angle(to - from);
+        let steps = (span.abs() / 5f64.to_radians()).ceil().max(1.0) as usize;
+        (0..=steps).all(|k| {
+            let yaw = from + span * k as f64 / steps as f64;
+            footprint_mask(length, width, margin, yaw, self.resolution_m)
+                .iter()
+                .all(|&(dy, x0, x1)| {
+                    (x0..=x1).all(|dx| {
+                        self.index(cx + i64::from(dx), cy + i64::from(dy))
+                            .is_some_and(|j| !self.occupied[j])
+                    })
+                })
+        })
+    }
+
+    /// How far the straight segment a → b passes from the nearest blocking cell's centre
+    /// (m), looked for within `reach` of it (`reach` when none is nearer).
+    pub fn segment_clearance(&self, a: [f64; 2], b: [f64; 2], reach: f64) -> f64 {
+        let res = self.resolution_m;
+        let cells = |v: f64, o: f64| ((v - o) / res).floor() as i64;
+        let (x0, x1) = (a[0].min(b[0]) - reach, a[0].max(b[0]) + reach);
+        let (y0, y1) = (a[1].min(b[1]) - reach, a[1].max(b[1]) + reach);
+        let mut best = reach;
+        for cy in cells(y0, self.origin[1])..=cells(y1, self.origin[1]) {
+            for cx in cells(x0, self.origin[0])..=cells(x1, self.origin[0]) {
+                let Some(i) = self.index(cx, cy).filter(|&i| self.occupied[i]) else {
+                    continue;
+                };
+                let (_, d) = crate::geometry::nearest_on_segment(self.center_of(i), a, b);
+                best = best.min(d);
+            }
+        }
+        best
     }
 
     /// True when the chair can move along the straight segment a → b (map points).

@@ -35,7 +35,8 @@ use conav_protocol::{
 use serde::{Deserialize, Serialize};
 
 use crate::chair::ChairGeometry;
-use crate::control::reference::PathTracker;
+use crate::control::reference::{PathTracker, TurnInPlace};
+use crate::planning::astar::turnable;
 use crate::planning::{plan, Costmap};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -65,6 +66,13 @@ pub struct GoalConfig {
     /// reported as not progressing.
     pub progress_m: f64,
     pub no_progress_s: f64,
+    /// Where the path turns sharply, the chair turns in place on the corner rather than
+    /// cutting it ([`TurnInPlace`]), and the planner moves such a corner to where the
+    /// chair's footprint can turn. Off by default (in the study's corridor it costs the
+    /// autonomous trial 14 s and a shared one its arrival); for buildings with 0.9 m doors
+    /// off narrow corridors. Absent from older configurations and recordings: off.
+    #[serde(default)]
+    pub turn_in_place: Option<TurnInPlace>,
 }
 
 impl Default for GoalConfig {
@@ -83,6 +91,7 @@ impl Default for GoalConfig {
             give_up_s: 20.0,
             progress_m: 0.2,
             no_progress_s: 10.0,
+            turn_in_place: None,
         }
     }
 }
@@ -421,7 +430,14 @@ impl Planner {
         }
         let via = self.costmap.preferences().via.clone();
         let target = goal.target;
-        let result = plan(&self.costmap, [pose.x, pose.y], [target.x, target.y], &via);
+        let result =
+            plan(&self.costmap, [pose.x, pose.y], [target.x, target.y], &via).map(|points| {
+                match self.cfg.turn_in_place {
+                    // Corners moved to where the chair can turn on them.
+                    Some(turn) => turnable(&self.costmap, &points, turn.min_turn_rad),
+                    None => points,
+                }
+            });
         let Some(goal) = self.goal.as_mut() else {
             return;
         };
@@ -587,7 +603,9 @@ impl Planner {
     /// None unless a path is being followed.
     fn reference(&mut self, pose: Pose2, speed: f64, n: usize, dt: f64) -> Option<Vec<Pose2>> {
         match self.goal.as_mut().map(|g| &mut g.phase) {
-            Some(Phase::Following(path)) => Some(path.sample(pose, speed, n, dt)),
+            Some(Phase::Following(path)) => {
+                Some(path.sample(pose, speed, n, dt, self.cfg.turn_in_place))
+            }
             _ => None,
         }
     }
