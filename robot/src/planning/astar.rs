@@ -19,7 +19,7 @@ use std::collections::BinaryHeap;
 use thiserror::Error;
 
 use super::costmap::{Costmap, COARSE_FACTOR, MOVES};
-use super::landmarks::Landmarks;
+use super::landmarks::{key, unkey, Landmarks};
 
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum PlanError {
@@ -58,13 +58,6 @@ impl Band {
         let s = self.slot[(y / f) * self.coarse_width + x / f];
         (s != u32::MAX).then_some(s as usize)
     }
-}
-
-/// A heap entry: the cell's f (the cost so far plus the heuristic, never negative, so its
-/// bits order as the numbers do) above the cell's index, which breaks ties. One word
-/// compares in one instruction where the pair took two.
-pub(super) fn key(f: f32, cell: usize) -> u64 {
-    (u64::from(f.to_bits()) << 32) | cell as u64
 }
 
 /// The cells of the cheapest path from `start` to `goal` (map points), searching only the
@@ -128,7 +121,7 @@ fn search(
         (c[0] - start[0]).hypot(c[1] - start[1]) <= ESCAPE_RADIUS_M
     };
     while let Some(Reverse(k)) = heap.pop() {
-        let i = (k & u64::from(u32::MAX)) as usize;
+        let (i, _) = unkey(k);
         let (cx, cy) = (i % w, i / w);
         // Every cell pushed has its place.
         let i_at = place(cx, cy).map_or(s_at, |p| p.0);

@@ -17,7 +17,7 @@ use std::sync::{Arc, OnceLock};
 use conav_protocol::grid::{OccupancyGrid, FREE, UNKNOWN};
 use conav_protocol::messages::Preferences;
 
-use super::landmarks::{self, Landmarks};
+use super::landmarks::{self, Graph, Landmarks};
 
 /// Grid moves: (dx, dy, heading layer).
 pub const MOVES: [(i32, i32, usize); 8] = [
@@ -585,7 +585,7 @@ impl Costmap {
                     layer[c] = b;
                 }
                 if let Some(Some(marks)) = coarse.landmarks.get() {
-                    bounds &= marks.still_bounds(c, landmarks::blocked_bits(coarse, c), extra);
+                    bounds &= marks.still_bounds(c, coarse.blocked_bits(c), extra);
                 }
                 coarse.extra[c] = extra;
                 coarse.clearance[c] = clearance;
@@ -641,6 +641,11 @@ impl Costmap {
         best
     }
 
+    /// The heading layers blocked at `cell`, one bit each.
+    fn blocked_bits(&self, cell: usize) -> u8 {
+        (0..4).fold(0, |bits, l| bits | (u8::from(self.blocked[l][cell]) << l))
+    }
+
     /// True when the chair can move along the straight segment a → b (map points).
     pub fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
         let d = [b[0] - a[0], b[1] - a[1]];
@@ -669,6 +674,39 @@ impl Costmap {
             total += (len / steps as f64) * (1.0 + f64::from(extra));
         }
         total
+    }
+}
+
+/// The planner's moves as the landmarks' tables take them.
+impl Graph for Costmap {
+    fn cells(&self) -> usize {
+        self.width * self.height
+    }
+
+    fn state(&self, cell: usize) -> (u8, f32) {
+        (self.blocked_bits(cell), self.extra[cell])
+    }
+
+    fn moves(&self, cell: usize, out: &mut Vec<(usize, f32)>) {
+        out.clear();
+        let r = self.resolution_m as f32;
+        let (x, y) = ((cell % self.width) as i64, (cell / self.width) as i64);
+        for &(dx, dy, layer) in &MOVES {
+            if self.blocked[layer][cell] {
+                continue;
+            }
+            let Some(j) = self.index(x + i64::from(dx), y + i64::from(dy)) else {
+                continue;
+            };
+            let len = if dx != 0 && dy != 0 {
+                r * std::f32::consts::SQRT_2
+            } else {
+                r
+            };
+            if !self.blocked[layer][j] && self.extra[j].is_finite() {
+                out.push((j, len * (1.0 + self.extra[j])));
+            }
+        }
     }
 }
 

@@ -17,14 +17,12 @@
 //! planner then falls back to the octile distance, exact as before, only slower. Tables of
 //! lengths alone would survive every change, and bound nothing: the preference cost near
 //! walls and doors added 3.5 m to a 300 m plan across a campus, and every cell that a
-//! detour of under 3.5 m reaches was opened, more than with the octile distance. The chair's escape from a start cell it blocks is not in the
-//! tables; the coarse route is a guide for the band search, which is exact in its band.
+//! detour of under 3.5 m reaches was opened, more than with the octile distance. The
+//! chair's escape from a start cell it blocks is not in the tables; the coarse route is a
+//! guide for the band search, which is exact in its band.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
-
-use super::astar::key;
-use super::costmap::{Costmap, MOVES};
 
 /// Landmarks per map: the tables take this many searches of the whole coarse copy to make
 /// and this many distances a cell (32 bytes, one cache line's half, read at once).
@@ -33,6 +31,32 @@ pub const COUNT: usize = 8;
 /// Coarse copies of at least this many cells get landmarks (a 100 m × 40 m floor at 5 cm
 /// has 50,000 coarse cells); a smaller map plans in a few milliseconds without them.
 pub const MIN_CELLS: usize = 50_000;
+
+/// A search's heap entry: the cost (never negative, so its bits order as the numbers do)
+/// above the cell's index, which breaks ties. One word compares in one instruction where
+/// the pair took two.
+pub fn key(cost: f32, cell: usize) -> u64 {
+    (u64::from(cost.to_bits()) << 32) | cell as u64
+}
+
+/// The cell and the cost of an entry made by [`key`].
+pub fn unkey(k: u64) -> (usize, f32) {
+    (
+        (k & u64::from(u32::MAX)) as usize,
+        f32::from_bits((k >> 32) as u32),
+    )
+}
+
+/// What the tables are made over (the planner's coarse copy): cells, what each blocks and
+/// costs, and the moves between them as the planner's search takes them.
+pub trait Graph {
+    fn cells(&self) -> usize;
+    /// The heading layers blocked at `cell` (one bit each) and its extra cost.
+    fn state(&self, cell: usize) -> (u8, f32);
+    /// The moves out of `cell` (both ends free at the move's heading, the cell entered not
+    /// a no-go) with their costs, into `out`.
+    fn moves(&self, cell: usize, out: &mut Vec<(usize, f32)>);
+}
 
 #[derive(Debug)]
 pub struct Landmarks {
@@ -46,40 +70,15 @@ pub struct Landmarks {
     pub cells: Vec<usize>,
 }
 
-/// The heading layers blocked at `cell`, one bit each.
-pub fn blocked_bits(cm: &Costmap, cell: usize) -> u8 {
-    (0..4).fold(0, |bits, l| bits | (u8::from(cm.blocked(cell, l)) << l))
-}
-
-/// The moves out of `i` the tables take: both ends free at the move's heading, the cell
-/// entered not a no-go; with the move's cost, as the planner's search counts it.
-fn moves(cm: &Costmap, i: usize) -> impl Iterator<Item = (usize, f32)> + '_ {
-    let (w, r) = (cm.width, cm.resolution_m as f32);
-    let (x, y) = ((i % w) as i64, (i / w) as i64);
-    MOVES.iter().filter_map(move |&(dx, dy, layer)| {
-        if cm.blocked(i, layer) {
-            return None;
-        }
-        let j = cm.index(x + i64::from(dx), y + i64::from(dy))?;
-        let len = if dx != 0 && dy != 0 {
-            r * std::f32::consts::SQRT_2
-        } else {
-            r
-        };
-        let extra = cm.extra_cost(j);
-        (!cm.blocked(j, layer) && extra.is_finite()).then_some((j, len * (1.0 + extra)))
-    })
-}
-
 /// A cell of the largest set of cells the moves connect (the building, not a pocket
 /// between its walls), if any cell is free.
-fn in_largest_part(cm: &Costmap) -> Option<usize> {
-    let n = cm.width * cm.height;
+fn in_largest_part(g: &impl Graph) -> Option<usize> {
+    let n = g.cells();
     let mut seen = vec![false; n];
     let mut best: Option<(usize, usize)> = None;
-    let mut stack = Vec::new();
+    let (mut stack, mut out) = (Vec::new(), Vec::new());
     for first in 0..n {
-        if seen[first] || blocked_bits(cm, first) == 0b1111 {
+        if seen[first] || g.state(first).0 == 0b1111 {
             continue;
         }
         seen[first] = true;
@@ -87,7 +86,8 @@ fn in_largest_part(cm: &Costmap) -> Option<usize> {
         let mut size = 0;
         while let Some(i) = stack.pop() {
             size += 1;
-            for (j, _) in moves(cm, i) {
+            g.moves(i, &mut out);
+            for &(j, _) in &out {
                 if !std::mem::replace(&mut seen[j], true) {
                     stack.push(j);
                 }
@@ -100,21 +100,21 @@ fn in_largest_part(cm: &Costmap) -> Option<usize> {
     best.map(|(cell, _)| cell)
 }
 
-/// The cost of the cheapest way from `from` to every cell of `cm` (Dijkstra over
-/// [`moves`]).
-fn distances(cm: &Costmap, from: usize) -> Vec<f32> {
-    let mut d = vec![f32::INFINITY; cm.width * cm.height];
+/// The cost of the cheapest way from `from` to every cell of `g` (Dijkstra).
+fn distances(g: &impl Graph, from: usize) -> Vec<f32> {
+    let mut d = vec![f32::INFINITY; g.cells()];
+    let mut out = Vec::new();
     let mut heap = BinaryHeap::new();
     d[from] = 0.0;
     heap.push(Reverse(key(0.0, from)));
     while let Some(Reverse(k)) = heap.pop() {
-        let i = (k & u64::from(u32::MAX)) as usize;
-        let here = f32::from_bits((k >> 32) as u32);
+        let (i, here) = unkey(k);
         if here > d[i] {
             continue; // a stale entry: the cell was reached for less since
         }
-        for (j, len) in moves(cm, i) {
-            let c = here + len;
+        g.moves(i, &mut out);
+        for &(j, cost) in &out {
+            let c = here + cost;
             if c < d[j] {
                 d[j] = c;
                 heap.push(Reverse(key(c, j)));
@@ -125,13 +125,13 @@ fn distances(cm: &Costmap, from: usize) -> Vec<f32> {
 }
 
 impl Landmarks {
-    /// Tables for `cm` (a coarse copy): landmarks chosen farthest first, each the cell
+    /// Tables for `g` (a coarse copy): landmarks chosen farthest first, each the cell
     /// farthest from those before it, starting from the cell farthest from one in the
     /// largest connected part. None when no cell is free.
-    pub fn new(cm: &Costmap) -> Option<Self> {
-        let n = cm.width * cm.height;
-        let seed = in_largest_part(cm)?;
-        let mut nearest = distances(cm, seed);
+    pub fn new(g: &impl Graph) -> Option<Self> {
+        let n = g.cells();
+        let seed = in_largest_part(g)?;
+        let mut nearest = distances(g, seed);
         let mut dist = vec![[f32::INFINITY; COUNT]; n];
         let mut cells = Vec::with_capacity(COUNT);
         for k in 0..COUNT {
@@ -139,7 +139,7 @@ impl Landmarks {
                 .filter(|&i| nearest[i].is_finite())
                 .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]))
                 .unwrap_or(seed);
-            let d = distances(cm, far);
+            let d = distances(g, far);
             for (i, (row, near)) in dist.iter_mut().zip(nearest.iter_mut()).enumerate() {
                 row[k] = d[i];
                 *near = if k == 0 { d[i] } else { near.min(d[i]) };
@@ -148,8 +148,8 @@ impl Landmarks {
         }
         Some(Self {
             dist,
-            blocked: (0..n).map(|i| blocked_bits(cm, i)).collect(),
-            extra: (0..n).map(|i| cm.extra_cost(i)).collect(),
+            blocked: (0..n).map(|i| g.state(i).0).collect(),
+            extra: (0..n).map(|i| g.state(i).1).collect(),
             cells,
         })
     }
