@@ -58,6 +58,31 @@ impl Band {
         let s = self.slot[(y / f) * self.coarse_width + x / f];
         (s != u32::MAX).then_some(s as usize)
     }
+
+    /// The blocked layers (bits) and extra cost of each of the band's fine cells of `cm`,
+    /// numbered as the search numbers them; cells beyond the map's edge blocked.
+    fn gather(&self, cm: &Costmap) -> (Vec<u8>, Vec<f32>) {
+        let f = COARSE_FACTOR;
+        let n = self.slots * f * f;
+        let (mut bits, mut extra) = (vec![0b1111u8; n], vec![f32::INFINITY; n]);
+        for (c, &k) in self.slot.iter().enumerate() {
+            if k == u32::MAX {
+                continue;
+            }
+            let (cx, cy) = (c % self.coarse_width, c / self.coarse_width);
+            for dy in 0..f {
+                for dx in 0..f {
+                    let (x, y) = (cx * f + dx, cy * f + dy);
+                    if x < cm.width && y < cm.height {
+                        let (i, at) = (y * cm.width + x, k as usize * f * f + dy * f + dx);
+                        bits[at] = cm.blocked_bits(i);
+                        extra[at] = cm.extra_cost(i);
+                    }
+                }
+            }
+        }
+        (bits, extra)
+    }
 }
 
 /// The cells of the cheapest path from `start` to `goal` (map points), searching only the
@@ -83,27 +108,40 @@ fn search(
     }
     let (w, f) = (cm.width, COARSE_FACTOR);
     let n = band.map_or(w * cm.height, |b| b.slots * f * f);
-    // Where cell (x, y) keeps its cost and whence it came, and its heuristic; None: outside
-    // the band.
+    // Where cell (x, y) keeps its cost and whence it came; None: outside the band.
     let (gx, gy) = (g % w, g / w);
     let r = cm.resolution_m as f32;
-    let place = |x: usize, y: usize| -> Option<(usize, f32)> {
+    let place = |x: usize, y: usize| -> Option<usize> {
+        match band {
+            None => Some(y * w + x),
+            Some(b) => {
+                let k = b.coarse_slot(x, y)?;
+                Some(k * f * f + (y % f) * f + x % f)
+            }
+        }
+    };
+    let heuristic = |x: usize, y: usize| -> f32 {
         let (dx, dy) = (x.abs_diff(gx) as f32, y.abs_diff(gy) as f32);
         let octile = r * (dx.max(dy) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dy));
-        let h = match marks {
+        match marks {
             None => octile,
             // Near-exact: of the many ways that cost the same (a building's corridors hold
             // many), the one nearer the goal is opened first (the bound stretched by 1 in
             // 1000 of itself), or all of them are.
             Some(m) => octile.max(m.lower_bound(y * w + x, g)) * (1.0 + LANDMARK_TIE_BREAK),
-        };
-        match band {
-            None => Some((y * w + x, h)),
-            Some(b) => {
-                let k = b.coarse_slot(x, y)?;
-                Some((k * f * f + (y % f) * f + x % f, h))
-            }
         }
+    };
+    // A band's search reads its cells' blocked layers and costs from copies numbered as its
+    // own costs are: a few hundred thousand cells that stay in the cache, where the map's
+    // layers across a building are tens of megabytes.
+    let local = band.map(|b| b.gather(cm));
+    let blocked = |j: usize, j_at: usize, layer: usize| match &local {
+        Some((bits, _)) => bits[j_at] >> layer & 1 != 0,
+        None => cm.blocked(j, layer),
+    };
+    let extra_cost = |j: usize, j_at: usize| match &local {
+        Some((_, extra)) => extra[j_at],
+        None => cm.extra_cost(j),
     };
     let mut cost = vec![f32::INFINITY; n];
     let mut came = vec![u32::MAX; n];
@@ -111,11 +149,11 @@ fn search(
     // can have (the heuristic is consistent), so it is never expanded again.
     let mut closed = vec![false; n];
     let mut heap = BinaryHeap::new();
-    let Some((s_at, s_h)) = place(s % w, s / w) else {
+    let Some(s_at) = place(s % w, s / w) else {
         return Err(PlanError::Unreachable);
     };
     cost[s_at] = 0.0;
-    heap.push(Reverse(key(s_h, s)));
+    heap.push(Reverse(key(heuristic(s % w, s / w), s)));
     let escape = |i: usize| {
         let c = cm.center_of(i);
         (c[0] - start[0]).hypot(c[1] - start[1]) <= ESCAPE_RADIUS_M
@@ -124,13 +162,13 @@ fn search(
         let (i, _) = unkey(k);
         let (cx, cy) = (i % w, i / w);
         // Every cell pushed has its place.
-        let i_at = place(cx, cy).map_or(s_at, |p| p.0);
+        let i_at = place(cx, cy).unwrap_or(s_at);
         if i == g {
             let mut path = vec![g];
             let (mut cell, mut cell_at) = (g, i_at);
             while cell != s {
                 cell = came[cell_at] as usize;
-                cell_at = place(cell % w, cell / w).map_or(s_at, |p| p.0);
+                cell_at = place(cell % w, cell / w).unwrap_or(s_at);
                 path.push(cell);
             }
             path.reverse();
@@ -142,7 +180,7 @@ fn search(
         let here = cost[i_at];
         let mut free_here = [false; 4];
         for (layer, free) in free_here.iter_mut().enumerate() {
-            *free = !cm.blocked(i, layer);
+            *free = !blocked(i, i_at, layer);
         }
         let escapes_here = free_here.contains(&false) && escape(i);
         for &(dx, dy, layer) in &MOVES {
@@ -152,15 +190,15 @@ fn search(
             if !(free_here[layer] || escapes_here) {
                 continue;
             }
-            let extra = cm.extra_cost(j);
-            if !extra.is_finite() || (cm.blocked(j, layer) && !escape(j)) {
-                continue;
-            }
             let (jx, jy) = (j % w, j / w);
-            let Some((j_at, j_h)) = place(jx, jy) else {
+            let Some(j_at) = place(jx, jy) else {
                 continue;
             };
             if closed[j_at] {
+                continue;
+            }
+            let extra = extra_cost(j, j_at);
+            if !extra.is_finite() || (blocked(j, j_at, layer) && !escape(j)) {
                 continue;
             }
             let len = if dx != 0 && dy != 0 {
@@ -172,7 +210,7 @@ fn search(
             if c < cost[j_at] {
                 cost[j_at] = c;
                 came[j_at] = i as u32;
-                heap.push(Reverse(key(c + j_h, j)));
+                heap.push(Reverse(key(c + heuristic(jx, jy), j)));
             }
         }
     }

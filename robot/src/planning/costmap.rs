@@ -642,7 +642,7 @@ impl Costmap {
     }
 
     /// The heading layers blocked at `cell`, one bit each.
-    fn blocked_bits(&self, cell: usize) -> u8 {
+    pub fn blocked_bits(&self, cell: usize) -> u8 {
         (0..4).fold(0, |bits, l| bits | (u8::from(self.blocked[l][cell]) << l))
     }
 
