@@ -168,9 +168,9 @@ pub fn run_all(args: &AccuracyArgs) -> Result<()> {
         }
         None => None,
     };
-    let configured =
-        conav_sim::study::arms::parse_arm(&format!("accuracy:{}", args.settings.join(",")))
-            .map_err(|e| anyhow::anyhow!("--set: {}", e.trim_start_matches("arm accuracy: ")))?;
+    let settings: Vec<&str> = args.settings.iter().map(String::as_str).collect();
+    let configured = conav_sim::study::arms::arm("accuracy", &settings)
+        .map_err(|e| anyhow::anyhow!("--set: {}", e.trim_start_matches("arm accuracy: ")))?;
     if let Some(starts) = args.anywhere {
         if !args.settings.is_empty() {
             bail!("--set applies to the drives; --anywhere searches with the default settings");

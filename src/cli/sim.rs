@@ -105,7 +105,8 @@ pub async fn run(args: SimArgs) -> Result<()> {
         .map(|d| positive("--duration", d))
         .transpose()?;
     let chair = ChairId::new(&args.chair).context("--chair")?;
-    let configured = conav_sim::study::arms::parse_arm(&format!("sim:{}", args.settings.join(",")))
+    let settings: Vec<&str> = args.settings.iter().map(String::as_str).collect();
+    let configured = conav_sim::study::arms::arm("sim", &settings)
         .map_err(|e| anyhow::anyhow!("--set: {}", e.trim_start_matches("arm sim: ")))?;
     let scenario = args.world.scenario()?;
     if args.devices.is_some() {

@@ -17,6 +17,14 @@ use crate::sim::SimConfig;
 /// Parses one arm.
 pub fn parse_arm(spec: &str) -> Result<Arm, String> {
     let (name, settings) = spec.split_once(':').unwrap_or((spec, ""));
+    let settings: Vec<&str> = settings.split(',').collect();
+    arm(name, &settings)
+}
+
+/// The arm `name` of `settings`, each one `KEY=VALUE` whole (as `--set` gives them: a
+/// value may hold commas, a JSON table such as
+/// `goal.turn_in_place={"min_turn_rad":0.5,"rate_radps":0.6}`).
+pub fn arm(name: &str, settings: &[&str]) -> Result<Arm, String> {
     let name = name.trim();
     if name.is_empty()
         || !name
@@ -24,12 +32,12 @@ pub fn parse_arm(spec: &str) -> Result<Arm, String> {
             .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
     {
         return Err(format!(
-            "arm {spec:?}: the name before ':' must be letters, digits, '-', '_' or '.'"
+            "arm {name:?}: the name before ':' must be letters, digits, '-', '_' or '.'"
         ));
     }
     let mut node = serde_json::to_value(NodeConfig::default()).map_err(|e| e.to_string())?;
     let mut sim = serde_json::to_value(SimConfig::default()).map_err(|e| e.to_string())?;
-    for setting in settings.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for setting in settings.iter().map(|s| s.trim()).filter(|s| !s.is_empty()) {
         let (key, raw) = setting
             .split_once('=')
             .ok_or_else(|| format!("arm {name}: {setting:?} is not KEY=VALUE"))?;
@@ -101,6 +109,16 @@ mod tests {
         assert_eq!(arm.name, "lag2");
         assert_eq!(arm.sim.chair.command_latency_s, 0.3);
         assert_eq!(arm.node.control.actuation_delay_s, 0.0);
+        // A setting given whole may hold commas: a table for a setting that is off.
+        let turn = super::arm(
+            "narrow",
+            &[r#"goal.turn_in_place={"min_turn_rad":0.5,"rate_radps":0.6}"#],
+        )
+        .unwrap();
+        assert_eq!(
+            turn.node.goal.turn_in_place,
+            Some(conav_robot::control::reference::TurnInPlace::default())
+        );
         let plain = parse_arm("base:").unwrap();
         assert_eq!(plain.node, NodeConfig::default());
         assert_eq!(parse_arm("base").unwrap().sim, SimConfig::default());
