@@ -183,17 +183,6 @@ fn by_hand(h: &mut conav_sim::Harness, scenario: &conav_sim::Scenario) -> suppor
                 r.done_at = Some(t);
                 break;
             };
-            if std::env::var("DBG").is_ok() && t > 30.0 && t < 40.0 {
-                eprintln!(
-                    "{t:.2} {:?} stick {s:?} safety {:?}",
-                    h.truth().pose,
-                    h.node.perception().remembered().len()
-                );
-            }
-            let Some(s) = Some(s) else {
-                r.done_at = Some(t);
-                break;
-            };
             commands.push(Command::Joy(JoyCommand {
                 source: Some("rider".into()),
                 ..s.into()
