@@ -381,7 +381,12 @@ impl Perception {
             cloud.stamp + 0.5 * f64::from(cloud.scan_duration_s),
         ));
         self.memory.retain(|_, c| {
-            if c.by != SEEN_BY_LIDAR {
+            // The LiDAR's points, the camera's among them where it saw the cell too: its
+            // points 3 cm σ in range are joined by the camera's, whose σ is 3–6 cm at 3–4 m,
+            // and a cell they both put a jamb's noise in front of it must go as the LiDAR's
+            // alone does (kept, it stands 9 cm into a 0.9 m door). What the camera alone saw,
+            // a drop-off or a person are not the LiDAR's to carve.
+            if c.by & SEEN_BY_LIDAR == 0 || c.by & (SEEN_AS_DROP | SEEN_ON_PERSON) != 0 {
                 return true;
             }
             let rough = in_lidar(&middle, c.at, c.z[0]);
@@ -857,5 +862,57 @@ mod tests {
             ..ObstacleConfig::default()
         };
         assert!(after_15_s(older, &[jamb, foot, wall], then).is_empty());
+    }
+
+    /// A jamb's range noise that both the LiDAR and the camera put in front of it is
+    /// carved as the LiDAR's alone is: the chair before a wall 2 m ahead, and remembered
+    /// 10 cm in front of it a cell both sensors saw, one the camera alone saw, and one both
+    /// saw on the wall itself. A revolution whose rays end on the wall takes the first away
+    /// and keeps the other two.
+    #[test]
+    fn noise_in_front_of_a_wall_that_both_sensors_saw_is_carved() {
+        let (mut perception, localiser) = mapped(PerceptionConfig::default());
+        let here = at(Pose2::default());
+        // The wall at x = 2, every 0.05° of bearing from the armrest's sensor, at its height.
+        let wall: Vec<[f64; 3]> = (-200..=200)
+            .map(|k| f64::from(k) * 0.05f64.to_radians())
+            .map(|a| [2.0, -0.36 + 1.75 * a.tan(), 0.85])
+            .collect();
+        perception.update(&revolution(0.0, Pose2::default(), &wall), &localiser, &here);
+        let cell = perception.cfg.memory_cell_m;
+        let both = SEEN_BY_LIDAR | SEEN_BY_CAMERA;
+        // Seen by the LiDAR at the wall's heights.
+        let heights = perception.memory.values().next().expect("the wall").z;
+        let mut remember = |at: [f64; 2], by: u8| {
+            let z = if by & SEEN_BY_LIDAR != 0 {
+                heights
+            } else {
+                [f64::NAN; 2]
+            };
+            (perception.memory).insert(
+                memory_key(&at, cell),
+                Cell {
+                    seen: 0.05,
+                    at,
+                    by,
+                    z,
+                },
+            );
+        };
+        let (noise, camera, on_wall) = ([1.9, -0.36], [1.9, -0.06], [2.0, 0.14]);
+        remember(noise, both);
+        remember(camera, SEEN_BY_CAMERA);
+        remember(on_wall, both);
+        perception.update(&revolution(0.1, Pose2::default(), &wall), &localiser, &here);
+        let kept = |p: [f64; 2]| perception.remembered().contains(&p);
+        assert!(
+            !kept(noise),
+            "the noise both saw stays 10 cm in front of the wall"
+        );
+        assert!(
+            kept(camera),
+            "what the camera alone saw is not the LiDAR's to carve"
+        );
+        assert!(kept(on_wall), "the wall itself is carved");
     }
 }
