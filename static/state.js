@@ -27,10 +27,11 @@ export function recordStatus(s) {
   }
 }
 
-/** Another chair: forget what was known about the last one. */
+/** Another chair: forget what was known about the last one (its clock too: the session's
+ * figures count from the new chair's first status). */
 export function switchChair(chair) {
   Object.assign(state, {
     chair, grid: null, gridImage: null, mapCells: null, status: null, pose: null, scan: null, global: null, local: null,
-    tracks: null, trail: [], distance: 0,
+    tracks: null, trail: [], distance: 0, started: null,
   });
 }

@@ -169,6 +169,20 @@ test("the overview shows every chair, and a card's E-STOP stops that chair alone
     assert.match(await viewer.locator(".open").first().getAttribute("href"), /^\/viewer\?token=/);
     await viewer.close();
 
+    // The caregiver's page of chair a, switched to chair b: the session's figures count from
+    // b's first status (what b did since), not from when the page opened on a.
+    const care = await br.newPage({ viewport: { width: 1280, height: 800 } });
+    await care.goto(a.urls.caregiver);
+    await until(care, () => window.conav.status && Number.parseInt(document.getElementById("time").textContent, 10) >= 3, undefined, 15000);
+    assert.match(await care.textContent("#dist"), /^\d+\.\d m$/);
+    await until(care, () => [...document.getElementById("chair").options].some((o) => o.value === "b"), undefined, 10000);
+    await care.selectOption("#chair", "b");
+    await until(care, () => window.conav.chair === "b" && window.conav.status?.estop === true, undefined, 10000);
+    const session = await care.evaluate(() => ({ dist: document.getElementById("dist").textContent, time: document.getElementById("time").textContent }));
+    assert.equal(session.dist, "0.0 m", "chair b stands stopped");
+    assert.ok(Number.parseInt(session.time, 10) <= 2, `b's session time: ${session.time}`);
+    await care.close();
+
     // Chair b leaves the network: its card goes, and the page says its link is lost.
     await stopSim(b);
     await until(page, () => !document.querySelector('li.card[data-chair="b"]') && window.conavOverview.cards.size === 1, undefined, 15000);
